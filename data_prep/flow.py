@@ -1,0 +1,63 @@
+"""Weight-free optical flow (OpenCV DIS) and the forward-backward cycle-consistency filter.
+
+A flow field is (H, W, 2) float32 of (dx, dy): pixel (x, y) of frame i moves to
+(x + dx, y + dy) in frame j.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+DIS_PRESETS = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
+               "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+               "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM}
+
+
+def to_gray(frame: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (H, W) uint8."""
+    return cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+
+
+def dis_flow(gray_a: np.ndarray, gray_b: np.ndarray, preset: str = "medium") -> np.ndarray:
+    """DIS flow from a to b (uint8 grayscale), (H, W, 2) float32."""
+    dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
+    return dis.calc(gray_a, gray_b, None)
+
+
+def warp_sample(field: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Bilinearly sample an (H, W, C) field at float pixel positions xy (..., 2)."""
+    mx = xy[..., 0].astype(np.float32)
+    my = xy[..., 1].astype(np.float32)
+    return cv2.remap(field, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def pixel_grid(h: int, w: int) -> np.ndarray:
+    """(H, W, 2) float32 pixel centres (x, y)."""
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    return np.stack([xs, ys], axis=-1)
+
+
+def cycle_error(fwd: np.ndarray, bwd: np.ndarray) -> np.ndarray:
+    """|fwd(p) + bwd(p + fwd(p))| per pixel of the source frame, (H, W) float32."""
+    h, w = fwd.shape[:2]
+    target = pixel_grid(h, w) + fwd
+    back = warp_sample(bwd, target)
+    return np.linalg.norm(fwd + back, axis=-1)
+
+
+def inside(fwd: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the flow target lies inside the frame."""
+    h, w = fwd.shape[:2]
+    t = pixel_grid(h, w) + fwd
+    return (t[..., 0] >= 0) & (t[..., 0] <= w - 1) & (t[..., 1] >= 0) & (t[..., 1] <= h - 1)
+
+
+def cycle_mask(fwd: np.ndarray, bwd: np.ndarray, threshold_px: float) -> np.ndarray:
+    """(H, W) bool: forward-backward consistent within ``threshold_px`` and inside the frame."""
+    return (cycle_error(fwd, bwd) < threshold_px) & inside(fwd)
+
+
+def scaled_threshold(threshold_px: float, reference_height: int, height: int) -> float:
+    """A pixel threshold given at ``reference_height``, scaled to a frame of ``height``."""
+    return threshold_px * height / reference_height

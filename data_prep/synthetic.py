@@ -1,0 +1,173 @@
+"""A synthetic video with exact ground-truth tracks and real occlusions.
+
+A textured background translates; textured discs and squares move over it along smooth
+paths while rotating, in a fixed depth order; two of them cross, so the upper one hides the
+lower one for a while. Every point of every layer has a known position in every frame, and
+it is visible exactly where its layer is the top one there and inside the frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SyntheticSpec:
+    """Size and content of a synthetic video."""
+
+    width: int = 256
+    height: int = 192
+    n_frames: int = 24
+    n_tracks: int = 300
+    seed: int = 0
+    background_speed: float = 1.5
+    """Background translation in pixels per frame."""
+    object_speed: float = 4.0
+    """Speed of the crossing objects in pixels per frame."""
+
+
+@dataclass(frozen=True)
+class SyntheticVideo:
+    frames: np.ndarray    # (T, H, W, 3) uint8 RGB
+    points: np.ndarray    # (N, T, 2) float32 (x, y)
+    occluded: np.ndarray  # (N, T) bool, True where not visible
+
+    def save(self, folder: str | Path) -> Path:
+        """Write the TAP-Vid-like layout: frames/00000.png.. and annotations.npz."""
+        folder = Path(folder)
+        (folder / "frames").mkdir(parents=True, exist_ok=True)
+        for t, f in enumerate(self.frames):
+            cv2.imwrite(str(folder / "frames" / f"{t:05d}.png"), cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+        h, w = self.frames.shape[1:3]
+        np.savez(folder / "annotations.npz", points=self.points, occluded=self.occluded,
+                 height=h, width=w)
+        return folder
+
+
+def texture(rng: np.random.Generator, size: int) -> np.ndarray:
+    """(size, size, 3) uint8 multi-scale colour noise with blobs: trackable everywhere."""
+    out = np.zeros((size, size, 3), np.float32)
+    for cells, amp in ((4, 0.5), (16, 0.3), (size // 3, 0.35)):
+        small = rng.random((cells, cells, 3)).astype(np.float32)
+        out += amp * cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC)
+    img = np.clip(out / 1.15 * 255, 0, 255).astype(np.uint8)
+    for _ in range(size // 6):
+        c = tuple(int(v) for v in rng.integers(0, size, 2))
+        col = tuple(int(v) for v in rng.integers(0, 256, 3))
+        cv2.circle(img, c, int(rng.integers(2, 6)), col, -1)
+    return img
+
+
+@dataclass(frozen=True)
+class Layer:
+    """A rigid textured layer: frame point p = R(angle(t)) q + centre(t), q in texture pixels
+    relative to the texture centre. ``radius`` None is the unbounded background."""
+
+    tex: np.ndarray
+    centre0: tuple[float, float]
+    velocity: tuple[float, float]
+    wobble: tuple[float, float]  # amplitude of a sinusoidal y motion, and its angular speed
+    spin: float                  # radians per frame
+    radius: float | None
+    square: bool = False
+
+    def pose(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cx = self.centre0[0] + self.velocity[0] * t
+        cy = self.centre0[1] + self.velocity[1] * t + self.wobble[0] * np.sin(self.wobble[1] * t)
+        return cx, cy, self.spin * t
+
+    def to_layer(self, p: np.ndarray, t) -> np.ndarray:
+        cx, cy, a = self.pose(np.asarray(t, np.float64))
+        dx, dy = p[..., 0] - cx, p[..., 1] - cy
+        c, s = np.cos(a), np.sin(a)
+        return np.stack([c * dx + s * dy, -s * dx + c * dy], -1)
+
+    def to_frame(self, q: np.ndarray, t) -> np.ndarray:
+        cx, cy, a = self.pose(np.asarray(t, np.float64))
+        c, s = np.cos(a), np.sin(a)
+        return np.stack([c * q[..., 0] - s * q[..., 1] + cx, s * q[..., 0] + c * q[..., 1] + cy], -1)
+
+    def covers(self, q: np.ndarray) -> np.ndarray:
+        if self.radius is None:
+            return np.ones(q.shape[:-1], bool)
+        if self.square:
+            return np.abs(q).max(-1) < self.radius
+        return np.linalg.norm(q, axis=-1) < self.radius
+
+
+def tinted(rng: np.random.Generator, size: int) -> np.ndarray:
+    """An object texture pulled towards one random colour, so objects stand out."""
+    tint = rng.integers(0, 256, 3).astype(np.float32)
+    return (0.55 * texture(rng, size) + 0.45 * tint).astype(np.uint8)
+
+
+def make_layers(spec: SyntheticSpec, rng: np.random.Generator) -> list[Layer]:
+    w, h, n = spec.width, spec.height, spec.n_frames
+    bg_size = int(max(w, h) + 2 * spec.background_speed * n + 16)
+    v = spec.object_speed
+    r = 0.17 * h
+    span = v * (n - 1)
+    layers = [Layer(texture(rng, bg_size), (w / 2, h / 2), (-spec.background_speed, -0.3 * spec.background_speed),
+                    (0.0, 0.0), 0.0, None)]
+    # two objects that cross: the lower goes right, the upper (added later) goes left
+    layers.append(Layer(tinted(rng, int(3 * r)), (w / 2 - span / 2, 0.45 * h), (v, 0.0),
+                        (0.06 * h, 0.25), 0.02, r))
+    layers.append(Layer(tinted(rng, int(3 * r)), (w / 2 + span / 2, 0.55 * h), (-v, 0.0),
+                        (0.05 * h, 0.3), -0.03, 0.9 * r, square=True))
+    layers.append(Layer(tinted(rng, int(3 * r)), (0.2 * w, 0.2 * h), (0.3 * v, 0.25 * v),
+                        (0.0, 0.0), 0.05, 0.6 * r))
+    return layers
+
+
+def top_layer(layers: list[Layer], p: np.ndarray, t) -> np.ndarray:
+    """Index of the top layer at frame points p (..., 2) in frame t."""
+    top = np.zeros(p.shape[:-1], np.int64)
+    for k, lay in enumerate(layers[1:], start=1):
+        top = np.where(lay.covers(lay.to_layer(p, t)), k, top)
+    return top
+
+
+def render(layers: list[Layer], t: int, w: int, h: int) -> np.ndarray:
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    p = np.stack([xs, ys], -1)
+    out = np.zeros((h, w, 3), np.uint8)
+    top = top_layer(layers, p, t)
+    for k, lay in enumerate(layers):
+        q = lay.to_layer(p, t) + lay.tex.shape[0] / 2
+        img = cv2.remap(lay.tex, q[..., 0].astype(np.float32), q[..., 1].astype(np.float32),
+                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        out[top == k] = img[top == k]
+    return out
+
+
+def make_video(spec: SyntheticSpec = SyntheticSpec()) -> SyntheticVideo:
+    """Render the video and sample ``n_tracks`` ground-truth tracks (half on objects)."""
+    if spec.n_frames < 2 or spec.width < 16 or spec.height < 16:
+        raise ValueError(f"synthetic video too small: {spec}")
+    rng = np.random.default_rng(spec.seed)
+    layers = make_layers(spec, rng)
+    w, h, n = spec.width, spec.height, spec.n_frames
+    frames = np.stack([render(layers, t, w, h) for t in range(n)])
+    # sample query pixels on random frames, half of them on objects
+    t0 = rng.integers(0, n, spec.n_tracks * 8)
+    p0 = rng.random((spec.n_tracks * 8, 2)) * [w - 1, h - 1]
+    owner = np.array([top_layer(layers, p0[k], t0[k]) for k in range(len(p0))])
+    on_obj = np.flatnonzero(owner > 0)[: spec.n_tracks // 2]
+    on_bg = np.flatnonzero(owner == 0)[: spec.n_tracks - len(on_obj)]
+    pick = np.concatenate([on_obj, on_bg])
+    ts = np.arange(n, dtype=np.float64)
+    points = np.zeros((len(pick), n, 2), np.float32)
+    occluded = np.zeros((len(pick), n), bool)
+    for row, k in enumerate(pick):
+        lay = layers[owner[k]]
+        q = lay.to_layer(p0[k], t0[k])
+        traj = np.stack([lay.to_frame(q, t) for t in ts])
+        tops = np.array([top_layer(layers, traj[t], t) for t in range(n)])
+        inside = (traj[:, 0] >= 0) & (traj[:, 0] <= w - 1) & (traj[:, 1] >= 0) & (traj[:, 1] <= h - 1)
+        points[row] = traj
+        occluded[row] = ~(inside & (tops == owner[k]))
+    return SyntheticVideo(frames, points, occluded)

@@ -1,0 +1,16 @@
+"""ompp: track any pixel of a video through every frame by test-time optimisation (CaDeX++).
+
+Coordinate convention, used everywhere inside the library:
+
+- a point in an image is ``(x, y)`` in pixels of the frame it refers to, ``x`` to the right,
+  ``y`` down, with the centre of the top-left pixel at ``(0, 0)`` (so pixel column ``c`` and
+  row ``r`` has centre ``(c, r)``);
+- a query is ``(t, x, y)`` with ``t`` the zero-based frame index;
+- tracks are arrays ``(Q, T, 2)`` of ``(x, y)`` and occlusion is ``(Q, T)`` bool, True where
+  the point is not visible.
+
+Conversions to other conventions (TAP-Vid's ``(t, y, x)`` at 256x256, ``grid_sample``'s
+``[-1, 1]``) happen only at the boundaries: ``ompp.metrics`` and ``ompp.sampling_ops``.
+"""
+
+__version__ = "0.1.0"

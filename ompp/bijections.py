@@ -1,0 +1,141 @@
+"""Invertible deformation between each frame's 3-D space and the shared canonical space.
+
+``T_t`` (frame -> canonical) is a stack of coupling blocks; each block changes one coordinate
+as a 1-D invertible function whose parameters depend only on the other two coordinates and the
+frame index, so each block inverts exactly and analytically.
+
+- ``CadexCoupling`` (the paper): latent code from the temporal grids and the block's own
+  spatial grids, a tiny MLP, a monotonic piecewise-linear map (``ompp.piecewise``).
+- ``AffineCoupling`` (OmniMotion-style, the "No CaDeX++" ablation): ``z' = k z + b`` from a
+  global MLP of the conditioning coordinates and the temporal latent code.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from ompp.config import DeformConfig, GridConfig
+from ompp.grids import SpatialGrids, TemporalGrids
+from ompp.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
+
+
+def mlp(sizes: list[int], leaky_slope: float, final_scale: float) -> nn.Sequential:
+    """Linear layers with LeakyReLU between; the last layer starts scaled by ``final_scale``
+    (near zero, so that a fresh block is close to the identity)."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.LeakyReLU(leaky_slope))
+    last = layers[-1]
+    with torch.no_grad():
+        last.weight.mul_(final_scale)
+        last.bias.zero_()
+    return nn.Sequential(*layers)
+
+
+def coupling_masks(n_blocks: int, generator: torch.Generator) -> list[int]:
+    """Index of the coordinate each block changes: concatenated random permutations of
+    (0, 1, 2), so that with 6 blocks every coordinate is changed exactly twice."""
+    out: list[int] = []
+    while len(out) < n_blocks:
+        out += torch.randperm(3, generator=generator).tolist()
+    return out[:n_blocks]
+
+
+class CadexCoupling(nn.Module):
+    """One CaDeX++ block changing coordinate ``dim`` of (N, 3) points."""
+
+    def __init__(self, dim: int, temporal_dim: int, grids: GridConfig, cfg: DeformConfig):
+        super().__init__()
+        self.dim = dim
+        self.cond = [i for i in range(3) if i != dim]
+        self.cfg = cfg
+        self.spatial = SpatialGrids(grids)
+        n_in = 2 + temporal_dim + self.spatial.out_dim
+        self.net = mlp([n_in, *cfg.hidden, 2 * cfg.n_control + 2], cfg.leaky_slope, 1e-2)
+
+    def params(self, x: Tensor, t_feat: Tensor):
+        """Knots of the 1-D map for each point; depend only on the unchanged coordinates."""
+        c = torch.tanh(x[:, self.cond])
+        raw = torch.sigmoid(self.net(torch.cat([c, t_feat, self.spatial(c)], dim=1)))
+        return knots_from_increments(raw, self.cfg.n_control, self.cfg.min_increment,
+                                     self.cfg.max_slope)
+
+    def _replace(self, x: Tensor, z: Tensor) -> Tensor:
+        cols = [x[:, i] if i != self.dim else z for i in range(3)]
+        return torch.stack(cols, dim=1)
+
+    def forward(self, x: Tensor, t_feat: Tensor) -> Tensor:
+        """x: (N, 3); t_feat: (N, F) temporal latent. Returns (N, 3)."""
+        return self._replace(x, piecewise_linear(x[:, self.dim], *self.params(x, t_feat)))
+
+    def inverse(self, y: Tensor, t_feat: Tensor) -> Tensor:
+        return self._replace(y, piecewise_linear_inverse(y[:, self.dim],
+                                                         *self.params(y, t_feat)))
+
+
+class AffineCoupling(nn.Module):
+    """OmniMotion-style block: ``z' = k z + b`` with ``(k, b)`` from a global MLP."""
+
+    def __init__(self, dim: int, temporal_dim: int, grids: GridConfig, cfg: DeformConfig):
+        super().__init__()
+        self.dim = dim
+        self.cond = [i for i in range(3) if i != dim]
+        self.max_log_scale = cfg.affine_max_log_scale
+        self.net = mlp([2 + temporal_dim, *cfg.affine_hidden, 2], cfg.leaky_slope, 1e-2)
+
+    def params(self, x: Tensor, t_feat: Tensor) -> tuple[Tensor, Tensor]:
+        out = self.net(torch.cat([torch.tanh(x[:, self.cond]), t_feat], dim=1))
+        return torch.exp(self.max_log_scale * torch.tanh(out[:, 0])), out[:, 1]
+
+    def _replace(self, x: Tensor, z: Tensor) -> Tensor:
+        cols = [x[:, i] if i != self.dim else z for i in range(3)]
+        return torch.stack(cols, dim=1)
+
+    def forward(self, x: Tensor, t_feat: Tensor) -> Tensor:
+        k, b = self.params(x, t_feat)
+        return self._replace(x, k * x[:, self.dim] + b)
+
+    def inverse(self, y: Tensor, t_feat: Tensor) -> Tensor:
+        k, b = self.params(y, t_feat)
+        return self._replace(y, (y[:, self.dim] - b) / k)
+
+
+BLOCKS = {"cadex++": CadexCoupling, "affine": AffineCoupling}
+
+
+class Deformation(nn.Module):
+    """``T_t``: frame-t space -> canonical space, and its exact inverse.
+
+    Points are in the normalised scene space (``ompp.camera.SceneBound``), shape (N, 3).
+    """
+
+    def __init__(self, n_frames: int, grids: GridConfig, cfg: DeformConfig, seed: int = 0):
+        super().__init__()
+        if cfg.block not in BLOCKS:
+            raise ValueError(f"unknown coupling block {cfg.block!r}: expected {list(BLOCKS)}")
+        self.temporal = TemporalGrids(n_frames, grids)
+        gen = torch.Generator().manual_seed(seed)
+        block = BLOCKS[cfg.block]
+        self.blocks = nn.ModuleList(block(d, self.temporal.out_dim, grids, cfg)
+                                    for d in coupling_masks(cfg.n_blocks, gen))
+
+    def to_canonical(self, x: Tensor, t: Tensor) -> Tensor:
+        """x: (N, 3) in frame t (N,) -> (N, 3) canonical."""
+        f = self.temporal(t)
+        for blk in self.blocks:
+            x = blk(x, f)
+        return x
+
+    def from_canonical(self, u: Tensor, t: Tensor) -> Tensor:
+        """u: (N, 3) canonical -> (N, 3) in frame t (N,)."""
+        f = self.temporal(t)
+        for blk in reversed(self.blocks):
+            u = blk.inverse(u, f)
+        return u
+
+    def forward(self, x: Tensor, t_src: Tensor, t_dst: Tensor) -> Tensor:
+        """Carry (N, 3) points from frames t_src to frames t_dst: T_dst^-1(T_src(x))."""
+        return self.from_canonical(self.to_canonical(x, t_src), t_dst)

@@ -1,0 +1,315 @@
+"""Configuration: frozen, documented dataclasses and the named presets.
+
+Every constant of the paper or the authors' release lives here as a named field; the code
+reads fields, never literals. The CLI and the notebooks build the same objects, usually via
+``preset(name)`` followed by ``dataclasses.replace`` or ``with_ablation``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Literal
+
+from ompp.errors import OmppInputError
+
+
+@dataclass(frozen=True)
+class PrepConfig:
+    """Turning a video into the inputs of the optimisation (``data_prep``)."""
+
+    max_side: int | None = None
+    """Resize frames so that their longer side is at most this (None: keep the input size).
+    Tracks are converted back to input pixels at the boundary."""
+    flow_method: Literal["dis"] = "dis"
+    """Optical flow estimator. ``dis`` is OpenCV's weight-free DIS flow."""
+    dis_preset: Literal["ultrafast", "fast", "medium"] = "medium"
+    """OpenCV DIS preset."""
+    flow_max_gap: int = 12
+    """Flows are computed for every ordered pair of frames at most this far apart."""
+    cycle_threshold_px: float = 3.0
+    """Forward-backward error below which a flow vector is kept, at ``cycle_reference_height``."""
+    cycle_reference_height: int = 480
+    """Frame height at which ``cycle_threshold_px`` holds; the threshold scales with height."""
+    depth_prior: Literal["constant"] = "constant"
+    """Depth prior. ``constant`` is the weight-free default (learned priors come later)."""
+    constant_depth: float = 1.0
+    """Depth value of the constant prior, in scene units."""
+    matches: Literal["sift", "none"] = "sift"
+    """Long-term matches: ``sift`` (weight-free) or ``none``."""
+    match_min_gap: int = 10
+    """Long-term matches are searched between frames at least this far apart."""
+    match_max_pairs: int = 400
+    """At most this many long-term frame pairs (evenly subsampled) are matched."""
+    sift_features: int = 2000
+    """Keypoints per frame for SIFT matching."""
+    match_ratio: float = 0.8
+    """Lowe's ratio test threshold for SIFT matches."""
+    match_min_spacing_px: float = 4.0
+    """Matches of one pair closer than this (in the first frame) are thinned to one."""
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """Multi-resolution temporal (1-D) and spatial (2-D) latent feature grids."""
+
+    temporal_divisor: int = 20
+    """Temporal base resolution is ``T // temporal_divisor`` (at least 1)."""
+    temporal_multipliers: tuple[int, ...] = (1, 5, 13)
+    """Temporal resolutions are the base times these (release: T//20, 5*(T//20), 13*(T//20))."""
+    temporal_channels: int = 16
+    """Channels of each temporal grid."""
+    spatial_resolutions: tuple[int, ...] = (12, 96)
+    """Side of each 2-D spatial grid (one set per coupling block)."""
+    spatial_channels: int = 32
+    """Channels of each spatial grid."""
+    min_resolution: int = 2
+    """No grid is coarser than this (the release breaks for T < 20)."""
+    temporal_init_std: float = 1e-3
+    """Temporal grids start as ``randn * temporal_init_std``."""
+    spatial_init_std: float = 1e-4
+    """Spatial grids start as ``randn * spatial_init_std``."""
+
+
+@dataclass(frozen=True)
+class DeformConfig:
+    """The invertible deformation network between each frame and the canonical space."""
+
+    block: Literal["cadex++", "affine"] = "cadex++"
+    """``cadex++``: piecewise-linear coupling with local latent grids (the paper);
+    ``affine``: OmniMotion-style ``z' = k z + b`` from a global MLP (the "No CaDeX++" ablation)."""
+    n_blocks: int = 6
+    """Number of coupling blocks; masks come from two concatenated permutations of (x, y, z)."""
+    hidden: tuple[int, ...] = (56, 28)
+    """Hidden widths of each block's tiny MLP (release 112 -> 56 -> 28 -> 10)."""
+    n_control: int = 4
+    """Inner control points B of the piecewise-linear map (half left, half right of 0)."""
+    min_increment: float = 1e-3
+    """Added to every knot increment so that no piece degenerates and the inverse stays exact."""
+    max_slope: float = 2.0
+    """Outer slopes are ``max_slope * sigmoid(.)`` (release: 2*k, in (0, 2))."""
+    leaky_slope: float = 0.01
+    """Negative slope of the LeakyReLU between MLP layers."""
+    affine_hidden: tuple[int, ...] = (128, 128)
+    """Hidden widths of the global MLP of the affine block."""
+    affine_max_log_scale: float = 2.0
+    """The affine block's scale is ``exp(affine_max_log_scale * tanh(.))``."""
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Fixed pinhole camera and the scene-bound normalisation."""
+
+    fov_deg: float = 40.0
+    """Horizontal field of view: ``f = W / (2 tan(fov / 2))``."""
+    scene_bound_fraction: float = 0.8
+    """Scene bound per axis: median +- fraction * smaller half-range of the initial points."""
+
+
+@dataclass(frozen=True)
+class DepthConfig:
+    """Per-frame optimisable depth maps."""
+
+    map_scale: float = 0.3
+    """Maps are stored at this fraction of the working image resolution (release 0.3)."""
+    optimise: bool = True
+    """Whether the depth maps are optimised (False freezes them at the prior)."""
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Weights of the loss terms."""
+
+    w_pixel: float = 1.0
+    """Weight of the L1 pixel position loss."""
+    w_depth: float = 100.0
+    """lambda_d: |z of the mapped point - optimised depth at the target| (release x100)."""
+    w_depth_prior: float = 1.0
+    """Weight of the L1 distance of the optimised depth to the prior (part of lambda_reg)."""
+    w_depth_grad: float = 1.0
+    """Weight of the L2 distance of depth gradients to the prior's (part of lambda_reg)."""
+    longterm_schedule: tuple[tuple[int, float], ...] = ((0, 1.0), (1000, 0.1), (2000, 0.01))
+    """(from step, weight) of the long-term term (release: 1, then 0.1, then 0.01)."""
+    longterm_outlier_step: int = 2000
+    """From this step on, long-term matches with error above factor x median are dropped."""
+    longterm_outlier_factor: float = 2.0
+    """Factor of the median error above which a long-term match is an outlier."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Test-time optimisation."""
+
+    iterations: int = 22_000
+    """Optimisation steps."""
+    pairs_per_batch: int = 96
+    """Frame pairs per step."""
+    points_per_pair: int = 1024
+    """Correspondences per frame pair."""
+    longterm_fraction: float = 0.5
+    """Fraction of the pairs that come from long-term matches (when there are any)."""
+    lr_deform: float = 3e-3
+    """Adam learning rate of the deformation network and its grids."""
+    lr_depth: float = 5e-3
+    """Adam learning rate of the depth maps."""
+    lr_step: int = 5000
+    """StepLR period in steps."""
+    lr_gamma: float = 0.33
+    """StepLR factor."""
+    depth_grad_clip: float = 10.0
+    """Gradient-norm clipping of the depth maps (only)."""
+    pair_sigma: float = 10.0
+    """Flow partner frames are drawn with Gaussian weights of this sigma (frames)."""
+    pair_flat_gaps: int = 4
+    """Gaps 1..pair_flat_gaps are equally likely (release 4)."""
+    pair_max_gap: int = 12
+    """Largest gap of a flow pair used for fitting."""
+    pair_weight_span: float = 12.0
+    """Pair weight is ``cos((gap - 1) / pair_weight_span * pi / 3)``."""
+    curriculum_start: int = 20
+    """The curriculum starts with this many central frames."""
+    curriculum_grow: int = 20
+    """... and grows by this many frames ..."""
+    curriculum_every: int = 100
+    """... every this many steps."""
+    eps_d: float = 0.04
+    """Depth-test threshold during training (normalised scene units)."""
+    seed: int = 1234
+    """Random seed of initialisation and sampling."""
+    checkpoint_every: int = 500
+    """Steps between checkpoints in the work folder (0: never)."""
+    max_bad_steps: int = 20
+    """Consecutive non-finite losses after which fitting stops with an error."""
+
+
+@dataclass(frozen=True)
+class InferenceConfig:
+    """Tracking queries with a fitted model."""
+
+    occlusion: Literal["depth", "cycle", "depth+cycle", "none"] = "depth+cycle"
+    """How visibility is decided besides leaving the image: the paper's depth test, the
+    weight-free cycle test, both (occluded if either says so), or none."""
+    eps_d: float = 0.02
+    """Depth-test threshold at evaluation (normalised scene units)."""
+    cycle_threshold_px: float = 8.0
+    """Cycle test: occluded when the round trip misses the query by more than this, at
+    ``cycle_reference_height``."""
+    cycle_reference_height: int = 480
+    """Frame height at which ``cycle_threshold_px`` holds."""
+    batch_points: int = 65_536
+    """Points mapped at once during inference."""
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Everything that defines a run."""
+
+    name: str = "custom"
+    prep: PrepConfig = field(default_factory=PrepConfig)
+    grids: GridConfig = field(default_factory=GridConfig)
+    deform: DeformConfig = field(default_factory=DeformConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    depth: DepthConfig = field(default_factory=DepthConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    inference: InferenceConfig = field(default_factory=InferenceConfig)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def fingerprint(self, *parts: str) -> str:
+        """Short hash of the named sub-configs (all when none): keys the on-disk caches."""
+        d = self.to_dict()
+        if parts:
+            d = {p: d[p] for p in parts}
+        blob = json.dumps(d, sort_keys=True, default=str).encode()
+        return hashlib.sha1(blob).hexdigest()[:12]
+
+    @staticmethod
+    def from_dict(d: dict) -> "TrackerConfig":
+        def build(cls, sub):
+            kwargs = {}
+            for f in dataclasses.fields(cls):
+                if f.name in sub:
+                    v = sub[f.name]
+                    if isinstance(v, list):
+                        v = tuple(tuple(x) if isinstance(x, list) else x for x in v)
+                    kwargs[f.name] = v
+            return cls(**kwargs)
+
+        classes = dict(prep=PrepConfig, grids=GridConfig, deform=DeformConfig,
+                       camera=CameraConfig, depth=DepthConfig, loss=LossConfig,
+                       train=TrainConfig, inference=InferenceConfig)
+        kwargs = {"name": d.get("name", "custom")}
+        for k, cls in classes.items():
+            if k in d:
+                kwargs[k] = build(cls, d[k])
+        return TrackerConfig(**kwargs)
+
+
+def paper() -> TrackerConfig:
+    """The authors' release values (22k steps of 96 pairs x 1,024 points). GPU-sized."""
+    return TrackerConfig(name="paper")
+
+
+def cpu() -> TrackerConfig:
+    """Best accuracy within a few minutes on 2 CPU cores (see the issue notes for the
+    measurements behind these choices). Works at a reduced resolution and scales the
+    release's step-based schedules down to the shorter run."""
+    return TrackerConfig(
+        name="cpu",
+        prep=PrepConfig(max_side=480, flow_max_gap=8, match_max_pairs=200, sift_features=1500),
+        depth=DepthConfig(map_scale=0.3),
+        loss=LossConfig(longterm_schedule=((0, 1.0), (300, 0.1), (600, 0.01)),
+                        longterm_outlier_step=600),
+        train=TrainConfig(iterations=1500, pairs_per_batch=16, points_per_pair=256,
+                          lr_step=1000, lr_gamma=0.33, pair_max_gap=8,
+                          curriculum_every=30, checkpoint_every=250),
+    )
+
+
+def tiny() -> TrackerConfig:
+    """Seconds-long settings for tests and smoke runs; not for accuracy."""
+    base = cpu()
+    return dataclasses.replace(
+        base, name="tiny",
+        prep=dataclasses.replace(base.prep, max_side=160, flow_max_gap=3, sift_features=300,
+                                 match_max_pairs=20),
+        grids=dataclasses.replace(base.grids, spatial_resolutions=(8, 24)),
+        train=dataclasses.replace(base.train, iterations=60, pairs_per_batch=8,
+                                  points_per_pair=64, checkpoint_every=0, lr_step=1000),
+    )
+
+
+PRESETS = {"paper": paper, "cpu": cpu, "tiny": tiny}
+
+ABLATIONS = ("full", "no-depth", "no-longterm", "no-cadex")
+
+
+def preset(name: str) -> TrackerConfig:
+    """The named preset (``paper``, ``cpu`` or ``tiny``)."""
+    if name not in PRESETS:
+        raise OmppInputError(f"unknown preset {name!r}: expected one of {sorted(PRESETS)}")
+    return PRESETS[name]()
+
+
+def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
+    """The paper's ablations as configuration changes.
+
+    ``no-depth``: constant depth, depth maps frozen, depth losses off;
+    ``no-longterm``: no long-term matches; ``no-cadex``: affine coupling blocks.
+    """
+    if ablation not in ABLATIONS:
+        raise OmppInputError(f"unknown ablation {ablation!r}: expected one of {ABLATIONS}")
+    r = dataclasses.replace
+    if ablation == "no-depth":
+        return r(cfg, prep=r(cfg.prep, depth_prior="constant"),
+                 depth=r(cfg.depth, optimise=False),
+                 loss=r(cfg.loss, w_depth=0.0, w_depth_prior=0.0, w_depth_grad=0.0))
+    if ablation == "no-longterm":
+        return r(cfg, prep=r(cfg.prep, matches="none"))
+    if ablation == "no-cadex":
+        return r(cfg, deform=r(cfg.deform, block="affine"))
+    return cfg

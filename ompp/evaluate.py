@@ -1,0 +1,113 @@
+"""Scoring the tracker (and the chained-flow baseline) on TAP-Vid-style folders.
+
+A dataset folder holds one folder per video with ``frames/`` and ``annotations.npz``
+(``points`` (N, T, 2) x, y in frame pixels; ``occluded`` (N, T); ``height``, ``width``), the
+layout of ``../shared/data/tapvid_davis_32f``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ompp.baseline import chain_flow
+from ompp.config import TrackerConfig
+from ompp.errors import OmppInputError
+from ompp.metrics import first_queries, strided_queries, tapvid_metrics, temporal_coherence
+from ompp.pipeline import run_tracker, to_input, to_working
+
+DATA_ENV = "OMPP_DATA"
+
+
+def data_root() -> Path:
+    """The shared data folder: $OMPP_DATA, else ../shared/data beside the repository."""
+    env = os.environ.get(DATA_ENV)
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@dataclass(frozen=True)
+class Annotated:
+    name: str
+    frames_dir: Path
+    points: np.ndarray
+    occluded: np.ndarray
+    width: int
+    height: int
+
+
+def load_annotated(folder: str | Path) -> Annotated:
+    folder = Path(folder)
+    ann = folder / "annotations.npz"
+    if not ann.exists() or not (folder / "frames").is_dir():
+        raise OmppInputError(f"{str(folder)!r} is not an annotated video: expected frames/ and "
+                             "annotations.npz")
+    with np.load(ann) as z:
+        return Annotated(folder.name, folder / "frames", z["points"].astype(np.float64),
+                         z["occluded"].astype(bool), int(z["width"]), int(z["height"]))
+
+
+def list_videos(dataset: str | Path) -> list[Path]:
+    d = Path(dataset)
+    if not d.is_dir():
+        raise OmppInputError(f"dataset folder {str(d)!r} does not exist")
+    vids = sorted(p for p in d.iterdir() if (p / "annotations.npz").exists())
+    if not vids:
+        raise OmppInputError(f"dataset folder {str(d)!r} holds no video folder with "
+                             "annotations.npz")
+    return vids
+
+
+def sample_queries(video: Annotated, mode: str):
+    if mode == "strided":
+        return strided_queries(video.points, video.occluded)
+    if mode == "first":
+        return first_queries(video.points, video.occluded)
+    raise OmppInputError(f"unknown query mode {mode!r}: expected 'first' or 'strided'")
+
+
+def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> dict:
+    m = tapvid_metrics(q, gt, gt_occ, tracks, occ, mode, video.width, video.height)
+    m["TC"] = temporal_coherence(gt, gt_occ, tracks, video.width, video.height)
+    return m
+
+
+def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: str | Path,
+                   device="cpu", log: Callable[[str], None] = print, baseline: bool = True
+                   ) -> dict[str, dict]:
+    """Rows {"ompp": metrics, "chained-flow": metrics} for one annotated video."""
+    video = load_annotated(folder)
+    q, gt, gt_occ = sample_queries(video, mode)
+    res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log)
+    rows = {"ompp": score(video, q, gt, gt_occ, res.tracks, res.occluded, mode)}
+    rows["ompp"]["seconds"] = res.seconds["total"]
+    if baseline:
+        t0 = time.perf_counter()
+        bt, bo = chain_flow(res.scene, to_working(q, res.scene))
+        rows["chained-flow"] = score(video, q, gt, gt_occ, to_input(bt, res.scene), bo, mode)
+        rows["chained-flow"]["seconds"] = time.perf_counter() - t0
+    return rows
+
+
+COLUMNS = ("AJ", "delta_avg", "OA", "TC", "seconds")
+
+
+def format_table(results: dict[str, dict[str, dict]]) -> str:
+    """results[video][method] = metrics -> a text table with per-video rows and the mean."""
+    methods = sorted({m for r in results.values() for m in r})
+    lines = [f"{'video':<16}{'method':<14}" + "".join(f"{c:>10}" for c in COLUMNS)]
+    for v, r in results.items():
+        for m in methods:
+            if m in r:
+                lines.append(f"{v:<16}{m:<14}" + "".join(f"{r[m][c]:>10.2f}" for c in COLUMNS))
+    for m in methods:
+        vals = [r[m] for r in results.values() if m in r]
+        lines.append(f"{'MEAN':<16}{m:<14}" + "".join(
+            f"{np.mean([x[c] for x in vals]):>10.2f}" for c in COLUMNS))
+    return "\n".join(lines)

@@ -1,0 +1,112 @@
+"""Tracking queries with a fitted model: positions in every frame and visibility.
+
+Visibility combines leaving the image with one of two tests (``InferenceConfig.occlusion``):
+
+- depth test (the paper): the mapped point is occluded in frame j when the optimised depth at
+  its predicted pixel lies in front of it by more than ``eps_d`` (normalised scene units);
+- cycle test (weight-free): lift the predicted pixel with frame j's own depth, carry it back
+  to the query frame; the point is occluded when it does not come back to the query pixel.
+  Where a different surface covers the predicted pixel, that surface maps elsewhere.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from ompp.config import InferenceConfig
+from ompp.errors import OmppInputError
+from ompp.model import TrackerModel
+
+
+def validate_queries(queries: np.ndarray, n_frames: int, width: int, height: int) -> np.ndarray:
+    """(Q, 3) rows (t, x, y) inside the video, else OmppInputError naming the first bad row."""
+    q = np.asarray(queries, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != 3 or len(q) == 0:
+        raise OmppInputError(f"expected queries of shape (Q>0, 3) as rows t, x, y; got {q.shape}")
+    if not np.isfinite(q).all():
+        raise OmppInputError("queries contain NaN or infinite values")
+    bad_t = (q[:, 0] < 0) | (q[:, 0] > n_frames - 1) | (q[:, 0] != np.round(q[:, 0]))
+    if bad_t.any():
+        k = int(np.flatnonzero(bad_t)[0])
+        raise OmppInputError(f"query {k} has frame t={q[k, 0]:g}: expected an integer in "
+                             f"[0, {n_frames - 1}]")
+    bad_xy = (q[:, 1] < -0.5) | (q[:, 1] > width - 0.5) | (q[:, 2] < -0.5) | (q[:, 2] > height - 0.5)
+    if bad_xy.any():
+        k = int(np.flatnonzero(bad_xy)[0])
+        raise OmppInputError(f"query {k} at (x={q[k, 1]:g}, y={q[k, 2]:g}) is outside the "
+                             f"{width}x{height} frame")
+    return q
+
+
+def outside(xy: Tensor, width: int, height: int) -> Tensor:
+    return (xy[:, 0] < 0) | (xy[:, 0] > width - 1) | (xy[:, 1] < 0) | (xy[:, 1] > height - 1)
+
+
+@torch.no_grad()
+def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
+                 cfg: InferenceConfig) -> tuple[Tensor, Tensor]:
+    """Carry N points and decide visibility. Returns xy (N, 2) and occluded (N,) bool."""
+    w, h = model.cam.width, model.cam.height
+    xy_dst, z = model.carry(t_src, xy, t_dst)
+    occluded = outside(xy_dst, w, h)
+    if cfg.occlusion == "none":
+        return xy_dst, occluded
+    d_dst = model.depth.sample(t_dst, xy_dst)
+    if "depth" in cfg.occlusion:
+        occluded |= (z - d_dst) / model.depth_scale() > cfg.eps_d
+    if "cycle" in cfg.occlusion:
+        back, _ = model.lower(model.deform(model.lift(t_dst, xy_dst, d_dst), t_dst, t_src))
+        thr = cfg.cycle_threshold_px * h / cfg.cycle_reference_height
+        occluded |= (back - xy).norm(dim=1) > thr
+    return xy_dst, occluded
+
+
+@torch.no_grad()
+def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Track (Q, 3) queries (t, x, y) in working pixels through all frames.
+
+    Returns tracks (Q, T, 2) float32 (x, y) and occluded (Q, T) bool. At its own query frame
+    a point is where it was asked for and visible.
+    """
+    n, w, h = model.n_frames, model.cam.width, model.cam.height
+    q = validate_queries(queries, n, w, h)
+    device = model.depth.log_depth.device
+    qt = torch.as_tensor(q[:, 0], device=device).long()
+    qxy = torch.as_tensor(q[:, 1:], device=device).float()
+    n_q = len(q)
+    tracks = torch.zeros(n_q, n, 2, device=device)
+    occ = torch.zeros(n_q, n, dtype=torch.bool, device=device)
+    frames = torch.arange(n, device=device)
+    per = max(1, cfg.batch_points // n)
+    for a in range(0, n_q, per):
+        b = min(n_q, a + per)
+        k = b - a
+        t_src = qt[a:b].repeat_interleave(n)
+        xy = qxy[a:b].repeat_interleave(n, dim=0)
+        t_dst = frames.repeat(k)
+        xy_dst, o = map_and_test(model, t_src, xy, t_dst, cfg)
+        tracks[a:b] = xy_dst.view(k, n, 2)
+        occ[a:b] = o.view(k, n)
+    rows = torch.arange(n_q, device=device)
+    tracks[rows, qt] = qxy
+    occ[rows, qt] = False
+    return tracks.cpu().numpy().astype(np.float32), occ.cpu().numpy()
+
+
+def dense_queries(t: int, width: int, height: int, stride: int = 1) -> np.ndarray:
+    """Queries (t, x, y) for every ``stride``-th pixel of frame t, row-major."""
+    ys, xs = np.mgrid[0:height:stride, 0:width:stride]
+    return np.stack([np.full(xs.size, t), xs.ravel(), ys.ravel()], 1).astype(np.float64)
+
+
+def track_dense(model: TrackerModel, t: int, cfg: InferenceConfig, stride: int = 1
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Dense tracking of frame t. Returns tracks (h, w, T, 2) and occluded (h, w, T)."""
+    w, h = model.cam.width, model.cam.height
+    q = dense_queries(t, w, h, stride)
+    tracks, occ = track(model, q, cfg)
+    gh, gw = len(range(0, h, stride)), len(range(0, w, stride))
+    return tracks.reshape(gh, gw, model.n_frames, 2), occ.reshape(gh, gw, model.n_frames)

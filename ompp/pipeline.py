@@ -1,0 +1,72 @@
+"""The whole tracker on one video: prepare, fit, track, convert back to input pixels."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from data_prep.scene import Scene, prepare_scene
+from ompp.config import TrackerConfig
+from ompp.inference import track, validate_queries
+from ompp.training import FitResult, fit
+
+
+@dataclass
+class TrackResult:
+    tracks: np.ndarray    # (Q, T, 2) float32, input pixels
+    occluded: np.ndarray  # (Q, T) bool
+    scene: Scene
+    fit: FitResult
+    seconds: dict
+
+
+def to_working(queries: np.ndarray, scene: Scene) -> np.ndarray:
+    """Queries (t, x, y) in input pixels -> working pixels."""
+    sx, sy = scene.to_input_scale
+    q = np.array(queries, np.float64)
+    q[:, 1] /= sx
+    q[:, 2] /= sy
+    return q
+
+
+def to_input(tracks: np.ndarray, scene: Scene) -> np.ndarray:
+    """Tracks (..., 2) in working pixels -> input pixels."""
+    sx, sy = scene.to_input_scale
+    return (tracks * np.array([sx, sy], np.float32)).astype(np.float32)
+
+
+def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str | Path,
+                device: torch.device | str = "cpu", log: Callable[[str], None] = print,
+                on_step=None) -> TrackResult:
+    """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
+    (T, H, W, 3) uint8 array); caches and checkpoints live in ``work_dir``."""
+    work = Path(work_dir)
+    t0 = time.perf_counter()
+    scene = prepare_scene(source, work / "scene", cfg.prep, log)
+    t1 = time.perf_counter()
+    wi, hi = scene.input_size
+    validate_queries(queries, scene.n_frames, wi, hi)
+    result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step)
+    t2 = time.perf_counter()
+    tracks, occ = track(result.model, to_working(queries, scene), cfg.inference)
+    tracks = to_input(tracks, scene)
+    # the query frame keeps the exact query position (no round-off from the rescaling)
+    rows = np.arange(len(queries))
+    tracks[rows, np.asarray(queries)[:, 0].astype(int)] = np.asarray(queries)[:, 1:]
+    t3 = time.perf_counter()
+    seconds = dict(prep=t1 - t0, fit=t2 - t1, track=t3 - t2, total=t3 - t0)
+    log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"
+        f" fit {seconds['fit']:.0f} s, track {seconds['track']:.1f} s")
+    return TrackResult(tracks, occ, scene, result, seconds)
+
+
+def with_seed(cfg: TrackerConfig, seed: int | None) -> TrackerConfig:
+    if seed is None:
+        return cfg
+    return dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, seed=seed))

@@ -1,0 +1,142 @@
+"""Drawing training correspondences: flow pairs and long-term matches, with the release's
+partner-frame distribution, pair weights and curriculum."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from data_prep.scene import Scene
+from ompp.config import TrainConfig
+
+
+@dataclass(frozen=True)
+class Batch:
+    """N correspondences: pixel (x, y) of frame t_src should map to (x, y) of frame t_dst."""
+
+    t_src: Tensor      # (N,) long
+    xy_src: Tensor     # (N, 2) float
+    t_dst: Tensor      # (N,) long
+    xy_dst: Tensor     # (N, 2) float
+    weight: Tensor     # (N,) pair weight
+    longterm: Tensor   # (N,) bool, True for long-term matches
+
+    def __len__(self) -> int:
+        return len(self.t_src)
+
+    def to(self, device) -> "Batch":
+        return Batch(*(getattr(self, f).to(device) for f in self.__dataclass_fields__))
+
+
+def curriculum_window(step: int, n_frames: int, cfg: TrainConfig) -> tuple[int, int]:
+    """Frames [lo, hi) in play at ``step``: the central ``curriculum_start`` frames, growing
+    by ``curriculum_grow`` every ``curriculum_every`` steps, until the whole video."""
+    size = cfg.curriculum_start + cfg.curriculum_grow * (step // max(cfg.curriculum_every, 1))
+    size = max(2, min(n_frames, size))
+    lo = (n_frames - size) // 2
+    return lo, lo + size
+
+
+def gap_probabilities(max_gap: int, cfg: TrainConfig) -> np.ndarray:
+    """P(gap) for gap = 1..max_gap: flat up to ``pair_flat_gaps``, then Gaussian in the gap."""
+    g = np.arange(1, max_gap + 1, dtype=np.float64)
+    w = np.exp(-np.maximum(g, cfg.pair_flat_gaps) ** 2 / (2 * cfg.pair_sigma ** 2))
+    return w / w.sum()
+
+
+def pair_weight(gap: np.ndarray | int, cfg: TrainConfig) -> np.ndarray:
+    """cos((gap - 1) / span * pi / 3): long gaps count less."""
+    return np.cos((np.abs(gap) - 1) / cfg.pair_weight_span * math.pi / 3)
+
+
+class CorrespondenceSampler:
+    """Draws batches from a prepared scene; flows are read from disk per pair, as needed."""
+
+    def __init__(self, scene: Scene, cfg: TrainConfig, seed: int):
+        self.scene = scene
+        self.cfg = cfg
+        self.rng = np.random.default_rng(seed)
+        self.n = scene.n_frames
+        self.pairs = set(scene.flow_pairs())
+        if not self.pairs:
+            raise ValueError("the scene has no flow pairs to fit")
+        self.max_gap = min(cfg.pair_max_gap, max(abs(j - i) for i, j in self.pairs))
+        self.p_gap = gap_probabilities(self.max_gap, cfg)
+        self.counts = scene.counts()
+        self.matches = scene.matches()
+        w, h = scene.size
+        self.size = (w, h)
+
+    def _flow_pair(self, lo: int, hi: int) -> tuple[int, int] | None:
+        for _ in range(20):
+            i = int(self.rng.integers(lo, hi))
+            g = int(self.rng.choice(np.arange(1, self.max_gap + 1), p=self.p_gap))
+            j = i + g * (1 if self.rng.random() < 0.5 else -1)
+            if lo <= j < hi and (i, j) in self.pairs:
+                return i, j
+        return None
+
+    def _flow_points(self, i: int, j: int, m: int) -> tuple[np.ndarray, np.ndarray] | None:
+        w, h = self.size
+        xs = self.rng.integers(0, w, 4 * m)
+        ys = self.rng.integers(0, h, 4 * m)
+        valid = np.asarray(self.scene.mask(i, j)[ys, xs])
+        if not valid.any():
+            return None
+        prob = valid / np.sqrt(self.counts[i][ys, xs].astype(np.float64) + 1.0)
+        pick = self.rng.choice(len(xs), size=m, p=prob / prob.sum())
+        xs, ys = xs[pick], ys[pick]
+        flow = np.asarray(self.scene.flow(i, j)[ys, xs], np.float32)
+        src = np.stack([xs, ys], 1).astype(np.float32)
+        return src, src + flow
+
+    def _longterm_pairs(self, lo: int, hi: int) -> np.ndarray:
+        p = self.matches.pairs
+        if len(p) == 0:
+            return np.zeros(0, np.int64)
+        return np.flatnonzero((p[:, 0] >= lo) & (p[:, 1] < hi))
+
+    def sample(self, step: int) -> Batch:
+        cfg = self.cfg
+        lo, hi = curriculum_window(step, self.n, cfg)
+        long_idx = self._longterm_pairs(lo, hi)
+        n_long = int(round(cfg.pairs_per_batch * cfg.longterm_fraction)) if len(long_idx) else 0
+        parts = []  # (t_src, xy_src, t_dst, xy_dst, weight, longterm)
+        for _ in range(cfg.pairs_per_batch - n_long):
+            pair = self._flow_pair(lo, hi)
+            pts = pair and self._flow_points(*pair, cfg.points_per_pair)
+            if pts:
+                i, j = pair
+                parts.append((i, pts[0], j, pts[1], float(pair_weight(j - i, cfg)), False))
+        for k in self.rng.choice(long_idx, size=n_long) if n_long else []:
+            xy = self.matches.of_pair(int(k))
+            sel = self.rng.choice(len(xy), size=min(len(xy), cfg.points_per_pair), replace=False)
+            xy = xy[sel]
+            i, j = (int(v) for v in self.matches.pairs[k])
+            if self.rng.random() < 0.5:
+                parts.append((i, xy[:, :2], j, xy[:, 2:], 1.0, True))
+            else:
+                parts.append((j, xy[:, 2:], i, xy[:, :2], 1.0, True))
+        if not parts:
+            raise RuntimeError(f"no correspondences in frames [{lo}, {hi}) at step {step}")
+        return _collate(parts)
+
+
+def _collate(parts) -> Batch:
+    ts, xs, td, xd, w, lt = [], [], [], [], [], []
+    for i, a, j, b, weight, long in parts:
+        n = len(a)
+        ts.append(np.full(n, i))
+        td.append(np.full(n, j))
+        xs.append(a)
+        xd.append(b)
+        w.append(np.full(n, weight, np.float32))
+        lt.append(np.full(n, long))
+    cat = np.concatenate
+    return Batch(torch.from_numpy(cat(ts)).long(), torch.from_numpy(cat(xs)).float(),
+                 torch.from_numpy(cat(td)).long(), torch.from_numpy(cat(xd)).float(),
+                 torch.from_numpy(cat(w)), torch.from_numpy(cat(lt)))

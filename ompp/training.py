@@ -1,0 +1,137 @@
+"""Test-time optimisation of depth maps and deformation against flow and long-term pairs."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from data_prep.scene import Scene
+from ompp.checkpoint import load_checkpoint, save_checkpoint
+from ompp.config import TrackerConfig
+from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, inlier_mask,
+                         longterm_weight, pixel_l1, weighted_mean)
+from ompp.model import TrackerModel
+from ompp.sampler import Batch, CorrespondenceSampler
+
+
+class FitError(RuntimeError):
+    """The optimisation cannot go on (e.g. the loss stays non-finite)."""
+
+
+@dataclass
+class FitResult:
+    model: TrackerModel
+    history: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+    resumed_from: int = 0
+
+
+def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
+               ) -> dict[str, torch.Tensor]:
+    """Every loss term of one batch plus ``total``; pure in the model's parameters."""
+    lc = cfg.loss
+    xy_pred, z_pred = model.carry(batch.t_src, batch.xy_src, batch.t_dst)
+    err = pixel_l1(xy_pred, batch.xy_dst)
+    keep = inlier_mask(err, batch.longterm, step, lc).float()
+    w_long = longterm_weight(step, lc)
+    weights = batch.weight * keep * torch.where(batch.longterm, w_long, 1.0)
+    terms = {"pixel": weighted_mean(err, weights)}
+    flow_w = batch.weight * (~batch.longterm).float()
+    terms["pixel_flow"] = weighted_mean(err, flow_w).detach()
+    if bool(batch.longterm.any()):
+        terms["pixel_longterm"] = weighted_mean(err, keep * batch.longterm.float()).detach()
+    total = lc.w_pixel * terms["pixel"]
+    if lc.w_depth or lc.w_depth_prior or lc.w_depth_grad:
+        d_dst = model.depth.sample(batch.t_dst, batch.xy_dst)
+        terms["depth"] = weighted_mean(depth_consistency(z_pred, d_dst), weights)
+        terms["depth_prior"] = weighted_mean(
+            depth_prior_l1(d_dst, model.depth.sample_prior(batch.t_dst, batch.xy_dst)), weights)
+        terms["depth_grad"] = weighted_mean(depth_gradient_l2(
+            model.depth.gradients(batch.t_dst, batch.xy_dst),
+            model.depth.gradients(batch.t_dst, batch.xy_dst, prior=True)), weights)
+        total = (total + lc.w_depth * terms["depth"] + lc.w_depth_prior * terms["depth_prior"]
+                 + lc.w_depth_grad * terms["depth_grad"])
+    terms["total"] = total
+    return terms
+
+
+def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
+    tc = cfg.train
+    groups = [{"params": list(model.deform.parameters()), "lr": tc.lr_deform, "name": "deform"}]
+    if cfg.depth.optimise:
+        groups.append({"params": [model.depth.log_depth], "lr": tc.lr_depth, "name": "depth"})
+    opt = torch.optim.Adam(groups)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=tc.lr_step, gamma=tc.lr_gamma)
+    return opt, sched
+
+
+def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
+        device: torch.device | str = "cpu", log: Callable[[str], None] = print,
+        on_step: Callable[[int, dict, TrackerModel], None] | None = None) -> FitResult:
+    """Optimise a fresh model on ``scene``; resumes from ``work_dir/checkpoint.pt`` when it
+    holds a checkpoint made with the same settings."""
+    tc = cfg.train
+    torch.manual_seed(tc.seed)
+    device = torch.device(device)
+    prior = torch.from_numpy(scene.depth())
+    model = TrackerModel(prior, cfg).to(device)
+    opt, sched = build_optimiser(model, cfg)
+    sampler = CorrespondenceSampler(scene, tc, seed=tc.seed)
+    ckpt_path = Path(work_dir) / "checkpoint.pt" if work_dir else None
+    if ckpt_path is not None:
+        ckpt_path.parent.mkdir(parents=True, exist_ok=True)
+    fp = cfg.fingerprint("grids", "deform", "camera", "depth", "loss", "train") + ":" + \
+        scene.fingerprint()
+    history: list[dict] = []
+    start = 0
+    if ckpt_path is not None:
+        state = load_checkpoint(ckpt_path, fp)
+        if state is not None:
+            model.load_state_dict(state["model"])
+            opt.load_state_dict(state["optimiser"])
+            sched.load_state_dict(state["scheduler"])
+            sampler.rng.bit_generator.state = state["rng"]
+            history, start = state["history"], state["step"]
+            log(f"[fit] resumed from step {start}")
+    t0 = time.perf_counter()
+    bad = 0
+    depth_params = [model.depth.log_depth] if cfg.depth.optimise else []
+    for step in range(start, tc.iterations):
+        batch = sampler.sample(step).to(device)
+        terms = loss_terms(model, batch, cfg, step)
+        loss = terms["total"]
+        if not torch.isfinite(loss):
+            bad += 1
+            opt.zero_grad(set_to_none=True)
+            if bad >= tc.max_bad_steps:
+                raise FitError(f"loss was not finite for {bad} steps in a row (last at step "
+                               f"{step}): lower the learning rates or check the inputs")
+            continue
+        bad = 0
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if depth_params:
+            torch.nn.utils.clip_grad_norm_(depth_params, tc.depth_grad_clip)
+        opt.step()
+        sched.step()
+        row = {k: float(v.detach()) for k, v in terms.items()}
+        row.update(step=step, n_flow=int((~batch.longterm).sum()),
+                   n_longterm=int(batch.longterm.sum()))
+        history.append(row)
+        if on_step is not None:
+            on_step(step, row, model)
+        if (step + 1) % max(1, tc.iterations // 10) == 0 or step == tc.iterations - 1:
+            log(f"[fit] step {step + 1}/{tc.iterations}  loss {row['total']:.3f}  "
+                f"flow px {row['pixel_flow']:.2f}  ({time.perf_counter() - t0:.0f} s)")
+        if ckpt_path is not None and tc.checkpoint_every and (step + 1) % tc.checkpoint_every == 0:
+            save_checkpoint(ckpt_path, step + 1, fp, model, opt, sched,
+                            sampler.rng.bit_generator.state, history)
+    if ckpt_path is not None:
+        save_checkpoint(ckpt_path, tc.iterations, fp, model, opt, sched,
+                        sampler.rng.bit_generator.state, history)
+    return FitResult(model, history, time.perf_counter() - t0, start)
