@@ -309,7 +309,7 @@ def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
                  depth=r(cfg.depth, optimise=False),
                  loss=r(cfg.loss, w_depth=0.0, w_depth_prior=0.0, w_depth_grad=0.0))
     if ablation == "no-longterm":
-        return r(cfg, prep=r(cfg.prep, matches="none"))
+        return r(cfg, prep=r(cfg.prep, matches="none"), train=r(cfg.train, longterm_fraction=0.0))
     if ablation == "no-cadex":
         return r(cfg, deform=r(cfg.deform, block="affine"))
     return cfg

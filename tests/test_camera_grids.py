@@ -1,0 +1,70 @@
+import math
+
+import torch
+
+from ompp.camera import Pinhole, project, scene_bound, unproject
+from ompp.config import GridConfig
+from ompp.depth_maps import DepthMaps
+from ompp.grids import lookup_1d, lookup_2d, temporal_resolutions
+from ompp.sampling_ops import sample_frames
+
+
+def test_project_unproject_round_trip():
+    cam = Pinhole(854, 480, 40.0)
+    assert math.isclose(cam.focal, 854 / (2 * math.tan(math.radians(20))))
+    xy = torch.rand(1000, 2, dtype=torch.float64) * torch.tensor([853.0, 479.0])
+    d = torch.rand(1000, dtype=torch.float64) * 10 + 0.1
+    back, z = project(unproject(xy, d, cam), cam)
+    assert (back - xy).abs().max() < 1e-9 and (z - d).abs().max() < 1e-12
+
+
+def test_principal_point_projects_to_centre():
+    cam = Pinhole(11, 7)
+    xy, _ = project(torch.tensor([[0.0, 0.0, 3.0]]), cam)
+    assert torch.allclose(xy, torch.tensor([[5.0, 3.0]]))
+
+
+def test_scene_bound_normalise_round_trip_and_degenerate_axis():
+    pts = torch.randn(500, 3)
+    pts[:, 2] = 1.0  # constant depth: no extent along z
+    b = scene_bound(pts, 0.8)
+    assert all(s > 0 for s in b.scale)
+    assert torch.allclose(b.denormalise(b.normalise(pts)), pts, atol=1e-5)
+
+
+def test_temporal_resolutions_never_below_two():
+    cfg = GridConfig()
+    for t in range(2, 300):
+        r = temporal_resolutions(t, cfg)
+        assert min(r) >= 2 and max(r) <= max(t, 2)
+    assert temporal_resolutions(100, cfg) == [5, 25, 65]
+
+
+def test_lookup_exact_at_nodes():
+    g1 = torch.randn(3, 6)
+    s = torch.arange(6) / 5.0
+    assert torch.allclose(lookup_1d(g1, s), g1.t(), atol=1e-6)
+    g2 = torch.randn(4, 5, 5)
+    ii, jj = torch.meshgrid(torch.arange(5), torch.arange(5), indexing="ij")
+    uv = torch.stack([jj.flatten(), ii.flatten()], 1) / 4.0 * 2 - 1  # (x, y) of node (row, col)
+    assert torch.allclose(lookup_2d(g2, uv), g2[:, ii.flatten(), jj.flatten()].t(), atol=1e-6)
+
+
+def test_lookup_linear_between_nodes():
+    g1 = torch.tensor([[0.0, 10.0]])
+    assert torch.allclose(lookup_1d(g1, torch.tensor([0.25])), torch.tensor([[2.5]]))
+
+
+def test_sample_frames_at_pixel_centres_and_depth_maps():
+    maps = torch.rand(3, 7, 9)
+    t = torch.tensor([0, 1, 2, 2])
+    xy = torch.tensor([[0.0, 0.0], [8.0, 6.0], [3.0, 2.0], [3.5, 2.0]])
+    v = sample_frames(maps, t, xy, 9, 7)
+    assert torch.allclose(v[:3], torch.stack([maps[0, 0, 0], maps[1, 6, 8], maps[2, 2, 3]]))
+    assert torch.allclose(v[3], (maps[2, 2, 3] + maps[2, 2, 4]) / 2)
+    prior = torch.full((2, 40, 60), 2.0)
+    dm = DepthMaps(prior, 0.3)
+    assert dm.log_depth.shape == (2, 12, 18)
+    d = dm.sample(torch.tensor([0, 1]), torch.tensor([[10.3, 20.7], [59.0, 39.0]]))
+    assert torch.allclose(d, torch.tensor([2.0, 2.0]))
+    assert dm.gradients(torch.tensor([0]), torch.tensor([[5.0, 5.0]])).abs().max() < 1e-6

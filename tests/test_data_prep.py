@@ -1,0 +1,117 @@
+import cv2
+import numpy as np
+import pytest
+
+from data_prep.flow import cycle_error, cycle_mask, dis_flow, scaled_threshold, to_gray
+from data_prep.matches import Matches, long_range_pairs, mutual_ratio_matches, thin_by_spacing
+from data_prep.scene import Scene, prepare_scene
+from data_prep.synthetic import SyntheticSpec, make_video
+from data_prep.video import read_video, working_size
+from ompp.errors import OmppInputError
+
+
+def test_cycle_error_of_consistent_and_inconsistent_flows():
+    fwd = np.full((20, 30, 2), [2.0, 1.0], np.float32)
+    bwd = -fwd
+    assert cycle_error(fwd, bwd).max() < 1e-5
+    bad = bwd.copy()
+    bad[:, 15:] = 0  # backward flow wrong on the right half
+    m = cycle_mask(fwd, bad, 1.0)
+    assert m[:-1, :10].all() and not m[:, 16:28].any()
+    assert not m[:, -1].any() and not m[-1].any()  # x + 2, y + 1 leave the frame
+    assert scaled_threshold(3.0, 480, 240) == 1.5
+
+
+def test_dis_recovers_a_translation(small_video):
+    a = to_gray(small_video.frames[0])
+    shifted = np.roll(a, (1, 2), axis=(0, 1))
+    f = dis_flow(a, shifted, "medium")
+    inner = f[10:-10, 10:-10]
+    assert np.abs(np.median(inner.reshape(-1, 2), axis=0) - [2, 1]).max() < 0.3
+
+
+def test_synthetic_video_is_seeded_and_has_occlusions():
+    spec = SyntheticSpec(width=64, height=48, n_frames=10, n_tracks=40, seed=1)
+    a, b = make_video(spec), make_video(spec)
+    assert np.array_equal(a.frames, b.frames) and np.array_equal(a.points, b.points)
+    inside = ((a.points >= 0) & (a.points <= [63, 47])).all(-1)
+    occluded_inside = a.occluded & inside
+    assert occluded_inside.any(), "some points must be hidden by another object"
+    assert (~a.occluded).sum() > 0.5 * a.occluded.size
+
+
+def test_synthetic_ground_truth_follows_the_pixels():
+    # a visible track's colour stays about the same from frame to frame
+    v = make_video(SyntheticSpec(width=96, height=72, n_frames=6, n_tracks=60, seed=2))
+    diffs = []
+    for q in range(len(v.points)):
+        vis = np.flatnonzero(~v.occluded[q])
+        cols = [v.frames[t][int(round(v.points[q, t, 1])), int(round(v.points[q, t, 0]))]
+                for t in vis]
+        diffs += [np.abs(c.astype(int) - cols[0].astype(int)).mean() for c in cols]
+    assert np.median(diffs) < 20
+
+
+def test_read_video_errors(tmp_path):
+    with pytest.raises(OmppInputError, match="does not exist"):
+        read_video(tmp_path / "missing.mp4")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(OmppInputError, match="holds no frames"):
+        read_video(tmp_path / "empty")
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"not a video at all")
+    with pytest.raises(OmppInputError, match="could not be read"):
+        read_video(bad)
+    (tmp_path / "one").mkdir()
+    cv2.imwrite(str(tmp_path / "one" / "0.png"), np.zeros((8, 8, 3), np.uint8))
+    with pytest.raises(OmppInputError, match="at least 2"):
+        read_video(tmp_path / "one")
+
+
+def test_working_size():
+    assert working_size(854, 480, 480) == (480, 270)
+    assert working_size(100, 50, None) == (100, 50)
+    assert working_size(100, 50, 200) == (100, 50)
+
+
+def test_mutual_ratio_matches_and_thinning():
+    rng = np.random.default_rng(0)
+    a = rng.random((50, 8)).astype(np.float32)
+    perm = rng.permutation(50)
+    b = a[perm] + 0.001
+    ia, ib, sc = mutual_ratio_matches(a, b, 0.8)
+    assert len(ia) == 50 and np.array_equal(perm[ib], ia)
+    xy = np.array([[0, 0, 0, 0], [1, 1, 1, 1], [10, 10, 10, 10]], np.float32)
+    keep = thin_by_spacing(xy, np.array([0.1, 0.9, 0.5], np.float32), 4.0)
+    assert keep.tolist() == [1, 2]
+    assert all(j - i >= 3 for i, j in long_range_pairs(10, 3, 1000))
+    assert len(long_range_pairs(40, 10, 25)) <= 25
+
+
+def test_scene_layout_caching_and_matches(small_scene, small_video, small_cfg, tmp_path):
+    s = small_scene
+    n = small_video.frames.shape[0]
+    assert s.n_frames == n and s.size == (96, 72)
+    gap = small_cfg.prep.flow_max_gap
+    assert set(s.flow_pairs()) == {(i, j) for i in range(n) for j in range(n)
+                                   if 0 < abs(i - j) <= gap}
+    f = s.flow(0, 1)
+    assert isinstance(f, np.memmap) and f.shape == (72, 96, 2)
+    assert s.mask(0, 1).dtype == bool and s.counts().max() <= 2 * gap
+    m = s.matches()
+    assert isinstance(m, Matches) and len(m) > 0
+    assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= small_cfg.prep.match_min_gap).all()
+    # a second preparation reuses every stage
+    logs = []
+    prepare_scene(small_video.frames, s.root, small_cfg.prep, log=logs.append)
+    assert logs and all("cached" in m for m in logs)
+
+
+def test_scene_resumes_flows(small_video, small_cfg, tmp_path):
+    frames = small_video.frames[:4]
+    s = prepare_scene(frames, tmp_path, small_cfg.prep, log=lambda m: None)
+    before = (tmp_path / "flows" / "00000_00001.npy").stat().st_mtime_ns
+    (tmp_path / "stages.json").unlink()  # as if the run died before the stage finished
+    prepare_scene(frames, tmp_path, small_cfg.prep, log=lambda m: None)
+    assert (tmp_path / "flows" / "00000_00001.npy").stat().st_mtime_ns == before
+    assert Scene(tmp_path).n_frames == 4

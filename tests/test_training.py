@@ -1,0 +1,84 @@
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from ompp.config import with_ablation
+from ompp.inference import track
+from ompp.metrics import strided_queries, tapvid_metrics
+from ompp.training import FitError, fit
+
+
+def short(cfg, iterations):
+    return dataclasses.replace(cfg, train=dataclasses.replace(
+        cfg.train, iterations=iterations, pairs_per_batch=8, points_per_pair=128,
+        curriculum_every=10, checkpoint_every=20))
+
+
+def zero_motion(q, n_frames):
+    return np.repeat(q[:, None, 1:], n_frames, axis=1), np.zeros((len(q), n_frames), bool)
+
+
+def test_short_fit_learns_and_beats_zero_motion(small_scene, small_video, small_cfg, tmp_path):
+    cfg = short(small_cfg, 200)
+    res = fit(small_scene, cfg, tmp_path, log=lambda m: None)
+    loss = [h["pixel_flow"] for h in res.history]
+    assert np.mean(loss[-20:]) < 0.5 * np.mean(loss[:20])
+    q, gt, gt_occ = strided_queries(small_video.points, small_video.occluded)
+    tracks, occ = track(res.model, q, cfg.inference)
+    ours = tapvid_metrics(q, gt, gt_occ, tracks, occ, "strided", 96, 72)
+    zt, zo = zero_motion(q, small_scene.n_frames)
+    base = tapvid_metrics(q, gt, gt_occ, zt, zo, "strided", 96, 72)
+    assert ours["delta_avg"] > base["delta_avg"] + 10, (ours, base)
+
+
+def test_fit_resumes_from_checkpoint(small_scene, small_cfg, tmp_path):
+    cfg = short(small_cfg, 40)
+    full = fit(small_scene, cfg, tmp_path / "a", log=lambda m: None)
+    part = fit(small_scene, short(small_cfg, 40), tmp_path / "b", log=lambda m: None)
+    # a run that stopped at step 20 (last checkpoint) picks up there
+    ck = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    assert ck["step"] == 40
+    logs = []
+    again = fit(small_scene, cfg, tmp_path / "b", log=logs.append)
+    assert again.resumed_from == 40 and any("resumed" in m for m in logs)
+    for (n, p), (_, p2) in zip(full.model.named_parameters(), part.model.named_parameters()):
+        assert torch.allclose(p, p2), n  # same seed, same result
+
+
+def test_interrupted_fit_continues_identically(small_scene, small_cfg, tmp_path):
+    cfg = short(small_cfg, 40)
+    ref = fit(small_scene, cfg, tmp_path / "ref", log=lambda m: None)
+
+    class Crash(Exception):
+        pass
+
+    def crash(step, row, model):
+        if step == 29:
+            raise Crash
+
+    with pytest.raises(Crash):
+        fit(small_scene, cfg, tmp_path / "run", log=lambda m: None, on_step=crash)
+    res = fit(small_scene, cfg, tmp_path / "run", log=lambda m: None)
+    assert res.resumed_from == 20
+    for (n, p), (_, p2) in zip(ref.model.named_parameters(), res.model.named_parameters()):
+        assert torch.allclose(p, p2, atol=1e-6), n
+
+
+def test_non_finite_loss_stops_with_an_error(small_scene, small_cfg):
+    cfg = dataclasses.replace(small_cfg, train=dataclasses.replace(
+        small_cfg.train, lr_deform=float("nan"), max_bad_steps=3, iterations=20))
+    with pytest.raises(FitError, match="not finite"):
+        fit(small_scene, cfg, None, log=lambda m: None)
+
+
+@pytest.mark.parametrize("ablation", ["no-depth", "no-longterm", "no-cadex"])
+def test_ablations_run(small_scene, small_cfg, ablation):
+    cfg = short(with_ablation(small_cfg, ablation), 5)
+    res = fit(small_scene, cfg, None, log=lambda m: None)
+    assert len(res.history) == 5
+    if ablation == "no-depth":
+        assert not res.model.depth.log_depth.requires_grad and "depth" not in res.history[0]
+    if ablation == "no-longterm":
+        assert all(h["n_longterm"] == 0 for h in res.history)
