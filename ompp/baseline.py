@@ -1,27 +1,41 @@
 """Chained optical flow: the baseline the tracker has to beat.
 
-From the query frame, positions follow the frame-to-frame flow forwards and backwards; a
-point is occluded from its first failed forward-backward check onwards (in that direction).
+DIS flow between consecutive frames at the input resolution; from the query frame, positions
+follow it forwards and backwards, and a point is occluded from its first failed
+forward-backward check onwards (in that direction) or once it leaves the frame.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from data_prep.flow import warp_sample
-from data_prep.scene import Scene
+from data_prep.flow import dis_flow, to_gray, warp_sample
+
+FB_THRESHOLD_PX = 5.0
+"""Forward-backward error that counts as a failed check, at ``FB_REFERENCE_HEIGHT``."""
+FB_REFERENCE_HEIGHT = 480
 
 
-def chain_flow(scene: Scene, queries: np.ndarray, fb_threshold_px: float = 5.0,
-               reference_height: int = 480) -> tuple[np.ndarray, np.ndarray]:
-    """Track (Q, 3) queries (t, x, y) in working pixels. Returns (Q, T, 2), (Q, T) bool."""
-    n = scene.n_frames
-    w, h = scene.size
-    thr = fb_threshold_px * h / reference_height
+def chain_flow(frames: np.ndarray, queries: np.ndarray, preset: str = "medium",
+               fb_threshold_px: float = FB_THRESHOLD_PX) -> tuple[np.ndarray, np.ndarray]:
+    """Track (Q, 3) queries (t, x, y) through (T, H, W, 3) uint8 frames.
+
+    Returns tracks (Q, T, 2) float32 in the frames' pixels and occluded (Q, T) bool.
+    """
+    n, h, w = frames.shape[:3]
+    thr = fb_threshold_px * h / FB_REFERENCE_HEIGHT
+    gray = [to_gray(np.asarray(f)) for f in frames]
     q = np.asarray(queries, np.float64)
     tracks = np.zeros((len(q), n, 2), np.float32)
     occ = np.zeros((len(q), n), bool)
     qt = q[:, 0].astype(int)
+    cache: dict[tuple[int, int], np.ndarray] = {}
+
+    def flow(a: int, b: int) -> np.ndarray:
+        if (a, b) not in cache:
+            cache[(a, b)] = dis_flow(gray[a], gray[b], preset)
+        return cache[(a, b)]
+
     for direction in (1, -1):
         for t0 in np.unique(qt):
             rows = np.flatnonzero(qt == t0)
@@ -31,12 +45,11 @@ def chain_flow(scene: Scene, queries: np.ndarray, fb_threshold_px: float = 5.0,
             t = t0
             while 0 <= t + direction < n:
                 nxt = t + direction
-                fwd = np.asarray(scene.flow(t, nxt), np.float32)
-                bwd = np.asarray(scene.flow(nxt, t), np.float32)
-                f = warp_sample(fwd, pos[None])[0]
+                f = warp_sample(flow(t, nxt), pos[None])[0]
                 moved = pos + f
-                back = warp_sample(bwd, moved[None])[0]
-                out = (moved[:, 0] < 0) | (moved[:, 0] > w - 1) | (moved[:, 1] < 0) | (moved[:, 1] > h - 1)
+                back = warp_sample(flow(nxt, t), moved[None])[0]
+                out = ((moved[:, 0] < 0) | (moved[:, 0] > w - 1) | (moved[:, 1] < 0)
+                       | (moved[:, 1] > h - 1))
                 lost |= (np.linalg.norm(f + back, axis=1) > thr) | out
                 pos = moved
                 tracks[rows, nxt] = pos

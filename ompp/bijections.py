@@ -54,7 +54,8 @@ class CadexCoupling(nn.Module):
         self.cfg = cfg
         self.spatial = SpatialGrids(grids)
         n_in = 2 + temporal_dim + self.spatial.out_dim
-        self.net = mlp([n_in, *cfg.hidden, 2 * cfg.n_control + 2], cfg.leaky_slope, 1e-2)
+        self.net = mlp([n_in, *cfg.hidden, 2 * cfg.n_control + 2], cfg.leaky_slope,
+                       cfg.init_output_scale)
 
     def params(self, x: Tensor, t_feat: Tensor):
         """Knots of the 1-D map for each point; depend only on the unchanged coordinates."""
@@ -84,7 +85,8 @@ class AffineCoupling(nn.Module):
         self.dim = dim
         self.cond = [i for i in range(3) if i != dim]
         self.max_log_scale = cfg.affine_max_log_scale
-        self.net = mlp([2 + temporal_dim, *cfg.affine_hidden, 2], cfg.leaky_slope, 1e-2)
+        self.net = mlp([2 + temporal_dim, *cfg.affine_hidden, 2], cfg.leaky_slope,
+                       cfg.init_output_scale)
 
     def params(self, x: Tensor, t_feat: Tensor) -> tuple[Tensor, Tensor]:
         out = self.net(torch.cat([torch.tanh(x[:, self.cond]), t_feat], dim=1))

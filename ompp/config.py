@@ -92,6 +92,9 @@ class DeformConfig:
     """Outer slopes are ``max_slope * sigmoid(.)`` (release: 2*k, in (0, 2))."""
     leaky_slope: float = 0.01
     """Negative slope of the LeakyReLU between MLP layers."""
+    init_output_scale: float = 1e-2
+    """The last MLP layer starts with weights scaled by this and zero bias, so that a fresh
+    block is close to the identity (sigmoid(0) = 0.5 gives knots at +-0.5, +-1, slopes 1)."""
     affine_hidden: tuple[int, ...] = (128, 128)
     """Hidden widths of the global MLP of the affine block."""
     affine_max_log_scale: float = 2.0
@@ -260,13 +263,15 @@ def cpu() -> TrackerConfig:
     release's step-based schedules down to the shorter run."""
     return TrackerConfig(
         name="cpu",
-        prep=PrepConfig(max_side=480, flow_max_gap=8, match_max_pairs=200, sift_features=1500),
+        prep=PrepConfig(max_side=854, flow_max_gap=8, match_max_pairs=200, sift_features=1500),
         depth=DepthConfig(map_scale=0.3),
         loss=LossConfig(longterm_schedule=((0, 1.0), (300, 0.1), (600, 0.01)),
                         longterm_outlier_step=600),
         train=TrainConfig(iterations=1500, pairs_per_batch=16, points_per_pair=256,
                           lr_step=1000, lr_gamma=0.33, pair_max_gap=8,
                           curriculum_every=30, checkpoint_every=250),
+        # constant depth gives the depth test no occluder to see; the cycle test does
+        inference=InferenceConfig(occlusion="cycle"),
     )
 
 

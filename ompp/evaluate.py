@@ -19,7 +19,7 @@ from ompp.baseline import chain_flow
 from ompp.config import TrackerConfig
 from ompp.errors import OmppInputError
 from ompp.metrics import first_queries, strided_queries, tapvid_metrics, temporal_coherence
-from ompp.pipeline import run_tracker, to_input, to_working
+from ompp.pipeline import run_tracker
 
 DATA_ENV = "OMPP_DATA"
 
@@ -89,8 +89,9 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
     rows["ompp"]["seconds"] = res.seconds["total"]
     if baseline:
         t0 = time.perf_counter()
-        bt, bo = chain_flow(res.scene, to_working(q, res.scene))
-        rows["chained-flow"] = score(video, q, gt, gt_occ, to_input(bt, res.scene), bo, mode)
+        from data_prep.video import read_video
+        bt, bo = chain_flow(read_video(video.frames_dir), q)
+        rows["chained-flow"] = score(video, q, gt, gt_occ, bt, bo, mode)
         rows["chained-flow"]["seconds"] = time.perf_counter() - t0
     return rows
 

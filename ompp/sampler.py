@@ -53,6 +53,10 @@ def pair_weight(gap: np.ndarray | int, cfg: TrainConfig) -> np.ndarray:
     return np.cos((np.abs(gap) - 1) / cfg.pair_weight_span * math.pi / 3)
 
 
+CANDIDATES_PER_POINT = 4
+"""Uniform candidate pixels drawn per wanted point; the weighted draw picks among them."""
+
+
 class CorrespondenceSampler:
     """Draws batches from a prepared scene; flows are read from disk per pair, as needed."""
 
@@ -82,8 +86,8 @@ class CorrespondenceSampler:
 
     def _flow_points(self, i: int, j: int, m: int) -> tuple[np.ndarray, np.ndarray] | None:
         w, h = self.size
-        xs = self.rng.integers(0, w, 4 * m)
-        ys = self.rng.integers(0, h, 4 * m)
+        xs = self.rng.integers(0, w, CANDIDATES_PER_POINT * m)
+        ys = self.rng.integers(0, h, CANDIDATES_PER_POINT * m)
         valid = np.asarray(self.scene.mask(i, j)[ys, xs])
         if not valid.any():
             return None

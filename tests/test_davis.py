@@ -1,15 +1,11 @@
 """Checks on the real TAP-Vid-DAVIS clips; skipped with a reason where the data is absent."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from data_prep.scene import prepare_scene
+from data_prep.video import read_video
 from ompp.baseline import chain_flow
-from ompp.config import tiny
 from ompp.evaluate import data_root, list_videos, load_annotated, sample_queries, score
-from ompp.pipeline import to_input, to_working
 
 DAVIS = data_root() / "tapvid_davis_32f"
 pytestmark = pytest.mark.skipif(not DAVIS.is_dir(), reason=f"TAP-Vid-DAVIS clips not found at "
@@ -28,11 +24,11 @@ def test_every_clip_loads_with_valid_annotations():
 
 def test_chained_flow_beats_zero_motion_on_a_real_clip(tmp_path):
     a = load_annotated(DAVIS / "blackswan")
-    cfg = tiny()
-    prep = dataclasses.replace(cfg.prep, max_side=240, flow_max_gap=1, matches="none")
-    scene = prepare_scene(a.frames_dir, tmp_path, prep, log=lambda m: None)
+    frames = read_video(a.frames_dir)[:12]
     q, gt, go = sample_queries(a, "strided")
-    bt, bo = chain_flow(scene, to_working(q, scene))
-    ours = score(a, q, gt, go, to_input(bt, scene), bo, "strided")
-    zero = score(a, q, gt, go, np.repeat(q[:, None, 1:], 32, 1), np.zeros_like(go), "strided")
+    keep = q[:, 0] < 12
+    q, gt, go = q[keep], gt[keep, :12], go[keep, :12]
+    bt, bo = chain_flow(frames, q, preset="ultrafast")
+    ours = score(a, q, gt, go, bt, bo, "strided")
+    zero = score(a, q, gt, go, np.repeat(q[:, None, 1:], 12, 1), np.zeros_like(go), "strided")
     assert ours["delta_avg"] > zero["delta_avg"] + 10
