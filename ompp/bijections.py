@@ -35,6 +35,11 @@ def mlp(sizes: list[int], leaky_slope: float, final_scale: float) -> nn.Sequenti
     return nn.Sequential(*layers)
 
 
+def replace_column(dim: int, x: Tensor, z: Tensor) -> Tensor:
+    """(N, 3) points with coordinate ``dim`` replaced by (N,) ``z`` (a new tensor)."""
+    return torch.stack([z if i == dim else x[:, i] for i in range(3)], dim=1)
+
+
 def coupling_masks(n_blocks: int, generator: torch.Generator) -> list[int]:
     """Index of the coordinate each block changes: concatenated random permutations of
     (0, 1, 2), so that with 6 blocks every coordinate is changed exactly twice."""
@@ -64,17 +69,14 @@ class CadexCoupling(nn.Module):
         return knots_from_increments(raw, self.cfg.n_control, self.cfg.min_increment,
                                      self.cfg.max_slope)
 
-    def _replace(self, x: Tensor, z: Tensor) -> Tensor:
-        cols = [x[:, i] if i != self.dim else z for i in range(3)]
-        return torch.stack(cols, dim=1)
-
     def forward(self, x: Tensor, t_feat: Tensor) -> Tensor:
         """x: (N, 3); t_feat: (N, F) temporal latent. Returns (N, 3)."""
-        return self._replace(x, piecewise_linear(x[:, self.dim], *self.params(x, t_feat)))
+        z = piecewise_linear(x[:, self.dim], *self.params(x, t_feat))
+        return replace_column(self.dim, x, z)
 
     def inverse(self, y: Tensor, t_feat: Tensor) -> Tensor:
-        return self._replace(y, piecewise_linear_inverse(y[:, self.dim],
-                                                         *self.params(y, t_feat)))
+        z = piecewise_linear_inverse(y[:, self.dim], *self.params(y, t_feat))
+        return replace_column(self.dim, y, z)
 
 
 class AffineCoupling(nn.Module):
@@ -92,17 +94,13 @@ class AffineCoupling(nn.Module):
         out = self.net(torch.cat([torch.tanh(x[:, self.cond]), t_feat], dim=1))
         return torch.exp(self.max_log_scale * torch.tanh(out[:, 0])), out[:, 1]
 
-    def _replace(self, x: Tensor, z: Tensor) -> Tensor:
-        cols = [x[:, i] if i != self.dim else z for i in range(3)]
-        return torch.stack(cols, dim=1)
-
     def forward(self, x: Tensor, t_feat: Tensor) -> Tensor:
         k, b = self.params(x, t_feat)
-        return self._replace(x, k * x[:, self.dim] + b)
+        return replace_column(self.dim, x, k * x[:, self.dim] + b)
 
     def inverse(self, y: Tensor, t_feat: Tensor) -> Tensor:
         k, b = self.params(y, t_feat)
-        return self._replace(y, (y[:, self.dim] - b) / k)
+        return replace_column(self.dim, y, (y[:, self.dim] - b) / k)
 
 
 BLOCKS = {"cadex++": CadexCoupling, "affine": AffineCoupling}
