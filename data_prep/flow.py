@@ -61,3 +61,25 @@ def cycle_mask(fwd: np.ndarray, bwd: np.ndarray, threshold_px: float) -> np.ndar
 def scaled_threshold(threshold_px: float, reference_height: int, height: int) -> float:
     """A pixel threshold given at ``reference_height``, scaled to a frame of ``height``."""
     return threshold_px * height / reference_height
+
+
+def chain_step(pos: np.ndarray, ok: np.ndarray, flow: np.ndarray, mask: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Advance chained positions (H, W, 2) by one consecutive flow (H, W, 2).
+
+    A chain stays valid while every link it follows is cycle-consistent (``mask`` read at the
+    current position) and it stays inside the frame.
+    """
+    h, w = flow.shape[:2]
+    link_ok = warp_sample(mask.astype(np.float32), pos) > 0.5
+    nxt = pos + warp_sample(flow, pos)
+    inside_ = (nxt[..., 0] >= 0) & (nxt[..., 0] <= w - 1) & (nxt[..., 1] >= 0) & (nxt[..., 1] <= h - 1)
+    return nxt, ok & link_ok & inside_
+
+
+def colour_consistent(src: np.ndarray, dst: np.ndarray, pos: np.ndarray, threshold: float
+                      ) -> np.ndarray:
+    """(H, W) bool: mean absolute RGB difference (in [0, 1]) between each source pixel and the
+    destination frame at its chained position is below ``threshold``."""
+    warped = warp_sample(dst.astype(np.float32), pos)
+    return np.abs(warped - src.astype(np.float32)).mean(-1) / 255.0 < threshold

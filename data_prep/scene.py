@@ -6,8 +6,10 @@ Layout (documented in data_prep/README.md)::
       stages.json            fingerprint of the settings each finished stage was made with
       meta.json              frame count, working and input size
       frames.npy             (T, H, W, 3) uint8 RGB at the working size
-      flows/I_J.npy          (H, W, 2) float16 flow from frame I to frame J
+      flows/I_J.npy          (H, W, 2) float16 direct flow from frame I to frame J
       masks/I_J.npy          (H, W) bool, forward-backward consistent
+      chained_flows/I_J.npy  chained flow where chaining filled or extended I -> J
+      chained_masks/I_J.npy
       counts.npy             (T, H, W) uint8, partners with a consistent flow per pixel
       depth.npy              (T, H, W) float32 depth prior
       matches.npz            long-term matches (data_prep.matches.Matches)
@@ -21,13 +23,15 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from data_prep.flow import cycle_mask, dis_flow, scaled_threshold, to_gray
+from data_prep.flow import (chain_step, colour_consistent, cycle_mask, dis_flow, pixel_grid,
+                            scaled_threshold, to_gray)
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.video import read_video, resize_frames, working_size
 from ompp.config import PrepConfig
@@ -95,15 +99,19 @@ class Scene:
     def flow_pairs(self) -> list[tuple[int, int]]:
         return [tuple(p) for p in self.meta.get("flow_pairs", [])]
 
-    def has_flow(self, i: int, j: int) -> bool:
-        return (self.root / "flows" / f"{i:05d}_{j:05d}.npy").exists()
+    def _pick(self, kind: str, i: int, j: int) -> Path:
+        name = f"{i:05d}_{j:05d}.npy"
+        chained = self.root / f"chained_{kind}" / name
+        return chained if chained.exists() else self.root / kind / name
 
     def flow(self, i: int, j: int) -> np.ndarray:
-        """(H, W, 2) float16 memory map of the flow from frame i to frame j."""
-        return np.load(self.root / "flows" / f"{i:05d}_{j:05d}.npy", mmap_mode="r")
+        """(H, W, 2) float16 memory map of the flow from frame i to frame j (the chained
+        version where chaining filled or extended it)."""
+        return np.load(self._pick("flows", i, j), mmap_mode="r")
 
     def mask(self, i: int, j: int) -> np.ndarray:
-        return np.load(self.root / "masks" / f"{i:05d}_{j:05d}.npy", mmap_mode="r")
+        """(H, W) bool memory map: where ``flow(i, j)`` is trusted."""
+        return np.load(self._pick("masks", i, j), mmap_mode="r")
 
     def counts(self) -> np.ndarray:
         return np.load(self.root / "counts.npy", mmap_mode="r")
@@ -130,7 +138,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         if stages.get(name) == fp:
             log(f"[prep] {name}: cached")
             return
-        fn()
+        fn(fp)
         stages[name] = fp
         stages_path.write_text(json.dumps(stages, indent=1))
 
@@ -151,36 +159,40 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
             else "array")))
         log(f"[prep] frames: {video.shape[0]} frames, input {wi}x{hi}, working {w}x{h}")
 
-    run("frames", frames_key, do_frames)
+    run("frames", frames_key, lambda fp: do_frames())
     flow_key = frames_key + [c[k] for k in ("flow_method", "dis_preset", "flow_max_gap",
                                             "cycle_threshold_px", "cycle_reference_height")]
-    run("flow", flow_key, lambda: _compute_flows(root, cfg, log))
+    run("flow", flow_key, lambda fp: _compute_flows(root, cfg, fp, log))
+    chain_key = flow_key + [c["chain_max_gap"], c["chain_rgb_threshold"]]
+    run("chain", chain_key, lambda fp: _chain_flows(root, cfg, log))
     run("depth", frames_key + [c["depth_prior"], c["constant_depth"]],
-        lambda: _compute_depth(root, cfg, log))
+        lambda fp: _compute_depth(root, cfg, log))
     match_key = frames_key + [c[k] for k in ("matches", "match_min_gap", "match_max_pairs",
                                              "sift_features", "match_ratio",
                                              "match_min_spacing_px")]
-    run("matches", match_key, lambda: _compute_matches(root, cfg, log))
+    run("matches", match_key, lambda fp: _compute_matches(root, cfg, log))
     return Scene(root)
 
 
-def _compute_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
+def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log) -> None:
     frames = np.load(root / "frames.npy", mmap_mode="r")
     meta = json.loads((root / "meta.json").read_text())
     n, h = frames.shape[0], frames.shape[1]
+    # pairs already on disk are reused only if they were made with these very settings
+    marker = root / "flows" / "settings.txt"
+    if not marker.exists() or marker.read_text() != fingerprint:
+        for sub in ("flows", "masks"):
+            shutil.rmtree(root / sub, ignore_errors=True)
     (root / "flows").mkdir(exist_ok=True)
     (root / "masks").mkdir(exist_ok=True)
+    marker.write_text(fingerprint)
     thr = scaled_threshold(cfg.cycle_threshold_px, cfg.cycle_reference_height, h)
     gray = [to_gray(np.asarray(f)) for f in frames]
     pairs = [(i, j) for i in range(n) for j in range(i + 1, min(n, i + cfg.flow_max_gap + 1))]
-    counts = np.zeros(frames.shape[:3], np.uint8)
     for k, (i, j) in enumerate(pairs):
         paths = {d: (root / "flows" / f"{a:05d}_{b:05d}.npy", root / "masks" / f"{a:05d}_{b:05d}.npy")
                  for d, (a, b) in (("f", (i, j)), ("b", (j, i)))}
-        if all(p.exists() for ps in paths.values() for p in ps):
-            mf = np.load(paths["f"][1])
-            mb = np.load(paths["b"][1])
-        else:
+        if not all(p.exists() for ps in paths.values() for p in ps):
             fwd = dis_flow(gray[i], gray[j], cfg.dis_preset)
             bwd = dis_flow(gray[j], gray[i], cfg.dis_preset)
             mf = cycle_mask(fwd, bwd, thr)
@@ -188,14 +200,63 @@ def _compute_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
             for d, fl, m in (("f", fwd, mf), ("b", bwd, mb)):
                 _save_atomic(paths[d][1], m)
                 _save_atomic(paths[d][0], fl.astype(np.float16))
-        counts[i] += mf
-        counts[j] += mb
         if (k + 1) % max(1, len(pairs) // 5) == 0:
             log(f"[prep] flow: {k + 1}/{len(pairs)} pairs")
-    _save_atomic(root / "counts.npy", counts)
-    meta["flow_pairs"] = [p for i, j in pairs for p in ((i, j), (j, i))]
+    meta["direct_pairs"] = [p for i, j in pairs for p in ((i, j), (j, i))]
     (root / "meta.json").write_text(json.dumps(meta))
     log(f"[prep] flow: {2 * len(pairs)} flows, cycle threshold {thr:.2f} px")
+
+
+def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
+    """Chained flows (see PrepConfig.chain_max_gap), then the pair list and count maps."""
+    frames = np.load(root / "frames.npy", mmap_mode="r")
+    meta = json.loads((root / "meta.json").read_text())
+    direct = {tuple(p) for p in meta["direct_pairs"]}
+    n, h, w = frames.shape[:3]
+    grid = pixel_grid(h, w)
+    pairs = set(direct)
+    filled = 0
+    for sub in ("chained_flows", "chained_masks"):
+        shutil.rmtree(root / sub, ignore_errors=True)
+        (root / sub).mkdir()
+    for i in range(n) if cfg.chain_max_gap > 0 else []:
+        src = np.asarray(frames[i])
+        for d in (1, -1):
+            pos, ok = grid.copy(), np.ones((h, w), bool)
+            for k in range(1, cfg.chain_max_gap + 1):
+                a, j = i + d * (k - 1), i + d * k
+                if not 0 <= j < n:
+                    break
+                fl = np.asarray(np.load(root / "flows" / f"{a:05d}_{j:05d}.npy"), np.float32)
+                pos, ok = chain_step(pos, ok, fl, np.load(root / "masks" / f"{a:05d}_{j:05d}.npy"))
+                ok &= colour_consistent(src, np.asarray(frames[j]), pos, cfg.chain_rgb_threshold)
+                if k == 1:
+                    continue  # the chain of one link is the direct flow
+                name = f"{i:05d}_{j:05d}.npy"
+                chained = pos - grid
+                if (i, j) in direct:
+                    dm = np.load(root / "masks" / name)
+                    take = ok & ~dm
+                    if not take.any():
+                        continue
+                    df = np.asarray(np.load(root / "flows" / name), np.float32)
+                    chained = np.where(take[..., None], chained, df)
+                    mask = dm | take
+                    filled += int(take.sum())
+                else:
+                    mask = ok
+                _save_atomic(root / "chained_masks" / name, mask)
+                _save_atomic(root / "chained_flows" / name, chained.astype(np.float16))
+                pairs.add((i, j))
+    scene = Scene(root)
+    counts = np.zeros((n, h, w), np.uint8)
+    for i, j in pairs:
+        counts[i] += scene.mask(i, j)
+    _save_atomic(root / "counts.npy", counts)
+    meta["flow_pairs"] = sorted(pairs)
+    (root / "meta.json").write_text(json.dumps(meta))
+    log(f"[prep] chain: {len(pairs)} flow pairs in all ({len(pairs) - len(direct)} chained only,"
+        f" {filled} direct pixels filled)")
 
 
 def _compute_depth(root: Path, cfg: PrepConfig, log: Log) -> None:

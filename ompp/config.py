@@ -29,6 +29,13 @@ class PrepConfig:
     """OpenCV DIS preset."""
     flow_max_gap: int = 12
     """Flows are computed for every ordered pair of frames at most this far apart."""
+    chain_max_gap: int = 0
+    """Chain consecutive cycle-consistent flows up to this gap (0: off). Chained flows fill
+    the pixels where a direct flow failed its check and give the gaps beyond
+    ``flow_max_gap``; the direct flow wins where it is valid."""
+    chain_rgb_threshold: float = 0.3
+    """A chain stops at the first frame whose colour differs from the source pixel's by more
+    than this (mean absolute RGB difference in [0, 1])."""
     cycle_threshold_px: float = 3.0
     """Forward-backward error below which a flow vector is kept, at ``cycle_reference_height``."""
     cycle_reference_height: int = 480

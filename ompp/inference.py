@@ -41,7 +41,9 @@ def validate_queries(queries: np.ndarray, n_frames: int, width: int, height: int
 
 
 def outside(xy: Tensor, width: int, height: int) -> Tensor:
-    return (xy[:, 0] < 0) | (xy[:, 0] > width - 1) | (xy[:, 1] < 0) | (xy[:, 1] > height - 1)
+    """(N,) bool: the point lies off the frame (pixels reach half a pixel past their centre)."""
+    return ((xy[:, 0] < -0.5) | (xy[:, 0] > width - 0.5) | (xy[:, 1] < -0.5)
+            | (xy[:, 1] > height - 0.5))
 
 
 @torch.no_grad()

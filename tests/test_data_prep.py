@@ -115,3 +115,19 @@ def test_scene_resumes_flows(small_video, small_cfg, tmp_path):
     prepare_scene(frames, tmp_path, small_cfg.prep, log=lambda m: None)
     assert (tmp_path / "flows" / "00000_00001.npy").stat().st_mtime_ns == before
     assert Scene(tmp_path).n_frames == 4
+
+
+def test_chained_flows_extend_the_gap(tmp_path):
+    from data_prep.synthetic import texture
+    from ompp.config import PrepConfig
+    tex = texture(np.random.default_rng(0), 120)
+    frames = np.stack([np.roll(tex, 2 * t, axis=1)[20:100, 20:100] for t in range(6)])
+    cfg = PrepConfig(flow_max_gap=1, chain_max_gap=3, matches="none")
+    s = prepare_scene(frames, tmp_path, cfg, log=lambda m: None)
+    assert (0, 3) in s.flow_pairs() and (5, 2) in s.flow_pairs() and (0, 4) not in s.flow_pairs()
+    f, m = np.asarray(s.flow(0, 3), np.float32), np.asarray(s.mask(0, 3))
+    inner = m[10:-10, 10:50]
+    assert inner.mean() > 0.9
+    assert np.abs(np.median(f[10:-10, 10:50][inner], axis=0) - [6, 0]).max() < 0.3
+    assert not m[:, -4:].any()  # chains that leave the frame are dropped
+    assert s.counts()[0].max() == 3

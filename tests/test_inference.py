@@ -1,0 +1,57 @@
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from ompp.config import InferenceConfig, tiny
+from ompp.errors import OmppInputError
+from ompp.inference import track, track_dense, validate_queries
+from ompp.model import TrackerModel
+
+
+@pytest.fixture
+def identity_model():
+    cfg = tiny()
+    return TrackerModel(torch.full((4, 30, 40), 2.0), cfg)
+
+
+def test_fresh_model_keeps_points_and_sees_them(identity_model):
+    q = np.array([[0, 5.0, 5.0], [3, 39.0, 29.0], [2, 20.5, 10.25]])
+    for occ in ("depth", "cycle", "depth+cycle", "none"):
+        tracks, occluded = track(identity_model, q, InferenceConfig(occlusion=occ))
+        assert tracks.shape == (3, 4, 2) and occluded.shape == (3, 4)
+        assert np.abs(tracks - q[:, None, 1:]).max() < 0.2  # near-identity initialisation
+        assert not occluded.any()
+        assert np.array_equal(tracks[np.arange(3), q[:, 0].astype(int)], q[:, 1:])
+
+
+def test_leaving_the_image_is_occluded(identity_model, monkeypatch):
+    carry = identity_model.carry
+
+    def shifted(t_src, xy, t_dst):  # every frame after 0 moves 100 px to the right
+        out, z = carry(t_src, xy, t_dst)
+        return out + (t_dst > 0).float()[:, None] * torch.tensor([100.0, 0.0]), z
+
+    monkeypatch.setattr(identity_model, "carry", shifted)
+    tracks, occ = track(identity_model, np.array([[0, 20.0, 15.0]]), InferenceConfig(occlusion="none"))
+    assert occ.tolist() == [[False, True, True, True]]
+
+
+def test_dense_tracking_shape(identity_model):
+    tracks, occ = track_dense(identity_model, 1, InferenceConfig(), stride=4)
+    assert tracks.shape == (8, 10, 4, 2) and occ.shape == (8, 10, 4)
+    assert np.allclose(tracks[2, 3, 1], [12, 8])
+
+
+@pytest.mark.parametrize("q, msg", [
+    (np.zeros((0, 3)), "shape"),
+    (np.array([[0, 1.0]]), "shape"),
+    (np.array([[4, 1.0, 1.0]]), "expected an integer in [0, 3]"),
+    (np.array([[1.5, 1.0, 1.0]]), "expected an integer"),
+    (np.array([[0, 41.0, 1.0]]), "outside the 40x30 frame"),
+    (np.array([[0, np.nan, 1.0]]), "NaN"),
+])
+def test_bad_queries_are_named(q, msg):
+    with pytest.raises(OmppInputError, match=msg.replace("[", r"\[").replace("]", r"\]")):
+        validate_queries(q, 4, 40, 30)
