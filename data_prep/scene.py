@@ -176,7 +176,6 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
 
 def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log) -> None:
     frames = np.load(root / "frames.npy", mmap_mode="r")
-    meta = json.loads((root / "meta.json").read_text())
     n, h = frames.shape[0], frames.shape[1]
     # pairs already on disk are reused only if they were made with these very settings
     marker = root / "flows" / "settings.txt"
@@ -202,8 +201,6 @@ def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log) -> N
                 _save_atomic(paths[d][0], fl.astype(np.float16))
         if (k + 1) % max(1, len(pairs) // 5) == 0:
             log(f"[prep] flow: {k + 1}/{len(pairs)} pairs")
-    meta["direct_pairs"] = [p for i, j in pairs for p in ((i, j), (j, i))]
-    (root / "meta.json").write_text(json.dumps(meta))
     log(f"[prep] flow: {2 * len(pairs)} flows, cycle threshold {thr:.2f} px")
 
 
@@ -211,7 +208,8 @@ def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
     """Chained flows (see PrepConfig.chain_max_gap), then the pair list and count maps."""
     frames = np.load(root / "frames.npy", mmap_mode="r")
     meta = json.loads((root / "meta.json").read_text())
-    direct = {tuple(p) for p in meta["direct_pairs"]}
+    direct = {(int(f.stem[:5]), int(f.stem[6:])) for f in (root / "flows").glob("*_*.npy")
+              if not f.name.endswith(".tmp.npy")}
     n, h, w = frames.shape[:3]
     grid = pixel_grid(h, w)
     pairs = set(direct)

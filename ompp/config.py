@@ -146,6 +146,10 @@ class LossConfig:
     """From this step on, long-term matches with error above factor x median are dropped."""
     longterm_outlier_factor: float = 2.0
     """Factor of the median error above which a long-term match is an outlier."""
+    hard_weight_max: float = 0.0
+    """0: plain L1 (the paper). Above 0, each correspondence is weighted by its own error over
+    the batch's median error, clipped to [1 / hard_weight_max, hard_weight_max]: a minority
+    motion (a foreground object) then pulls as hard as the dominant one."""
 
 
 @dataclass(frozen=True)
@@ -198,7 +202,7 @@ class TrainConfig:
 class InferenceConfig:
     """Tracking queries with a fitted model."""
 
-    occlusion: Literal["depth", "cycle", "depth+cycle", "none"] = "depth+cycle"
+    occlusion: Literal["depth", "cycle", "depth+cycle", "none"] = "depth"
     """How visibility is decided besides leaving the image: the paper's depth test, the
     weight-free cycle test, both (occluded if either says so), or none."""
     eps_d: float = 0.02
@@ -260,8 +264,9 @@ class TrackerConfig:
 
 
 def paper() -> TrackerConfig:
-    """The authors' release values (22k steps of 96 pairs x 1,024 points). GPU-sized."""
-    return TrackerConfig(name="paper")
+    """The authors' release values (22k steps of 96 pairs x 1,024 points, flows up to 16
+    frames apart plus chaining, the depth test). GPU-sized."""
+    return TrackerConfig(name="paper", prep=PrepConfig(flow_max_gap=16, chain_max_gap=16))
 
 
 def cpu() -> TrackerConfig:

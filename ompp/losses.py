@@ -50,3 +50,15 @@ def inlier_mask(err: Tensor, longterm: Tensor, step: int, cfg: LossConfig) -> Te
 def weighted_mean(values: Tensor, weights: Tensor) -> Tensor:
     s = weights.sum()
     return (values * weights).sum() / s.clamp(min=1e-12)
+
+
+def hard_weights(err: Tensor, max_weight: float) -> Tensor:
+    """Per-correspondence weights err / median(err), clipped to [1/max, max], no gradient.
+
+    With L1 every point pulls with the same force, so a small region that moves unlike the
+    rest is outvoted; weighting by the relative error turns the loss towards L2 for the worst
+    points while the clip keeps single outliers from taking over."""
+    if max_weight <= 0:
+        return torch.ones_like(err)
+    e = err.detach()
+    return (e / e.median().clamp(min=1e-6)).clamp(1.0 / max_weight, max_weight)

@@ -13,7 +13,8 @@ import torch
 from data_prep.scene import Scene
 from ompp.checkpoint import load_checkpoint, save_checkpoint
 from ompp.config import TrackerConfig
-from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, inlier_mask,
+from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, hard_weights,
+                         inlier_mask,
                          longterm_weight, pixel_l1, weighted_mean)
 from ompp.model import TrackerModel
 from ompp.sampler import Batch, CorrespondenceSampler
@@ -40,6 +41,7 @@ def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
     keep = inlier_mask(err, batch.longterm, step, lc).float()
     w_long = longterm_weight(step, lc)
     weights = batch.weight * keep * torch.where(batch.longterm, w_long, 1.0)
+    weights = weights * hard_weights(err, lc.hard_weight_max)
     terms = {"pixel": weighted_mean(err, weights)}
     flow_w = batch.weight * (~batch.longterm).float()
     terms["pixel_flow"] = weighted_mean(err, flow_w).detach()
