@@ -161,7 +161,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
 
     run("frames", frames_key, lambda fp: do_frames())
     flow_key = frames_key + [c[k] for k in ("flow_method", "dis_preset", "flow_max_gap",
-                                            "cycle_threshold_px", "cycle_reference_height")]
+                                            "cycle_threshold_px", "reference_height")]
     run("flow", flow_key, lambda fp: _compute_flows(root, cfg, fp, log))
     chain_key = flow_key + [c["chain_max_gap"], c["chain_rgb_threshold"]]
     run("chain", chain_key, lambda fp: _chain_flows(root, cfg, log))
@@ -169,7 +169,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         lambda fp: _compute_depth(root, cfg, log))
     match_key = frames_key + [c[k] for k in ("matches", "match_min_gap", "match_max_pairs",
                                              "sift_features", "match_ratio",
-                                             "match_min_spacing_px")]
+                                             "match_min_spacing_px", "reference_height")]
     run("matches", match_key, lambda fp: _compute_matches(root, cfg, log))
     return Scene(root)
 
@@ -185,7 +185,7 @@ def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log) -> N
     (root / "flows").mkdir(exist_ok=True)
     (root / "masks").mkdir(exist_ok=True)
     marker.write_text(fingerprint)
-    thr = scaled_threshold(cfg.cycle_threshold_px, cfg.cycle_reference_height, h)
+    thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, h)
     gray = [to_gray(np.asarray(f)) for f in frames]
     pairs = [(i, j) for i in range(n) for j in range(i + 1, min(n, i + cfg.flow_max_gap + 1))]
     for k, (i, j) in enumerate(pairs):
@@ -272,8 +272,9 @@ def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
     elif cfg.matches == "sift":
         pairs = long_range_pairs(frames.shape[0], cfg.match_min_gap, cfg.match_max_pairs)
         gray = np.stack([to_gray(np.asarray(f)) for f in frames])
-        m = sift_matches(gray, pairs, cfg.sift_features, cfg.match_ratio,
-                         cfg.match_min_spacing_px)
+        spacing = scaled_threshold(cfg.match_min_spacing_px, cfg.reference_height,
+                                   frames.shape[1])
+        m = sift_matches(gray, pairs, cfg.sift_features, cfg.match_ratio, spacing)
     else:
         raise ValueError(f"unknown matcher {cfg.matches!r}")
     m.save(root / "matches.npz")

@@ -101,7 +101,8 @@ def cmd_eval(args) -> int:
         log(f"[eval] {v.name}")
         results[v.name] = evaluate_video(v, cfg, args.mode, work / v.name,
                                          device=resolve_device(args.device), log=log,
-                                         baseline=not args.no_baseline)
+                                         baseline=not args.no_baseline,
+                                         occlusion_variants=tuple(args.also_occlusion))
         r = results[v.name]["ompp"]
         log(f"[eval] {v.name}: AJ {r['AJ']:.1f} delta_avg {r['delta_avg']:.1f} OA {r['OA']:.1f}")
     log(f"\nmode {args.mode}, preset {cfg.name}, ablation {args.ablation}, seed {cfg.train.seed}")
@@ -137,6 +138,9 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--videos", default=None, help="comma-separated subset of video names")
     e.add_argument("--ablation", default="full", choices=ABLATIONS)
     e.add_argument("--no-baseline", action="store_true", help="skip the chained-flow rows")
+    e.add_argument("--also-occlusion", nargs="*", default=[], metavar="TEST",
+                   choices=["depth", "cycle", "depth+cycle", "none"],
+                   help="also score these occlusion tests on the same fits")
     common(e)
     return p
 

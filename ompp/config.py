@@ -37,9 +37,9 @@ class PrepConfig:
     """A chain stops at the first frame whose colour differs from the source pixel's by more
     than this (mean absolute RGB difference in [0, 1])."""
     cycle_threshold_px: float = 3.0
-    """Forward-backward error below which a flow vector is kept, at ``cycle_reference_height``."""
-    cycle_reference_height: int = 480
-    """Frame height at which ``cycle_threshold_px`` holds; the threshold scales with height."""
+    """Forward-backward error below which a flow vector is kept, at ``reference_height``."""
+    reference_height: int = 480
+    """Frame height at which the pixel thresholds and spacings hold; they scale with height."""
     depth_prior: Literal["constant"] = "constant"
     """Depth prior. ``constant`` is the weight-free default (learned priors come later)."""
     constant_depth: float = 1.0
@@ -55,7 +55,9 @@ class PrepConfig:
     match_ratio: float = 0.8
     """Lowe's ratio test threshold for SIFT matches."""
     match_min_spacing_px: float = 4.0
-    """Matches of one pair closer than this (in the first frame) are thinned to one."""
+    """Matches of one pair closer than this (in the first frame, at ``reference_height``) are
+    thinned to the best one. The release thins DINOv2 matches to 32 px; for SIFT that cost
+    blackswan 13 AJ points (53.2 -> 40.4), so the weight-free default keeps them dense."""
 
 
 @dataclass(frozen=True)
@@ -209,8 +211,8 @@ class InferenceConfig:
     """Depth-test threshold at evaluation (normalised scene units)."""
     cycle_threshold_px: float = 8.0
     """Cycle test: occluded when the round trip misses the query by more than this, at
-    ``cycle_reference_height``."""
-    cycle_reference_height: int = 480
+    ``reference_height``."""
+    reference_height: int = 480
     """Frame height at which ``cycle_threshold_px`` holds."""
     batch_points: int = 65_536
     """Points mapped at once during inference."""
@@ -241,27 +243,6 @@ class TrackerConfig:
         blob = json.dumps(d, sort_keys=True, default=str).encode()
         return hashlib.sha1(blob).hexdigest()[:12]
 
-    @staticmethod
-    def from_dict(d: dict) -> "TrackerConfig":
-        def build(cls, sub):
-            kwargs = {}
-            for f in dataclasses.fields(cls):
-                if f.name in sub:
-                    v = sub[f.name]
-                    if isinstance(v, list):
-                        v = tuple(tuple(x) if isinstance(x, list) else x for x in v)
-                    kwargs[f.name] = v
-            return cls(**kwargs)
-
-        classes = dict(prep=PrepConfig, grids=GridConfig, deform=DeformConfig,
-                       camera=CameraConfig, depth=DepthConfig, loss=LossConfig,
-                       train=TrainConfig, inference=InferenceConfig)
-        kwargs = {"name": d.get("name", "custom")}
-        for k, cls in classes.items():
-            if k in d:
-                kwargs[k] = build(cls, d[k])
-        return TrackerConfig(**kwargs)
-
 
 def paper() -> TrackerConfig:
     """The authors' release values (22k steps of 96 pairs x 1,024 points, flows up to 16
@@ -270,18 +251,19 @@ def paper() -> TrackerConfig:
 
 
 def cpu() -> TrackerConfig:
-    """Best accuracy within a few minutes on 2 CPU cores (see the issue notes for the
-    measurements behind these choices). Works at a reduced resolution and scales the
-    release's step-based schedules down to the shorter run."""
+    """Best accuracy within a few minutes on 2 CPU cores (measured choices, see the issue
+    notes): frames at most 854 px wide, direct DIS flows up to 8 frames apart chained up to
+    12, 600 steps of 32 pairs x 512 points (larger batches cost less per point on a CPU), the
+    release's step-based schedules scaled to the shorter run, and the cycle occlusion test."""
     return TrackerConfig(
         name="cpu",
-        prep=PrepConfig(max_side=854, flow_max_gap=8, match_max_pairs=200, sift_features=1500),
-        depth=DepthConfig(map_scale=0.3),
-        loss=LossConfig(longterm_schedule=((0, 1.0), (300, 0.1), (600, 0.01)),
-                        longterm_outlier_step=600),
-        train=TrainConfig(iterations=1500, pairs_per_batch=16, points_per_pair=256,
-                          lr_step=1000, lr_gamma=0.33, pair_max_gap=8,
-                          curriculum_every=30, checkpoint_every=250),
+        prep=PrepConfig(max_side=854, flow_max_gap=8, chain_max_gap=12, match_max_pairs=200,
+                        sift_features=1500),
+        loss=LossConfig(longterm_schedule=((0, 1.0), (120, 0.1), (240, 0.01)),
+                        longterm_outlier_step=240),
+        train=TrainConfig(iterations=600, pairs_per_batch=32, points_per_pair=512,
+                          lr_step=400, pair_max_gap=12, curriculum_every=12,
+                          checkpoint_every=100),
         # constant depth gives the depth test no occluder to see; the cycle test does
         inference=InferenceConfig(occlusion="cycle"),
     )
@@ -292,11 +274,12 @@ def tiny() -> TrackerConfig:
     base = cpu()
     return dataclasses.replace(
         base, name="tiny",
-        prep=dataclasses.replace(base.prep, max_side=160, flow_max_gap=3, sift_features=300,
-                                 match_max_pairs=20),
+        prep=dataclasses.replace(base.prep, max_side=160, flow_max_gap=3, chain_max_gap=4,
+                                 sift_features=300, match_max_pairs=20),
         grids=dataclasses.replace(base.grids, spatial_resolutions=(8, 24)),
         train=dataclasses.replace(base.train, iterations=60, pairs_per_batch=8,
-                                  points_per_pair=64, checkpoint_every=0, lr_step=1000),
+                                  points_per_pair=64, checkpoint_every=0, lr_step=1000,
+                                  curriculum_every=10),
     )
 
 

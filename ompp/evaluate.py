@@ -7,6 +7,7 @@ layout of ``../shared/data/tapvid_davis_32f``.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from dataclasses import dataclass
@@ -19,7 +20,8 @@ from ompp.baseline import chain_flow
 from ompp.config import TrackerConfig
 from ompp.errors import OmppInputError
 from ompp.metrics import first_queries, strided_queries, tapvid_metrics, temporal_coherence
-from ompp.pipeline import run_tracker
+from ompp.inference import track
+from ompp.pipeline import run_tracker, to_input, to_working
 
 DATA_ENV = "OMPP_DATA"
 
@@ -79,14 +81,23 @@ def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> dict:
 
 
 def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: str | Path,
-                   device="cpu", log: Callable[[str], None] = print, baseline: bool = True
-                   ) -> dict[str, dict]:
-    """Rows {"ompp": metrics, "chained-flow": metrics} for one annotated video."""
+                   device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
+                   occlusion_variants: tuple[str, ...] = ()) -> dict[str, dict]:
+    """Rows {"ompp": metrics, "chained-flow": metrics} for one annotated video, plus a row
+    "ompp/occ=NAME" per other occlusion test, scored on the same fitted model."""
     video = load_annotated(folder)
     q, gt, gt_occ = sample_queries(video, mode)
     res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log)
     rows = {"ompp": score(video, q, gt, gt_occ, res.tracks, res.occluded, mode)}
     rows["ompp"]["seconds"] = res.seconds["total"]
+    for occ in occlusion_variants:
+        t0 = time.perf_counter()
+        tracks, occluded = track(res.fit.model, to_working(q, res.scene),
+                                 dataclasses.replace(cfg.inference, occlusion=occ))
+        tracks = to_input(tracks, res.scene)
+        tracks[np.arange(len(q)), q[:, 0].astype(int)] = q[:, 1:]
+        rows[f"ompp/occ={occ}"] = score(video, q, gt, gt_occ, tracks, occluded, mode)
+        rows[f"ompp/occ={occ}"]["seconds"] = time.perf_counter() - t0
     if baseline:
         t0 = time.perf_counter()
         from data_prep.video import read_video

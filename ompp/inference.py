@@ -60,7 +60,7 @@ def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
         occluded |= (z - d_dst) / model.depth_scale() > cfg.eps_d
     if "cycle" in cfg.occlusion:
         back, _ = model.lower(model.deform(model.lift(t_dst, xy_dst, d_dst), t_dst, t_src))
-        thr = cfg.cycle_threshold_px * h / cfg.cycle_reference_height
+        thr = cfg.cycle_threshold_px * h / cfg.reference_height
         occluded |= (back - xy).norm(dim=1) > thr
     return xy_dst, occluded
 
