@@ -93,11 +93,12 @@ def test_scene_layout_caching_and_matches(small_scene, small_video, small_cfg, t
     n = small_video.frames.shape[0]
     assert s.n_frames == n and s.size == (96, 72)
     gap = small_cfg.prep.flow_max_gap
-    assert set(s.flow_pairs()) == {(i, j) for i in range(n) for j in range(n)
-                                   if 0 < abs(i - j) <= gap}
+    direct = {(i, j) for i in range(n) for j in range(n) if 0 < abs(i - j) <= gap}
+    assert direct <= set(s.flow_pairs())
+    assert max(abs(i - j) for i, j in s.flow_pairs()) == small_cfg.prep.chain_max_gap
     f = s.flow(0, 1)
     assert isinstance(f, np.memmap) and f.shape == (72, 96, 2)
-    assert s.mask(0, 1).dtype == bool and s.counts().max() <= 2 * gap
+    assert s.mask(0, 1).dtype == bool and s.counts().max() <= 2 * small_cfg.prep.chain_max_gap
     m = s.matches()
     assert isinstance(m, Matches) and len(m) > 0
     assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= small_cfg.prep.match_min_gap).all()
