@@ -32,6 +32,7 @@ import numpy as np
 
 from data_prep.flow import (chain_step, colour_consistent, cycle_mask, dis_flow, pixel_grid,
                             scaled_threshold, to_gray)
+from data_prep.depth import motion_depth
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.video import read_video, resize_frames, working_size
 from ompp.config import PrepConfig
@@ -165,7 +166,9 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
     run("flow", flow_key, lambda fp: _compute_flows(root, cfg, fp, log))
     chain_key = flow_key + [c["chain_max_gap"], c["chain_rgb_threshold"]]
     run("chain", chain_key, lambda fp: _chain_flows(root, cfg, log))
-    run("depth", frames_key + [c["depth_prior"], c["constant_depth"]],
+    depth_key = [c[k] for k in ("depth_prior", "constant_depth", "motion_near_depth",
+                                "motion_residual_px", "motion_blur_px")]
+    run("depth", (chain_key if cfg.depth_prior == "motion" else frames_key) + depth_key,
         lambda fp: _compute_depth(root, cfg, log))
     match_key = frames_key + [c[k] for k in ("matches", "match_min_gap", "match_max_pairs",
                                              "sift_features", "match_ratio",
@@ -259,10 +262,19 @@ def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
 
 def _compute_depth(root: Path, cfg: PrepConfig, log: Log) -> None:
     frames = np.load(root / "frames.npy", mmap_mode="r")
-    if cfg.depth_prior != "constant":
+    if cfg.depth_prior == "constant":
+        depth = np.full(frames.shape[:3], cfg.constant_depth, np.float32)
+    elif cfg.depth_prior == "motion":
+        h = frames.shape[1]
+        scene = Scene(root)
+        depth = motion_depth(frames.shape[0], scene.flow, cfg.constant_depth, cfg.motion_near_depth,
+                             scaled_threshold(cfg.motion_residual_px, cfg.reference_height, h),
+                             scaled_threshold(cfg.motion_blur_px, cfg.reference_height, h))
+    else:
         raise ValueError(f"unknown depth prior {cfg.depth_prior!r}")
-    _save_atomic(root / "depth.npy", np.full(frames.shape[:3], cfg.constant_depth, np.float32))
-    log(f"[prep] depth: constant {cfg.constant_depth}")
+    _save_atomic(root / "depth.npy", depth)
+    near = float((depth < cfg.constant_depth - 1e-3).mean())
+    log(f"[prep] depth: {cfg.depth_prior} prior ({100 * near:.0f}% of pixels nearer)")
 
 
 def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:

@@ -40,10 +40,18 @@ class PrepConfig:
     """Forward-backward error below which a flow vector is kept, at ``reference_height``."""
     reference_height: int = 480
     """Frame height at which the pixel thresholds and spacings hold; they scale with height."""
-    depth_prior: Literal["constant"] = "constant"
-    """Depth prior. ``constant`` is the weight-free default (learned priors come later)."""
+    depth_prior: Literal["constant", "motion"] = "constant"
+    """Weight-free depth prior: ``constant``, or ``motion`` (pixels moving unlike the
+    dominant homography are placed nearer; see data_prep/depth.py)."""
     constant_depth: float = 1.0
-    """Depth value of the constant prior, in scene units."""
+    """Depth of the constant prior, and of the dominant motion layer of the motion prior."""
+    motion_near_depth: float = 0.7
+    """Motion prior: depth given to pixels that move unlike the dominant motion."""
+    motion_residual_px: float = 3.0
+    """Motion prior: departure from the dominant homography (at ``reference_height``) that
+    marks a pixel as moving on its own; also the RANSAC threshold."""
+    motion_blur_px: float = 8.0
+    """Motion prior: Gaussian smoothing of the moving-layer mask (at ``reference_height``)."""
     matches: Literal["sift", "none"] = "sift"
     """Long-term matches: ``sift`` (weight-free) or ``none``."""
     match_min_gap: int = 10
