@@ -22,6 +22,7 @@ def dominant_motion_residual(flow: np.ndarray, step: int, ransac_px: float) -> n
     """(H, W) distance between each pixel's flow target and the dominant homography's."""
     h, w = flow.shape[:2]
     grid = pixel_grid(h, w)
+    step = max(1, min(step, min(h, w) // 4))  # at least 16 samples for RANSAC
     src = grid[::step, ::step].reshape(-1, 2)
     dst = (grid + flow)[::step, ::step].reshape(-1, 2)
     hom, _ = cv2.findHomography(src, dst, cv2.RANSAC, ransac_px)

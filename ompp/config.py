@@ -261,12 +261,13 @@ def paper() -> TrackerConfig:
 def cpu() -> TrackerConfig:
     """Best accuracy within a few minutes on 2 CPU cores (measured choices, see the issue
     notes): frames at most 854 px wide, direct DIS flows up to 8 frames apart chained up to
-    12, 600 steps of 32 pairs x 512 points (larger batches cost less per point on a CPU), the
-    release's step-based schedules scaled to the shorter run, and the cycle occlusion test."""
+    12, the weight-free motion-layer depth prior, 600 steps of 32 pairs x 512 points (larger
+    batches cost less per point on a CPU), the release's step-based schedules scaled to the
+    shorter run, and the cycle occlusion test."""
     return TrackerConfig(
         name="cpu",
         prep=PrepConfig(max_side=854, flow_max_gap=8, chain_max_gap=12, match_max_pairs=200,
-                        sift_features=1500),
+                        sift_features=1500, depth_prior="motion"),
         loss=LossConfig(longterm_schedule=((0, 1.0), (120, 0.1), (240, 0.01)),
                         longterm_outlier_step=240),
         train=TrainConfig(iterations=600, pairs_per_batch=32, points_per_pair=512,

@@ -23,3 +23,9 @@ def test_motion_depth_puts_the_moving_layer_nearer():
     assert d.shape == (3, 60, 80) and d.dtype == np.float32
     assert np.allclose(d[:, :10], 1.0) and np.allclose(d[:, 28:32, 28:32], 0.7, atol=1e-3)
     assert ((d >= 0.7 - 1e-6) & (d <= 1.0 + 1e-6)).all()
+
+
+def test_tiny_frames_still_get_a_prior():
+    f = np.full((6, 5, 2), 1.0, np.float32)
+    d = motion_depth(2, lambda i, j: f, 1.0, 0.7, 1.0, 1.0)
+    assert np.allclose(d, 1.0)
