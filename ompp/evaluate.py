@@ -16,12 +16,12 @@ from typing import Callable
 
 import numpy as np
 
+from data_prep.video import read_video
 from ompp.baseline import chain_flow
 from ompp.config import TrackerConfig
 from ompp.errors import OmppInputError
 from ompp.metrics import first_queries, strided_queries, tapvid_metrics, temporal_coherence
-from ompp.inference import track
-from ompp.pipeline import run_tracker, to_input, to_working
+from ompp.pipeline import run_tracker, track_input
 
 DATA_ENV = "OMPP_DATA"
 
@@ -92,15 +92,12 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
     rows["ompp"]["seconds"] = res.seconds["total"]
     for occ in occlusion_variants:
         t0 = time.perf_counter()
-        tracks, occluded = track(res.fit.model, to_working(q, res.scene),
-                                 dataclasses.replace(cfg.inference, occlusion=occ))
-        tracks = to_input(tracks, res.scene)
-        tracks[np.arange(len(q)), q[:, 0].astype(int)] = q[:, 1:]
+        tracks, occluded = track_input(res.fit.model, res.scene, q,
+                                       dataclasses.replace(cfg.inference, occlusion=occ))
         rows[f"ompp/occ={occ}"] = score(video, q, gt, gt_occ, tracks, occluded, mode)
         rows[f"ompp/occ={occ}"]["seconds"] = time.perf_counter() - t0
     if baseline:
         t0 = time.perf_counter()
-        from data_prep.video import read_video
         bt, bo = chain_flow(read_video(video.frames_dir), q)
         rows["chained-flow"] = score(video, q, gt, gt_occ, bt, bo, mode)
         rows["chained-flow"]["seconds"] = time.perf_counter() - t0

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from data_prep.flow import scaled_threshold
 from ompp.config import InferenceConfig
 from ompp.errors import OmppInputError
 from ompp.model import TrackerModel
@@ -60,7 +61,7 @@ def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
         occluded |= (z - d_dst) / model.depth_scale() > cfg.eps_d
     if "cycle" in cfg.occlusion:
         back, _ = model.lower(model.deform(model.lift(t_dst, xy_dst, d_dst), t_dst, t_src))
-        thr = cfg.cycle_threshold_px * h / cfg.reference_height
+        thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, h)
         occluded |= (back - xy).norm(dim=1) > thr
     return xy_dst, occluded
 

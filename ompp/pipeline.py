@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from data_prep.scene import Scene, prepare_scene
-from ompp.config import TrackerConfig
+from ompp.config import InferenceConfig, TrackerConfig
 from ompp.inference import track, validate_queries
 from ompp.training import FitResult, fit
 
@@ -41,6 +41,17 @@ def to_input(tracks: np.ndarray, scene: Scene) -> np.ndarray:
     return (tracks * np.array([sx, sy], np.float32)).astype(np.float32)
 
 
+def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Track (Q, 3) queries given in input pixels; tracks come back in input pixels."""
+    tracks, occ = track(model, to_working(queries, scene), cfg)
+    tracks = to_input(tracks, scene)
+    # the query frame keeps the exact query position (no round-off from the rescaling)
+    q = np.asarray(queries)
+    tracks[np.arange(len(q)), q[:, 0].astype(int)] = q[:, 1:]
+    return tracks, occ
+
+
 def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str | Path,
                 device: torch.device | str = "cpu", log: Callable[[str], None] = print,
                 on_step=None) -> TrackResult:
@@ -54,11 +65,7 @@ def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str |
     validate_queries(queries, scene.n_frames, wi, hi)
     result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step)
     t2 = time.perf_counter()
-    tracks, occ = track(result.model, to_working(queries, scene), cfg.inference)
-    tracks = to_input(tracks, scene)
-    # the query frame keeps the exact query position (no round-off from the rescaling)
-    rows = np.arange(len(queries))
-    tracks[rows, np.asarray(queries)[:, 0].astype(int)] = np.asarray(queries)[:, 1:]
+    tracks, occ = track_input(result.model, scene, queries, cfg.inference)
     t3 = time.perf_counter()
     seconds = dict(prep=t1 - t0, fit=t2 - t1, track=t3 - t2, total=t3 - t0)
     log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"

@@ -37,7 +37,7 @@ def test_fit_resumes_from_checkpoint(small_scene, small_cfg, tmp_path):
     cfg = short(small_cfg, 40)
     full = fit(small_scene, cfg, tmp_path / "a", log=lambda m: None)
     part = fit(small_scene, short(small_cfg, 40), tmp_path / "b", log=lambda m: None)
-    # a run that stopped at step 20 (last checkpoint) picks up there
+    # a finished run leaves its last checkpoint; rerunning loads it instead of refitting
     ck = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
     assert ck["step"] == 40
     logs = []
