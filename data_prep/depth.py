@@ -3,9 +3,19 @@
 - ``constant``: every pixel at the same depth.
 - ``motion``: a pseudo-depth from motion layers. Each frame's flow to its neighbour is
   explained by one homography (the dominant, usually background, motion, fitted with
-  RANSAC); pixels whose flow departs from it are taken as an independently moving layer and
-  placed nearer the camera. Foreground subjects are usually both, and separating them from
-  the background in depth lets the deformation carry them without colliding.
+  RANSAC) and optionally by one epipolar geometry (a RANSAC fundamental matrix). Pixels
+  whose flow departs from the homography are placed nearer the camera; with the epipolar
+  test, those that also depart from the epipolar geometry (an independently moving layer)
+  are placed nearer still. Foreground subjects are usually independently moving, and
+  separating them from the background in depth lets the deformation carry them: a bijection
+  cannot move a region against the background on both of its sides at one depth.
+
+  Why the epipolar test: a homography explains a rotating camera or a planar scene, but a
+  translating camera gives static scenery parallax (a near wall and far houses move
+  differently), which the homography alone puts in the subject's layer; the epipolar
+  geometry accepts parallax. Two frames cannot tell parallax from an object moving along
+  the epipolar lines (nor is the fundamental matrix well posed for a rotating camera), so
+  such pixels keep the middle layer rather than being sent back to the far one.
 """
 
 from __future__ import annotations
@@ -32,15 +42,56 @@ def dominant_motion_residual(flow: np.ndarray, step: int, ransac_px: float) -> n
     return np.linalg.norm(grid + flow - pred, axis=-1).astype(np.float32)
 
 
+def epipolar_residual(flow: np.ndarray, valid: np.ndarray | None, step: int, ransac_px: float
+                      ) -> np.ndarray:
+    """(H, W) Sampson distance (pixels) of each flow vector to the dominant epipolar geometry,
+    a fundamental matrix fitted by RANSAC to every ``step``-th pixel where ``valid`` (H, W)
+    holds. Infinite everywhere when no fundamental matrix can be fitted."""
+    h, w = flow.shape[:2]
+    grid = pixel_grid(h, w)
+    step = max(1, min(step, min(h, w) // 4))
+    src = grid[::step, ::step].reshape(-1, 2)
+    dst = (grid + flow)[::step, ::step].reshape(-1, 2)
+    if valid is not None:
+        keep = np.asarray(valid, bool)[::step, ::step].ravel()
+        src, dst = src[keep], dst[keep]
+    fm = None
+    if len(src) >= 8:
+        fm, _ = cv2.findFundamentalMat(src, dst, cv2.FM_RANSAC, ransac_px, 0.999)
+    if fm is None or fm.shape[0] < 3:
+        return np.full((h, w), np.inf, np.float32)
+    fm = fm[:3].astype(np.float64)
+    ones = np.ones((h * w, 1))
+    x1 = np.concatenate([grid.reshape(-1, 2), ones], 1)
+    x2 = np.concatenate([(grid + flow).reshape(-1, 2), ones], 1)
+    l2, l1 = x1 @ fm.T, x2 @ fm  # epipolar lines in frame 2 and frame 1
+    num = np.abs((x2 * l2).sum(1))
+    den = np.sqrt(l2[:, 0] ** 2 + l2[:, 1] ** 2 + l1[:, 0] ** 2 + l1[:, 1] ** 2)
+    return (num / np.maximum(den, 1e-12)).reshape(h, w).astype(np.float32)
+
+
 def motion_depth(n_frames: int, flow: Callable[[int, int], np.ndarray], far: float, near: float,
-                 residual_px: float, blur_px: float, step: int = 8) -> np.ndarray:
-    """(T, H, W) float32 pseudo-depth: ``far`` for the dominant motion, down to ``near`` where
-    the flow departs from it by more than ``residual_px`` (smoothed by ``blur_px``)."""
+                 residual_px: float, blur_px: float, step: int = 8,
+                 epipolar_px: float = 0.0, independent: float | None = None,
+                 mask: Callable[[int, int], np.ndarray] | None = None) -> np.ndarray:
+    """(T, H, W) float32 pseudo-depth from motion layers, smoothed by ``blur_px``.
+
+    ``far`` for the dominant homography, ``near`` where the flow departs from it by more than
+    ``residual_px``. With the epipolar test (``epipolar_px`` > 0), flow that also departs from
+    the dominant epipolar geometry by more than ``epipolar_px`` goes to ``independent``
+    (default ``near``). ``mask(i, j)`` gives the reliable flow pixels for that RANSAC."""
+    independent = near if independent is None else independent
     out = []
+    k = int(2 * round(blur_px) + 1)
     for i in range(n_frames):
-        f = np.asarray(flow(i, i + 1 if i + 1 < n_frames else i - 1), np.float32)
-        moving = (dominant_motion_residual(f, step, residual_px) > residual_px).astype(np.float32)
-        k = int(2 * round(blur_px) + 1)
-        soft = cv2.GaussianBlur(moving, (k, k), blur_px)
-        out.append(far - (far - near) * soft)
+        j = i + 1 if i + 1 < n_frames else i - 1
+        f = np.asarray(flow(i, j), np.float32)
+        off_plane = dominant_motion_residual(f, step, residual_px) > residual_px
+        if epipolar_px > 0:
+            valid = np.asarray(mask(i, j)) if mask is not None else None
+            off_epi = off_plane & (epipolar_residual(f, valid, step, epipolar_px) > epipolar_px)
+        else:
+            off_epi = np.zeros_like(off_plane)
+        blur = lambda m: cv2.GaussianBlur(m.astype(np.float32), (k, k), blur_px)
+        out.append(far - (far - near) * blur(off_plane) - (near - independent) * blur(off_epi))
     return np.stack(out).astype(np.float32)

@@ -167,7 +167,8 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
     chain_key = flow_key + [c["chain_max_gap"], c["chain_rgb_threshold"]]
     run("chain", chain_key, lambda fp: _chain_flows(root, cfg, log))
     depth_key = [c[k] for k in ("depth_prior", "constant_depth", "motion_near_depth",
-                                "motion_residual_px", "motion_blur_px")]
+                                "motion_residual_px", "motion_blur_px", "motion_epipolar_px",
+                                "motion_independent_depth")]
     run("depth", (chain_key if cfg.depth_prior == "motion" else frames_key) + depth_key,
         lambda fp: _compute_depth(root, cfg, log))
     match_key = frames_key + [c[k] for k in ("matches", "match_min_gap", "match_max_pairs",
@@ -269,7 +270,10 @@ def _compute_depth(root: Path, cfg: PrepConfig, log: Log) -> None:
         scene = Scene(root)
         depth = motion_depth(frames.shape[0], scene.flow, cfg.constant_depth, cfg.motion_near_depth,
                              scaled_threshold(cfg.motion_residual_px, cfg.reference_height, h),
-                             scaled_threshold(cfg.motion_blur_px, cfg.reference_height, h))
+                             scaled_threshold(cfg.motion_blur_px, cfg.reference_height, h),
+                             epipolar_px=scaled_threshold(cfg.motion_epipolar_px,
+                                                          cfg.reference_height, h),
+                             independent=cfg.motion_independent_depth, mask=scene.mask)
     else:
         raise ValueError(f"unknown depth prior {cfg.depth_prior!r}")
     _save_atomic(root / "depth.npy", depth)

@@ -50,6 +50,13 @@ class PrepConfig:
     motion_residual_px: float = 3.0
     """Motion prior: departure from the dominant homography (at ``reference_height``) that
     marks a pixel as moving on its own; also the RANSAC threshold."""
+    motion_epipolar_px: float = 0.0
+    """Motion prior: flow that departs by more than this (at ``reference_height``) from the
+    dominant epipolar geometry as well as from the homography is moving on its own and goes
+    to ``motion_independent_depth``; parallax of static scenery does not (0: off)."""
+    motion_independent_depth: float = 0.5
+    """Motion prior: depth given to pixels that fit neither the homography nor the epipolar
+    geometry (used when ``motion_epipolar_px`` > 0)."""
     motion_blur_px: float = 8.0
     """Motion prior: Gaussian smoothing of the moving-layer mask (at ``reference_height``)."""
     matches: Literal["sift", "none"] = "sift"
@@ -261,13 +268,13 @@ def paper() -> TrackerConfig:
 def cpu() -> TrackerConfig:
     """Best accuracy within a few minutes on 2 CPU cores (measured choices, see the issue
     notes): frames at most 854 px wide, direct DIS flows up to 8 frames apart chained up to
-    12, the weight-free motion-layer depth prior, 600 steps of 32 pairs x 512 points (larger
+    12, the weight-free three-layer motion depth prior, 600 steps of 32 pairs x 512 points (larger
     batches cost less per point on a CPU), the release's step-based schedules scaled to the
     shorter run, and the cycle occlusion test."""
     return TrackerConfig(
         name="cpu",
         prep=PrepConfig(max_side=854, flow_max_gap=8, chain_max_gap=12, match_max_pairs=200,
-                        sift_features=1500, depth_prior="motion"),
+                        sift_features=1500, depth_prior="motion", motion_epipolar_px=1.5),
         loss=LossConfig(longterm_schedule=((0, 1.0), (120, 0.1), (240, 0.01)),
                         longterm_outlier_step=240),
         train=TrainConfig(iterations=600, pairs_per_batch=32, points_per_pair=512,
