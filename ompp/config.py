@@ -268,18 +268,18 @@ def paper() -> TrackerConfig:
 def cpu() -> TrackerConfig:
     """Best accuracy within a few minutes on 2 CPU cores (measured choices, see the issue
     notes): frames at most 854 px wide, direct DIS flows up to 8 frames apart chained up to
-    12, the weight-free three-layer motion depth prior, 600 steps of 32 pairs x 512 points (larger
+    12, the weight-free three-layer motion depth prior, 1,200 steps of 32 pairs x 512 points (larger
     batches cost less per point on a CPU), the release's step-based schedules scaled to the
     shorter run, and the cycle occlusion test."""
     return TrackerConfig(
         name="cpu",
         prep=PrepConfig(max_side=854, flow_max_gap=8, chain_max_gap=12, match_max_pairs=200,
                         sift_features=1500, depth_prior="motion", motion_epipolar_px=1.5),
-        loss=LossConfig(longterm_schedule=((0, 1.0), (120, 0.1), (240, 0.01)),
-                        longterm_outlier_step=240),
-        train=TrainConfig(iterations=600, pairs_per_batch=32, points_per_pair=512,
-                          lr_step=400, pair_max_gap=12, curriculum_every=12,
-                          checkpoint_every=100),
+        loss=LossConfig(longterm_schedule=((0, 1.0), (240, 0.1), (480, 0.01)),
+                        longterm_outlier_step=480),
+        train=TrainConfig(iterations=1200, pairs_per_batch=32, points_per_pair=512,
+                          lr_step=800, pair_max_gap=12, curriculum_every=12,
+                          checkpoint_every=200),
         # constant depth gives the depth test no occluder to see; the cycle test does
         inference=InferenceConfig(occlusion="cycle"),
     )
