@@ -45,13 +45,21 @@ def _fingerprint(obj) -> str:
 
 
 def source_fingerprint(source: str | Path | np.ndarray) -> str:
-    """Identity of the input: content hash for arrays, names/sizes/mtimes for files."""
+    """Identity of the input: a hash of its content (the array, or the names and bytes of
+    the files). Content rather than paths or times, so that a copied or re-mounted video
+    keeps its caches and an edited one loses them."""
+    h = hashlib.sha1()
     if isinstance(source, np.ndarray):
-        return hashlib.sha1(np.ascontiguousarray(source).tobytes()).hexdigest()[:12]
+        h.update(np.ascontiguousarray(source).tobytes())
+        return h.hexdigest()[:12]
     p = Path(source).resolve()
-    files = sorted(p.iterdir()) if p.is_dir() else [p]
-    return _fingerprint([str(p)] + [(f.name, f.stat().st_size, f.stat().st_mtime_ns)
-                                    for f in files if f.is_file()])
+    files = sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
+    for f in files:
+        h.update(f.name.encode() + b"\0")
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 22), b""):
+                h.update(chunk)
+    return h.hexdigest()[:12]
 
 
 def _save_atomic(path: Path, arr: np.ndarray) -> None:

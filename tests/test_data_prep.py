@@ -4,7 +4,7 @@ import pytest
 
 from data_prep.flow import cycle_error, cycle_mask, dis_flow, scaled_threshold, to_gray
 from data_prep.matches import Matches, long_range_pairs, mutual_ratio_matches, thin_by_spacing
-from data_prep.scene import Scene, prepare_scene
+from data_prep.scene import Scene, prepare_scene, source_fingerprint
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import read_video, working_size
 from ompp.errors import OmppInputError
@@ -132,3 +132,17 @@ def test_chained_flows_extend_the_gap(tmp_path):
     assert np.abs(np.median(f[10:-10, 10:50][inner], axis=0) - [6, 0]).max() < 0.3
     assert not m[:, -4:].any()  # chains that leave the frame are dropped
     assert s.counts()[0].max() == 3
+
+
+def test_source_fingerprint_follows_content_not_place(small_video, tmp_path):
+    import shutil
+    a = small_video.save(tmp_path / "a") / "frames"
+    b = tmp_path / "copy" / "frames"
+    shutil.copytree(a, b)  # a new path and new modification times
+    assert source_fingerprint(a) == source_fingerprint(b)
+    first = sorted(b.iterdir())[0]
+    img = cv2.imread(str(first))
+    img[0, 0] = 255 - img[0, 0]
+    cv2.imwrite(str(first), img)
+    assert source_fingerprint(a) != source_fingerprint(b)
+    assert source_fingerprint(small_video.frames) != source_fingerprint(small_video.frames[1:])
