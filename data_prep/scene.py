@@ -34,7 +34,7 @@ from data_prep.flow import (chain_step, colour_consistent, cycle_mask, dis_flow,
                             scaled_threshold, to_gray)
 from data_prep.depth import motion_depth
 from data_prep.matches import Matches, long_range_pairs, sift_matches
-from data_prep.video import read_video, resize_frames, working_size
+from data_prep.video import existing_input, read_video, resize_frames, working_size
 from ompp.config import PrepConfig
 
 Log = Callable[[str], None]
@@ -52,7 +52,7 @@ def source_fingerprint(source: str | Path | np.ndarray) -> str:
     if isinstance(source, np.ndarray):
         h.update(np.ascontiguousarray(source).tobytes())
         return h.hexdigest()[:12]
-    p = Path(source).resolve()
+    p = existing_input(source).resolve()
     files = sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
     for f in files:
         h.update(f.name.encode() + b"\0")

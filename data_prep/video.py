@@ -13,16 +13,22 @@ VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v"}
 FRAME_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp"}
 
 
+def existing_input(path: str | Path) -> Path:
+    """``path`` as a Path, or OmppInputError when nothing is there."""
+    p = Path(path)
+    if not p.exists():
+        raise OmppInputError(f"input {str(p)!r} does not exist: expected a video file or a "
+                             "folder of frames")
+    return p
+
+
 def read_video(path: str | Path) -> np.ndarray:
     """All frames of a video file or frame folder as (T, H, W, 3) uint8 RGB.
 
     Raises OmppInputError naming the problem: missing path, unreadable file, empty folder,
     frames of different sizes, fewer than 2 frames.
     """
-    p = Path(path)
-    if not p.exists():
-        raise OmppInputError(f"input {str(p)!r} does not exist: expected a video file or a "
-                             "folder of frames")
+    p = existing_input(path)
     frames = _read_folder(p) if p.is_dir() else _read_file(p)
     if len(frames) < 2:
         raise OmppInputError(f"input {str(p)!r} has {len(frames)} frame(s): tracking needs at "
