@@ -19,10 +19,22 @@ def to_gray(frame: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
 
 
-def dis_flow(gray_a: np.ndarray, gray_b: np.ndarray, preset: str = "medium") -> np.ndarray:
-    """DIS flow from a to b (uint8 grayscale), (H, W, 2) float32."""
+def dis_flow(gray_a: np.ndarray, gray_b: np.ndarray, preset: str = "medium",
+             min_height: int = 0) -> np.ndarray:
+    """DIS flow from a to b (uint8 grayscale), (H, W, 2) float32 in pixels of a.
+
+    Frames lower than ``min_height`` are upscaled to it for the estimate and the flow is
+    scaled back: DIS matches patches of a fixed size in pixels, so on small frames a patch
+    spans a large part of an object and blurs its motion boundary."""
     dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
-    return dis.calc(gray_a, gray_b, None)
+    h, w = gray_a.shape[:2]
+    if not min_height or h >= min_height:
+        return dis.calc(gray_a, gray_b, None)
+    s = min_height / h
+    size = (int(round(w * s)), int(min_height))
+    up = [cv2.resize(g, size, interpolation=cv2.INTER_CUBIC) for g in (gray_a, gray_b)]
+    flow = dis.calc(up[0], up[1], None)
+    return (cv2.resize(flow, (w, h), interpolation=cv2.INTER_AREA) / s).astype(np.float32)
 
 
 def warp_sample(field: np.ndarray, xy: np.ndarray) -> np.ndarray:

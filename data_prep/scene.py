@@ -170,7 +170,8 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
 
     run("frames", frames_key, lambda fp: do_frames())
     flow_key = frames_key + [c[k] for k in ("flow_method", "dis_preset", "flow_max_gap",
-                                            "cycle_threshold_px", "reference_height")]
+                                            "cycle_threshold_px", "reference_height",
+                                            "flow_min_height")]
     run("flow", flow_key, lambda fp: _compute_flows(root, cfg, fp, log))
     chain_key = flow_key + [c["chain_max_gap"], c["chain_rgb_threshold"]]
     run("chain", chain_key, lambda fp: _chain_flows(root, cfg, log))
@@ -204,8 +205,8 @@ def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log) -> N
         paths = {d: (root / "flows" / f"{a:05d}_{b:05d}.npy", root / "masks" / f"{a:05d}_{b:05d}.npy")
                  for d, (a, b) in (("f", (i, j)), ("b", (j, i)))}
         if not all(p.exists() for ps in paths.values() for p in ps):
-            fwd = dis_flow(gray[i], gray[j], cfg.dis_preset)
-            bwd = dis_flow(gray[j], gray[i], cfg.dis_preset)
+            fwd = dis_flow(gray[i], gray[j], cfg.dis_preset, cfg.flow_min_height)
+            bwd = dis_flow(gray[j], gray[i], cfg.dis_preset, cfg.flow_min_height)
             mf = cycle_mask(fwd, bwd, thr)
             mb = cycle_mask(bwd, fwd, thr)
             for d, fl, m in (("f", fwd, mf), ("b", bwd, mb)):

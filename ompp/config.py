@@ -27,6 +27,9 @@ class PrepConfig:
     """Optical flow estimator. ``dis`` is OpenCV's weight-free DIS flow."""
     dis_preset: Literal["ultrafast", "fast", "medium"] = "medium"
     """OpenCV DIS preset."""
+    flow_min_height: int = 0
+    """DIS runs on frames upscaled to at least this height (0: never); its patches have a
+    fixed size in pixels, so small frames get blurred motion boundaries."""
     flow_max_gap: int = 12
     """Flows are computed for every ordered pair of frames at most this far apart."""
     chain_max_gap: int = 0
@@ -267,14 +270,16 @@ def paper() -> TrackerConfig:
 
 def cpu() -> TrackerConfig:
     """Best accuracy within a few minutes on 2 CPU cores (measured choices, see the issue
-    notes): frames at most 854 px wide, direct DIS flows up to 8 frames apart chained up to
+    notes): frames at most 854 px wide, direct DIS flows (on frames upscaled to at least 480
+    rows) up to 8 frames apart chained up to
     12, the weight-free three-layer motion depth prior, 1,200 steps of 32 pairs x 512 points (larger
     batches cost less per point on a CPU), the release's step-based schedules scaled to the
     shorter run, and the cycle occlusion test."""
     return TrackerConfig(
         name="cpu",
         prep=PrepConfig(max_side=854, flow_max_gap=8, chain_max_gap=12, match_max_pairs=200,
-                        sift_features=1500, depth_prior="motion", motion_epipolar_px=1.5),
+                        sift_features=1500, depth_prior="motion", motion_epipolar_px=1.5,
+                        flow_min_height=480),
         loss=LossConfig(longterm_schedule=((0, 1.0), (240, 0.1), (480, 0.01)),
                         longterm_outlier_step=480),
         train=TrainConfig(iterations=1200, pairs_per_batch=32, points_per_pair=512,
@@ -291,7 +296,7 @@ def tiny() -> TrackerConfig:
     return dataclasses.replace(
         base, name="tiny",
         prep=dataclasses.replace(base.prep, max_side=160, flow_max_gap=3, chain_max_gap=4,
-                                 sift_features=300, match_max_pairs=20),
+                                 sift_features=300, match_max_pairs=20, flow_min_height=0),
         grids=dataclasses.replace(base.grids, spatial_resolutions=(8, 24)),
         train=dataclasses.replace(base.train, iterations=60, pairs_per_batch=8,
                                   points_per_pair=64, checkpoint_every=0, lr_step=1000,

@@ -30,6 +30,15 @@ def test_dis_recovers_a_translation(small_video):
     assert np.abs(np.median(inner.reshape(-1, 2), axis=0) - [2, 1]).max() < 0.3
 
 
+def test_upscaled_dis_reports_flow_in_pixels_of_the_input(small_video):
+    a = to_gray(small_video.frames[0])
+    shifted = np.roll(a, (1, 2), axis=(0, 1))
+    f = dis_flow(a, shifted, "medium", min_height=2 * a.shape[0])
+    assert f.shape == a.shape + (2,) and f.dtype == np.float32
+    inner = f[10:-10, 10:-10]
+    assert np.abs(np.median(inner.reshape(-1, 2), axis=0) - [2, 1]).max() < 0.3
+
+
 def test_synthetic_video_is_seeded_and_has_occlusions():
     spec = SyntheticSpec(width=64, height=48, n_frames=10, n_tracks=40, seed=1)
     a, b = make_video(spec), make_video(spec)
