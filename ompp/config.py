@@ -17,6 +17,33 @@ from ompp.errors import OmppInputError
 
 
 @dataclass(frozen=True)
+class MatchFilterConfig:
+    """The paper's filters for long-term matches between dense feature maps (appendix B;
+    ``data_prep/match_filters.py``). Positions and radii are in feature-map patches."""
+
+    mutual_min_cos: float = 0.75
+    """theta_m: a mutual-maximum match needs a cosine above this."""
+    background_theta: float = 0.55
+    """theta_s: patches of the same frame above this cosine count as similar ..."""
+    background_max_similar: int = 100
+    """N_s: ... and a patch with this many similar ones or more is background."""
+    local_radius: int = 5
+    """The local noise filter sums cosines over a (2 r + 1)^2 window (release 11 x 11)."""
+    local_low: float = 30.0
+    """theta_l: summed local similarity must exceed this (noise below) ..."""
+    local_high: float = 100.0
+    """... and stay below this (flat, featureless texture above)."""
+    sparsity_neighbours: int = 2
+    """A match is kept only if this many nearest other matches ..."""
+    sparsity_radius: float = 4.0
+    """... lie within this many patches per axis in both frames ..."""
+    sparsity_rounds: int = 2
+    """... applied this many times."""
+    min_spacing_px: float = 32.0
+    """Surviving matches are thinned to this spacing (pixels at ``reference_height``)."""
+
+
+@dataclass(frozen=True)
 class PrepConfig:
     """Turning a video into the inputs of the optimisation (``data_prep``)."""
 
@@ -72,6 +99,8 @@ class PrepConfig:
     """Keypoints per frame for SIFT matching."""
     match_ratio: float = 0.8
     """Lowe's ratio test threshold for SIFT matches."""
+    match_filters: MatchFilterConfig = field(default_factory=MatchFilterConfig)
+    """Thresholds of the paper's filters for matches between dense feature maps."""
     match_min_spacing_px: float = 4.0
     """Matches of one pair closer than this (in the first frame, at ``reference_height``) are
     thinned to the best one. The release thins DINOv2 matches to 32 px; for SIFT that cost

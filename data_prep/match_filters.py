@@ -1,0 +1,124 @@
+"""The paper's filters for long-term matches between dense feature maps (appendix B).
+
+Every function is pure and works on one or two feature maps ``(h, w, C)`` of one frame each
+(DINOv2 patch tokens, or a weight-free dense descriptor), with positions as patch
+coordinates ``(x, y)`` (column, row). Features need not be normalised; similarities are
+cosines. Thresholds come from ``MatchFilterConfig``; the release's values are its defaults.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ompp.errors import OmppInputError
+
+
+def _check_map(feat: np.ndarray, name: str = "feature map") -> np.ndarray:
+    f = np.asarray(feat, np.float32)
+    if f.ndim != 3 or f.shape[0] < 1 or f.shape[1] < 1:
+        raise OmppInputError(f"expected a {name} of shape (h, w, C); got {f.shape}")
+    return f
+
+
+def normalise(feat: np.ndarray) -> np.ndarray:
+    """(h, w, C) -> the same with unit-length feature vectors (zero vectors stay zero)."""
+    f = _check_map(feat)
+    n = np.linalg.norm(f, axis=-1, keepdims=True)
+    return f / np.maximum(n, 1e-12)
+
+
+def patch_xy(flat: np.ndarray, width: int) -> np.ndarray:
+    """Flat patch indices (N,) of a map ``width`` patches wide -> (N, 2) float32 (x, y)."""
+    flat = np.asarray(flat)
+    return np.stack([flat % width, flat // width], 1).astype(np.float32)
+
+
+def mutual_max_matches(feat_a: np.ndarray, feat_b: np.ndarray, min_cos: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mutual maximum: patch p of a and q of b match when q is p's most similar patch in b,
+    p is q's in a, and their cosine exceeds ``min_cos`` (theta_m, 0.75).
+
+    Returns xy_a (N, 2), xy_b (N, 2) patch coordinates and their cosines (N,)."""
+    a, b = normalise(feat_a), normalise(feat_b)
+    wa, wb = a.shape[1], b.shape[1]
+    fa, fb = a.reshape(-1, a.shape[-1]), b.reshape(-1, b.shape[-1])
+    if fa.shape[1] != fb.shape[1]:
+        raise OmppInputError(f"feature maps have {fa.shape[1]} and {fb.shape[1]} channels: "
+                             "expected the same")
+    sim = fa @ fb.T
+    best_b = sim.argmax(1)
+    best_a = sim.argmax(0)
+    ia = np.flatnonzero(best_a[best_b] == np.arange(len(fa)))
+    ib = best_b[ia]
+    cos = sim[ia, ib]
+    keep = cos > min_cos
+    return patch_xy(ia[keep], wa), patch_xy(ib[keep], wb), cos[keep].astype(np.float32)
+
+
+def background_mask(feat: np.ndarray, theta_s: float, n_s: int) -> np.ndarray:
+    """(h, w) bool, True where a patch is distinctive: fewer than ``n_s`` other patches of
+    its own map have a cosine above ``theta_s`` with it (the release: 0.55, 100). Sky, water
+    and other repeated background fail."""
+    f = normalise(feat)
+    h, w, c = f.shape
+    flat = f.reshape(-1, c)
+    similar = (flat @ flat.T > theta_s).sum(1) - (np.linalg.norm(flat, axis=1) > 0)
+    return (similar < n_s).reshape(h, w)
+
+
+def local_similarity(feat: np.ndarray, radius: int) -> np.ndarray:
+    """(h, w) float32: summed cosine between each patch and every patch of its
+    (2 radius + 1)^2 window, itself included; the window stops at the map's border."""
+    f = normalise(feat)
+    h, w, _ = f.shape
+    out = np.zeros((h, w), np.float32)
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            ys, yd = slice(max(0, dy), h + min(0, dy)), slice(max(0, -dy), h + min(0, -dy))
+            xs, xd = slice(max(0, dx), w + min(0, dx)), slice(max(0, -dx), w + min(0, -dx))
+            out[yd, xd] += (f[yd, xd] * f[ys, xs]).sum(-1)
+    return out
+
+
+def local_noise_mask(feat: np.ndarray, radius: int, low: float, high: float) -> np.ndarray:
+    """(h, w) bool, True where the summed local similarity lies in (``low``, ``high``): a
+    patch unlike its neighbourhood is noise, one equal to all of it is flat texture (the
+    release: an 11 x 11 window, radius 5, and (30, 100))."""
+    s = local_similarity(feat, radius)
+    return (s > low) & (s < high)
+
+
+def sample_mask(mask: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N,) bool: ``mask`` (h, w) at the nearest cell of each (x, y); False off the map."""
+    m = np.asarray(mask, bool)
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    x, y = np.round(xy[:, 0]).astype(int), np.round(xy[:, 1]).astype(int)
+    inside = (x >= 0) & (x < m.shape[1]) & (y >= 0) & (y < m.shape[0])
+    out = np.zeros(len(xy), bool)
+    out[inside] = m[y[inside], x[inside]]
+    return out
+
+
+def sparsity_filter(xy_a: np.ndarray, xy_b: np.ndarray, neighbours: int, radius: float,
+                    rounds: int) -> np.ndarray:
+    """(N,) bool: keep a match whose ``neighbours`` nearest other matches all lie within
+    ``radius`` (per axis) of it in both frames; repeated ``rounds`` times on the survivors
+    (the release: 2 neighbours, 4 patches, twice). Isolated matches are usually wrong."""
+    xy_a, xy_b = np.asarray(xy_a, np.float64), np.asarray(xy_b, np.float64)
+    if xy_a.shape != xy_b.shape or xy_a.ndim != 2 or xy_a.shape[1] != 2:
+        raise OmppInputError(f"expected two (N, 2) position arrays; got {xy_a.shape} and "
+                             f"{xy_b.shape}")
+    keep = np.ones(len(xy_a), bool)
+    for _ in range(rounds):
+        idx = np.flatnonzero(keep)
+        if len(idx) <= neighbours:
+            keep[:] = False
+            break
+        a, b = xy_a[idx], xy_b[idx]
+        d = np.linalg.norm(a[:, None] - a[None], axis=-1)
+        np.fill_diagonal(d, np.inf)
+        near = np.argsort(d, axis=1)[:, :neighbours]
+        ok_a = (np.abs(a[near] - a[:, None]) <= radius).all(axis=(1, 2))
+        ok_b = (np.abs(b[near] - b[:, None]) <= radius).all(axis=(1, 2))
+        keep[idx[~(ok_a & ok_b)]] = False
+    return keep

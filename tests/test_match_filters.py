@@ -1,0 +1,92 @@
+"""Each long-term match filter on constructed feature maps whose survivors are known."""
+
+import numpy as np
+import pytest
+
+from data_prep.match_filters import (background_mask, local_noise_mask, local_similarity,
+                                     mutual_max_matches, sample_mask, sparsity_filter)
+from ompp.config import MatchFilterConfig
+from ompp.errors import OmppInputError
+
+CFG = MatchFilterConfig()
+
+
+def one_hot_map(h, w, c, offset=0):
+    f = np.zeros((h, w, c), np.float32)
+    for k in range(h * w):
+        f[k // w, k % w, offset + k] = 1.0
+    return f
+
+
+def test_mutual_max_keeps_exact_correspondences_only():
+    a = one_hot_map(3, 4, 20)
+    b = np.roll(a, 1, axis=1)           # every patch moves one column right ...
+    b[:, 0] = 0
+    b[0, 0, 12] = 1.0                   # ... the wrapped-around column gets new features
+    b[1, 0, 13] = 1.0
+    b[2, 0, 14] = 1.0
+    b[1, 2] = 0.7 * a[1, 1] + np.sqrt(1 - 0.49) * np.eye(20, dtype=np.float32)[15]  # cos 0.7
+    xa, xb, cos = mutual_max_matches(a, b, CFG.mutual_min_cos)
+    got = {(tuple(p), tuple(q)) for p, q in zip(xa.astype(int), xb.astype(int))}
+    want = {((x, y), (x + 1, y)) for y in range(3) for x in range(3) if (x, y) != (1, 1)}
+    assert got == want
+    assert np.allclose(cos, 1.0)
+    assert len(mutual_max_matches(a, b, 0.6)[0]) == len(want) + 1  # the 0.7 match
+
+
+def test_mutual_max_rejects_maps_with_different_channels():
+    with pytest.raises(OmppInputError, match="channels"):
+        mutual_max_matches(np.ones((2, 2, 3)), np.ones((2, 2, 4)), 0.75)
+
+
+def test_background_filter_counts_similar_patches():
+    h, w = 15, 15                       # 225 patches
+    f = one_hot_map(h, w, h * w + 1)
+    sky = np.zeros(h * w + 1, np.float32)
+    sky[-1] = 1.0
+    f.reshape(-1, h * w + 1)[:101] = sky   # 101 identical patches: 100 similar others each
+    m = background_mask(f, CFG.background_theta, CFG.background_max_similar)
+    assert not m.reshape(-1)[:101].any() and m.reshape(-1)[101:].all()
+    f.reshape(-1, h * w + 1)[100] = np.eye(h * w + 1, dtype=np.float32)[100]  # now 100: 99 others
+    m = background_mask(f, CFG.background_theta, CFG.background_max_similar)
+    assert m.all()
+
+
+def test_local_similarity_by_hand_and_noise_filter():
+    flat = np.ones((20, 20, 8), np.float32)
+    s = local_similarity(flat, radius=5)
+    assert s[10, 10] == pytest.approx(121) and s[0, 0] == pytest.approx(36)
+    assert s[0, 10] == pytest.approx(66)   # 6 rows x 11 columns
+    m = local_noise_mask(flat, CFG.local_radius, CFG.local_low, CFG.local_high)
+    assert not m[10, 10] and m[0, 0] and m[0, 10]   # flat interior rejected, 36 and 66 kept
+    noise = one_hot_map(12, 12, 144)               # unlike every neighbour: sum 1
+    assert not local_noise_mask(noise, CFG.local_radius, CFG.local_low, CFG.local_high).any()
+
+
+def test_sparsity_filter_drops_isolated_and_inconsistent_matches():
+    cluster = np.array([[10, 10], [11, 10], [10, 11], [12, 11], [11, 12]], np.float64)
+    xy_a = np.concatenate([cluster, [[40, 40]], [[14, 13]]])
+    xy_b = np.concatenate([cluster + 5, [[45, 45]], [[60, 3]]])  # last: near in a, far in b
+    keep = sparsity_filter(xy_a, xy_b, CFG.sparsity_neighbours, CFG.sparsity_radius,
+                           CFG.sparsity_rounds)
+    assert keep.tolist() == [True] * 5 + [False, False]
+
+
+def test_sparsity_second_round_removes_what_the_first_left_alone():
+    # a chain: 0-1-2 close, 3 reaches back only through 2, 4 is isolated
+    xy = np.array([[0, 0], [1, 0], [2, 0], [6, 0], [30, 0]], np.float64)
+    one = sparsity_filter(xy, xy, 2, 4.0, 1)
+    two = sparsity_filter(xy, xy, 2, 4.0, 2)
+    assert one.tolist() == [True, True, True, False, False]
+    assert two.tolist() == [True, True, True, False, False]
+    # remove point 0: then 1 and 2 have only each other plus 3 (5 away from 1)
+    xy2 = xy[1:]
+    assert sparsity_filter(xy2, xy2, 2, 4.0, 1).tolist() == [False, True, False, False]
+    assert sparsity_filter(xy2, xy2, 2, 4.0, 2).tolist() == [False] * 4
+
+
+def test_sample_mask_is_false_off_the_map():
+    m = np.zeros((3, 4), bool)
+    m[1, 2] = True
+    got = sample_mask(m, np.array([[2.2, 0.9], [0, 0], [5, 1], [-1, 1]]))
+    assert got.tolist() == [True, False, False, False]
