@@ -122,3 +122,45 @@ def sparsity_filter(xy_a: np.ndarray, xy_b: np.ndarray, neighbours: int, radius:
         ok_b = (np.abs(b[near] - b[:, None]) <= radius).all(axis=(1, 2))
         keep[idx[~(ok_a & ok_b)]] = False
     return keep
+
+
+def patch_to_pixel(xy: np.ndarray, map_size: tuple[int, int], frame_size: tuple[int, int]
+                   ) -> np.ndarray:
+    """Patch coordinates (N, 2) of a (w, h) map -> pixel centres (N, 2) in a (W, H) frame."""
+    (w, h), (fw, fh) = map_size, frame_size
+    scale = np.array([fw / w, fh / h], np.float64)
+    return ((np.asarray(xy, np.float64) + 0.5) * scale - 0.5).astype(np.float32)
+
+
+def filtered_matches(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int, int],
+                     cfg, spacing_px: float, valid_a: np.ndarray | None = None,
+                     valid_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The release's chain for one frame pair, in its order: mutual maximum, background and
+    local noise filters in both frames, the sparsity filter, the validity masks (H, W) of
+    the frames when given, and thinning to ``spacing_px``.
+
+    ``cfg`` is a ``MatchFilterConfig``; ``frame_size`` is (W, H) in pixels. Returns matches
+    (N, 4) float32 (x_a, y_a, x_b, y_b) in pixels and their cosines (N,)."""
+    from data_prep.matches import thin_by_spacing
+    xa, xb, cos = mutual_max_matches(feat_a, feat_b, cfg.mutual_min_cos)
+    keep = np.ones(len(cos), bool)
+    for feat, xy in ((feat_a, xa), (feat_b, xb)):
+        keep &= sample_mask(background_mask(feat, cfg.background_theta,
+                                            cfg.background_max_similar), xy)
+        keep &= sample_mask(local_noise_mask(feat, cfg.local_radius, cfg.local_low,
+                                             cfg.local_high), xy)
+    xa, xb, cos = xa[keep], xb[keep], cos[keep]
+    keep = sparsity_filter(xa, xb, cfg.sparsity_neighbours, cfg.sparsity_radius,
+                           cfg.sparsity_rounds)
+    xa, xb, cos = xa[keep], xb[keep], cos[keep]
+    pa = patch_to_pixel(xa, feat_a.shape[1::-1], frame_size)
+    pb = patch_to_pixel(xb, feat_b.shape[1::-1], frame_size)
+    keep = np.ones(len(cos), bool)
+    if valid_a is not None:
+        keep &= sample_mask(valid_a, pa)
+    if valid_b is not None:
+        keep &= sample_mask(valid_b, pb)
+    xy = np.concatenate([pa, pb], 1)[keep]
+    cos = cos[keep]
+    idx = thin_by_spacing(xy, cos, spacing_px)
+    return xy[idx].astype(np.float32), cos[idx].astype(np.float32)

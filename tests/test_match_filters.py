@@ -90,3 +90,36 @@ def test_sample_mask_is_false_off_the_map():
     m[1, 2] = True
     got = sample_mask(m, np.array([[2.2, 0.9], [0, 0], [5, 1], [-1, 1]]))
     assert got.tolist() == [True, False, False, False]
+
+
+def smooth_map(h, w, shift=0):
+    """Features that vary slowly in x and y (neighbour cosines near 1, distant ones low):
+    they pass the local noise filter away from flat extremes and match uniquely."""
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    xs = xs - shift
+    f = np.stack([np.cos(xs * 0.35), np.sin(xs * 0.35), np.cos(ys * 0.35), np.sin(ys * 0.35),
+                  0.3 * np.cos(xs * 0.9), 0.3 * np.sin(xs * 0.9),
+                  0.3 * np.cos(ys * 0.9), 0.3 * np.sin(ys * 0.9)], -1)
+    return f
+
+
+def test_filtered_matches_chain_in_pixels():
+    from data_prep.match_filters import filtered_matches, patch_to_pixel
+    a = smooth_map(12, 16)
+    b = smooth_map(12, 16, shift=2)     # content moves 2 patches right
+    # the columns that leave the frame find only look-alikes (cosine 0.9): theta_m 0.95 drops them
+    cfg = MatchFilterConfig(mutual_min_cos=0.95, local_low=0.0, local_high=1e9,
+                            background_max_similar=1000)
+    xy, cos = filtered_matches(a, b, (160, 120), cfg, spacing_px=0.0)
+    assert len(xy) > 50 and np.allclose(cos, 1.0, atol=1e-5)
+    assert np.allclose(xy[:, 2] - xy[:, 0], 20.0) and np.allclose(xy[:, 3], xy[:, 1])
+    # a validity mask that drops the left half of frame a
+    valid = np.ones((120, 160), bool)
+    valid[:, :80] = False
+    xy2, _ = filtered_matches(a, b, (160, 120), cfg, 0.0, valid_a=valid)
+    assert len(xy2) < len(xy) and (xy2[:, 0] >= 80).all()
+    # thinning keeps one match per 40 px cell of frame a
+    xy3, _ = filtered_matches(a, b, (160, 120), cfg, 40.0)
+    cells = {tuple(c) for c in np.floor(xy3[:, :2] / 40).astype(int)}
+    assert len(cells) == len(xy3)
+    assert np.allclose(patch_to_pixel(np.array([[0, 0]]), (16, 12), (160, 120)), [[4.5, 4.5]])
