@@ -147,8 +147,9 @@ def filtered_matches(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[i
     for feat, xy in ((feat_a, xa), (feat_b, xb)):
         keep &= sample_mask(background_mask(feat, cfg.background_theta,
                                             cfg.background_max_similar), xy)
-        keep &= sample_mask(local_noise_mask(feat, cfg.local_radius, cfg.local_low,
-                                             cfg.local_high), xy)
+        if cfg.local_radius > 0:
+            keep &= sample_mask(local_noise_mask(feat, cfg.local_radius, cfg.local_low,
+                                                 cfg.local_high), xy)
     xa, xb, cos = xa[keep], xb[keep], cos[keep]
     keep = sparsity_filter(xa, xb, cfg.sparsity_neighbours, cfg.sparsity_radius,
                            cfg.sparsity_rounds)

@@ -28,7 +28,8 @@ class MatchFilterConfig:
     background_max_similar: int = 100
     """N_s: ... and a patch with this many similar ones or more is background."""
     local_radius: int = 5
-    """The local noise filter sums cosines over a (2 r + 1)^2 window (release 11 x 11)."""
+    """The local noise filter sums cosines over a (2 r + 1)^2 window (release 11 x 11);
+    0 turns the filter off."""
     local_low: float = 30.0
     """theta_l: summed local similarity must exceed this (noise below) ..."""
     local_high: float = 100.0
@@ -89,8 +90,12 @@ class PrepConfig:
     geometry (used when ``motion_epipolar_px`` > 0)."""
     motion_blur_px: float = 8.0
     """Motion prior: Gaussian smoothing of the moving-layer mask (at ``reference_height``)."""
-    matches: Literal["sift", "none"] = "sift"
-    """Long-term matches: ``sift`` (weight-free) or ``none``."""
+    matches: Literal["sift", "dense-sift", "none"] = "sift"
+    """Long-term matches: ``sift`` (keypoints, mutual nearest neighbours and the ratio
+    test), ``dense-sift`` (a dense SIFT feature map through the paper's DINOv2 filter chain,
+    ``match_filters``), or ``none``."""
+    dense_stride: int = 14
+    """Grid step in pixels of the dense descriptor map (14, DINOv2's patch size)."""
     match_min_gap: int = 10
     """Long-term matches are searched between frames at least this far apart."""
     match_max_pairs: int = 400
@@ -100,7 +105,13 @@ class PrepConfig:
     match_ratio: float = 0.8
     """Lowe's ratio test threshold for SIFT matches."""
     match_filters: MatchFilterConfig = field(default_factory=MatchFilterConfig)
-    """Thresholds of the paper's filters for matches between dense feature maps."""
+    """Thresholds of the paper's filters for matches between DINOv2 feature maps."""
+    dense_filters: MatchFilterConfig = field(
+        default_factory=lambda: MatchFilterConfig(local_radius=0))
+    """The same filters for the dense SIFT maps. Without the local noise filter: its
+    thresholds suit DINOv2 tokens, which vary smoothly between patches, while dense SIFT
+    descriptors of neighbouring cells are nearly orthogonal (summed local cosine about 1 on
+    fine texture), so every match failed it."""
     match_min_spacing_px: float = 4.0
     """Matches of one pair closer than this (in the first frame, at ``reference_height``) are
     thinned to the best one. The release thins DINOv2 matches to 32 px; for SIFT that cost

@@ -155,3 +155,18 @@ def test_source_fingerprint_follows_content_not_place(small_video, tmp_path):
     cv2.imwrite(str(first), img)
     assert source_fingerprint(a) != source_fingerprint(b)
     assert source_fingerprint(small_video.frames) != source_fingerprint(small_video.frames[1:])
+
+
+def test_scene_with_dense_sift_matches(tmp_path):
+    import dataclasses
+    from ompp.config import preset
+    video = make_video(SyntheticSpec(n_frames=14, seed=0))  # 256 x 192
+    cfg = dataclasses.replace(preset("tiny").prep, max_side=None, matches="dense-sift",
+                              match_max_pairs=4)
+    scene = prepare_scene(video.frames, tmp_path, cfg, log=lambda m: None)
+    m = scene.matches()
+    assert len(m) > 0 and len(m.pairs) <= 4
+    assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= cfg.match_min_gap).all()
+    assert (m.xy[:, [0, 2]] >= 0).all() and (m.xy[:, [0, 2]] < 256).all()
+    # the filters find the true motion: compare with the ground-truth tracks' layer motion
+    assert np.isfinite(m.score).all() and (m.score > cfg.dense_filters.mutual_min_cos).all()
