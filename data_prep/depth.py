@@ -28,13 +28,25 @@ import numpy as np
 from data_prep.flow import pixel_grid
 
 
-def dominant_motion_residual(flow: np.ndarray, step: int, ransac_px: float) -> np.ndarray:
-    """(H, W) distance between each pixel's flow target and the dominant homography's."""
+def _ransac_samples(flow: np.ndarray, step: int, valid: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixel grid (H, W, 2) and the (N, 2) sources and flow targets of every ``step``-th
+    pixel (where ``valid`` holds), the sample set both RANSAC fits use."""
     h, w = flow.shape[:2]
     grid = pixel_grid(h, w)
     step = max(1, min(step, min(h, w) // 4))  # at least 16 samples for RANSAC
     src = grid[::step, ::step].reshape(-1, 2)
     dst = (grid + flow)[::step, ::step].reshape(-1, 2)
+    if valid is not None:
+        keep = np.asarray(valid, bool)[::step, ::step].ravel()
+        src, dst = src[keep], dst[keep]
+    return grid, src, dst
+
+
+def dominant_motion_residual(flow: np.ndarray, step: int, ransac_px: float) -> np.ndarray:
+    """(H, W) distance between each pixel's flow target and the dominant homography's."""
+    h, w = flow.shape[:2]
+    grid, src, dst = _ransac_samples(flow, step)
     hom, _ = cv2.findHomography(src, dst, cv2.RANSAC, ransac_px)
     if hom is None:
         return np.zeros((h, w), np.float32)
@@ -48,13 +60,7 @@ def epipolar_residual(flow: np.ndarray, valid: np.ndarray | None, step: int, ran
     a fundamental matrix fitted by RANSAC to every ``step``-th pixel where ``valid`` (H, W)
     holds. Infinite everywhere when no fundamental matrix can be fitted."""
     h, w = flow.shape[:2]
-    grid = pixel_grid(h, w)
-    step = max(1, min(step, min(h, w) // 4))
-    src = grid[::step, ::step].reshape(-1, 2)
-    dst = (grid + flow)[::step, ::step].reshape(-1, 2)
-    if valid is not None:
-        keep = np.asarray(valid, bool)[::step, ::step].ravel()
-        src, dst = src[keep], dst[keep]
+    grid, src, dst = _ransac_samples(flow, step, valid)
     fm = None
     if len(src) >= 8:
         fm, _ = cv2.findFundamentalMat(src, dst, cv2.FM_RANSAC, ransac_px, 0.999)
@@ -83,6 +89,7 @@ def motion_depth(n_frames: int, flow: Callable[[int, int], np.ndarray], far: flo
     independent = near if independent is None else independent
     out = []
     k = int(2 * round(blur_px) + 1)
+    blur = lambda m: cv2.GaussianBlur(m.astype(np.float32), (k, k), blur_px)
     for i in range(n_frames):
         j = i + 1 if i + 1 < n_frames else i - 1
         f = np.asarray(flow(i, j), np.float32)
@@ -92,6 +99,5 @@ def motion_depth(n_frames: int, flow: Callable[[int, int], np.ndarray], far: flo
             off_epi = off_plane & (epipolar_residual(f, valid, step, epipolar_px) > epipolar_px)
         else:
             off_epi = np.zeros_like(off_plane)
-        blur = lambda m: cv2.GaussianBlur(m.astype(np.float32), (k, k), blur_px)
         out.append(far - (far - near) * blur(off_plane) - (near - independent) * blur(off_epi))
     return np.stack(out).astype(np.float32)

@@ -8,8 +8,11 @@ cosines. Thresholds come from ``MatchFilterConfig``; the release's values are it
 
 from __future__ import annotations
 
+from typing import Mapping
+
 import numpy as np
 
+from data_prep.matches import Matches, thin_by_spacing
 from ompp.errors import OmppInputError
 
 
@@ -132,24 +135,33 @@ def patch_to_pixel(xy: np.ndarray, map_size: tuple[int, int], frame_size: tuple[
     return ((np.asarray(xy, np.float64) + 0.5) * scale - 0.5).astype(np.float32)
 
 
+def distinctive_mask(feat: np.ndarray, cfg) -> np.ndarray:
+    """(h, w) bool: patches of one frame that pass the background filter and (when
+    ``cfg.local_radius`` > 0) the local noise filter; ``cfg`` is a MatchFilterConfig. It
+    depends on the frame alone, so a frame in many pairs needs it once."""
+    keep = background_mask(feat, cfg.background_theta, cfg.background_max_similar)
+    if cfg.local_radius > 0:
+        keep &= local_noise_mask(feat, cfg.local_radius, cfg.local_low, cfg.local_high)
+    return keep
+
+
 def filtered_matches(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int, int],
                      cfg, spacing_px: float, valid_a: np.ndarray | None = None,
-                     valid_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                     valid_b: np.ndarray | None = None, distinct_a: np.ndarray | None = None,
+                     distinct_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The release's chain for one frame pair, in its order: mutual maximum, background and
-    local noise filters in both frames, the sparsity filter, the validity masks (H, W) of
-    the frames when given, and thinning to ``spacing_px``.
+    local noise filters in both frames (``distinctive_mask``, computed here unless given as
+    ``distinct_a`` / ``distinct_b``), the sparsity filter, the validity masks (H, W) of the
+    frames when given, and thinning to ``spacing_px``.
 
     ``cfg`` is a ``MatchFilterConfig``; ``frame_size`` is (W, H) in pixels. Returns matches
     (N, 4) float32 (x_a, y_a, x_b, y_b) in pixels and their cosines (N,)."""
-    from data_prep.matches import thin_by_spacing
     xa, xb, cos = mutual_max_matches(feat_a, feat_b, cfg.mutual_min_cos)
-    keep = np.ones(len(cos), bool)
-    for feat, xy in ((feat_a, xa), (feat_b, xb)):
-        keep &= sample_mask(background_mask(feat, cfg.background_theta,
-                                            cfg.background_max_similar), xy)
-        if cfg.local_radius > 0:
-            keep &= sample_mask(local_noise_mask(feat, cfg.local_radius, cfg.local_low,
-                                                 cfg.local_high), xy)
+    if distinct_a is None:
+        distinct_a = distinctive_mask(feat_a, cfg)
+    if distinct_b is None:
+        distinct_b = distinctive_mask(feat_b, cfg)
+    keep = sample_mask(distinct_a, xa) & sample_mask(distinct_b, xb)
     xa, xb, cos = xa[keep], xb[keep], cos[keep]
     keep = sparsity_filter(xa, xb, cfg.sparsity_neighbours, cfg.sparsity_radius,
                            cfg.sparsity_rounds)
@@ -165,3 +177,17 @@ def filtered_matches(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[i
     cos = cos[keep]
     idx = thin_by_spacing(xy, cos, spacing_px)
     return xy[idx].astype(np.float32), cos[idx].astype(np.float32)
+
+
+def feature_map_matches(feats: Mapping[int, np.ndarray], pairs: list[tuple[int, int]],
+                        frame_size: tuple[int, int], cfg, spacing_px: float) -> Matches:
+    """``filtered_matches`` for every frame pair, from one feature map per frame (DINOv2 or
+    a dense descriptor), with each frame's distinctive-patch mask computed once."""
+    distinct = {f: distinctive_mask(feats[f], cfg) for f in sorted({f for p in pairs for f in p})}
+    per_pair, scores = [], []
+    for i, j in pairs:
+        xy, sc = filtered_matches(feats[i], feats[j], frame_size, cfg, spacing_px,
+                                  distinct_a=distinct[i], distinct_b=distinct[j])
+        per_pair.append(xy)
+        scores.append(sc)
+    return Matches.from_lists(pairs, per_pair, scores)

@@ -120,19 +120,3 @@ def sift_matches(gray_frames: np.ndarray, pairs: list[tuple[int, int]], n_featur
         scores.append(sc[keep])
     return Matches.from_lists(pairs, per_pair, scores)
 
-
-def dense_matches(gray_frames: np.ndarray, pairs: list[tuple[int, int]], stride: int,
-                  filters, min_spacing: float) -> Matches:
-    """Long-term matches from dense SIFT feature maps through the paper's filter chain
-    (``match_filters.filtered_matches``; ``filters`` is a MatchFilterConfig)."""
-    from data_prep.descriptors import dense_sift
-    from data_prep.match_filters import filtered_matches
-    needed = sorted({f for p in pairs for f in p})
-    feats = {f: dense_sift(gray_frames[f], stride) for f in needed}
-    h, w = gray_frames.shape[1:3]
-    per_pair, scores = [], []
-    for i, j in pairs:
-        xy, sc = filtered_matches(feats[i], feats[j], (w, h), filters, min_spacing)
-        per_pair.append(xy)
-        scores.append(sc)
-    return Matches.from_lists(pairs, per_pair, scores)

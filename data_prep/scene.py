@@ -33,7 +33,9 @@ import numpy as np
 from data_prep.flow import (chain_step, colour_consistent, cycle_mask, dis_flow, pixel_grid,
                             scaled_threshold, to_gray)
 from data_prep.depth import motion_depth
-from data_prep.matches import Matches, dense_matches, long_range_pairs, sift_matches
+from data_prep.descriptors import dense_sift
+from data_prep.match_filters import feature_map_matches
+from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.video import existing_input, read_video, resize_frames, working_size
 from ompp.config import PrepConfig
 
@@ -183,7 +185,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
     match_key = frames_key + [c[k] for k in ("matches", "match_min_gap", "match_max_pairs",
                                              "sift_features", "match_ratio",
                                              "match_min_spacing_px", "reference_height",
-                                             "match_filters", "dense_filters", "dense_stride")]
+                                             "dense_filters", "dense_stride")]
     run("matches", match_key, lambda fp: _compute_matches(root, cfg, log))
     return Scene(root)
 
@@ -293,20 +295,20 @@ def _compute_depth(root: Path, cfg: PrepConfig, log: Log) -> None:
 
 def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
     frames = np.load(root / "frames.npy", mmap_mode="r")
+    h, w = frames.shape[1:3]
     if cfg.matches == "none":
         m = Matches.empty()
-    elif cfg.matches == "sift":
+    elif cfg.matches in ("sift", "dense-sift"):
         pairs = long_range_pairs(frames.shape[0], cfg.match_min_gap, cfg.match_max_pairs)
         gray = np.stack([to_gray(np.asarray(f)) for f in frames])
-        spacing = scaled_threshold(cfg.match_min_spacing_px, cfg.reference_height,
-                                   frames.shape[1])
-        m = sift_matches(gray, pairs, cfg.sift_features, cfg.match_ratio, spacing)
-    elif cfg.matches == "dense-sift":
-        pairs = long_range_pairs(frames.shape[0], cfg.match_min_gap, cfg.match_max_pairs)
-        gray = np.stack([to_gray(np.asarray(f)) for f in frames])
-        spacing = scaled_threshold(cfg.dense_filters.min_spacing_px, cfg.reference_height,
-                                   frames.shape[1])
-        m = dense_matches(gray, pairs, cfg.dense_stride, cfg.dense_filters, spacing)
+        if cfg.matches == "sift":
+            spacing = scaled_threshold(cfg.match_min_spacing_px, cfg.reference_height, h)
+            m = sift_matches(gray, pairs, cfg.sift_features, cfg.match_ratio, spacing)
+        else:
+            spacing = scaled_threshold(cfg.dense_filters.min_spacing_px, cfg.reference_height, h)
+            feats = {f: dense_sift(gray[f], cfg.dense_stride)
+                     for f in sorted({f for p in pairs for f in p})}
+            m = feature_map_matches(feats, pairs, (w, h), cfg.dense_filters, spacing)
     else:
         raise ValueError(f"unknown matcher {cfg.matches!r}")
     m.save(root / "matches.npz")

@@ -104,14 +104,12 @@ class PrepConfig:
     """Keypoints per frame for SIFT matching."""
     match_ratio: float = 0.8
     """Lowe's ratio test threshold for SIFT matches."""
-    match_filters: MatchFilterConfig = field(default_factory=MatchFilterConfig)
-    """Thresholds of the paper's filters for matches between DINOv2 feature maps."""
     dense_filters: MatchFilterConfig = field(
         default_factory=lambda: MatchFilterConfig(local_radius=0))
-    """The same filters for the dense SIFT maps. Without the local noise filter: its
-    thresholds suit DINOv2 tokens, which vary smoothly between patches, while dense SIFT
-    descriptors of neighbouring cells are nearly orthogonal (summed local cosine about 1 on
-    fine texture), so every match failed it."""
+    """The paper's filters (release thresholds) for the dense SIFT maps, without the local
+    noise filter: its thresholds suit DINOv2 tokens, which vary smoothly between patches,
+    while dense SIFT descriptors of neighbouring cells are nearly orthogonal (summed local
+    cosine about 1 on fine texture), so every match failed it."""
     match_min_spacing_px: float = 4.0
     """Matches of one pair closer than this (in the first frame, at ``reference_height``) are
     thinned to the best one. The release thins DINOv2 matches to 32 px; for SIFT that cost

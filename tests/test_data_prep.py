@@ -168,5 +168,4 @@ def test_scene_with_dense_sift_matches(tmp_path):
     assert len(m) > 0 and len(m.pairs) <= 4
     assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= cfg.match_min_gap).all()
     assert (m.xy[:, [0, 2]] >= 0).all() and (m.xy[:, [0, 2]] < 256).all()
-    # the filters find the true motion: compare with the ground-truth tracks' layer motion
     assert np.isfinite(m.score).all() and (m.score > cfg.dense_filters.mutual_min_cos).all()
