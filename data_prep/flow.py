@@ -6,8 +6,13 @@ A flow field is (H, W, 2) float32 of (dx, dy): pixel (x, y) of frame i moves to
 
 from __future__ import annotations
 
+from typing import Callable
+
 import cv2
 import numpy as np
+
+from data_prep.match_filters import normalise
+from ompp.errors import OmppInputError
 
 DIS_PRESETS = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
                "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
@@ -35,6 +40,18 @@ def dis_flow(gray_a: np.ndarray, gray_b: np.ndarray, preset: str = "medium",
     up = [cv2.resize(g, size, interpolation=cv2.INTER_CUBIC) for g in (gray_a, gray_b)]
     flow = dis.calc(up[0], up[1], None)
     return (cv2.resize(flow, (w, h), interpolation=cv2.INTER_AREA) / s).astype(np.float32)
+
+
+def flow_estimator(cfg, device="cpu") -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The flow of ``cfg.flow_method`` (a PrepConfig) as a function of two (H, W, 3) uint8
+    RGB frames returning (H, W, 2) float32; a RAFT model is loaded once, here."""
+    if cfg.flow_method == "dis":
+        return lambda a, b: dis_flow(to_gray(a), to_gray(b), cfg.dis_preset, cfg.flow_min_height)
+    if cfg.flow_method == "raft":
+        from data_prep.raft_flow import load_raft, raft_flow
+        model = load_raft(cfg.flow_weights, cfg.raft_variant, device)
+        return lambda a, b: raft_flow(model, a, b, cfg.raft_iterations)
+    raise OmppInputError(f"flow method: expected dis or raft, got {cfg.flow_method!r}")
 
 
 def warp_sample(field: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -95,3 +112,60 @@ def colour_consistent(src: np.ndarray, dst: np.ndarray, pos: np.ndarray, thresho
     destination frame at its chained position is below ``threshold``."""
     warped = warp_sample(dst.astype(np.float32), pos)
     return np.abs(warped - src.astype(np.float32)).mean(-1) / 255.0 < threshold
+
+
+def double_cycle_error(fwd: np.ndarray, bwd: np.ndarray) -> np.ndarray:
+    """(H, W) float32: for q = p + fwd(p), p' = q + bwd(q), q' = p' + fwd(p'), |q' - q|.
+
+    Where p is hidden in the other frame, its flow lands on the occluder at q and the single
+    cycle fails (q goes back to the occluder's own pixel p'); the double cycle still closes
+    when q <-> p' is consistent, so q is a reliable position for p."""
+    h, w = fwd.shape[:2]
+    grid = pixel_grid(h, w)
+    q = grid + fwd
+    p2 = q + warp_sample(bwd, q)
+    q2 = p2 + warp_sample(fwd, p2)
+    return np.linalg.norm(q2 - q, axis=-1)
+
+
+def occluded_reliable_mask(fwd: np.ndarray, bwd: np.ndarray, single_px: float,
+                           double_px: float) -> np.ndarray:
+    """(H, W) bool: "occluded but reliable" pixels (the release's, for gaps < 3): the single
+    cycle fails by more than ``single_px``, the double cycle closes within ``double_px``,
+    and the target is inside the frame."""
+    return ((cycle_error(fwd, bwd) > single_px) & (double_cycle_error(fwd, bwd) < double_px)
+            & inside(fwd))
+
+
+def nearest_patch(xy: np.ndarray, map_size: tuple[int, int], frame_size: tuple[int, int]
+                  ) -> np.ndarray:
+    """Flat index of the nearest patch of a (w, h) feature map for pixels (..., 2) (x, y)
+    of a (W, H) frame; positions off the frame are clamped to its edge."""
+    (w, h), (fw, fh) = map_size, frame_size
+    px = np.clip(np.floor((xy[..., 0] + 0.5) * w / fw), 0, w - 1).astype(np.int64)
+    py = np.clip(np.floor((xy[..., 1] + 0.5) * h / fh), 0, h - 1).astype(np.int64)
+    return py * w + px
+
+
+def feature_cosine(feat_a: np.ndarray, feat_b: np.ndarray, xy_a: np.ndarray, xy_b: np.ndarray,
+                   frame_size: tuple[int, int]) -> np.ndarray:
+    """Cosine between the features of frame a at pixels ``xy_a`` (..., 2) and of frame b at
+    ``xy_b`` (..., 2), each read at its nearest patch of the (h, w, C) maps.
+
+    The patch-to-patch cosine table is (h w) x (h w), small for patch maps, so a whole frame
+    of pixels costs one matrix product and a lookup."""
+    fa = normalise(feat_a).reshape(-1, feat_a.shape[-1])
+    fb = normalise(feat_b).reshape(-1, feat_b.shape[-1])
+    table = fa @ fb.T
+    ia = nearest_patch(xy_a, feat_a.shape[1::-1], frame_size)
+    ib = nearest_patch(xy_b, feat_b.shape[1::-1], frame_size)
+    return table[ia, ib]
+
+
+def appearance_mask(fwd: np.ndarray, feat_a: np.ndarray, feat_b: np.ndarray, min_cos: float
+                    ) -> np.ndarray:
+    """(H, W) bool: a pixel's feature and its flow target's agree (cosine above ``min_cos``),
+    the release's check for gaps of 3 frames and more."""
+    h, w = fwd.shape[:2]
+    grid = pixel_grid(h, w)
+    return feature_cosine(feat_a, feat_b, grid, grid + fwd, (w, h)) > min_cos

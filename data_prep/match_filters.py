@@ -75,8 +75,9 @@ def local_similarity(feat: np.ndarray, radius: int) -> np.ndarray:
     f = normalise(feat)
     h, w, _ = f.shape
     out = np.zeros((h, w), np.float32)
-    for dy in range(-radius, radius + 1):
-        for dx in range(-radius, radius + 1):
+    # offsets as large as the map reach no patch (and would give mismatched slices)
+    for dy in range(-min(radius, h - 1), min(radius, h - 1) + 1):
+        for dx in range(-min(radius, w - 1), min(radius, w - 1) + 1):
             ys, yd = slice(max(0, dy), h + min(0, dy)), slice(max(0, -dy), h + min(0, -dy))
             xs, xd = slice(max(0, dx), w + min(0, dx)), slice(max(0, -dx), w + min(0, -dx))
             out[yd, xd] += (f[yd, xd] * f[ys, xs]).sum(-1)
@@ -180,13 +181,17 @@ def filtered_matches(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[i
 
 
 def feature_map_matches(feats: Mapping[int, np.ndarray], pairs: list[tuple[int, int]],
-                        frame_size: tuple[int, int], cfg, spacing_px: float) -> Matches:
+                        frame_size: tuple[int, int], cfg, spacing_px: float,
+                        valid: Mapping[int, np.ndarray] | None = None) -> Matches:
     """``filtered_matches`` for every frame pair, from one feature map per frame (DINOv2 or
-    a dense descriptor), with each frame's distinctive-patch mask computed once."""
+    a dense descriptor), with each frame's distinctive-patch mask computed once; ``valid``
+    holds each frame's (H, W) validity mask (the eroded depth validity) when there is one."""
     distinct = {f: distinctive_mask(feats[f], cfg) for f in sorted({f for p in pairs for f in p})}
     per_pair, scores = [], []
     for i, j in pairs:
         xy, sc = filtered_matches(feats[i], feats[j], frame_size, cfg, spacing_px,
+                                  valid_a=None if valid is None else valid[i],
+                                  valid_b=None if valid is None else valid[j],
                                   distinct_a=distinct[i], distinct_b=distinct[j])
         per_pair.append(xy)
         scores.append(sc)

@@ -44,6 +44,16 @@ class Matches:
     def of_pair(self, k: int) -> np.ndarray:
         return self.xy[self.offsets[k]:self.offsets[k + 1]]
 
+    def filtered(self, keep) -> "Matches":
+        """The matches for which ``keep(k, xy)`` ((M_k,) bool for pair k's (M_k, 4) rows) is
+        True; pairs left empty are dropped."""
+        k_all = range(len(self.pairs))
+        rows = [keep(k, self.of_pair(k)) for k in k_all]
+        return Matches.from_lists([tuple(p) for p in self.pairs],
+                                  [self.of_pair(k)[r] for k, r in zip(k_all, rows)],
+                                  [self.score[self.offsets[k]:self.offsets[k + 1]][r]
+                                   for k, r in zip(k_all, rows)])
+
     def save(self, path: str | Path) -> None:
         np.savez(path, pairs=self.pairs, offsets=self.offsets, xy=self.xy, score=self.score)
 

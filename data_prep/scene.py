@@ -10,8 +10,12 @@ Layout (documented in data_prep/README.md)::
       masks/I_J.npy          (H, W) bool, forward-backward consistent
       chained_flows/I_J.npy  chained flow where chaining filled or extended I -> J
       chained_masks/I_J.npy
+      reliable/I_J.npy       (H, W) bool, "occluded but reliable" (PrepConfig.reliable_max_gap)
       counts.npy             (T, H, W) uint8, partners with a consistent flow per pixel
+      features/NNNNN.npy     (h, w, C) float16 dense feature map per frame (DINOv2 or dense
+                             SIFT), for the long-term matches and the flow appearance checks
       depth.npy              (T, H, W) float32 depth prior
+      depth_valid.npy        (T, H, W) bool depth validity (learned depth only)
       matches.npz            long-term matches (data_prep.matches.Matches)
 
 A stage whose fingerprint matches is reused; a flow pair already on disk is not recomputed,
@@ -30,14 +34,16 @@ from typing import Callable
 
 import numpy as np
 
-from data_prep.flow import (chain_step, colour_consistent, cycle_mask, dis_flow, pixel_grid,
-                            scaled_threshold, to_gray)
 from data_prep.depth import motion_depth
+from data_prep.depth_validity import depth_validity, erode
 from data_prep.descriptors import dense_sift
-from data_prep.match_filters import feature_map_matches
+from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
+                            feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid,
+                            scaled_threshold, to_gray)
+from data_prep.match_filters import feature_map_matches, sample_mask
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.video import existing_input, read_video, resize_frames, working_size
-from ompp.config import PrepConfig
+from ompp.config import CameraConfig, PrepConfig
 
 Log = Callable[[str], None]
 
@@ -124,6 +130,21 @@ class Scene:
         """(H, W) bool memory map: where ``flow(i, j)`` is trusted."""
         return np.load(self._pick("masks", i, j), mmap_mode="r")
 
+    def reliable(self, i: int, j: int) -> np.ndarray | None:
+        """(H, W) bool memory map of the "occluded but reliable" pixels of i -> j, or None."""
+        p = self.root / "reliable" / f"{i:05d}_{j:05d}.npy"
+        return np.load(p, mmap_mode="r") if p.exists() else None
+
+    def features(self, t: int) -> np.ndarray | None:
+        """(h, w, C) float16 feature map of frame t, or None when the scene has none."""
+        p = self.root / "features" / f"{t:05d}.npy"
+        return np.load(p) if p.exists() else None
+
+    def depth_valid(self) -> np.ndarray | None:
+        """(T, H, W) bool validity of a learned depth prior, or None (weight-free priors)."""
+        p = self.root / "depth_valid.npy"
+        return np.load(p, mmap_mode="r") if p.exists() else None
+
     def counts(self) -> np.ndarray:
         return np.load(self.root / "counts.npy", mmap_mode="r")
 
@@ -134,10 +155,16 @@ class Scene:
         return Matches.load(self.root / "matches.npz")
 
 
+def uses_features(cfg: PrepConfig) -> bool:
+    """The matcher works on dense feature maps, which then also serve the flow checks."""
+    return cfg.matches in ("dinov2", "dense-sift")
+
+
 def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepConfig,
-                  log: Log = print) -> Scene:
+                  log: Log = print, device="cpu", fov_deg: float = CameraConfig.fov_deg) -> Scene:
     """Build (or reuse) the scene folder for ``source``: a video path, a frame folder, or a
-    (T, H, W, 3) uint8 RGB array."""
+    (T, H, W, 3) uint8 RGB array. Learned models (RAFT, depth, DINOv2) run on ``device``;
+    ``fov_deg`` is the camera's, for the depth validity test."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     stages_path = root / "stages.json"
@@ -152,6 +179,9 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         fn(fp)
         stages[name] = fp
         stages_path.write_text(json.dumps(stages, indent=1))
+
+    def fields(*names):
+        return [c[k] for k in names]
 
     # every later key starts with frames_key, so new frames invalidate every stage
     src_fp = source_fingerprint(source)
@@ -171,53 +201,96 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         log(f"[prep] frames: {video.shape[0]} frames, input {wi}x{hi}, working {w}x{h}")
 
     run("frames", frames_key, lambda fp: do_frames())
-    flow_key = frames_key + [c[k] for k in ("flow_method", "dis_preset", "flow_max_gap",
-                                            "cycle_threshold_px", "reference_height",
-                                            "flow_min_height")]
-    run("flow", flow_key, lambda fp: _compute_flows(root, cfg, fp, log))
-    chain_key = flow_key + [c["chain_max_gap"], c["chain_rgb_threshold"]]
+    feat_key = []
+    if uses_features(cfg):
+        feat_key = frames_key + fields("matches", "dense_stride", "dino_weights", "dino_max_side")
+        run("features", feat_key, lambda fp: _compute_features(root, cfg, log, device))
+        feat_key = feat_key + fields("appearance_min_gap", "appearance_min_cos")
+    else:
+        shutil.rmtree(root / "features", ignore_errors=True)
+    flow_key = frames_key + fields("flow_method", "dis_preset", "flow_max_gap",
+                                   "cycle_threshold_px", "reference_height", "flow_min_height",
+                                   "flow_weights", "raft_variant", "raft_iterations",
+                                   "reliable_max_gap", "reliable_single_px",
+                                   "reliable_double_px") + feat_key
+    run("flow", flow_key, lambda fp: _compute_flows(root, cfg, fp, log, device))
+    chain_key = flow_key + fields("chain_max_gap", "chain_rgb_threshold") + (
+        fields("chain_min_cos") if feat_key else [])
     run("chain", chain_key, lambda fp: _chain_flows(root, cfg, log))
-    depth_key = [c[k] for k in ("depth_prior", "constant_depth", "motion_near_depth",
-                                "motion_residual_px", "motion_blur_px", "motion_epipolar_px",
-                                "motion_independent_depth")]
+    depth_key = fields("depth_prior", "constant_depth", "motion_near_depth", "motion_residual_px",
+                       "motion_blur_px", "motion_epipolar_px", "motion_independent_depth",
+                       "depth_weights", "depth_valid_neighbours", "depth_valid_std",
+                       "depth_valid_stride") + [fov_deg]
     run("depth", (chain_key if cfg.depth_prior == "motion" else frames_key) + depth_key,
-        lambda fp: _compute_depth(root, cfg, log))
-    match_key = frames_key + [c[k] for k in ("matches", "match_min_gap", "match_max_pairs",
-                                             "sift_features", "match_ratio",
-                                             "match_min_spacing_px", "reference_height",
-                                             "dense_filters", "dense_stride")]
+        lambda fp: _compute_depth(root, cfg, log, device, fov_deg))
+    match_key = (feat_key or frames_key) + fields(
+        "matches", "match_min_gap", "match_max_pairs", "sift_features", "match_ratio",
+        "match_min_spacing_px", "reference_height", "dense_filters", "dense_stride",
+        "dino_filters", "depth_valid_erode_px") + [stages.get("depth")]
     run("matches", match_key, lambda fp: _compute_matches(root, cfg, log))
     return Scene(root)
 
 
-def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log) -> None:
+def _compute_features(root: Path, cfg: PrepConfig, log: Log, device) -> None:
     frames = np.load(root / "frames.npy", mmap_mode="r")
-    n, h = frames.shape[0], frames.shape[1]
+    out = root / "features"
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir()
+    if cfg.matches == "dinov2":
+        from data_prep.dino import DinoFeatures
+        net = DinoFeatures(cfg.dino_weights, cfg.dino_max_side, device)
+        extract = net
+    else:
+        extract = lambda f: dense_sift(to_gray(np.asarray(f)), cfg.dense_stride)  # noqa: E731
+    for t, f in enumerate(frames):
+        feat = extract(np.asarray(f))
+        _save_atomic(out / f"{t:05d}.npy", feat.astype(np.float16))
+    log(f"[prep] features: {cfg.matches} maps {feat.shape[1]}x{feat.shape[0]}x{feat.shape[2]} "
+        f"for {len(frames)} frames")
+
+
+def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log, device) -> None:
+    frames = np.load(root / "frames.npy", mmap_mode="r")
+    n, h, w = frames.shape[:3]
     # pairs already on disk are reused only if they were made with these very settings
     marker = root / "flows" / "settings.txt"
     if not marker.exists() or marker.read_text() != fingerprint:
-        for sub in ("flows", "masks"):
+        for sub in ("flows", "masks", "reliable"):
             shutil.rmtree(root / sub, ignore_errors=True)
-    (root / "flows").mkdir(exist_ok=True)
-    (root / "masks").mkdir(exist_ok=True)
+    for sub in ("flows", "masks", "reliable"):
+        (root / sub).mkdir(exist_ok=True)
     marker.write_text(fingerprint)
+    scene = Scene(root)
+    estimate = flow_estimator(cfg, device)
     thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, h)
-    gray = [to_gray(np.asarray(f)) for f in frames]
+    single = scaled_threshold(cfg.reliable_single_px, cfg.reference_height, h)
+    double = scaled_threshold(cfg.reliable_double_px, cfg.reference_height, h)
+    check_appearance = uses_features(cfg)
     pairs = [(i, j) for i in range(n) for j in range(i + 1, min(n, i + cfg.flow_max_gap + 1))]
+    n_reliable = 0
     for k, (i, j) in enumerate(pairs):
+        gap = j - i
         paths = {d: (root / "flows" / f"{a:05d}_{b:05d}.npy", root / "masks" / f"{a:05d}_{b:05d}.npy")
                  for d, (a, b) in (("f", (i, j)), ("b", (j, i)))}
         if not all(p.exists() for ps in paths.values() for p in ps):
-            fwd = dis_flow(gray[i], gray[j], cfg.dis_preset, cfg.flow_min_height)
-            bwd = dis_flow(gray[j], gray[i], cfg.dis_preset, cfg.flow_min_height)
-            mf = cycle_mask(fwd, bwd, thr)
-            mb = cycle_mask(bwd, fwd, thr)
-            for d, fl, m in (("f", fwd, mf), ("b", bwd, mb)):
+            fi, fj = np.asarray(frames[i]), np.asarray(frames[j])
+            fwd, bwd = estimate(fi, fj), estimate(fj, fi)
+            for d, fl, other, (a, b) in (("f", fwd, bwd, (i, j)), ("b", bwd, fwd, (j, i))):
+                m = cycle_mask(fl, other, thr)
+                if check_appearance and gap >= cfg.appearance_min_gap:
+                    m &= appearance_mask(fl, scene.features(a).astype(np.float32),
+                                         scene.features(b).astype(np.float32),
+                                         cfg.appearance_min_cos)
+                if gap <= cfg.reliable_max_gap:
+                    rel = occluded_reliable_mask(fl, other, single, double) & ~m
+                    n_reliable += int(rel.sum())
+                    _save_atomic(root / "reliable" / f"{a:05d}_{b:05d}.npy", rel)
                 _save_atomic(paths[d][1], m)
                 _save_atomic(paths[d][0], fl.astype(np.float16))
         if (k + 1) % max(1, len(pairs) // 5) == 0:
             log(f"[prep] flow: {k + 1}/{len(pairs)} pairs")
-    log(f"[prep] flow: {2 * len(pairs)} flows, cycle threshold {thr:.2f} px")
+    log(f"[prep] flow: {2 * len(pairs)} {cfg.flow_method} flows, cycle threshold {thr:.2f} px"
+        + (f", {n_reliable} occluded-but-reliable pixels" if cfg.reliable_max_gap else ""))
 
 
 def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
@@ -230,11 +303,14 @@ def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
     grid = pixel_grid(h, w)
     pairs = set(direct)
     filled = 0
+    scene = Scene(root)
+    feats = uses_features(cfg)
     for sub in ("chained_flows", "chained_masks"):
         shutil.rmtree(root / sub, ignore_errors=True)
         (root / sub).mkdir()
     for i in range(n) if cfg.chain_max_gap > 0 else []:
         src = np.asarray(frames[i])
+        feat_i = scene.features(i).astype(np.float32) if feats else None
         for d in (1, -1):
             pos, ok = grid.copy(), np.ones((h, w), bool)
             for k in range(1, cfg.chain_max_gap + 1):
@@ -244,6 +320,9 @@ def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
                 fl = np.asarray(np.load(root / "flows" / f"{a:05d}_{j:05d}.npy"), np.float32)
                 pos, ok = chain_step(pos, ok, fl, np.load(root / "masks" / f"{a:05d}_{j:05d}.npy"))
                 ok &= colour_consistent(src, np.asarray(frames[j]), pos, cfg.chain_rgb_threshold)
+                if feat_i is not None:
+                    ok &= feature_cosine(feat_i, scene.features(j).astype(np.float32), grid, pos,
+                                         (w, h)) > cfg.chain_min_cos
                 if k == 1:
                     continue  # the chain of one link is the direct flow
                 name = f"{i:05d}_{j:05d}.npy"
@@ -262,7 +341,6 @@ def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
                 _save_atomic(root / "chained_masks" / name, mask)
                 _save_atomic(root / "chained_flows" / name, chained.astype(np.float16))
                 pairs.add((i, j))
-    scene = Scene(root)
     counts = np.zeros((n, h, w), np.uint8)
     for i, j in pairs:
         counts[i] += scene.mask(i, j)
@@ -273,8 +351,9 @@ def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
         f" {filled} direct pixels filled)")
 
 
-def _compute_depth(root: Path, cfg: PrepConfig, log: Log) -> None:
+def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float) -> None:
     frames = np.load(root / "frames.npy", mmap_mode="r")
+    (root / "depth_valid.npy").unlink(missing_ok=True)
     if cfg.depth_prior == "constant":
         depth = np.full(frames.shape[:3], cfg.constant_depth, np.float32)
     elif cfg.depth_prior == "motion":
@@ -286,29 +365,48 @@ def _compute_depth(root: Path, cfg: PrepConfig, log: Log) -> None:
                              epipolar_px=scaled_threshold(cfg.motion_epipolar_px,
                                                           cfg.reference_height, h),
                              independent=cfg.motion_independent_depth, mask=scene.mask)
+    elif cfg.depth_prior in ("zoedepth", "depth-anything"):
+        from data_prep.learned_depth import DepthModel
+        net = DepthModel(cfg.depth_prior, cfg.depth_weights, device)
+        depth = np.stack([net(np.asarray(f)) for f in frames])
+        valid = np.stack([depth_validity(d, fov_deg, cfg.depth_valid_neighbours,
+                                         cfg.depth_valid_std, cfg.depth_valid_stride)
+                          for d in depth])
+        _save_atomic(root / "depth_valid.npy", valid)
+        log(f"[prep] depth: {cfg.depth_prior}, median {np.median(depth):.3g}, "
+            f"{100 * (1 - valid.mean()):.1f}% of pixels outliers")
     else:
         raise ValueError(f"unknown depth prior {cfg.depth_prior!r}")
     _save_atomic(root / "depth.npy", depth)
-    near = float((depth < cfg.constant_depth - 1e-3).mean())
-    log(f"[prep] depth: {cfg.depth_prior} prior ({100 * near:.0f}% of pixels nearer)")
+    if cfg.depth_prior in ("constant", "motion"):
+        near = float((depth < cfg.constant_depth - 1e-3).mean())
+        log(f"[prep] depth: {cfg.depth_prior} prior ({100 * near:.0f}% of pixels nearer)")
 
 
 def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
     frames = np.load(root / "frames.npy", mmap_mode="r")
+    scene = Scene(root)
     h, w = frames.shape[1:3]
+    valid = scene.depth_valid()
+    erode_px = scaled_threshold(cfg.depth_valid_erode_px, cfg.reference_height, h)
     if cfg.matches == "none":
         m = Matches.empty()
-    elif cfg.matches in ("sift", "dense-sift"):
+    elif cfg.matches in ("sift", "dense-sift", "dinov2"):
         pairs = long_range_pairs(frames.shape[0], cfg.match_min_gap, cfg.match_max_pairs)
-        gray = np.stack([to_gray(np.asarray(f)) for f in frames])
+        used = sorted({f for p in pairs for f in p})
+        masks = None if valid is None else {f: erode(np.asarray(valid[f]), erode_px) for f in used}
         if cfg.matches == "sift":
+            gray = np.stack([to_gray(np.asarray(f)) for f in frames])
             spacing = scaled_threshold(cfg.match_min_spacing_px, cfg.reference_height, h)
             m = sift_matches(gray, pairs, cfg.sift_features, cfg.match_ratio, spacing)
+            if masks is not None:
+                m = m.filtered(lambda k, xy: sample_mask(masks[m.pairs[k][0]], xy[:, :2])
+                               & sample_mask(masks[m.pairs[k][1]], xy[:, 2:]))
         else:
-            spacing = scaled_threshold(cfg.dense_filters.min_spacing_px, cfg.reference_height, h)
-            feats = {f: dense_sift(gray[f], cfg.dense_stride)
-                     for f in sorted({f for p in pairs for f in p})}
-            m = feature_map_matches(feats, pairs, (w, h), cfg.dense_filters, spacing)
+            filters = cfg.dino_filters if cfg.matches == "dinov2" else cfg.dense_filters
+            spacing = scaled_threshold(filters.min_spacing_px, cfg.reference_height, h)
+            feats = {f: scene.features(f).astype(np.float32) for f in used}
+            m = feature_map_matches(feats, pairs, (w, h), filters, spacing, valid=masks)
     else:
         raise ValueError(f"unknown matcher {cfg.matches!r}")
     m.save(root / "matches.npz")

@@ -23,7 +23,10 @@ def build_config(args):
     cfg = preset(args.preset)
     if getattr(args, "ablation", "full") != "full":
         cfg = with_ablation(cfg, args.ablation)
-    from ompp.pipeline import with_seed
+    from ompp.pipeline import with_priors, with_seed
+    cfg = with_priors(cfg, flow=args.flow, flow_weights=args.flow_weights, depth=args.depth,
+                      depth_weights=args.depth_weights, matches=args.matches,
+                      dino_weights=args.dino_weights)
     return with_seed(cfg, args.seed)
 
 
@@ -120,6 +123,18 @@ def parser() -> argparse.ArgumentParser:
         sp.add_argument("--seed", type=int, default=None, help="seed (default: the preset's)")
         sp.add_argument("--device", default="auto", help="auto, cpu or cuda[:k]")
         sp.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+        g = sp.add_argument_group("learned priors (local weights only; default: the preset's "
+                                  "weight-free inputs)")
+        g.add_argument("--flow", default=None, choices=["dis", "raft"])
+        g.add_argument("--flow-weights", default=None, metavar="FILE",
+                       help="torchvision RAFT state dict (raft_large or raft_small)")
+        g.add_argument("--depth", default=None,
+                       choices=["constant", "motion", "zoedepth", "depth-anything"])
+        g.add_argument("--depth-weights", default=None, metavar="DIR",
+                       help="transformers folder of a ZoeDepth / Depth Anything model")
+        g.add_argument("--matches", default=None, choices=["sift", "dense-sift", "dinov2", "none"])
+        g.add_argument("--dino-weights", default=None, metavar="DIR",
+                       help="transformers folder of a Dinov2Model")
 
     d = sub.add_parser("demo", help="synthetic video end to end, scored against its truth")
     d.add_argument("--out", default="ompp-demo")

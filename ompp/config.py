@@ -51,8 +51,15 @@ class PrepConfig:
     max_side: int | None = None
     """Resize frames so that their longer side is at most this (None: keep the input size).
     Tracks are converted back to input pixels at the boundary."""
-    flow_method: Literal["dis"] = "dis"
-    """Optical flow estimator. ``dis`` is OpenCV's weight-free DIS flow."""
+    flow_method: Literal["dis", "raft"] = "dis"
+    """Optical flow estimator: ``dis`` (OpenCV's weight-free DIS flow) or ``raft``
+    (torchvision's RAFT from ``flow_weights``, the paper's)."""
+    flow_weights: str | None = None
+    """RAFT: a local state-dict file of torchvision's ``raft_large`` or ``raft_small``."""
+    raft_variant: Literal["auto", "large", "small"] = "auto"
+    """RAFT architecture; ``auto`` takes whichever one the weights file fits."""
+    raft_iterations: int = 20
+    """RAFT refinement iterations (release 20)."""
     dis_preset: Literal["ultrafast", "fast", "medium"] = "medium"
     """OpenCV DIS preset."""
     flow_min_height: int = 0
@@ -69,11 +76,43 @@ class PrepConfig:
     than this (mean absolute RGB difference in [0, 1])."""
     cycle_threshold_px: float = 3.0
     """Forward-backward error below which a flow vector is kept, at ``reference_height``."""
+    appearance_min_gap: int = 3
+    """Flows of at least this gap must also agree in appearance (needs feature maps: matches
+    ``dinov2`` or ``dense-sift``)..."""
+    appearance_min_cos: float = 0.0
+    """... feature cosine between a pixel and its flow target above this (release 0)."""
+    chain_min_cos: float = 0.5
+    """Chained flows stop where the feature cosine to the source pixel falls to this (release
+    0.5; with feature maps only)."""
+    reliable_max_gap: int = 0
+    """"Occluded but reliable" flow for gaps up to this (release 2; 0: off): a pixel whose
+    single cycle fails by more than ``reliable_single_px`` but whose double cycle (there,
+    back, there again) closes within ``reliable_double_px`` lands on the occluder in the
+    other frame; it supervises the pixel position only, not depth."""
+    reliable_single_px: float = 4.5
+    """Single-cycle error above which a pixel counts as occluded (at ``reference_height``)."""
+    reliable_double_px: float = 3.0
+    """Double-cycle error below which its flow is still reliable (at ``reference_height``)."""
     reference_height: int = 480
     """Frame height at which the pixel thresholds and spacings hold; they scale with height."""
-    depth_prior: Literal["constant", "motion"] = "constant"
-    """Weight-free depth prior: ``constant``, or ``motion`` (pixels moving unlike the
-    dominant homography are placed nearer; see data_prep/depth.py)."""
+    depth_prior: Literal["constant", "motion", "zoedepth", "depth-anything"] = "constant"
+    """Depth prior: weight-free ``constant`` or ``motion`` (pixels moving unlike the dominant
+    homography are placed nearer; see data_prep/depth.py), or metric depth from a learned
+    model in ``depth_weights``: ``zoedepth`` (the paper's) or ``depth-anything``."""
+    depth_weights: str | None = None
+    """Learned depth: a local folder saved by transformers' ``save_pretrained`` (model and
+    image processor)."""
+    depth_valid_neighbours: int = 20
+    """Depth validity (learned depth): statistical outlier removal on the back-projected
+    points, with this many nearest neighbours (release 20) ..."""
+    depth_valid_std: float = 2.0
+    """... dropping points whose mean neighbour distance exceeds the mean plus this many
+    standard deviations (release 2.0)."""
+    depth_valid_stride: int = 2
+    """Pixel stride of the point cloud for the outlier test (the mask is upsampled)."""
+    depth_valid_erode_px: float = 3.0
+    """Long-term matches must lie this far inside the depth-validity mask (at
+    ``reference_height``)."""
     constant_depth: float = 1.0
     """Depth of the constant prior, and of the dominant motion layer of the motion prior."""
     motion_near_depth: float = 0.7
@@ -90,10 +129,19 @@ class PrepConfig:
     geometry (used when ``motion_epipolar_px`` > 0)."""
     motion_blur_px: float = 8.0
     """Motion prior: Gaussian smoothing of the moving-layer mask (at ``reference_height``)."""
-    matches: Literal["sift", "dense-sift", "none"] = "sift"
+    matches: Literal["sift", "dense-sift", "dinov2", "none"] = "sift"
     """Long-term matches: ``sift`` (keypoints, mutual nearest neighbours and the ratio
     test), ``dense-sift`` (a dense SIFT feature map through the paper's DINOv2 filter chain,
-    ``match_filters``), or ``none``."""
+    ``match_filters``), ``dinov2`` (DINOv2 patch tokens from ``dino_weights`` through that
+    chain, the paper's), or ``none``. The dense feature maps also feed the flow appearance
+    checks."""
+    dino_weights: str | None = None
+    """DINOv2: a local folder saved by transformers' ``save_pretrained`` (``Dinov2Model``)."""
+    dino_max_side: int | None = 854
+    """DINOv2 input: the frame scaled so its longer side is at most this, each side rounded
+    to whole patches (854x480 gives the release's 61x34 tokens)."""
+    dino_filters: MatchFilterConfig = field(default_factory=MatchFilterConfig)
+    """The paper's filters for DINOv2 tokens (the release's thresholds)."""
     dense_stride: int = 14
     """Grid step in pixels of the dense descriptor map (14, DINOv2's patch size)."""
     match_min_gap: int = 10

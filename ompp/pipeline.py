@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from data_prep.scene import Scene, prepare_scene
+from data_prep.weights import pretrained_folder, weights_file
 from ompp.config import InferenceConfig, TrackerConfig
 from ompp.inference import track, validate_queries
 from ompp.training import FitResult, fit
@@ -59,7 +60,8 @@ def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str |
     (T, H, W, 3) uint8 array); caches and checkpoints live in ``work_dir``."""
     work = Path(work_dir)
     t0 = time.perf_counter()
-    scene = prepare_scene(source, work / "scene", cfg.prep, log)
+    scene = prepare_scene(source, work / "scene", cfg.prep, log, device=device,
+                          fov_deg=cfg.camera.fov_deg)
     t1 = time.perf_counter()
     wi, hi = scene.input_size
     validate_queries(queries, scene.n_frames, wi, hi)
@@ -71,6 +73,30 @@ def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str |
     log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"
         f" fit {seconds['fit']:.0f} s, track {seconds['track']:.1f} s")
     return TrackResult(tracks, occ, scene, result, seconds)
+
+
+def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str | None = None,
+                depth: str | None = None, depth_weights: str | None = None,
+                matches: str | None = None, dino_weights: str | None = None) -> TrackerConfig:
+    """The config with the named inputs (None: keep the preset's); a weights path implies its
+    model (``flow_weights`` alone means RAFT). Paths are checked here, before any work."""
+    p = cfg.prep
+    flow = flow or ("raft" if flow_weights else p.flow_method)
+    depth = depth or ("zoedepth" if depth_weights else p.depth_prior)
+    matches = matches or ("dinov2" if dino_weights else p.matches)
+    p = dataclasses.replace(p, flow_method=flow, flow_weights=flow_weights or p.flow_weights,
+                            depth_prior=depth, depth_weights=depth_weights or p.depth_weights,
+                            matches=matches, dino_weights=dino_weights or p.dino_weights)
+    if p.flow_method == "raft":
+        p = dataclasses.replace(p, flow_weights=str(weights_file(p.flow_weights, "RAFT flow",
+                                                                 "--flow-weights").resolve()))
+    if p.depth_prior in ("zoedepth", "depth-anything"):
+        p = dataclasses.replace(p, depth_weights=str(pretrained_folder(
+            p.depth_weights, f"{p.depth_prior} depth", "--depth-weights").resolve()))
+    if p.matches == "dinov2":
+        p = dataclasses.replace(p, dino_weights=str(pretrained_folder(
+            p.dino_weights, "DINOv2 matches", "--dino-weights").resolve()))
+    return dataclasses.replace(cfg, prep=p)
 
 
 def with_seed(cfg: TrackerConfig, seed: int | None) -> TrackerConfig:

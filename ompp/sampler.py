@@ -24,6 +24,7 @@ class Batch:
     xy_dst: Tensor     # (N, 2) float
     weight: Tensor     # (N,) pair weight
     longterm: Tensor   # (N,) bool, True for long-term matches
+    depth_ok: Tensor   # (N,) bool, False for "occluded but reliable" flow: position only
 
     def __len__(self) -> int:
         return len(self.t_src)
@@ -84,11 +85,16 @@ class CorrespondenceSampler:
                 return i, j
         return None
 
-    def _flow_points(self, i: int, j: int, m: int) -> tuple[np.ndarray, np.ndarray] | None:
+    def _flow_points(self, i: int, j: int, m: int
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """m pixels of frame i with a trusted flow to j: sources (m, 2), targets (m, 2), and
+        (m,) bool, False where only the "occluded but reliable" mask vouches for it."""
         w, h = self.size
         xs = self.rng.integers(0, w, CANDIDATES_PER_POINT * m)
         ys = self.rng.integers(0, h, CANDIDATES_PER_POINT * m)
-        valid = np.asarray(self.scene.mask(i, j)[ys, xs])
+        consistent = np.asarray(self.scene.mask(i, j)[ys, xs])
+        rel = self.scene.reliable(i, j)
+        valid = consistent if rel is None else consistent | np.asarray(rel[ys, xs])
         if not valid.any():
             return None
         prob = valid / np.sqrt(self.counts[i][ys, xs].astype(np.float64) + 1.0)
@@ -96,7 +102,7 @@ class CorrespondenceSampler:
         xs, ys = xs[pick], ys[pick]
         flow = np.asarray(self.scene.flow(i, j)[ys, xs], np.float32)
         src = np.stack([xs, ys], 1).astype(np.float32)
-        return src, src + flow
+        return src, src + flow, consistent[pick]
 
     def _longterm_pairs(self, lo: int, hi: int) -> np.ndarray:
         p = self.matches.pairs
@@ -109,30 +115,31 @@ class CorrespondenceSampler:
         lo, hi = curriculum_window(step, self.n, cfg)
         long_idx = self._longterm_pairs(lo, hi)
         n_long = int(round(cfg.pairs_per_batch * cfg.longterm_fraction)) if len(long_idx) else 0
-        parts = []  # (t_src, xy_src, t_dst, xy_dst, weight, longterm)
+        parts = []  # (t_src, xy_src, t_dst, xy_dst, weight, longterm, depth_ok)
         for _ in range(cfg.pairs_per_batch - n_long):
             pair = self._flow_pair(lo, hi)
             pts = pair and self._flow_points(*pair, cfg.points_per_pair)
             if pts:
                 i, j = pair
-                parts.append((i, pts[0], j, pts[1], float(pair_weight(j - i, cfg)), False))
+                parts.append((i, pts[0], j, pts[1], float(pair_weight(j - i, cfg)), False,
+                              pts[2]))
         for k in self.rng.choice(long_idx, size=n_long) if n_long else []:
             xy = self.matches.of_pair(int(k))
             sel = self.rng.choice(len(xy), size=min(len(xy), cfg.points_per_pair), replace=False)
             xy = xy[sel]
             i, j = (int(v) for v in self.matches.pairs[k])
             if self.rng.random() < 0.5:
-                parts.append((i, xy[:, :2], j, xy[:, 2:], 1.0, True))
+                parts.append((i, xy[:, :2], j, xy[:, 2:], 1.0, True, True))
             else:
-                parts.append((j, xy[:, 2:], i, xy[:, :2], 1.0, True))
+                parts.append((j, xy[:, 2:], i, xy[:, :2], 1.0, True, True))
         if not parts:
             raise RuntimeError(f"no correspondences in frames [{lo}, {hi}) at step {step}")
         return _collate(parts)
 
 
 def _collate(parts) -> Batch:
-    ts, xs, td, xd, w, lt = [], [], [], [], [], []
-    for i, a, j, b, weight, long in parts:
+    ts, xs, td, xd, w, lt, dok = [], [], [], [], [], [], []
+    for i, a, j, b, weight, long, depth_ok in parts:
         n = len(a)
         ts.append(np.full(n, i))
         td.append(np.full(n, j))
@@ -140,7 +147,9 @@ def _collate(parts) -> Batch:
         xd.append(b)
         w.append(np.full(n, weight, np.float32))
         lt.append(np.full(n, long))
+        dok.append(np.broadcast_to(np.asarray(depth_ok, bool), (n,)))
     cat = np.concatenate
     return Batch(torch.from_numpy(cat(ts)).long(), torch.from_numpy(cat(xs)).float(),
                  torch.from_numpy(cat(td)).long(), torch.from_numpy(cat(xd)).float(),
-                 torch.from_numpy(cat(w)), torch.from_numpy(cat(lt)))
+                 torch.from_numpy(cat(w)), torch.from_numpy(cat(lt)),
+                 torch.from_numpy(cat(dok).copy()))

@@ -50,7 +50,9 @@ def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
     total = lc.w_pixel * terms["pixel"]
     if lc.w_depth or lc.w_depth_prior or lc.w_depth_grad:
         d_dst = model.depth.sample(batch.t_dst, batch.xy_dst)
-        terms["depth"] = weighted_mean(depth_consistency(z_pred, d_dst), weights)
+        # an occluded point's target pixel shows the occluder: its depth says nothing of it
+        terms["depth"] = weighted_mean(depth_consistency(z_pred, d_dst),
+                                       weights * batch.depth_ok.float())
         terms["depth_prior"] = weighted_mean(
             depth_prior_l1(d_dst, model.depth.sample_prior(batch.t_dst, batch.xy_dst)), weights)
         terms["depth_grad"] = weighted_mean(depth_gradient_l2(

@@ -123,3 +123,9 @@ def test_filtered_matches_chain_in_pixels():
     cells = {tuple(c) for c in np.floor(xy3[:, :2] / 40).astype(int)}
     assert len(cells) == len(xy3)
     assert np.allclose(patch_to_pixel(np.array([[0, 0]]), (16, 12), (160, 120)), [[4.5, 4.5]])
+
+
+def test_local_similarity_on_a_map_smaller_than_its_window():
+    # a 3 x 2 map under an 11 x 11 window: every patch sums all six (a flat map: cosine 1)
+    s = local_similarity(np.ones((2, 3, 4), np.float32), radius=5)
+    assert np.allclose(s, 6.0)
