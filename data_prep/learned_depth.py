@@ -52,7 +52,7 @@ class DepthModel:
         if frame.ndim != 3 or frame.shape[2] != 3:
             raise OmppInputError(f"depth model: expected an (H, W, 3) frame, got {frame.shape}")
         h, w = frame.shape[:2]
-        inputs = self.processor(images=frame, return_tensors="pt").to(self.device)
+        inputs = self.processor(images=np.array(frame), return_tensors="pt").to(self.device)
         out = self.model(**inputs)
         post = getattr(self.processor, "post_process_depth_estimation", None)
         if post is not None:

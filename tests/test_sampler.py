@@ -48,3 +48,39 @@ def test_longterm_half_of_the_pairs(small_scene):
     assert b.longterm.any() and (~b.longterm).any()
     lt = b.longterm
     assert ((b.t_dst[lt] - b.t_src[lt]).abs() >= 5).all()
+
+
+def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_cfg, tmp_path):
+    """With ``reliable_max_gap`` the crossing objects of the synthetic video give occluded-
+    but-reliable pixels; the sampler draws them with depth_ok False and the depth term
+    of the loss ignores them."""
+    import dataclasses
+
+    import torch
+
+    from data_prep.scene import prepare_scene
+    from ompp.model import TrackerModel
+    from ompp.training import loss_terms
+    prep = dataclasses.replace(small_cfg.prep, reliable_max_gap=2, matches="dense-sift")
+    scene = prepare_scene(small_video.frames, tmp_path, prep, log=lambda m: None)
+    rel = [np.asarray(scene.reliable(i, j)) for i, j in scene.flow_pairs() if abs(j - i) <= 2]
+    assert sum(r.sum() for r in rel) > 0
+    assert scene.reliable(0, 3) is None and scene.features(0) is not None
+    for i, j in scene.flow_pairs():  # disjoint from the direct flow's consistent pixels
+        r = scene.reliable(i, j)
+        if r is not None:
+            assert not (np.asarray(r) & np.load(scene.root / "masks" / f"{i:05d}_{j:05d}.npy")).any()
+    cfg = TrainConfig(pairs_per_batch=64, points_per_pair=64, pair_max_gap=2,
+                      curriculum_start=12, longterm_fraction=0.0)
+    b = CorrespondenceSampler(scene, cfg, seed=0).sample(0)
+    assert b.depth_ok.dtype == torch.bool and len(b.depth_ok) == len(b)
+    hidden = ~b.depth_ok
+    assert hidden.any() and b.depth_ok.any()
+    for k in np.flatnonzero(hidden.numpy())[:20]:
+        i, j = int(b.t_src[k]), int(b.t_dst[k])
+        x, y = (int(v) for v in b.xy_src[k])
+        assert scene.reliable(i, j)[y, x] and not scene.mask(i, j)[y, x]
+    model = TrackerModel(torch.from_numpy(scene.depth()), small_cfg)
+    only_hidden = dataclasses.replace(b, depth_ok=torch.zeros_like(b.depth_ok))
+    assert float(loss_terms(model, only_hidden, small_cfg, 0)["depth"]) == 0.0
+    assert float(loss_terms(model, b, small_cfg, 0)["depth"]) >= 0.0

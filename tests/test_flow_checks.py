@@ -1,0 +1,103 @@
+"""The release's flow checks and the depth validity mask, on constructed inputs whose answer
+is known by hand."""
+
+import numpy as np
+import pytest
+
+from data_prep.depth_validity import back_project, depth_validity, statistical_inliers
+from data_prep.flow import (appearance_mask, cycle_error, double_cycle_error, feature_cosine,
+                            nearest_patch, occluded_reliable_mask)
+
+
+def occlusion_scene(shift=6, w=40, h=4, left=10, width=8):
+    """A 1-D scene: static background, a block of ``width`` columns starting at ``left`` in
+    frame a moves right by ``shift`` in frame b and hides the background there."""
+    fwd = np.zeros((h, w, 2), np.float32)
+    fwd[:, left:left + width, 0] = shift           # block pixels of a move right
+    bwd = np.zeros((h, w, 2), np.float32)
+    bwd[:, left + shift:left + shift + width, 0] = -shift  # block pixels of b came from the left
+    return fwd, bwd
+
+
+def test_occluded_but_reliable_marks_exactly_the_hidden_background():
+    fwd, bwd = occlusion_scene()
+    single = cycle_error(fwd, bwd)
+    # background columns 18..23 of a are hidden in b by the block (now at 16..23); their
+    # (zero) flow lands on the block, whose backward flow returns 6 px to the left
+    hidden = np.zeros(40, bool)
+    hidden[18:24] = True
+    assert np.allclose(single[0, hidden], 6.0) and np.allclose(single[0, ~hidden], 0.0)
+    assert np.allclose(double_cycle_error(fwd, bwd)[0], 0.0)
+    rel = occluded_reliable_mask(fwd, bwd, single_px=4.5, double_px=3.0)
+    assert np.array_equal(rel[0], hidden) and (rel == rel[0]).all()
+    # a shift under the single-cycle threshold is not "occluded"
+    fwd, bwd = occlusion_scene(shift=4)
+    assert not occluded_reliable_mask(fwd, bwd, 4.5, 3.0).any()
+
+
+def test_double_cycle_fails_where_the_flows_disagree():
+    fwd, bwd = occlusion_scene()
+    # the block's backward flow now sends 18..21 to background columns 6..9, which stay put:
+    # the double cycle ends 12 px from its first target
+    bwd[:, 16:24, 0] = -12.0
+    assert np.allclose(double_cycle_error(fwd, bwd)[0, 18:22], 12.0)
+    assert not occluded_reliable_mask(fwd, bwd, 4.5, 3.0)[:, 18:22].any()
+
+
+def one_hot_map(h, w):
+    return np.eye(h * w, dtype=np.float32).reshape(h, w, h * w)
+
+
+def test_nearest_patch_and_feature_cosine_on_one_hot_maps():
+    # a 2 x 3 map over a 30 x 20 frame: patches are 10 x 10 pixels
+    assert nearest_patch(np.array([[0, 0], [9.4, 9.4], [10, 0], [29, 19], [-5, 40]]),
+                         (3, 2), (30, 20)).tolist() == [0, 0, 1, 5, 3]
+    f = one_hot_map(2, 3)
+    xy = np.array([[5.0, 5.0], [25.0, 15.0]])
+    assert np.allclose(feature_cosine(f, f, xy, xy, (30, 20)), [1.0, 1.0])
+    assert np.allclose(feature_cosine(f, f, xy, xy[::-1], (30, 20)), [0.0, 0.0])
+
+
+def test_appearance_mask_keeps_flow_onto_the_same_feature():
+    h, w = 20, 30
+    fa = one_hot_map(2, 3)
+    fb = np.roll(fa, 1, axis=1)           # frame b: every feature one patch (10 px) right
+    right = np.zeros((h, w, 2), np.float32)
+    right[..., 0] = 10.0
+    m = appearance_mask(right, fa, fb, 0.0)
+    assert m[:, :20].all() and not m[:, 20:].any()  # the last column flows off the map
+    assert not appearance_mask(np.zeros_like(right), fa, fb, 0.0).any()
+    fb_neg = -fa                          # opposite features: cosine -1 fails even at cos > -0.5
+    assert not appearance_mask(np.zeros_like(right), fa, fb_neg, -0.5).any()
+
+
+def test_back_project_round_trips_through_the_pinhole():
+    depth = np.full((6, 8), 2.0, np.float32)
+    pts, px = back_project(depth, fov_deg=40.0)
+    f = 8 / (2 * np.tan(np.radians(20)))
+    assert np.allclose(pts[:, 0] / pts[:, 2] * f + 3.5, px[:, 0])
+    assert np.allclose(pts[:, 1] / pts[:, 2] * f + 2.5, px[:, 1])
+    assert np.allclose(pts[:, 2], 2.0)
+
+
+def test_statistical_inliers_drop_far_points():
+    pytest.importorskip("scipy", reason="scipy comes with the learned extra")
+    rng = np.random.default_rng(0)
+    cloud = rng.normal(size=(500, 3))
+    far = np.array([[20.0, 0, 0], [0, -25.0, 3]])
+    ok = statistical_inliers(np.concatenate([cloud, far]), neighbours=20, std_ratio=2.0)
+    assert not ok[-2:].any() and ok[:500].mean() > 0.9
+    assert statistical_inliers(cloud[:5], 20, 2.0).all()  # too few points to judge
+
+
+def test_depth_validity_flags_flying_pixels_on_a_plane():
+    pytest.importorskip("scipy", reason="scipy comes with the learned extra")
+    depth = np.full((40, 60), 3.0, np.float32)
+    depth[10, 20] = 30.0   # a flying pixel far behind the plane
+    depth[30, 45] = 0.3    # and one far in front
+    valid = depth_validity(depth, 40.0, neighbours=20, std_ratio=2.0, stride=1)
+    assert not valid[10, 20] and not valid[30, 45]
+    assert valid.sum() == depth.size - 2
+    # with stride 2 the outlier test runs on every other pixel; the mask keeps full size
+    coarse = depth_validity(depth, 40.0, 20, 2.0, stride=2)
+    assert coarse.shape == depth.shape and not coarse[10, 20]
