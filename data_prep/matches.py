@@ -92,6 +92,20 @@ def sift_features(gray: np.ndarray, n_features: int) -> tuple[np.ndarray, np.nda
     return np.asarray([k.pt for k in kps], np.float32), desc.astype(np.float32)
 
 
+def orb_features(gray: np.ndarray, n_features: int) -> tuple[np.ndarray, np.ndarray]:
+    """ORB keypoints (N, 2) (x, y) and descriptors (N, 256) float32 of 0/1 bits, so that the
+    squared L2 distance of two descriptors is their Hamming distance."""
+    orb = cv2.ORB_create(nfeatures=n_features)
+    kps, desc = orb.detectAndCompute(gray, None)
+    if desc is None:
+        return np.zeros((0, 2), np.float32), np.zeros((0, 256), np.float32)
+    return (np.asarray([k.pt for k in kps], np.float32),
+            np.unpackbits(desc, axis=1).astype(np.float32))
+
+
+KEYPOINTS = {"sift": sift_features, "orb": orb_features}
+
+
 def mutual_ratio_matches(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mutual nearest neighbours passing Lowe's ratio test in both directions.
@@ -116,10 +130,11 @@ def mutual_ratio_matches(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float
 
 
 def sift_matches(gray_frames: np.ndarray, pairs: list[tuple[int, int]], n_features: int,
-                 ratio: float, min_spacing: float) -> Matches:
-    """SIFT long-term matches for the given frame pairs of (T, H, W) uint8 frames."""
+                 ratio: float, min_spacing: float, detector: str = "sift") -> Matches:
+    """Keypoint long-term matches (``detector`` sift or orb) for the given frame pairs of
+    (T, H, W) uint8 frames."""
     needed = sorted({f for p in pairs for f in p})
-    feats = {f: sift_features(gray_frames[f], n_features) for f in needed}
+    feats = {f: KEYPOINTS[detector](gray_frames[f], n_features) for f in needed}
     per_pair, scores = [], []
     for i, j in pairs:
         (pa, da), (pb, db) = feats[i], feats[j]

@@ -391,14 +391,15 @@ def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
     erode_px = scaled_threshold(cfg.depth_valid_erode_px, cfg.reference_height, h)
     if cfg.matches == "none":
         m = Matches.empty()
-    elif cfg.matches in ("sift", "dense-sift", "dinov2"):
+    elif cfg.matches in ("sift", "orb", "dense-sift", "dinov2"):
         pairs = long_range_pairs(frames.shape[0], cfg.match_min_gap, cfg.match_max_pairs)
         used = sorted({f for p in pairs for f in p})
         masks = None if valid is None else {f: erode(np.asarray(valid[f]), erode_px) for f in used}
-        if cfg.matches == "sift":
+        if cfg.matches in ("sift", "orb"):
             gray = np.stack([to_gray(np.asarray(f)) for f in frames])
             spacing = scaled_threshold(cfg.match_min_spacing_px, cfg.reference_height, h)
-            m = sift_matches(gray, pairs, cfg.sift_features, cfg.match_ratio, spacing)
+            m = sift_matches(gray, pairs, cfg.sift_features, cfg.match_ratio, spacing,
+                             cfg.matches)
             if masks is not None:
                 m = m.filtered(lambda k, xy: sample_mask(masks[m.pairs[k][0]], xy[:, :2])
                                & sample_mask(masks[m.pairs[k][1]], xy[:, 2:]))

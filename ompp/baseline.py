@@ -17,10 +17,13 @@ FB_REFERENCE_HEIGHT = 480
 
 
 def chain_flow(frames: np.ndarray, queries: np.ndarray, preset: str = "medium",
-               fb_threshold_px: float = FB_THRESHOLD_PX) -> tuple[np.ndarray, np.ndarray]:
+               fb_threshold_px: float = FB_THRESHOLD_PX, flow_fn=None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """Track (Q, 3) queries (t, x, y) through (T, H, W, 3) uint8 frames.
 
-    Returns tracks (Q, T, 2) float32 in the frames' pixels and occluded (Q, T) bool.
+    ``flow_fn(gray_a, gray_b)`` -> (H, W, 2) replaces DIS with ``preset`` when given (for
+    comparing flow estimators). Returns tracks (Q, T, 2) float32 in the frames' pixels and
+    occluded (Q, T) bool.
     """
     n, h, w = frames.shape[:3]
     thr = fb_threshold_px * h / FB_REFERENCE_HEIGHT
@@ -33,7 +36,7 @@ def chain_flow(frames: np.ndarray, queries: np.ndarray, preset: str = "medium",
 
     def flow(a: int, b: int) -> np.ndarray:
         if (a, b) not in cache:
-            cache[(a, b)] = dis_flow(gray[a], gray[b], preset)
+            cache[(a, b)] = (flow_fn or (lambda x, y: dis_flow(x, y, preset)))(gray[a], gray[b])
         return cache[(a, b)]
 
     for direction in (1, -1):

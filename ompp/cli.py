@@ -132,7 +132,7 @@ def parser() -> argparse.ArgumentParser:
                        choices=["constant", "motion", "zoedepth", "depth-anything"])
         g.add_argument("--depth-weights", default=None, metavar="DIR",
                        help="transformers folder of a ZoeDepth / Depth Anything model")
-        g.add_argument("--matches", default=None, choices=["sift", "dense-sift", "dinov2", "none"])
+        g.add_argument("--matches", default=None, choices=["sift", "orb", "dense-sift", "dinov2", "none"])
         g.add_argument("--dino-weights", default=None, metavar="DIR",
                        help="transformers folder of a Dinov2Model")
 

@@ -129,9 +129,9 @@ class PrepConfig:
     geometry (used when ``motion_epipolar_px`` > 0)."""
     motion_blur_px: float = 8.0
     """Motion prior: Gaussian smoothing of the moving-layer mask (at ``reference_height``)."""
-    matches: Literal["sift", "dense-sift", "dinov2", "none"] = "sift"
+    matches: Literal["sift", "orb", "dense-sift", "dinov2", "none"] = "sift"
     """Long-term matches: ``sift`` (keypoints, mutual nearest neighbours and the ratio
-    test), ``dense-sift`` (a dense SIFT feature map through the paper's DINOv2 filter chain,
+    test), ``orb`` (the same with ORB keypoints and Hamming distance), ``dense-sift`` (a dense SIFT feature map through the paper's DINOv2 filter chain,
     ``match_filters``), ``dinov2`` (DINOv2 patch tokens from ``dino_weights`` through that
     chain, the paper's), or ``none``. The dense feature maps also feed the flow appearance
     checks."""
@@ -149,7 +149,7 @@ class PrepConfig:
     match_max_pairs: int = 400
     """At most this many long-term frame pairs (evenly subsampled) are matched."""
     sift_features: int = 2000
-    """Keypoints per frame for SIFT matching."""
+    """Keypoints per frame for SIFT (or ORB) matching."""
     match_ratio: float = 0.8
     """Lowe's ratio test threshold for SIFT matches."""
     dense_filters: MatchFilterConfig = field(
