@@ -257,7 +257,7 @@ def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log, devi
     if not marker.exists() or marker.read_text() != fingerprint:
         for sub in ("flows", "masks", "reliable"):
             shutil.rmtree(root / sub, ignore_errors=True)
-    for sub in ("flows", "masks", "reliable"):
+    for sub in ("flows", "masks") + (("reliable",) if cfg.reliable_max_gap > 0 else ()):
         (root / sub).mkdir(exist_ok=True)
     marker.write_text(fingerprint)
     scene = Scene(root)

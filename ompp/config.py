@@ -350,8 +350,11 @@ class TrackerConfig:
 
 def paper() -> TrackerConfig:
     """The authors' release values (22k steps of 96 pairs x 1,024 points, flows up to 16
-    frames apart plus chaining, the depth test). GPU-sized."""
-    return TrackerConfig(name="paper", prep=PrepConfig(flow_max_gap=16, chain_max_gap=16))
+    frames apart plus chaining, occluded-but-reliable flow for gaps under 3, the depth
+    test). GPU-sized. With ``flow_weights``, ``depth_weights`` and ``dino_weights`` (RAFT,
+    ZoeDepth, DINOv2) it is the release's pipeline; without them its weight-free inputs."""
+    return TrackerConfig(name="paper", prep=PrepConfig(flow_max_gap=16, chain_max_gap=16,
+                                                       reliable_max_gap=2))
 
 
 def cpu() -> TrackerConfig:

@@ -169,3 +169,16 @@ def test_scene_with_dense_sift_matches(tmp_path):
     assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= cfg.match_min_gap).all()
     assert (m.xy[:, [0, 2]] >= 0).all() and (m.xy[:, [0, 2]] < 256).all()
     assert np.isfinite(m.score).all() and (m.score > cfg.dense_filters.mutual_min_cos).all()
+
+
+@pytest.mark.parametrize("detector", ["sift", "orb"])
+def test_keypoint_matches_recover_a_known_shift(detector):
+    from data_prep.matches import sift_matches
+    from data_prep.synthetic import texture
+    img = texture(np.random.default_rng(1), 200)[..., 1]
+    moved = np.roll(img, (3, 7), axis=(0, 1))  # content moves 7 px right, 3 px down
+    m = sift_matches(np.stack([img, moved]), [(0, 1)], 500, 0.8, 4.0, detector)
+    d = m.xy[:, 2:] - m.xy[:, :2]
+    inner = (m.xy[:, 0] > 10) & (m.xy[:, 0] < 185) & (m.xy[:, 1] > 10) & (m.xy[:, 1] < 190)
+    assert inner.sum() >= 20
+    assert (np.linalg.norm(d[inner] - [7, 3], axis=1) < 1.5).mean() > 0.9
