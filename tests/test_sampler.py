@@ -82,5 +82,5 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
         assert scene.reliable(i, j)[y, x] and not scene.mask(i, j)[y, x]
     model = TrackerModel(torch.from_numpy(scene.depth()), small_cfg)
     only_hidden = dataclasses.replace(b, depth_ok=torch.zeros_like(b.depth_ok))
-    assert float(loss_terms(model, only_hidden, small_cfg, 0)["depth"]) == 0.0
-    assert float(loss_terms(model, b, small_cfg, 0)["depth"]) >= 0.0
+    assert loss_terms(model, only_hidden, small_cfg, 0)["depth"].item() == 0.0
+    assert loss_terms(model, b, small_cfg, 0)["depth"].item() > 0.0
