@@ -15,16 +15,22 @@ from pathlib import Path
 from ompp.errors import OmppInputError
 
 
-def weights_file(path: str | Path | None, what: str, flag: str) -> Path:
-    """``path`` must be an existing file (a state dict): returns it as a Path."""
+def _given(path: str | Path | None, what: str, flag: str, folder: bool) -> Path:
+    """The path as given, which must exist and be a folder (or a file)."""
+    kind = "model folder" if folder else "weights file"
     if path is None or str(path) == "":
-        raise OmppInputError(f"{what} needs local weights: give {flag} PATH (a file); "
+        raise OmppInputError(f"{what} needs local weights: give {flag} PATH (a {kind}); "
                              "nothing is downloaded")
     p = Path(path).expanduser()
-    if not p.is_file():
-        found = "a folder" if p.is_dir() else "nothing"
-        raise OmppInputError(f"{what}: expected a weights file at {flag} {p}, found {found}")
+    if not (p.is_dir() if folder else p.is_file()):
+        found = "nothing" if not p.exists() else ("a file" if folder else "a folder")
+        raise OmppInputError(f"{what}: expected a {kind} at {flag} {p}, found {found}")
     return p
+
+
+def weights_file(path: str | Path | None, what: str, flag: str) -> Path:
+    """``path`` must be an existing file (a state dict): returns it as a Path."""
+    return _given(path, what, flag, folder=False)
 
 
 def pretrained_folder(path: str | Path | None, what: str, flag: str,
@@ -32,13 +38,7 @@ def pretrained_folder(path: str | Path | None, what: str, flag: str,
     """``path`` must be a Hugging Face model folder (``config.json`` plus weights), of
     ``model_type`` when given (transformers would otherwise load a mismatched checkpoint
     into a randomly initialised model with only a warning)."""
-    if path is None or str(path) == "":
-        raise OmppInputError(f"{what} needs local weights: give {flag} PATH (a folder saved "
-                             "by save_pretrained); nothing is downloaded")
-    p = Path(path).expanduser()
-    if not p.is_dir():
-        found = "a file" if p.is_file() else "nothing"
-        raise OmppInputError(f"{what}: expected a model folder at {flag} {p}, found {found}")
+    p = _given(path, what, flag, folder=True)
     if not (p / "config.json").is_file():
         raise OmppInputError(f"{what}: expected config.json in {p} (a folder saved by "
                              f"save_pretrained), found {sorted(f.name for f in p.iterdir())[:8]}")
