@@ -125,9 +125,19 @@ def test_all_three_learned_priors_end_to_end_through_the_cli(tmp_path, capsys):
     assert "(dinov2)" in out.out
 
 
-def test_cli_names_a_missing_weights_path(tmp_path, capsys):
+@pytest.mark.parametrize("flags, expected", [
+    (["--dino-weights", "{tmp}/nowhere"], "expected a model folder at --dino-weights"),
+    (["--matches", "dinov2"], "DINOv2 matches needs local weights: give --dino-weights"),
+    (["--flow", "raft"], "RAFT flow needs local weights: give --flow-weights"),
+    (["--flow-weights", "{tmp}"], "expected a weights file at --flow-weights"),
+    (["--depth", "zoedepth"], "zoedepth depth needs local weights: give --depth-weights"),
+    (["--depth-weights", "{tmp}/q.csv"], "expected a model folder at --depth-weights"),
+])
+def test_cli_names_a_missing_or_wrong_weights_path(tmp_path, capsys, flags, expected):
+    """Checked before any frame is read; needs no learned extra."""
     from ompp.cli import main
+    (tmp_path / "q.csv").write_text("0, 1, 1\n")
     rc = main(["track", str(tmp_path), "--queries", str(tmp_path / "q.csv"), "--out",
-               str(tmp_path / "t.npz"), "--dino-weights", str(tmp_path / "nowhere")])
+               str(tmp_path / "t.npz")] + [f.format(tmp=tmp_path) for f in flags])
     err = capsys.readouterr().err
-    assert rc == 2 and "expected a model folder at --dino-weights" in err
+    assert rc == 2 and expected in err, err
