@@ -57,8 +57,9 @@ def cmd_demo(args) -> int:
         f"{video.frames.shape[2]}x{video.frames.shape[1]}, {len(video.points)} tracks -> {folder}")
     ann = load_annotated(folder)
     q, gt, gt_occ = strided_queries(ann.points, ann.occluded)
+    rec = open_recorder(args.rrd, cfg)
     res = run_tracker(folder / "frames", q, cfg, out / "work", device=resolve_device(args.device),
-                      log=log)
+                      log=log, recorder=rec)
     m = score(ann, q, gt, gt_occ, res.tracks, res.occluded, "strided")
     write_tracks(out / "tracks.npz", res.tracks, res.occluded, q)
     write_overlay(out / "overlay.mp4", video.frames, res.tracks, res.occluded)
@@ -66,6 +67,7 @@ def cmd_demo(args) -> int:
         f"OA {m['OA']:.1f}  TC {m['TC']:.2f}")
     log(f"[demo] wrote {out / 'tracks.npz'} and {out / 'overlay.mp4'} "
         f"({time.perf_counter() - t0:.0f} s in all)")
+    report_recording(args.rrd)
     return 0
 
 
@@ -79,14 +81,43 @@ def cmd_track(args) -> int:
         raise OmppInputError(f"--out {str(out)!r}: expected a path ending in .npz")
     work = Path(args.work) if args.work else out.with_name(out.stem + "_work")
     log(f"[track] {len(queries)} queries, preset {cfg.name}, work folder {work}")
-    res = run_tracker(args.input, queries, cfg, work, device=resolve_device(args.device), log=log)
+    res = run_tracker(args.input, queries, cfg, work, device=resolve_device(args.device), log=log,
+                      recorder=open_recorder(args.rrd, cfg))
     write_tracks(out, res.tracks, res.occluded, queries)
     log(f"[track] wrote {out}")
+    report_recording(args.rrd)
     if args.overlay:
         from data_prep.video import read_video
         write_overlay(Path(args.overlay), read_video(args.input), res.tracks, res.occluded)
         log(f"[track] wrote {args.overlay}")
     return 0
+
+
+def open_recorder(path, cfg):
+    if not path:
+        return None
+    from ompp.rerun_log import Recorder
+    return Recorder.to_file(path, cfg.log)
+
+
+def report_recording(path) -> None:
+    if path:
+        log(f"[rerun] wrote {path} ({Path(path).stat().st_size / 2 ** 20:.1f} MiB); "
+            f"open it with: ompp view {path}")
+
+
+def cmd_view(args) -> int:
+    """Open a recording in the Rerun viewer (native, or the web viewer with --web)."""
+    import shutil
+    import subprocess
+    p = Path(args.path)
+    if p.suffix != ".rrd" or not p.is_file():
+        raise OmppInputError(f"{str(p)!r}: expected an existing .rrd recording")
+    exe = shutil.which("rerun")
+    if exe is None:
+        raise OmppInputError("the rerun viewer is not on PATH (it comes with rerun-sdk)")
+    cmd = [exe, str(p)] + (["--serve-web", "--bind", args.bind] if args.web else [])
+    return subprocess.call(cmd)
 
 
 def cmd_eval(args) -> int:
@@ -138,6 +169,7 @@ def parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="synthetic video end to end, scored against its truth")
     d.add_argument("--out", default="ompp-demo")
+    d.add_argument("--rrd", default=None, metavar="PATH", help="also write a Rerun recording")
     common(d)
     t = sub.add_parser("track", help="track queries through a video file or frame folder")
     t.add_argument("input")
@@ -145,6 +177,7 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--out", required=True, help="output .npz (tracks, occluded, queries)")
     t.add_argument("--work", default=None, help="cache/checkpoint folder (resumable)")
     t.add_argument("--overlay", default=None, help="also write an mp4 of the tracks")
+    t.add_argument("--rrd", default=None, metavar="PATH", help="also write a Rerun recording")
     common(t)
     e = sub.add_parser("eval", help="score on a TAP-Vid-style dataset folder")
     e.add_argument("dataset")
@@ -157,15 +190,20 @@ def parser() -> argparse.ArgumentParser:
                    choices=["depth", "cycle", "depth+cycle", "none"],
                    help="also score these occlusion tests on the same fits")
     common(e)
+    v = sub.add_parser("view", help="open a .rrd recording in the Rerun viewer")
+    v.add_argument("path")
+    v.add_argument("--web", action="store_true", help="serve the web viewer instead")
+    v.add_argument("--bind", default="127.0.0.1", help="with --web: address to bind")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    if args.threads:
+    if getattr(args, "threads", None):
         torch.set_num_threads(args.threads)
     try:
-        return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval}[args.command](args)
+        return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval,
+                "view": cmd_view}[args.command](args)
     except OmppInputError as e:
         print(f"ompp: error: {e}", file=sys.stderr)
         return 2

@@ -323,6 +323,24 @@ class InferenceConfig:
 
 
 @dataclass(frozen=True)
+class LogConfig:
+    """Rerun recordings (``ompp.rerun_log``); scalars are logged every step."""
+
+    every: int = 100
+    """Steps between snapshots of depth maps, occlusion and tracks (0: none during fitting)."""
+    track_points: int = 64
+    """Query points (a grid on the first frame) whose tracks the snapshots show."""
+    occlusion_grid: int = 32
+    """Columns of the grid of middle-frame points whose predicted occlusion is logged."""
+    trail_frames: int = 8
+    """Frames of track history drawn as a trail."""
+    jpeg_quality: int = 75
+    """JPEG quality of the logged frames."""
+    max_side: int = 480
+    """Images are logged at most this large (longer side, pixels); tracks are scaled alike."""
+
+
+@dataclass(frozen=True)
 class TrackerConfig:
     """Everything that defines a run."""
 
@@ -335,6 +353,7 @@ class TrackerConfig:
     loss: LossConfig = field(default_factory=LossConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     inference: InferenceConfig = field(default_factory=InferenceConfig)
+    log: LogConfig = field(default_factory=LogConfig)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

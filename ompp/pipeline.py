@@ -55,9 +55,10 @@ def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig
 
 def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str | Path,
                 device: torch.device | str = "cpu", log: Callable[[str], None] = print,
-                on_step=None) -> TrackResult:
+                on_step=None, recorder=None) -> TrackResult:
     """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
-    (T, H, W, 3) uint8 array); caches and checkpoints live in ``work_dir``."""
+    (T, H, W, 3) uint8 array); caches and checkpoints live in ``work_dir``. A ``recorder``
+    (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks."""
     work = Path(work_dir)
     t0 = time.perf_counter()
     scene = prepare_scene(source, work / "scene", cfg.prep, log, device=device,
@@ -65,10 +66,20 @@ def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str |
     t1 = time.perf_counter()
     wi, hi = scene.input_size
     validate_queries(queries, scene.n_frames, wi, hi)
-    result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step)
+    if recorder is not None:
+        recorder.frames(scene.frames())
+        recorder.depth_prior(scene.depth(), scene.size)
+        recorder.flows(scene)
+        recorder.matches(scene)
+    result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step,
+                 recorder=recorder)
     t2 = time.perf_counter()
     tracks, occ = track_input(result.model, scene, queries, cfg.inference)
     t3 = time.perf_counter()
+    if recorder is not None:
+        working, _ = track(result.model, to_working(queries, scene), cfg.inference)
+        recorder.tracks(working, occ, scene.size, final=True)
+        recorder.close()
     seconds = dict(prep=t1 - t0, fit=t2 - t1, track=t3 - t2, total=t3 - t0)
     log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"
         f" fit {seconds['fit']:.0f} s, track {seconds['track']:.1f} s")

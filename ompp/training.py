@@ -64,6 +64,12 @@ def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
     return terms
 
 
+def grad_norm(params) -> float:
+    """L2 norm of all gradients of ``params`` (those that have one)."""
+    norms = [p.grad.detach().norm() for p in params if p.grad is not None]
+    return float(torch.linalg.vector_norm(torch.stack(norms))) if norms else 0.0
+
+
 def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
     tc = cfg.train
     groups = [{"params": list(model.deform.parameters()), "lr": tc.lr_deform, "name": "deform"}]
@@ -76,9 +82,11 @@ def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
 
 def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         device: torch.device | str = "cpu", log: Callable[[str], None] = print,
-        on_step: Callable[[int, dict, TrackerModel], None] | None = None) -> FitResult:
+        on_step: Callable[[int, dict, TrackerModel], None] | None = None,
+        recorder=None) -> FitResult:
     """Optimise a fresh model on ``scene``; resumes from ``work_dir/checkpoint.pt`` when it
-    holds a checkpoint made with the same settings."""
+    holds a checkpoint made with the same settings. ``recorder`` (``ompp.rerun_log``) gets
+    every step's scalars and, every ``cfg.log.every`` steps, a snapshot of the model."""
     tc = cfg.train
     torch.manual_seed(tc.seed)
     device = torch.device(device)
@@ -119,14 +127,21 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         bad = 0
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        grads = {"grad/deform": grad_norm(model.deform.parameters())}
         if depth_params:
-            torch.nn.utils.clip_grad_norm_(depth_params, tc.depth_grad_clip)
+            grads["grad/depth"] = float(torch.nn.utils.clip_grad_norm_(depth_params,
+                                                                       tc.depth_grad_clip))
+        lrs = {f"lr/{g['name']}": g["lr"] for g in opt.param_groups}
         opt.step()
         sched.step()
         row = {k: float(v.detach()) for k, v in terms.items()}
         row.update(step=step, n_flow=int((~batch.longterm).sum()),
-                   n_longterm=int(batch.longterm.sum()))
+                   n_longterm=int(batch.longterm.sum()), **grads, **lrs)
         history.append(row)
+        if recorder is not None:
+            recorder.fit_step(step, row)
+            if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
+                recorder.snapshot(step + 1, model, cfg.inference)
         if on_step is not None:
             on_step(step, row, model)
         if (step + 1) % max(1, tc.iterations // 10) == 0 or step == tc.iterations - 1:

@@ -1,0 +1,304 @@
+"""Rerun recordings of a run: the one module that logs (rerun-sdk, pinned in pyproject.toml).
+
+Entity paths are the constants below; timelines are ``iteration`` (fitting) and ``frame``
+(video time). Images are JPEG, depth is 16-bit millimetres of the depth maps' own units,
+and everything is logged at the working resolution scaled to ``LogConfig.max_side``, so a
+recording stays small. ``NullRecorder`` has the same methods and does nothing: code that
+logs never checks whether logging is on.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ompp.config import InferenceConfig, LogConfig
+from ompp.errors import OmppInputError
+
+APP_ID = "ompp"
+ITERATION = "iteration"
+FRAME = "frame"
+
+LOSS = "fit/loss"                 # fit/loss/<term>: every loss term and the total
+LR = "fit/lr"                     # fit/lr/<group>
+GRAD_NORM = "fit/grad_norm"       # fit/grad_norm/<group>
+CORRESPONDENCES = "fit/correspondences"  # .../flow and .../longterm per step
+VIDEO = "video"
+RGB = "video/rgb"                 # the frames (JPEG), on the frame timeline
+TRACKS = "video/rgb/tracks"       # current (or final) track points over the frames
+TRAILS = "video/rgb/trails"       # their recent path
+FINAL_TRACKS = "video/rgb/final_tracks"  # tracks of the finished fit (frame timeline only)
+FINAL_TRAILS = "video/rgb/final_trails"
+DEPTH = "depth/optimised"         # current depth maps (mm)
+DEPTH_PRIOR = "depth/prior"       # the prior they started from (mm)
+OCCLUSION = "occlusion/predicted"  # predicted occlusion of a grid of points, per frame
+MATCHES = "prep/matches"          # long-term matches of sample pairs
+FLOW = "prep/flow"                # flow of consecutive frames and its cycle mask
+
+VISIBLE_RGB = (40, 220, 90)
+OCCLUDED_RGB = (230, 40, 40)
+
+
+class NullRecorder:
+    """Logging switched off: every method accepts the arguments and does nothing."""
+
+    enabled = False
+
+    def __getattr__(self, name):
+        return lambda *a, **k: None
+
+
+def _scale(size: tuple[int, int], max_side: int) -> float:
+    w, h = size
+    return min(1.0, max_side / max(w, h))
+
+
+class Recorder:
+    """Logs a run to an explicit ``rerun.RecordingStream``.
+
+    Build one with ``Recorder.to_file(path)`` (a ``.rrd``), or ``Recorder(stream, cfg)`` for a
+    stream with sinks of your own (the notebooks send to a file and the live viewer)."""
+
+    enabled = True
+
+    def __init__(self, stream, cfg: LogConfig = LogConfig()):
+        self.rr = _rerun()
+        self.stream = stream
+        self.cfg = cfg
+        self._queries = None
+
+    @staticmethod
+    def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint: bool = True
+                ) -> "Recorder":
+        rr = _rerun()
+        path = Path(path)
+        if path.suffix != ".rrd":
+            raise OmppInputError(f"recording path {str(path)!r}: expected a file ending in .rrd")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        stream = rr.RecordingStream(APP_ID)
+        stream.set_sinks(rr.FileSink(str(path)), default_blueprint=default_blueprint()
+                         if blueprint else None)
+        return Recorder(stream, cfg)
+
+    def close(self) -> None:
+        self.stream.flush()
+
+    # ---- time ------------------------------------------------------------------------
+    def _at(self, iteration: int | None = None, frame: int | None = None) -> None:
+        s = self.stream
+        s.reset_time()
+        if iteration is not None:
+            s.set_time(ITERATION, sequence=int(iteration))
+        if frame is not None:
+            s.set_time(FRAME, sequence=int(frame))
+
+    # ---- inputs ----------------------------------------------------------------------
+    def frames(self, frames: np.ndarray) -> None:
+        """(T, H, W, 3) uint8 RGB working frames, JPEG, on the frame timeline."""
+        import cv2
+        rr = self.rr
+        n, h, w = frames.shape[:3]
+        s = _scale((w, h), self.cfg.max_side)
+        for t in range(n):
+            img = np.asarray(frames[t])
+            if s < 1.0:
+                img = cv2.resize(img, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)
+            self._at(frame=t)
+            self.stream.log(RGB, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality))
+
+    def depth_prior(self, prior: torch.Tensor | np.ndarray, size: tuple[int, int]) -> None:
+        """(T, h, w) prior depth maps, on the frame timeline."""
+        self._depth(DEPTH_PRIOR, prior, size, iteration=None)
+
+    def _depth(self, path: str, depth, size: tuple[int, int], iteration: int | None) -> None:
+        import cv2
+        d = depth.detach().cpu().numpy() if isinstance(depth, torch.Tensor) else np.asarray(depth)
+        w, h = size
+        s = _scale(size, self.cfg.max_side)
+        out = (round(w * s), round(h * s))
+        for t in range(d.shape[0]):
+            m = d[t] if d[t].shape[::-1] == out else cv2.resize(d[t], out,
+                                                                interpolation=cv2.INTER_LINEAR)
+            mm = np.clip(np.round(m * 1000.0), 0, 65535).astype(np.uint16)
+            self._at(iteration, t)
+            self.stream.log(path, self.rr.DepthImage(mm, meter=1000.0))
+
+    # ---- fitting ---------------------------------------------------------------------
+    def fit_step(self, step: int, row: dict) -> None:
+        """Scalars of one step: loss terms (``row`` keys not in the bookkeeping set), learning
+        rates ``lr/<group>``, gradient norms ``grad/<group>`` and correspondence counts."""
+        rr = self.rr
+        self._at(iteration=step)
+        for k, v in row.items():
+            if k in ("step", "n_flow", "n_longterm"):
+                continue
+            if k.startswith("lr/"):
+                path = f"{LR}/{k[3:]}"
+            elif k.startswith("grad/"):
+                path = f"{GRAD_NORM}/{k[5:]}"
+            else:
+                path = f"{LOSS}/{k}"
+            if math.isfinite(v):
+                self.stream.log(path, rr.Scalars(float(v)))
+        self.stream.log(f"{CORRESPONDENCES}/flow", rr.Scalars(float(row.get("n_flow", 0))))
+        self.stream.log(f"{CORRESPONDENCES}/longterm", rr.Scalars(float(row.get("n_longterm", 0))))
+
+    def snapshot_due(self, step: int, last: bool = False) -> bool:
+        return self.cfg.every > 0 and (last or step % self.cfg.every == 0)
+
+    def snapshot(self, step: int, model, inference: InferenceConfig) -> None:
+        """Current depth maps, the predicted occlusion of a grid of points from the middle
+        frame, and the current tracks of ``cfg.track_points`` query points."""
+        from ompp.inference import track
+        n = model.n_frames
+        size = (model.cam.width, model.cam.height)
+        with torch.no_grad():
+            self._depth(DEPTH, model.depth.full(), size, iteration=step)
+            grid = occlusion_grid(n, size, self.cfg.occlusion_grid)
+            tracks, occ = track(model, np.concatenate([grid, self.queries(n, size)]), inference)
+        g = len(grid)
+        self._occlusion(step, occ[:g], size)
+        self.tracks(tracks[g:], occ[g:], size, iteration=step)
+
+    def queries(self, n_frames: int, size: tuple[int, int]) -> np.ndarray:
+        """The fixed (Q, 3) queries whose tracks are logged: a grid on the first frame."""
+        if self._queries is None:
+            self._queries = grid_queries(0, size, self.cfg.track_points)
+        return self._queries
+
+    def _occlusion(self, step: int, occ: np.ndarray, size: tuple[int, int]) -> None:
+        gh, gw = occlusion_grid_shape(size, self.cfg.occlusion_grid)
+        for t in range(occ.shape[1]):
+            self._at(step, t)
+            self.stream.log(OCCLUSION, self.rr.SegmentationImage(
+                occ[:, t].reshape(gh, gw).astype(np.uint8)))
+
+    def tracks(self, tracks: np.ndarray, occluded: np.ndarray, size: tuple[int, int],
+               iteration: int | None = None, final: bool = False) -> None:
+        """(Q, T, 2) working-pixel tracks and (Q, T) occlusion as points over the frames
+        (green visible, red occluded) with trails of the last ``cfg.trail_frames`` frames;
+        ``final`` ones go to ``FINAL_TRACKS`` on the frame timeline alone."""
+        points, trails = (FINAL_TRACKS, FINAL_TRAILS) if final else (TRACKS, TRAILS)
+        rr = self.rr
+        s = _scale(size, self.cfg.max_side)
+        vis = np.array(VISIBLE_RGB, np.uint8)
+        hid = np.array(OCCLUDED_RGB, np.uint8)
+        for t in range(tracks.shape[1]):
+            self._at(iteration, t)
+            xy = tracks[:, t] * s
+            cols = np.where(occluded[:, t, None], hid, vis)
+            self.stream.log(points, rr.Points2D(xy, colors=cols, radii=2.0))
+            lo = max(0, t - self.cfg.trail_frames)
+            if t > lo:
+                self.stream.log(trails, rr.LineStrips2D(tracks[:, lo:t + 1] * s, colors=cols,
+                                                        radii=0.7))
+
+    # ---- preparation -----------------------------------------------------------------
+    def matches(self, scene, max_pairs: int = 4) -> None:
+        """Long-term matches of a few frame pairs: points in both frames, linked."""
+        rr = self.rr
+        m = scene.matches()
+        size = scene.size
+        s = _scale(size, self.cfg.max_side)
+        for k in np.linspace(0, len(m.pairs) - 1, min(max_pairs, len(m.pairs))).astype(int):
+            i, j = (int(v) for v in m.pairs[k])
+            xy = m.of_pair(int(k)) * s
+            base = f"{MATCHES}/{i:03d}_{j:03d}"
+            self._at()
+            self.stream.log(f"{base}/points_{i}", rr.Points2D(xy[:, :2], radii=1.5))
+            self.stream.log(f"{base}/points_{j}", rr.Points2D(xy[:, 2:], radii=1.5))
+
+    def flows(self, scene) -> None:
+        """Per frame t: the magnitude of the flow t -> t+1 (a depth-style image in pixels
+        x 100, colour-mapped by the viewer) and its cycle-consistency mask."""
+        import cv2
+        rr = self.rr
+        pairs = set(scene.flow_pairs())
+        s = _scale(scene.size, self.cfg.max_side)
+        out = tuple(round(v * s) for v in scene.size)
+        for t in range(scene.n_frames - 1):
+            if (t, t + 1) not in pairs:
+                continue
+            mag = np.linalg.norm(np.asarray(scene.flow(t, t + 1), np.float32), axis=-1)
+            mask = np.asarray(scene.mask(t, t + 1)).astype(np.uint8)
+            if s < 1.0:
+                mag = cv2.resize(mag, out, interpolation=cv2.INTER_AREA)
+                mask = cv2.resize(mask, out, interpolation=cv2.INTER_NEAREST)
+            self._at(frame=t)
+            self.stream.log(f"{FLOW}/magnitude", rr.DepthImage(
+                np.clip(mag * 100, 0, 65535).astype(np.uint16), meter=100.0))
+            self.stream.log(f"{FLOW}/cycle_mask", rr.SegmentationImage(mask))
+
+
+def occlusion_grid_shape(size: tuple[int, int], cells: int) -> tuple[int, int]:
+    w, h = size
+    gw = max(2, cells)
+    return max(2, round(gw * h / w)), gw
+
+
+def occlusion_grid(n_frames: int, size: tuple[int, int], cells: int) -> np.ndarray:
+    """(gh * gw, 3) queries (t, x, y) on a grid of the middle frame."""
+    gh, gw = occlusion_grid_shape(size, cells)
+    w, h = size
+    ys, xs = np.meshgrid(np.linspace(0, h - 1, gh), np.linspace(0, w - 1, gw), indexing="ij")
+    t = np.full(xs.size, n_frames // 2, np.float64)
+    return np.stack([t, xs.ravel(), ys.ravel()], 1)
+
+
+def grid_queries(t: int, size: tuple[int, int], n: int) -> np.ndarray:
+    """About ``n`` (t, x, y) queries on an even grid of frame t, inset from the border."""
+    w, h = size
+    cols = max(1, round(math.sqrt(n * w / h)))
+    rows = max(1, round(n / cols))
+    ys, xs = np.meshgrid((np.arange(rows) + 0.5) * h / rows - 0.5,
+                         (np.arange(cols) + 0.5) * w / cols - 0.5, indexing="ij")
+    return np.stack([np.full(xs.size, float(t)), xs.ravel(), ys.ravel()], 1)
+
+
+def default_blueprint():
+    """Loss curves beside the frames with tracks; depth, prior and occlusion below."""
+    import rerun.blueprint as rrb
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin="fit", name="loss, learning rates, gradients"),
+                rrb.Spatial2DView(origin=VIDEO, name="frames and tracks"),
+            ),
+            rrb.Horizontal(
+                rrb.Spatial2DView(origin=DEPTH, name="depth (optimised)"),
+                rrb.Spatial2DView(origin=DEPTH_PRIOR, name="depth prior"),
+                rrb.Spatial2DView(origin=OCCLUSION, name="occlusion of the middle frame's grid"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+def recording_summary(path: str | Path) -> dict[str, dict]:
+    """Per entity path of a ``.rrd``: rows (summed over its chunks), whether static, and
+    its timelines."""
+    import rerun.chunk as chunk
+    out: dict[str, dict] = {}
+    for line in str(chunk.RrdReader(str(path)).store().summary()).splitlines():
+        parts = line.split(" rows=")
+        if len(parts) != 2:
+            continue
+        rows, rest = parts[1].split(" ", 1)
+        timelines = {t.strip(" '") for t in rest.split("timelines=[", 1)[1].split("]")[0]
+                     .split(",") if t.strip(" '")}
+        e = out.setdefault(parts[0], dict(rows=0, static=False, timelines=set()))
+        e["rows"] += int(rows)
+        e["static"] |= "static=True" in rest
+        e["timelines"] |= timelines
+    return out
+
+
+def _rerun():
+    try:
+        import rerun
+    except ImportError as e:
+        raise OmppInputError("recordings need rerun-sdk (pip install -e .): " + str(e)) from e
+    return rerun

@@ -1,0 +1,84 @@
+"""Recordings are read back and checked: entity paths, one loss row per step, images and
+depth present, the file valid (``rerun rrd verify``); logging does not change the fit."""
+
+import dataclasses
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ompp.config import LogConfig
+from ompp.errors import OmppInputError
+from ompp.pipeline import run_tracker
+from ompp.rerun_log import (DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOSS, OCCLUSION, RGB, TRACKS,
+                            NullRecorder, Recorder, grid_queries, recording_summary)
+
+pytest.importorskip("rerun", reason="rerun-sdk is a dependency: pip install -e .")
+
+
+@pytest.fixture(scope="module")
+def recorded(small_video, small_cfg, tmp_path_factory):
+    d = tmp_path_factory.mktemp("rec")
+    cfg = dataclasses.replace(small_cfg, log=LogConfig(every=20, track_points=16,
+                                                       occlusion_grid=8))
+    rec = Recorder.to_file(d / "run.rrd", cfg.log)
+    q = np.array([[0, 10.0, 10.0], [5, 50.0, 30.0]])
+    res = run_tracker(small_video.frames, q, cfg, d / "work", log=lambda m: None, recorder=rec)
+    return d / "run.rrd", res, cfg, q
+
+
+def test_recording_holds_every_part_of_the_run(recorded):
+    path, res, cfg, _ = recorded
+    s = recording_summary(path)
+    n_steps, n_frames = cfg.train.iterations, res.scene.n_frames
+    terms = [k for k in res.fit.history[0] if k not in ("step", "n_flow", "n_longterm")
+             and not k.startswith(("lr/", "grad/"))]
+    for k in terms:
+        assert s[f"/{LOSS}/{k}"]["rows"] == n_steps, k
+    for e in ("fit/lr/deform", "fit/lr/depth", "fit/grad_norm/deform", "fit/grad_norm/depth",
+              "fit/correspondences/flow", "fit/correspondences/longterm"):
+        assert s[f"/{e}"]["rows"] == n_steps, e
+    snapshots = n_steps // cfg.log.every
+    assert s[f"/{RGB}"]["rows"] == n_frames and s[f"/{DEPTH_PRIOR}"]["rows"] == n_frames
+    for e in (DEPTH, OCCLUSION, TRACKS):
+        assert s[f"/{e}"]["rows"] == snapshots * n_frames, e
+        assert {"iteration", "frame"} <= s[f"/{e}"]["timelines"]
+    assert s[f"/{FINAL_TRACKS}"]["rows"] == n_frames
+    assert "iteration" not in s[f"/{FINAL_TRACKS}"]["timelines"]
+    assert s[f"/{FLOW}/cycle_mask"]["rows"] == n_frames - 1
+    assert any(k.startswith("/prep/matches/") for k in s)
+
+
+def test_recording_verifies(recorded):
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    out = subprocess.run([exe, "rrd", "verify", str(recorded[0])], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "verified without error" in out.stdout + out.stderr
+
+
+def test_logging_does_not_change_the_fit(recorded, small_video, tmp_path):
+    _, res, cfg, q = recorded
+    plain = run_tracker(small_video.frames, q, cfg, tmp_path, log=lambda m: None)
+    assert np.array_equal(plain.tracks, res.tracks)
+    assert [r["total"] for r in plain.fit.history] == [r["total"] for r in res.fit.history]
+
+
+def test_null_recorder_takes_any_call():
+    r = NullRecorder()
+    assert not r.enabled
+    assert r.fit_step(0, {"total": 1.0}) is None and r.snapshot(1, None, None) is None
+
+
+def test_recording_path_must_be_rrd(tmp_path):
+    with pytest.raises(OmppInputError, match="expected a file ending in .rrd"):
+        Recorder.to_file(tmp_path / "run.txt")
+
+
+def test_grid_queries_cover_the_frame():
+    q = grid_queries(3, (160, 90), 64)
+    assert (q[:, 0] == 3).all() and 50 <= len(q) <= 80
+    assert q[:, 1].min() > 0 and q[:, 1].max() < 159 and q[:, 2].max() < 89
