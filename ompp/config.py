@@ -334,6 +334,8 @@ class LogConfig:
     """Columns of the grid of middle-frame points whose predicted occlusion is logged."""
     trail_frames: int = 8
     """Frames of track history drawn as a trail."""
+    final_tracks: int = 200
+    """At most this many of the final tracks are logged (evenly chosen)."""
     jpeg_quality: int = 75
     """JPEG quality of the logged frames."""
     max_side: int = 480

@@ -31,3 +31,16 @@ def draw_tracks(frames: np.ndarray, tracks: np.ndarray, occluded: np.ndarray,
             p = tuple(int(round(v)) for v in tracks[q, t])
             cv2.circle(img, p, radius, c, 1 if occluded[q, t] else -1, cv2.LINE_AA)
     return out
+
+
+def flow_colours(flow: np.ndarray, max_px: float | None = None) -> np.ndarray:
+    """(H, W, 2) flow (dx, dy) -> (H, W, 3) uint8 RGB in the usual colour wheel: hue is the
+    direction, saturation the length relative to ``max_px`` (default: the largest length)."""
+    mag = np.linalg.norm(flow, axis=-1)
+    ang = np.arctan2(flow[..., 1], flow[..., 0])
+    top = float(max_px if max_px else max(mag.max(), 1e-6))
+    hsv = np.zeros(flow.shape[:2] + (3,), np.uint8)
+    hsv[..., 0] = ((ang + np.pi) / (2 * np.pi) * 179).astype(np.uint8)
+    hsv[..., 1] = np.clip(mag / top * 255, 0, 255).astype(np.uint8)
+    hsv[..., 2] = 255
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)

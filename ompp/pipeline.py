@@ -68,7 +68,7 @@ def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str |
     validate_queries(queries, scene.n_frames, wi, hi)
     if recorder is not None:
         recorder.frames(scene.frames())
-        recorder.depth_prior(scene.depth(), scene.size)
+        recorder.depth_prior(scene.depth(), cfg.depth.map_scale)
         recorder.flows(scene)
         recorder.matches(scene)
     result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step,

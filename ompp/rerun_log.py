@@ -109,19 +109,22 @@ class Recorder:
             self._at(frame=t)
             self.stream.log(RGB, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality))
 
-    def depth_prior(self, prior: torch.Tensor | np.ndarray, size: tuple[int, int]) -> None:
-        """(T, h, w) prior depth maps, on the frame timeline."""
-        self._depth(DEPTH_PRIOR, prior, size, iteration=None)
+    def depth_prior(self, prior: np.ndarray, map_scale: float) -> None:
+        """(T, H, W) prior depth, brought to the optimised maps' resolution (``map_scale``
+        of the frame) so the two sit side by side, on the frame timeline."""
+        from ompp.depth_maps import downsample
+        self._depth(DEPTH_PRIOR, downsample(torch.as_tensor(np.asarray(prior)).float(),
+                                            map_scale), iteration=None)
 
-    def _depth(self, path: str, depth, size: tuple[int, int], iteration: int | None) -> None:
+    def _depth(self, path: str, depth, iteration: int | None) -> None:
+        """(T, h, w) depth as 16-bit millimetres of its units, at most ``max_side`` large."""
         import cv2
         d = depth.detach().cpu().numpy() if isinstance(depth, torch.Tensor) else np.asarray(depth)
-        w, h = size
-        s = _scale(size, self.cfg.max_side)
-        out = (round(w * s), round(h * s))
+        h, w = d.shape[1:]
+        s = _scale((w, h), self.cfg.max_side)
         for t in range(d.shape[0]):
-            m = d[t] if d[t].shape[::-1] == out else cv2.resize(d[t], out,
-                                                                interpolation=cv2.INTER_LINEAR)
+            m = d[t] if s == 1.0 else cv2.resize(d[t], (round(w * s), round(h * s)),
+                                                 interpolation=cv2.INTER_AREA)
             mm = np.clip(np.round(m * 1000.0), 0, 65535).astype(np.uint16)
             self._at(iteration, t)
             self.stream.log(path, self.rr.DepthImage(mm, meter=1000.0))
@@ -156,7 +159,7 @@ class Recorder:
         n = model.n_frames
         size = (model.cam.width, model.cam.height)
         with torch.no_grad():
-            self._depth(DEPTH, model.depth.full(), size, iteration=step)
+            self._depth(DEPTH, model.depth.full(), iteration=step)
             grid = occlusion_grid(n, size, self.cfg.occlusion_grid)
             tracks, occ = track(model, np.concatenate([grid, self.queries(n, size)]), inference)
         g = len(grid)
@@ -182,6 +185,9 @@ class Recorder:
         (green visible, red occluded) with trails of the last ``cfg.trail_frames`` frames;
         ``final`` ones go to ``FINAL_TRACKS`` on the frame timeline alone."""
         points, trails = (FINAL_TRACKS, FINAL_TRAILS) if final else (TRACKS, TRAILS)
+        if final and len(tracks) > self.cfg.final_tracks:
+            keep = np.linspace(0, len(tracks) - 1, self.cfg.final_tracks).round().astype(int)
+            tracks, occluded = tracks[keep], occluded[keep]
         rr = self.rr
         s = _scale(size, self.cfg.max_side)
         vis = np.array(VISIBLE_RGB, np.uint8)
@@ -212,24 +218,27 @@ class Recorder:
             self.stream.log(f"{base}/points_{j}", rr.Points2D(xy[:, 2:], radii=1.5))
 
     def flows(self, scene) -> None:
-        """Per frame t: the magnitude of the flow t -> t+1 (a depth-style image in pixels
-        x 100, colour-mapped by the viewer) and its cycle-consistency mask."""
+        """Per frame t: the flow t -> t+1 in the colour wheel (JPEG; saturation 1 at the
+        clip's largest consecutive motion) and its cycle-consistency mask."""
         import cv2
+
+        from ompp.overlay import flow_colours
         rr = self.rr
         pairs = set(scene.flow_pairs())
         s = _scale(scene.size, self.cfg.max_side)
         out = tuple(round(v * s) for v in scene.size)
-        for t in range(scene.n_frames - 1):
-            if (t, t + 1) not in pairs:
-                continue
-            mag = np.linalg.norm(np.asarray(scene.flow(t, t + 1), np.float32), axis=-1)
+        steps = [t for t in range(scene.n_frames - 1) if (t, t + 1) in pairs]
+        top = max([float(np.abs(np.asarray(scene.flow(t, t + 1), np.float32)).max())
+                   for t in steps] + [1e-6])
+        for t in steps:
+            f = np.asarray(scene.flow(t, t + 1), np.float32)
             mask = np.asarray(scene.mask(t, t + 1)).astype(np.uint8)
             if s < 1.0:
-                mag = cv2.resize(mag, out, interpolation=cv2.INTER_AREA)
+                f = cv2.resize(f, out, interpolation=cv2.INTER_AREA)
                 mask = cv2.resize(mask, out, interpolation=cv2.INTER_NEAREST)
             self._at(frame=t)
-            self.stream.log(f"{FLOW}/magnitude", rr.DepthImage(
-                np.clip(mag * 100, 0, 65535).astype(np.uint16), meter=100.0))
+            self.stream.log(f"{FLOW}/colour", rr.Image(flow_colours(f, top)).compress(
+                jpeg_quality=self.cfg.jpeg_quality))
             self.stream.log(f"{FLOW}/cycle_mask", rr.SegmentationImage(mask))
 
 

@@ -48,7 +48,7 @@ def test_recording_holds_every_part_of_the_run(recorded):
         assert {"iteration", "frame"} <= s[f"/{e}"]["timelines"]
     assert s[f"/{FINAL_TRACKS}"]["rows"] == n_frames
     assert "iteration" not in s[f"/{FINAL_TRACKS}"]["timelines"]
-    assert s[f"/{FLOW}/cycle_mask"]["rows"] == n_frames - 1
+    assert s[f"/{FLOW}/cycle_mask"]["rows"] == s[f"/{FLOW}/colour"]["rows"] == n_frames - 1
     assert any(k.startswith("/prep/matches/") for k in s)
 
 
@@ -82,3 +82,15 @@ def test_grid_queries_cover_the_frame():
     q = grid_queries(3, (160, 90), 64)
     assert (q[:, 0] == 3).all() and 50 <= len(q) <= 80
     assert q[:, 1].min() > 0 and q[:, 1].max() < 159 and q[:, 2].max() < 89
+
+
+def test_flow_colours_encode_direction_and_length():
+    from ompp.overlay import flow_colours
+    f = np.zeros((1, 4, 2), np.float32)
+    f[0, 1] = (4, 0)      # right, full length
+    f[0, 2] = (-4, 0)     # left, full length
+    f[0, 3] = (2, 0)      # right, half length
+    c = flow_colours(f).astype(int)
+    assert (c[0, 0] == 255).all()                  # no motion: white
+    assert not np.array_equal(c[0, 1], c[0, 2])    # opposite directions, other hues
+    assert c[0, 3].min() > c[0, 1].min()           # shorter: paler
