@@ -340,6 +340,8 @@ class LogConfig:
     """JPEG quality of the logged frames."""
     max_side: int = 480
     """Images are logged at most this large (longer side, pixels); tracks are scaled alike."""
+    flush_seconds: float = 10.0
+    """A file recording batches rows this long before writing a chunk."""
 
 
 @dataclass(frozen=True)

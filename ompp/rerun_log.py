@@ -78,7 +78,10 @@ class Recorder:
         if path.suffix != ".rrd":
             raise OmppInputError(f"recording path {str(path)!r}: expected a file ending in .rrd")
         path.parent.mkdir(parents=True, exist_ok=True)
-        stream = rr.RecordingStream(APP_ID)
+        # a file has no viewer waiting: batch rows for seconds, not the default 200 ms, so
+        # that per-step scalars share chunks (one chunk per row costs ~2 KB a scalar)
+        stream = rr.RecordingStream(APP_ID, batcher_config=rr.ChunkBatcherConfig(
+            flush_tick=cfg.flush_seconds))
         stream.set_sinks(rr.FileSink(str(path)), default_blueprint=default_blueprint()
                          if blueprint else None)
         return Recorder(stream, cfg)
