@@ -94,3 +94,13 @@ def test_flow_colours_encode_direction_and_length():
     assert (c[0, 0] == 255).all()                  # no motion: white
     assert not np.array_equal(c[0, 1], c[0, 2])    # opposite directions, other hues
     assert c[0, 3].min() > c[0, 1].min()           # shorter: paler
+
+
+def test_cli_recording_flags_explain_bad_paths(tmp_path, capsys):
+    from ompp.cli import main
+    assert main(["view", str(tmp_path / "missing.rrd")]) == 2
+    assert "expected an existing .rrd recording" in capsys.readouterr().err
+    (tmp_path / "q.csv").write_text("0, 1, 1\n")
+    assert main(["track", str(tmp_path), "--queries", str(tmp_path / "q.csv"), "--out",
+                 str(tmp_path / "t.npz"), "--rrd", str(tmp_path / "run.txt")]) == 2
+    assert "expected a file ending in .rrd" in capsys.readouterr().err
