@@ -4,25 +4,24 @@ lie far from every surface; long-term matches are kept off them."""
 
 from __future__ import annotations
 
-import math
-
 import cv2
 import numpy as np
+import torch
 
 from data_prep.weights import optional_module
+from ompp.camera import Pinhole, unproject
 
 
 def back_project(depth: np.ndarray, fov_deg: float, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Pinhole lift of an (H, W) depth map (principal point at the centre, horizontal field
-    of view ``fov_deg``, as ``ompp.camera.Pinhole``), every ``stride``-th pixel.
-
-    Returns points (N, 3) (X right, Y down, Z forward) and their pixels (N, 2) (x, y)."""
+    """The model's pinhole lift (``ompp.camera.unproject``) of an (H, W) depth map, every
+    ``stride``-th pixel. Returns points (N, 3) (X right, Y down, Z forward) and their
+    pixels (N, 2) (x, y)."""
     h, w = depth.shape
-    f = w / (2.0 * math.tan(math.radians(fov_deg) / 2.0))
     ys, xs = np.mgrid[0:h:stride, 0:w:stride]
-    z = depth[ys, xs].astype(np.float64)
-    pts = np.stack([(xs - (w - 1) / 2.0) / f * z, (ys - (h - 1) / 2.0) / f * z, z], -1)
-    return pts.reshape(-1, 3), np.stack([xs, ys], -1).reshape(-1, 2)
+    xy = np.stack([xs, ys], -1).reshape(-1, 2)
+    z = torch.from_numpy(depth[ys, xs].astype(np.float64).ravel())
+    pts = unproject(torch.from_numpy(xy.astype(np.float64)), z, Pinhole(w, h, fov_deg))
+    return pts.numpy(), xy
 
 
 def statistical_inliers(points: np.ndarray, neighbours: int, std_ratio: float) -> np.ndarray:

@@ -24,6 +24,7 @@ so an interrupted preparation resumes. Flows and masks are memory-mapped and rea
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -160,6 +161,14 @@ def uses_features(cfg: PrepConfig) -> bool:
     return cfg.matches in ("dinov2", "dense-sift")
 
 
+def _feature_reader(scene: "Scene", frames_in_play: int) -> Callable[[int], np.ndarray]:
+    """Frame -> float32 feature map, read once while the frame stays among the last
+    ``frames_in_play`` asked for: the flow and chain loops visit a sliding window of frames,
+    and would otherwise re-read each map for every pair it is in."""
+    return functools.lru_cache(maxsize=max(2, frames_in_play))(
+        lambda t: scene.features(t).astype(np.float32))
+
+
 def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepConfig,
                   log: Log = print, device="cpu", fov_deg: float = CameraConfig.fov_deg) -> Scene:
     """Build (or reuse) the scene folder for ``source``: a video path, a frame folder, or a
@@ -261,6 +270,7 @@ def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log, devi
         (root / sub).mkdir(exist_ok=True)
     marker.write_text(fingerprint)
     scene = Scene(root)
+    feature = _feature_reader(scene, cfg.flow_max_gap + 2)
     estimate = flow_estimator(cfg, device)
     thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, h)
     single = scaled_threshold(cfg.reliable_single_px, cfg.reference_height, h)
@@ -278,9 +288,7 @@ def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log, devi
             for d, fl, other, (a, b) in (("f", fwd, bwd, (i, j)), ("b", bwd, fwd, (j, i))):
                 m = cycle_mask(fl, other, thr)
                 if check_appearance and gap >= cfg.appearance_min_gap:
-                    m &= appearance_mask(fl, scene.features(a).astype(np.float32),
-                                         scene.features(b).astype(np.float32),
-                                         cfg.appearance_min_cos)
+                    m &= appearance_mask(fl, feature(a), feature(b), cfg.appearance_min_cos)
                 if gap <= cfg.reliable_max_gap:
                     rel = occluded_reliable_mask(fl, other, single, double) & ~m
                     n_reliable += int(rel.sum())
@@ -305,12 +313,13 @@ def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
     filled = 0
     scene = Scene(root)
     feats = uses_features(cfg)
+    feature = _feature_reader(scene, 2 * cfg.chain_max_gap + 2)
     for sub in ("chained_flows", "chained_masks"):
         shutil.rmtree(root / sub, ignore_errors=True)
         (root / sub).mkdir()
     for i in range(n) if cfg.chain_max_gap > 0 else []:
         src = np.asarray(frames[i])
-        feat_i = scene.features(i).astype(np.float32) if feats else None
+        feat_i = feature(i) if feats else None
         for d in (1, -1):
             pos, ok = grid.copy(), np.ones((h, w), bool)
             for k in range(1, cfg.chain_max_gap + 1):
@@ -321,8 +330,7 @@ def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
                 pos, ok = chain_step(pos, ok, fl, np.load(root / "masks" / f"{a:05d}_{j:05d}.npy"))
                 ok &= colour_consistent(src, np.asarray(frames[j]), pos, cfg.chain_rgb_threshold)
                 if feat_i is not None:
-                    ok &= feature_cosine(feat_i, scene.features(j).astype(np.float32), grid, pos,
-                                         (w, h)) > cfg.chain_min_cos
+                    ok &= feature_cosine(feat_i, feature(j), grid, pos, (w, h)) > cfg.chain_min_cos
                 if k == 1:
                     continue  # the chain of one link is the direct flow
                 name = f"{i:05d}_{j:05d}.npy"

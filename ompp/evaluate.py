@@ -92,7 +92,7 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
     rows["ompp"]["seconds"] = res.seconds["total"]
     for occ in occlusion_variants:
         t0 = time.perf_counter()
-        tracks, occluded = track_input(res.fit.model, res.scene, q,
+        tracks, occluded, _ = track_input(res.fit.model, res.scene, q,
                                        dataclasses.replace(cfg.inference, occlusion=occ))
         rows[f"ompp/occ={occ}"] = score(video, q, gt, gt_occ, tracks, occluded, mode)
         rows[f"ompp/occ={occ}"]["seconds"] = time.perf_counter() - t0

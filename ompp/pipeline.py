@@ -15,6 +15,7 @@ from data_prep.scene import Scene, prepare_scene
 from data_prep.weights import pretrained_folder, weights_file
 from ompp.config import InferenceConfig, TrackerConfig
 from ompp.inference import track, validate_queries
+from ompp.rerun_log import NullRecorder
 from ompp.training import FitResult, fit
 
 
@@ -43,14 +44,15 @@ def to_input(tracks: np.ndarray, scene: Scene) -> np.ndarray:
 
 
 def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Track (Q, 3) queries given in input pixels; tracks come back in input pixels."""
-    tracks, occ = track(model, to_working(queries, scene), cfg)
-    tracks = to_input(tracks, scene)
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Track (Q, 3) queries given in input pixels. Returns tracks in input pixels, occluded,
+    and the same tracks in working pixels (what the recorder draws over working frames)."""
+    working, occ = track(model, to_working(queries, scene), cfg)
+    tracks = to_input(working, scene)
     # the query frame keeps the exact query position (no round-off from the rescaling)
     q = np.asarray(queries)
     tracks[np.arange(len(q)), q[:, 0].astype(int)] = q[:, 1:]
-    return tracks, occ
+    return tracks, occ, working
 
 
 def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str | Path,
@@ -66,20 +68,15 @@ def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str |
     t1 = time.perf_counter()
     wi, hi = scene.input_size
     validate_queries(queries, scene.n_frames, wi, hi)
-    if recorder is not None:
-        recorder.frames(scene.frames())
-        recorder.depth_prior(scene.depth(), cfg.depth.map_scale)
-        recorder.flows(scene)
-        recorder.matches(scene)
+    recorder = recorder or NullRecorder()
+    recorder.prepared(scene, cfg.depth.map_scale)
     result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step,
                  recorder=recorder)
     t2 = time.perf_counter()
-    tracks, occ = track_input(result.model, scene, queries, cfg.inference)
+    tracks, occ, working = track_input(result.model, scene, queries, cfg.inference)
     t3 = time.perf_counter()
-    if recorder is not None:
-        working, _ = track(result.model, to_working(queries, scene), cfg.inference)
-        recorder.tracks(working, occ, scene.size, final=True)
-        recorder.close()
+    recorder.tracks(working, occ, scene.size, final=True)
+    recorder.close()
     seconds = dict(prep=t1 - t0, fit=t2 - t1, track=t3 - t2, total=t3 - t0)
     log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"
         f" fit {seconds['fit']:.0f} s, track {seconds['track']:.1f} s")

@@ -68,7 +68,6 @@ class Recorder:
         self.rr = _rerun()
         self.stream = stream
         self.cfg = cfg
-        self._queries = None
 
     @staticmethod
     def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint: bool = True
@@ -99,6 +98,13 @@ class Recorder:
             s.set_time(FRAME, sequence=int(frame))
 
     # ---- inputs ----------------------------------------------------------------------
+    def prepared(self, scene, map_scale: float) -> None:
+        """Everything preparation made: frames, depth prior (at ``map_scale``), flows, matches."""
+        self.frames(scene.frames())
+        self.depth_prior(scene.depth(), map_scale)
+        self.flows(scene)
+        self.matches(scene)
+
     def frames(self, frames: np.ndarray) -> None:
         """(T, H, W, 3) uint8 RGB working frames, JPEG, on the frame timeline."""
         import cv2
@@ -164,16 +170,11 @@ class Recorder:
         with torch.no_grad():
             self._depth(DEPTH, model.depth.full(), iteration=step)
             grid = occlusion_grid(n, size, self.cfg.occlusion_grid)
-            tracks, occ = track(model, np.concatenate([grid, self.queries(n, size)]), inference)
+            queries = grid_queries(0, size, self.cfg.track_points)
+            tracks, occ = track(model, np.concatenate([grid, queries]), inference)
         g = len(grid)
         self._occlusion(step, occ[:g], size)
         self.tracks(tracks[g:], occ[g:], size, iteration=step)
-
-    def queries(self, n_frames: int, size: tuple[int, int]) -> np.ndarray:
-        """The fixed (Q, 3) queries whose tracks are logged: a grid on the first frame."""
-        if self._queries is None:
-            self._queries = grid_queries(0, size, self.cfg.track_points)
-        return self._queries
 
     def _occlusion(self, step: int, occ: np.ndarray, size: tuple[int, int]) -> None:
         gh, gw = occlusion_grid_shape(size, self.cfg.occlusion_grid)

@@ -152,4 +152,4 @@ def _collate(parts) -> Batch:
     return Batch(torch.from_numpy(cat(ts)).long(), torch.from_numpy(cat(xs)).float(),
                  torch.from_numpy(cat(td)).long(), torch.from_numpy(cat(xd)).float(),
                  torch.from_numpy(cat(w)), torch.from_numpy(cat(lt)),
-                 torch.from_numpy(cat(dok).copy()))
+                 torch.from_numpy(cat(dok)))

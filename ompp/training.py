@@ -17,6 +17,7 @@ from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, h
                          inlier_mask,
                          longterm_weight, pixel_l1, weighted_mean)
 from ompp.model import TrackerModel
+from ompp.rerun_log import NullRecorder
 from ompp.sampler import Batch, CorrespondenceSampler
 
 
@@ -88,6 +89,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     holds a checkpoint made with the same settings. ``recorder`` (``ompp.rerun_log``) gets
     every step's scalars and, every ``cfg.log.every`` steps, a snapshot of the model."""
     tc = cfg.train
+    recorder = recorder or NullRecorder()
     torch.manual_seed(tc.seed)
     device = torch.device(device)
     prior = torch.from_numpy(scene.depth())
@@ -138,10 +140,9 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         row.update(step=step, n_flow=int((~batch.longterm).sum()),
                    n_longterm=int(batch.longterm.sum()), **grads, **lrs)
         history.append(row)
-        if recorder is not None:
-            recorder.fit_step(step, row)
-            if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
-                recorder.snapshot(step + 1, model, cfg.inference)
+        recorder.fit_step(step, row)
+        if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
+            recorder.snapshot(step + 1, model, cfg.inference)
         if on_step is not None:
             on_step(step, row, model)
         if (step + 1) % max(1, tc.iterations // 10) == 0 or step == tc.iterations - 1:
