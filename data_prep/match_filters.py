@@ -146,38 +146,61 @@ def distinctive_mask(feat: np.ndarray, cfg) -> np.ndarray:
     return keep
 
 
-def filtered_matches(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int, int],
-                     cfg, spacing_px: float, valid_a: np.ndarray | None = None,
-                     valid_b: np.ndarray | None = None, distinct_a: np.ndarray | None = None,
-                     distinct_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The release's chain for one frame pair, in its order: mutual maximum, background and
-    local noise filters in both frames (``distinctive_mask``, computed here unless given as
-    ``distinct_a`` / ``distinct_b``), the sparsity filter, the validity masks (H, W) of the
-    frames when given, and thinning to ``spacing_px``.
+def filter_stages(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int, int],
+                  cfg, spacing_px: float, valid_a: np.ndarray | None = None,
+                  valid_b: np.ndarray | None = None, distinct_a: np.ndarray | None = None,
+                  distinct_b: np.ndarray | None = None
+                  ) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """The release's chain for one frame pair, in its order, as the matches left after each
+    stage: ``mutual max`` (mutual nearest patches above ``cfg.mutual_min_cos``),
+    ``background + local noise`` in both frames (``distinctive_mask``, computed here unless
+    given as ``distinct_a`` / ``distinct_b``), ``sparsity``, ``validity`` (the (H, W) masks
+    of the frames, when given) and ``spacing`` (thinning to ``spacing_px``).
 
-    ``cfg`` is a ``MatchFilterConfig``; ``frame_size`` is (W, H) in pixels. Returns matches
-    (N, 4) float32 (x_a, y_a, x_b, y_b) in pixels and their cosines (N,)."""
+    ``cfg`` is a ``MatchFilterConfig``; ``frame_size`` is (W, H) in pixels. Returns
+    (stage name, matches (N, 4) float32 (x_a, y_a, x_b, y_b) in pixels, cosines (N,))."""
+    size_a, size_b = feat_a.shape[1::-1], feat_b.shape[1::-1]
+
+    def stage(name, xa, xb, cos):
+        xy = np.concatenate([patch_to_pixel(xa, size_a, frame_size),
+                             patch_to_pixel(xb, size_b, frame_size)], 1)
+        return name, xy.astype(np.float32), cos.astype(np.float32)
+
     xa, xb, cos = mutual_max_matches(feat_a, feat_b, cfg.mutual_min_cos)
+    out = [stage("mutual max", xa, xb, cos)]
     if distinct_a is None:
         distinct_a = distinctive_mask(feat_a, cfg)
     if distinct_b is None:
         distinct_b = distinctive_mask(feat_b, cfg)
     keep = sample_mask(distinct_a, xa) & sample_mask(distinct_b, xb)
     xa, xb, cos = xa[keep], xb[keep], cos[keep]
+    out.append(stage("background + local noise", xa, xb, cos))
     keep = sparsity_filter(xa, xb, cfg.sparsity_neighbours, cfg.sparsity_radius,
                            cfg.sparsity_rounds)
     xa, xb, cos = xa[keep], xb[keep], cos[keep]
-    pa = patch_to_pixel(xa, feat_a.shape[1::-1], frame_size)
-    pb = patch_to_pixel(xb, feat_b.shape[1::-1], frame_size)
+    out.append(stage("sparsity", xa, xb, cos))
+    _, xy, cos = out[-1]
     keep = np.ones(len(cos), bool)
     if valid_a is not None:
-        keep &= sample_mask(valid_a, pa)
+        keep &= sample_mask(valid_a, xy[:, :2])
     if valid_b is not None:
-        keep &= sample_mask(valid_b, pb)
-    xy = np.concatenate([pa, pb], 1)[keep]
-    cos = cos[keep]
+        keep &= sample_mask(valid_b, xy[:, 2:])
+    xy, cos = xy[keep], cos[keep]
+    out.append(("validity", xy, cos))
     idx = thin_by_spacing(xy, cos, spacing_px)
-    return xy[idx].astype(np.float32), cos[idx].astype(np.float32)
+    out.append(("spacing", xy[idx], cos[idx]))
+    return out
+
+
+def filtered_matches(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int, int],
+                     cfg, spacing_px: float, valid_a: np.ndarray | None = None,
+                     valid_b: np.ndarray | None = None, distinct_a: np.ndarray | None = None,
+                     distinct_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The matches that pass every stage of ``filter_stages``: (N, 4) float32 (x_a, y_a,
+    x_b, y_b) in pixels and their cosines (N,)."""
+    _, xy, cos = filter_stages(feat_a, feat_b, frame_size, cfg, spacing_px, valid_a, valid_b,
+                               distinct_a, distinct_b)[-1]
+    return xy, cos
 
 
 def feature_map_matches(feats: Mapping[int, np.ndarray], pairs: list[tuple[int, int]],

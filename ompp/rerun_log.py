@@ -10,6 +10,7 @@ logs never checks whether logging is on.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +69,7 @@ class Recorder:
         self.rr = _rerun()
         self.stream = stream
         self.cfg = cfg
+        self.viewer = None  # the live notebook viewer of ``to_file_and_viewer``
 
     @staticmethod
     def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint: bool = True
@@ -85,8 +87,38 @@ class Recorder:
                          if blueprint else None)
         return Recorder(stream, cfg)
 
+    @staticmethod
+    def to_file_and_viewer(path: str | Path, cfg: LogConfig = LogConfig(),
+                           width: int | str | None = None, height: int | None = None
+                           ) -> "Recorder":
+        """A recorder for a notebook: everything goes to the ``.rrd`` at ``path`` and to a
+        live notebook viewer, ``recorder.viewer`` (show it with ``display(recorder.viewer)``).
+
+        The notebook viewer installs a callback sink, which *replaces* a stream's sinks, so
+        one stream cannot feed both: two streams of the same recording id are written alike.
+        The viewer's page assets are served from the installed package
+        (``RERUN_NOTEBOOK_ASSET=serve-local`` unless set), so it works offline."""
+        os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "serve-local")
+        rr = _rerun()
+        try:
+            import rerun.notebook as rrn
+            if not rrn.HAS_NOTEBOOK:
+                raise ImportError("rerun-notebook or ipywidgets is missing")
+        except ImportError as e:
+            raise OmppInputError("the notebook viewer needs rerun-notebook and ipywidgets "
+                                 "(pip install -e '.[notebooks]'): " + str(e)) from e
+        to_file = Recorder.to_file(path, cfg)
+        live = rr.RecordingStream(APP_ID, recording_id=to_file.stream.get_recording_id())
+        viewer = rrn.Viewer(recording=live, blueprint=default_blueprint(), width=width,
+                            height=height)
+        rec = Recorder(Tee(to_file.stream, live), cfg)
+        rec.viewer = viewer
+        return rec
+
     def close(self) -> None:
+        """Flush and close the sinks: a file gets its footer (chunk index) only when closed."""
         self.stream.flush()
+        self.stream.disconnect()
 
     # ---- time ------------------------------------------------------------------------
     def _at(self, iteration: int | None = None, frame: int | None = None) -> None:
@@ -246,6 +278,20 @@ class Recorder:
             self.stream.log(f"{FLOW}/cycle_mask", rr.SegmentationImage(mask))
 
 
+class Tee:
+    """Streams of one recording written alike: each call goes to every stream in turn."""
+
+    def __init__(self, *streams):
+        self.streams = streams
+
+    def __getattr__(self, name):
+        calls = [getattr(s, name) for s in self.streams]
+
+        def call(*args, **kwargs):
+            return [c(*args, **kwargs) for c in calls][0]
+        return call
+
+
 def occlusion_grid_shape(size: tuple[int, int], cells: int) -> tuple[int, int]:
     w, h = size
     gw = max(2, cells)
@@ -293,9 +339,19 @@ def default_blueprint():
 def recording_summary(path: str | Path) -> dict[str, dict]:
     """Per entity path of a ``.rrd``: rows (summed over its chunks), whether static, and
     its timelines."""
+    import warnings
+
     import rerun.chunk as chunk
+    with warnings.catch_warnings():
+        # a stream still open (or a viewer's byte stream) has no footer: read it whole
+        warnings.simplefilter("ignore")
+        reader = chunk.RrdReader(str(path))
+    try:
+        store = reader.store()
+    except RuntimeError:
+        store = reader.stream().collect()
     out: dict[str, dict] = {}
-    for line in str(chunk.RrdReader(str(path)).store().summary()).splitlines():
+    for line in str(store.summary()).splitlines():
         parts = line.split(" rows=")
         if len(parts) != 2:
             continue

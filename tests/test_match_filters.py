@@ -129,3 +129,24 @@ def test_local_similarity_on_a_map_smaller_than_its_window():
     # a 3 x 2 map under an 11 x 11 window: every patch sums all six (a flat map: cosine 1)
     s = local_similarity(np.ones((2, 3, 4), np.float32), radius=5)
     assert np.allclose(s, 6.0)
+
+
+def test_filter_stages_only_remove_and_end_in_the_filtered_matches():
+    from data_prep.match_filters import filter_stages, filtered_matches
+    a = smooth_map(12, 16)
+    b = smooth_map(12, 16, shift=2)
+    cfg = MatchFilterConfig(mutual_min_cos=0.5, local_low=0.0, local_high=1e9,
+                            background_max_similar=1000)
+    valid = np.ones((120, 160), bool)
+    valid[:, :80] = False
+    stages = filter_stages(a, b, (160, 120), cfg, 40.0, valid_a=valid)
+    assert [s[0] for s in stages] == ["mutual max", "background + local noise", "sparsity",
+                                      "validity", "spacing"]
+    for (_, before, _), (name, after, _) in zip(stages, stages[1:]):
+        kept = {tuple(r) for r in before.tolist()}
+        assert len(after) <= len(before) and all(tuple(r) in kept for r in after.tolist()), name
+    # the look-alike matches of the columns that leave the frame fall to the sparsity or
+    # validity stages; the mask removes the left half of frame a
+    assert len(stages[3][1]) < len(stages[2][1]) and (stages[3][1][:, 0] >= 80).all()
+    xy, cos = filtered_matches(a, b, (160, 120), cfg, 40.0, valid_a=valid)
+    assert np.array_equal(xy, stages[-1][1]) and np.array_equal(cos, stages[-1][2])

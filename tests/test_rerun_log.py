@@ -104,3 +104,31 @@ def test_cli_recording_flags_explain_bad_paths(tmp_path, capsys):
     assert main(["track", str(tmp_path), "--queries", str(tmp_path / "q.csv"), "--out",
                  str(tmp_path / "t.npz"), "--rrd", str(tmp_path / "run.txt")]) == 2
     assert "expected a file ending in .rrd" in capsys.readouterr().err
+
+
+def test_notebook_recorder_sends_everything_to_the_file_and_the_viewer(tmp_path, monkeypatch):
+    pytest.importorskip("rerun_notebook", reason="the notebooks extra: pip install -e "
+                        "'.[notebooks]'")
+    monkeypatch.delenv("RERUN_NOTEBOOK_ASSET", raising=False)
+    rec = Recorder.to_file_and_viewer(tmp_path / "nb.rrd")
+    for i in range(30):
+        rec.fit_step(i, {"total": float(i), "pixel_flow": 1.0, "n_flow": 3, "n_longterm": 2})
+    rec.frames(np.zeros((3, 40, 60, 3), np.uint8))
+    rec.close()
+    import os
+    assert os.environ["RERUN_NOTEBOOK_ASSET"] == "serve-local"
+    in_file = recording_summary(tmp_path / "nb.rrd")
+    # with no notebook front end the widget queues what it would send: each message is an
+    # rrd stream of its own; read them back and add up the rows per entity
+    got: dict[str, int] = {}
+    for k, (_, buffers) in enumerate(rec.viewer._viewer._event_queue):
+        part = tmp_path / f"part{k}.rrd"
+        part.write_bytes(bytes(buffers[0]))
+        try:
+            rows = recording_summary(part)
+        except Exception:   # a blueprint-only message holds no recording store
+            continue
+        for e, v in rows.items():
+            got[e] = got.get(e, 0) + v["rows"]
+    for e in (f"/{LOSS}/total", f"/{LOSS}/pixel_flow", "/fit/correspondences/flow", f"/{RGB}"):
+        assert in_file[e]["rows"] == got.get(e) == (3 if e.endswith("rgb") else 30), e
