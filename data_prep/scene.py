@@ -391,18 +391,32 @@ def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float
         log(f"[prep] depth: {cfg.depth_prior} prior ({100 * near:.0f}% of pixels nearer)")
 
 
+def match_masks(scene: Scene, cfg: PrepConfig, frames_used) -> dict[int, np.ndarray] | None:
+    """Per frame, the (H, W) mask long-term matches must lie in: the depth validity eroded
+    by ``depth_valid_erode_px`` (at 480 rows); None without a validity mask."""
+    valid = scene.depth_valid()
+    if valid is None:
+        return None
+    erode_px = scaled_threshold(cfg.depth_valid_erode_px, cfg.reference_height, scene.size[1])
+    return {f: erode(np.asarray(valid[f]), erode_px) for f in frames_used}
+
+
+def feature_filters(cfg: PrepConfig, height: int):
+    """The filter settings of a feature-map matcher and their spacing in pixels."""
+    filters = cfg.dino_filters if cfg.matches == "dinov2" else cfg.dense_filters
+    return filters, scaled_threshold(filters.min_spacing_px, cfg.reference_height, height)
+
+
 def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
     frames = np.load(root / "frames.npy", mmap_mode="r")
     scene = Scene(root)
     h, w = frames.shape[1:3]
-    valid = scene.depth_valid()
-    erode_px = scaled_threshold(cfg.depth_valid_erode_px, cfg.reference_height, h)
     if cfg.matches == "none":
         m = Matches.empty()
     elif cfg.matches in ("sift", "orb", "dense-sift", "dinov2"):
         pairs = long_range_pairs(frames.shape[0], cfg.match_min_gap, cfg.match_max_pairs)
         used = sorted({f for p in pairs for f in p})
-        masks = None if valid is None else {f: erode(np.asarray(valid[f]), erode_px) for f in used}
+        masks = match_masks(scene, cfg, used)
         if cfg.matches in ("sift", "orb"):
             gray = np.stack([to_gray(np.asarray(f)) for f in frames])
             spacing = scaled_threshold(cfg.match_min_spacing_px, cfg.reference_height, h)
@@ -412,8 +426,7 @@ def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
                 m = m.filtered(lambda k, xy: sample_mask(masks[m.pairs[k][0]], xy[:, :2])
                                & sample_mask(masks[m.pairs[k][1]], xy[:, 2:]))
         else:
-            filters = cfg.dino_filters if cfg.matches == "dinov2" else cfg.dense_filters
-            spacing = scaled_threshold(filters.min_spacing_px, cfg.reference_height, h)
+            filters, spacing = feature_filters(cfg, h)
             feats = {f: scene.features(f).astype(np.float32) for f in used}
             m = feature_map_matches(feats, pairs, (w, h), filters, spacing, valid=masks)
     else:

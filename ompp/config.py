@@ -446,3 +446,37 @@ def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
     if ablation == "no-cadex":
         return r(cfg, deform=r(cfg.deform, block="affine"))
     return cfg
+
+
+def with_fields(cfg: TrackerConfig, values: dict[str, object]) -> TrackerConfig:
+    """The config with fields named ``"section.field"`` replaced, e.g.
+    ``{"train.lr_deform": 1e-3, "grids.spatial_resolutions": (8, 64)}``; the notebooks'
+    controls and experiments build their configs this way. Names and value types are
+    checked: a typo is an error, not a silently ignored setting."""
+    sections: dict[str, dict[str, object]] = {}
+    for name, value in values.items():
+        section, _, key = name.partition(".")
+        sub = getattr(cfg, section, None) if key else None
+        if not dataclasses.is_dataclass(sub):
+            raise OmppInputError(f"config field {name!r}: expected 'section.field' with a "
+                                 f"section of {[f.name for f in dataclasses.fields(cfg)]}")
+        if key not in {f.name for f in dataclasses.fields(sub)}:
+            raise OmppInputError(f"config field {name!r}: {section} has no field {key!r}; "
+                                 f"expected one of {[f.name for f in dataclasses.fields(sub)]}")
+        old = getattr(sub, key)
+        if isinstance(old, bool) != isinstance(value, bool) or (
+                isinstance(old, (int, float)) and not isinstance(old, bool)
+                and not isinstance(value, (int, float))) or (
+                isinstance(old, tuple) and not isinstance(value, (tuple, list))):
+            raise OmppInputError(f"config field {name!r}: expected a value like {old!r}, "
+                                 f"found {value!r}")
+        if isinstance(old, int) and not isinstance(old, bool) and isinstance(value, float):
+            if value != int(value):
+                raise OmppInputError(f"config field {name!r}: expected an integer, found "
+                                     f"{value!r}")
+            value = int(value)
+        if isinstance(value, list):
+            value = tuple(value)
+        sections.setdefault(section, {})[key] = value
+    return dataclasses.replace(cfg, **{s: dataclasses.replace(getattr(cfg, s), **kv)
+                                       for s, kv in sections.items()})

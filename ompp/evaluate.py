@@ -82,12 +82,15 @@ def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> dict:
 
 def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: str | Path,
                    device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
-                   occlusion_variants: tuple[str, ...] = ()) -> dict[str, dict]:
+                   occlusion_variants: tuple[str, ...] = (), recorder=None,
+                   scene_dir: str | Path | None = None) -> dict[str, dict]:
     """Rows {"ompp": metrics, "chained-flow": metrics} for one annotated video, plus a row
-    "ompp/occ=NAME" per other occlusion test, scored on the same fitted model."""
+    "ompp/occ=NAME" per other occlusion test, scored on the same fitted model. ``recorder``
+    and ``scene_dir`` go to ``run_tracker``."""
     video = load_annotated(folder)
     q, gt, gt_occ = sample_queries(video, mode)
-    res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log)
+    res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log,
+                      recorder=recorder, scene_dir=scene_dir)
     rows = {"ompp": score(video, q, gt, gt_occ, res.tracks, res.occluded, mode)}
     rows["ompp"]["seconds"] = res.seconds["total"]
     for occ in occlusion_variants:
@@ -120,3 +123,76 @@ def format_table(results: dict[str, dict[str, dict]]) -> str:
         lines.append(f"{'MEAN':<16}{m:<14}" + "".join(
             f"{np.mean([x[c] for x in vals]):>10.2f}" for c in COLUMNS))
     return "\n".join(lines)
+
+
+def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, work: str,
+               baseline: bool, threads: int) -> dict[str, dict]:
+    """Fits of one video that share prepared inputs, one after another (a worker's task)."""
+    import torch
+    torch.set_num_threads(threads)
+    out: dict[str, dict] = {}
+    scene = Path(work) / "scene"
+    for k, (name, cfg) in enumerate(runs):
+        # one folder per fitting setup: a run fitted before (same settings, same inputs)
+        # resumes from its final checkpoint instead of fitting again
+        fit_key = cfg.fingerprint("grids", "deform", "camera", "depth", "loss", "train")
+        rows = evaluate_video(folder, cfg, mode, Path(work) / f"fit-{fit_key}",
+                              log=lambda m: None, baseline=baseline and k == 0,
+                              scene_dir=scene)
+        out[name] = rows["ompp"]
+        if "chained-flow" in rows:
+            out["chained-flow"] = rows["chained-flow"]
+    return out
+
+
+def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConfig],
+                      work_root: str | Path, mode: str = "strided", workers: int = 1,
+                      threads: int = 1, baseline: bool = True,
+                      log: Callable[[str], None] = print) -> dict[str, dict[str, dict]]:
+    """results[video][variant] = metrics for every named config on every annotated video
+    (plus "chained-flow" with ``baseline``), as ``evaluate_video`` scores them.
+
+    Variants with the same preparation settings share one prepared scene per video (seeds
+    and block types are fits of the same inputs). Groups run in ``workers`` processes of
+    ``threads`` torch threads each, largest first; one process per core with one thread
+    each is the fastest use of a CPU (two threads on a busy core ran ten times slower)."""
+    from concurrent.futures import ProcessPoolExecutor
+    if workers < 1 or threads < 1:
+        raise OmppInputError(f"workers and threads: expected at least 1, found {workers} "
+                             f"and {threads}")
+    tasks = []
+    for folder in folders:
+        name = load_annotated(folder).name
+        groups: dict[str, list] = {}
+        for variant, cfg in variants.items():
+            groups.setdefault(cfg.fingerprint("prep", "camera"), []).append((variant, cfg))
+        for g, (fp, runs) in enumerate(groups.items()):
+            tasks.append((name, (str(folder), runs, mode, str(Path(work_root) / name / fp),
+                                 baseline and g == 0, threads)))
+    tasks.sort(key=lambda t: -len(t[1][1]))
+    results: dict[str, dict[str, dict]] = {load_annotated(f).name: {} for f in folders}
+
+    def done(name, rows):
+        results[name].update(rows)
+        log(f"[eval] {name}: " + ", ".join(f"{v} AJ {m['AJ']:.1f}" for v, m in rows.items()))
+
+    if workers == 1:
+        for name, args in tasks:
+            done(name, _run_group(*args))
+    else:
+        import multiprocessing
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+            futures = [(name, ex.submit(_run_group, *args)) for name, args in tasks]
+            for name, f in futures:
+                done(name, f.result())
+    return {v: {k: results[v][k] for k in [*variants, "chained-flow"] if k in results[v]}
+            for v in results}
+
+
+def spread(values) -> dict[str, float]:
+    """min, max, mean and (population) std of a list of numbers: the seed-robustness row."""
+    a = np.asarray(list(values), np.float64)
+    if a.size == 0:
+        raise OmppInputError("spread: expected at least one value, found none")
+    return dict(min=float(a.min()), max=float(a.max()), mean=float(a.mean()),
+                std=float(a.std()))

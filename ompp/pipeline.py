@@ -57,19 +57,22 @@ def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig
 
 def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str | Path,
                 device: torch.device | str = "cpu", log: Callable[[str], None] = print,
-                on_step=None, recorder=None) -> TrackResult:
+                on_step=None, recorder=None, scene_dir: str | Path | None = None
+                ) -> TrackResult:
     """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
-    (T, H, W, 3) uint8 array); caches and checkpoints live in ``work_dir``. A ``recorder``
-    (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks."""
+    (T, H, W, 3) uint8 array); caches and checkpoints live in ``work_dir`` (the prepared
+    inputs in ``scene_dir`` when given, so runs that differ only in fitting share them). A
+    ``recorder`` (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks."""
     work = Path(work_dir)
     t0 = time.perf_counter()
-    scene = prepare_scene(source, work / "scene", cfg.prep, log, device=device,
+    scene = prepare_scene(source, Path(scene_dir) if scene_dir else work / "scene", cfg.prep,
+                          log, device=device,
                           fov_deg=cfg.camera.fov_deg)
     t1 = time.perf_counter()
     wi, hi = scene.input_size
     validate_queries(queries, scene.n_frames, wi, hi)
     recorder = recorder or NullRecorder()
-    recorder.prepared(scene, cfg.depth.map_scale)
+    recorder.prepared(scene, cfg.depth.map_scale, cfg.prep)
     result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step,
                  recorder=recorder)
     t2 = time.perf_counter()

@@ -38,6 +38,7 @@ DEPTH_PRIOR = "depth/prior"       # the prior they started from (mm)
 OCCLUSION = "occlusion/predicted"  # predicted occlusion of a grid of points, per frame
 MATCHES = "prep/matches"          # long-term matches of sample pairs
 FLOW = "prep/flow"                # flow of consecutive frames and its cycle mask
+NOTEBOOK = "notebook"             # notebook/<name>/...: what a step-by-step notebook shows
 
 VISIBLE_RGB = (40, 220, 90)
 OCCLUDED_RGB = (230, 40, 40)
@@ -89,10 +90,12 @@ class Recorder:
 
     @staticmethod
     def to_file_and_viewer(path: str | Path, cfg: LogConfig = LogConfig(),
-                           width: int | str | None = None, height: int | None = None
-                           ) -> "Recorder":
+                           width: int | str | None = None, height: int | None = None,
+                           blueprint="fit") -> "Recorder":
         """A recorder for a notebook: everything goes to the ``.rrd`` at ``path`` and to a
         live notebook viewer, ``recorder.viewer`` (show it with ``display(recorder.viewer)``).
+        ``blueprint``: ``"fit"`` for the fitting layout, None for Rerun's own, or a
+        ``rerun.blueprint.Blueprint``.
 
         The notebook viewer installs a callback sink, which *replaces* a stream's sinks, so
         one stream cannot feed both: two streams of the same recording id are written alike.
@@ -107,10 +110,13 @@ class Recorder:
         except ImportError as e:
             raise OmppInputError("the notebook viewer needs rerun-notebook and ipywidgets "
                                  "(pip install -e '.[notebooks]'): " + str(e)) from e
-        to_file = Recorder.to_file(path, cfg)
+        if isinstance(blueprint, str) and blueprint == "fit":
+            blueprint = default_blueprint()
+        to_file = Recorder.to_file(path, cfg, blueprint=False)
+        if blueprint is not None:
+            to_file.stream.send_blueprint(blueprint)
         live = rr.RecordingStream(APP_ID, recording_id=to_file.stream.get_recording_id())
-        viewer = rrn.Viewer(recording=live, blueprint=default_blueprint(), width=width,
-                            height=height)
+        viewer = rrn.Viewer(recording=live, blueprint=blueprint, width=width, height=height)
         rec = Recorder(Tee(to_file.stream, live), cfg)
         rec.viewer = viewer
         return rec
@@ -129,13 +135,56 @@ class Recorder:
         if frame is not None:
             s.set_time(FRAME, sequence=int(frame))
 
+    # ---- anything (the notebooks' own views) -----------------------------------------
+    def image(self, path: str, img: np.ndarray, frame: int | None = None,
+              iteration: int | None = None) -> None:
+        """(H, W, 3) uint8 RGB as JPEG, (H, W) bool/integer as a segmentation (classes),
+        (H, W) float as a depth image in millimetres of its units."""
+        rr = self.rr
+        img = np.asarray(img)
+        self._at(iteration, frame)
+        if img.ndim == 3:
+            self.stream.log(path, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality))
+        elif img.dtype == bool or np.issubdtype(img.dtype, np.integer):
+            self.stream.log(path, rr.SegmentationImage(img.astype(np.uint8)))
+        else:
+            self._depth(path, img[None], iteration, first_frame=frame or 0)
+
+    def points(self, path: str, xy: np.ndarray, colors=None, radii: float = 1.5,
+               frame: int | None = None, iteration: int | None = None) -> None:
+        """(N, 2) pixel points or (N, 3) 3-D points."""
+        rr = self.rr
+        xy = np.asarray(xy, np.float32)
+        self._at(iteration, frame)
+        kind = rr.Points2D if xy.shape[1] == 2 else rr.Points3D
+        self.stream.log(path, kind(xy, colors=colors, radii=radii))
+
+    def lines(self, path: str, strips: np.ndarray, colors=None, radii: float = 0.5,
+              frame: int | None = None, iteration: int | None = None) -> None:
+        """(N, K, 2) or (N, K, 3) line strips."""
+        rr = self.rr
+        strips = np.asarray(strips, np.float32)
+        self._at(iteration, frame)
+        kind = rr.LineStrips2D if strips.shape[-1] == 2 else rr.LineStrips3D
+        self.stream.log(path, kind(strips, colors=colors, radii=radii))
+
+    def series(self, path: str, values, timeline: str = FRAME, start: int = 0) -> None:
+        """One scalar per step of ``timeline`` (``frame`` or ``iteration``), from ``start``."""
+        rr = self.rr
+        for k, v in enumerate(np.asarray(values, np.float64).ravel()):
+            self.stream.reset_time()
+            self.stream.set_time(timeline, sequence=start + k)
+            if math.isfinite(v):
+                self.stream.log(path, rr.Scalars(float(v)))
+
     # ---- inputs ----------------------------------------------------------------------
-    def prepared(self, scene, map_scale: float) -> None:
-        """Everything preparation made: frames, depth prior (at ``map_scale``), flows, matches."""
+    def prepared(self, scene, map_scale: float, prep=None) -> None:
+        """Everything preparation made: frames, depth prior (at ``map_scale``), flows, and
+        long-term matches (after each filter, given the ``PrepConfig`` it was made with)."""
         self.frames(scene.frames())
         self.depth_prior(scene.depth(), map_scale)
         self.flows(scene)
-        self.matches(scene)
+        self.matches(scene, prep)
 
     def frames(self, frames: np.ndarray) -> None:
         """(T, H, W, 3) uint8 RGB working frames, JPEG, on the frame timeline."""
@@ -157,7 +206,7 @@ class Recorder:
         self._depth(DEPTH_PRIOR, downsample(torch.as_tensor(np.asarray(prior)).float(),
                                             map_scale), iteration=None)
 
-    def _depth(self, path: str, depth, iteration: int | None) -> None:
+    def _depth(self, path: str, depth, iteration: int | None, first_frame: int = 0) -> None:
         """(T, h, w) depth as 16-bit millimetres of its units, at most ``max_side`` large."""
         import cv2
         d = depth.detach().cpu().numpy() if isinstance(depth, torch.Tensor) else np.asarray(depth)
@@ -167,7 +216,7 @@ class Recorder:
             m = d[t] if s == 1.0 else cv2.resize(d[t], (round(w * s), round(h * s)),
                                                  interpolation=cv2.INTER_AREA)
             mm = np.clip(np.round(m * 1000.0), 0, 65535).astype(np.uint16)
-            self._at(iteration, t)
+            self._at(iteration, first_frame + t)
             self.stream.log(path, self.rr.DepthImage(mm, meter=1000.0))
 
     # ---- fitting ---------------------------------------------------------------------
@@ -239,19 +288,36 @@ class Recorder:
                                                         radii=0.7))
 
     # ---- preparation -----------------------------------------------------------------
-    def matches(self, scene, max_pairs: int = 4) -> None:
-        """Long-term matches of a few frame pairs: points in both frames, linked."""
-        rr = self.rr
+    def matches(self, scene, prep=None, max_pairs: int = 4) -> None:
+        """Long-term matches of a few frame pairs, as points in both frames: those the fit
+        uses (``<pair>/kept``) and, for a feature-map matcher (DINOv2, dense SIFT) with its
+        ``prep`` config, those left after each filter of the chain (``<pair>/<k>_<stage>``)."""
+        from data_prep.match_filters import filter_stages
+        from data_prep.scene import feature_filters, match_masks
         m = scene.matches()
         size = scene.size
         s = _scale(size, self.cfg.max_side)
+        staged = prep is not None and prep.matches in ("dinov2", "dense-sift")
         for k in np.linspace(0, len(m.pairs) - 1, min(max_pairs, len(m.pairs))).astype(int):
             i, j = (int(v) for v in m.pairs[k])
-            xy = m.of_pair(int(k)) * s
             base = f"{MATCHES}/{i:03d}_{j:03d}"
-            self._at()
-            self.stream.log(f"{base}/points_{i}", rr.Points2D(xy[:, :2], radii=1.5))
-            self.stream.log(f"{base}/points_{j}", rr.Points2D(xy[:, 2:], radii=1.5))
+            self._pair_points(f"{base}/kept", i, j, m.of_pair(int(k)) * s)
+            fa, fb = scene.features(i), scene.features(j)
+            if not staged or fa is None or fb is None:
+                continue
+            masks = match_masks(scene, prep, (i, j))
+            filters, spacing = feature_filters(prep, size[1])
+            stages = filter_stages(np.asarray(fa, np.float32), np.asarray(fb, np.float32), size,
+                                   filters, spacing, None if masks is None else masks[i],
+                                   None if masks is None else masks[j])
+            for n, (name, xy, _) in enumerate(stages):
+                slug = name.replace(" + ", "_").replace(" ", "_")
+                self._pair_points(f"{base}/{n}_{slug}", i, j, xy * s)
+
+    def _pair_points(self, path: str, i: int, j: int, xy: np.ndarray) -> None:
+        self._at()
+        self.stream.log(f"{path}/frame_{i}", self.rr.Points2D(xy[:, :2], radii=1.5))
+        self.stream.log(f"{path}/frame_{j}", self.rr.Points2D(xy[:, 2:], radii=1.5))
 
     def flows(self, scene) -> None:
         """Per frame t: the flow t -> t+1 in the colour wheel (JPEG; saturation 1 at the

@@ -47,3 +47,21 @@ def test_unknown_names_are_errors():
         preset("gpu")
     with pytest.raises(OmppInputError, match="unknown ablation"):
         with_ablation(preset("cpu"), "no-flow")
+
+
+def test_with_fields_replaces_named_fields_and_checks_them():
+    from ompp.config import with_fields
+    base = preset("cpu")
+    cfg = with_fields(base, {"train.lr_deform": 1e-3, "train.iterations": 300.0,
+                             "grids.spatial_resolutions": [8, 64]})
+    assert cfg.train.lr_deform == 1e-3 and cfg.train.iterations == 300
+    assert isinstance(cfg.train.iterations, int) and cfg.grids.spatial_resolutions == (8, 64)
+    assert cfg.train.lr_depth == base.train.lr_depth and cfg.loss == base.loss
+    with pytest.raises(OmppInputError, match="has no field 'lr_deformm'"):
+        with_fields(base, {"train.lr_deformm": 1e-3})
+    with pytest.raises(OmppInputError, match="expected 'section.field'"):
+        with_fields(base, {"lr_deform": 1e-3})
+    with pytest.raises(OmppInputError, match="expected a value like"):
+        with_fields(base, {"train.lr_deform": "fast"})
+    with pytest.raises(OmppInputError, match="expected an integer"):
+        with_fields(base, {"train.iterations": 10.5})

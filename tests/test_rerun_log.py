@@ -132,3 +132,19 @@ def test_notebook_recorder_sends_everything_to_the_file_and_the_viewer(tmp_path,
             got[e] = got.get(e, 0) + v["rows"]
     for e in (f"/{LOSS}/total", f"/{LOSS}/pixel_flow", "/fit/correspondences/flow", f"/{RGB}"):
         assert in_file[e]["rows"] == got.get(e) == (3 if e.endswith("rgb") else 30), e
+
+
+def test_feature_map_matches_are_logged_after_each_filter(small_video, small_cfg, tmp_path):
+    from data_prep.scene import prepare_scene
+    prep = dataclasses.replace(small_cfg.prep, matches="dense-sift", dense_stride=6)
+    scene = prepare_scene(small_video.frames, tmp_path / "scene", prep, log=lambda m: None)
+    rec = Recorder.to_file(tmp_path / "m.rrd")
+    rec.matches(scene, prep, max_pairs=2)
+    rec.close()
+    s = recording_summary(tmp_path / "m.rrd")
+    i, j = (int(v) for v in scene.matches().pairs[0])
+    base = f"/prep/matches/{i:03d}_{j:03d}"
+    stages = ["0_mutual_max", "1_background_local_noise", "2_sparsity", "3_validity",
+              "4_spacing", "kept"]
+    for stage in stages:
+        assert f"{base}/{stage}/frame_{i}" in s and f"{base}/{stage}/frame_{j}" in s, stage

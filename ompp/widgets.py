@@ -1,0 +1,108 @@
+"""ipywidgets controls for the main hyperparameters of a fit (the fitting notebook).
+
+``FitControls(base, run)`` shows a slider or text box per field of ``CONTROLS`` and a
+button; the button (or ``controls.run()``, which is what a notebook run without a browser
+calls) builds the config with ``ompp.config.with_fields`` and calls ``run(config)``.
+ipywidgets is imported when controls are built, so the library imports without it.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from ompp.config import TrackerConfig, with_fields
+from ompp.errors import OmppInputError
+
+# (config field, widget kind, widget options); "log" sliders take base-10 exponents
+CONTROLS: tuple[tuple[str, str, dict], ...] = (
+    ("train.iterations", "int", dict(min=20, max=3000, step=20)),
+    ("train.lr_deform", "log", dict(min=-4.0, max=-1.0, step=0.1)),
+    ("train.lr_depth", "log", dict(min=-4.0, max=-1.0, step=0.1)),
+    ("train.longterm_fraction", "float", dict(min=0.0, max=1.0, step=0.05)),
+    ("loss.w_pixel", "log", dict(min=-2.0, max=2.0, step=0.1)),
+    ("loss.w_depth", "log", dict(min=-1.0, max=3.0, step=0.1)),
+    ("loss.w_depth_prior", "log", dict(min=-2.0, max=2.0, step=0.1)),
+    ("loss.w_depth_grad", "log", dict(min=-2.0, max=2.0, step=0.1)),
+    ("grids.temporal_divisor", "int", dict(min=2, max=60, step=1)),
+    ("grids.temporal_multipliers", "ints", {}),
+    ("grids.spatial_resolutions", "ints", {}),
+    ("deform.n_blocks", "int", dict(min=1, max=10, step=1)),
+)
+
+
+def parse_ints(text: str, name: str) -> tuple[int, ...]:
+    """``"12, 96"`` -> (12, 96); anything else is an error naming the field."""
+    try:
+        values = tuple(int(v) for v in text.replace(",", " ").split())
+    except ValueError:
+        values = ()
+    if not values or min(values) < 1:
+        raise OmppInputError(f"{name}: expected positive integers separated by commas, "
+                             f"found {text!r}")
+    return values
+
+
+def _widget(kind: str, value, label: str, options: dict):
+    import ipywidgets as w
+    style = dict(description=label, style={"description_width": "180px"},
+                 layout=w.Layout(width="520px"), continuous_update=False)
+    if kind == "int":
+        return w.IntSlider(value=value, **options, **style)
+    if kind == "float":
+        return w.FloatSlider(value=value, **options, **style)
+    if kind == "log":
+        return w.FloatLogSlider(value=value, base=10, **options, readout_format=".1e", **style)
+    if kind == "ints":
+        style.pop("continuous_update")
+        return w.Text(value=", ".join(str(v) for v in value), **style)
+    raise ValueError(f"unknown control kind {kind!r}")
+
+
+class FitControls:
+    """Widgets for ``CONTROLS``, starting at the values of ``base``, and a button that runs
+    ``run(config)`` with its output shown under the controls."""
+
+    def __init__(self, base: TrackerConfig, run: Callable[[TrackerConfig], object],
+                 controls: tuple[tuple[str, str, dict], ...] = CONTROLS):
+        import ipywidgets as w
+        self.base = base
+        self._run = run
+        self._kinds = {name: kind for name, kind, _ in controls}
+        self.widgets = {}
+        for name, kind, options in controls:
+            section, key = name.split(".")
+            value = getattr(getattr(base, section), key)
+            self.widgets[name] = _widget(kind, value, name, options)
+        self.button = w.Button(description="fit with these settings", button_style="primary",
+                               layout=w.Layout(width="520px"))
+        self.output = w.Output()
+        self.button.on_click(lambda _: self.run())
+
+    def values(self) -> dict[str, object]:
+        """{"section.field": value} as the widgets show them now."""
+        out = {}
+        for name, widget in self.widgets.items():
+            v = widget.value
+            out[name] = parse_ints(v, name) if self._kinds[name] == "ints" else v
+        return out
+
+    def config(self) -> TrackerConfig:
+        return with_fields(self.base, self.values())
+
+    def run(self):
+        """Run with the current settings; errors in the settings print under the controls."""
+        with self.output:
+            try:
+                cfg = self.config()
+            except OmppInputError as e:
+                print(f"error: {e}")
+                return None
+            return self._run(cfg)
+
+    def panel(self):
+        import ipywidgets as w
+        return w.VBox([*self.widgets.values(), self.button, self.output])
+
+    def _ipython_display_(self):
+        from IPython.display import display
+        display(self.panel())

@@ -1,0 +1,37 @@
+"""The fitting notebook's controls build the config the widgets show and run with it."""
+
+import pytest
+
+from ompp.config import preset
+from ompp.errors import OmppInputError
+
+pytest.importorskip("ipywidgets", reason="the notebooks extra: pip install -e '.[notebooks]'")
+
+
+def test_controls_start_at_the_base_config_and_run_with_the_widget_values():
+    from ompp.widgets import CONTROLS, FitControls
+    base = preset("tiny")
+    seen = []
+    controls = FitControls(base, lambda cfg: seen.append(cfg) or "done")
+    assert set(controls.widgets) == {name for name, _, _ in CONTROLS}
+    assert controls.config() == base
+    controls.widgets["train.lr_deform"].value = 1e-3
+    controls.widgets["train.iterations"].value = 100
+    controls.widgets["grids.spatial_resolutions"].value = "6, 20"
+    assert controls.run() == "done"
+    cfg = seen[-1]
+    assert cfg.train.iterations == 100 and cfg.grids.spatial_resolutions == (6, 20)
+    assert cfg.train.lr_deform == pytest.approx(1e-3)
+    assert cfg.loss == base.loss
+    controls.button.click()          # the button runs the same path
+    assert len(seen) == 2 and seen[-1] == cfg
+
+
+def test_bad_text_is_reported_and_nothing_runs():
+    from ompp.widgets import FitControls, parse_ints
+    seen = []
+    controls = FitControls(preset("tiny"), seen.append)
+    controls.widgets["grids.spatial_resolutions"].value = "12, many"
+    assert controls.run() is None and seen == []
+    with pytest.raises(OmppInputError, match="expected positive integers"):
+        parse_ints("0, 3", "grids.spatial_resolutions")
