@@ -340,6 +340,9 @@ class LogConfig:
     """JPEG quality of the logged frames."""
     max_side: int = 480
     """Images are logged at most this large (longer side, pixels); tracks are scaled alike."""
+    depth_max_side: int = 128
+    """Depth maps (prior and snapshots) are logged at most this large: 16-bit depth has no
+    image compression in Rerun, and at 128 px a 32-frame snapshot is under 0.6 MB."""
     flush_seconds: float = 10.0
     """A file recording batches rows this long before writing a chunk."""
 

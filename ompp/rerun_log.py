@@ -2,7 +2,8 @@
 
 Entity paths are the constants below; timelines are ``iteration`` (fitting) and ``frame``
 (video time). Images are JPEG, depth is 16-bit millimetres of the depth maps' own units,
-and everything is logged at the working resolution scaled to ``LogConfig.max_side``, so a
+and everything is logged at the working resolution scaled to ``LogConfig.max_side`` (depth
+to ``LogConfig.depth_max_side``, as Rerun stores depth uncompressed), so a
 recording stays small. ``NullRecorder`` has the same methods and does nothing: code that
 logs never checks whether logging is on.
 """
@@ -196,7 +197,8 @@ class Recorder:
             img = np.asarray(frames[t])
             if s < 1.0:
                 img = cv2.resize(img, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)
-            self._at(frame=t)
+            # iteration 0 as well: on the iteration timeline the frame view is not empty
+            self._at(iteration=0, frame=t)
             self.stream.log(RGB, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality))
 
     def depth_prior(self, prior: np.ndarray, map_scale: float) -> None:
@@ -204,14 +206,14 @@ class Recorder:
         of the frame) so the two sit side by side, on the frame timeline."""
         from ompp.depth_maps import downsample
         self._depth(DEPTH_PRIOR, downsample(torch.as_tensor(np.asarray(prior)).float(),
-                                            map_scale), iteration=None)
+                                            map_scale), iteration=0)
 
     def _depth(self, path: str, depth, iteration: int | None, first_frame: int = 0) -> None:
-        """(T, h, w) depth as 16-bit millimetres of its units, at most ``max_side`` large."""
+        """(T, h, w) depth as 16-bit millimetres of its units, at most ``depth_max_side``."""
         import cv2
         d = depth.detach().cpu().numpy() if isinstance(depth, torch.Tensor) else np.asarray(depth)
         h, w = d.shape[1:]
-        s = _scale((w, h), self.cfg.max_side)
+        s = _scale((w, h), self.cfg.depth_max_side)
         for t in range(d.shape[0]):
             m = d[t] if s == 1.0 else cv2.resize(d[t], (round(w * s), round(h * s)),
                                                  interpolation=cv2.INTER_AREA)
@@ -384,12 +386,23 @@ def grid_queries(t: int, size: tuple[int, int], n: int) -> np.ndarray:
 
 
 def default_blueprint():
-    """Loss curves beside the frames with tracks; depth, prior and occlusion below."""
+    """Loss curves (and, in tabs, learning rates, gradient norms, correspondence counts)
+    beside the frames with tracks; depth, prior and occlusion below. It opens on the
+    ``iteration`` timeline: the views then show the last frame as the fit goes; on the
+    ``frame`` timeline they replay the video at the latest snapshot, with the final tracks."""
     import rerun.blueprint as rrb
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                rrb.TimeSeriesView(origin="fit", name="loss, learning rates, gradients"),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin=LOSS, name="loss terms"),
+                    rrb.Tabs(
+                        rrb.TimeSeriesView(origin=GRAD_NORM, name="gradient norms"),
+                        rrb.TimeSeriesView(origin=LR, name="learning rates"),
+                        rrb.TimeSeriesView(origin=CORRESPONDENCES, name="correspondences"),
+                    ),
+                    row_shares=[2, 1],
+                ),
                 rrb.Spatial2DView(origin=VIDEO, name="frames and tracks"),
             ),
             rrb.Horizontal(
@@ -397,8 +410,11 @@ def default_blueprint():
                 rrb.Spatial2DView(origin=DEPTH_PRIOR, name="depth prior"),
                 rrb.Spatial2DView(origin=OCCLUSION, name="occlusion of the middle frame's grid"),
             ),
+            row_shares=[3, 2],
         ),
-        collapse_panels=True,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=ITERATION),
     )
 
 
