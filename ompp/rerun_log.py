@@ -72,6 +72,13 @@ class Recorder:
         self.stream = stream
         self.cfg = cfg
         self.viewer = None  # the live notebook viewer of ``to_file_and_viewer``
+        # class names and colours of the masks, on their parents (static, a few bytes)
+        for parent, names, colours in ((OCCLUSION.rsplit("/", 1)[0], ("visible", "occluded"),
+                                        (VISIBLE_RGB, OCCLUDED_RGB)),
+                                       (FLOW, ("inconsistent", "consistent"),
+                                        (OCCLUDED_RGB, VISIBLE_RGB))):
+            stream.log(parent, self.rr.AnnotationContext(
+                [(k, names[k], colours[k]) for k in (0, 1)]), static=True)
 
     @staticmethod
     def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint: bool = True
