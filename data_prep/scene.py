@@ -41,7 +41,7 @@ from data_prep.descriptors import dense_sift
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
                             feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid,
                             scaled_threshold, to_gray)
-from data_prep.match_filters import feature_map_matches, sample_mask
+from data_prep.match_filters import feature_map_matches, filter_stages, sample_mask
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.video import existing_input, read_video, resize_frames, working_size
 from ompp.config import CameraConfig, PrepConfig
@@ -405,6 +405,23 @@ def feature_filters(cfg: PrepConfig, height: int):
     """The filter settings of a feature-map matcher and their spacing in pixels."""
     filters = cfg.dino_filters if cfg.matches == "dinov2" else cfg.dense_filters
     return filters, scaled_threshold(filters.min_spacing_px, cfg.reference_height, height)
+
+
+def match_stages(scene: Scene, cfg: PrepConfig, i: int, j: int
+                 ) -> list[tuple[str, np.ndarray, np.ndarray]] | None:
+    """``filter_stages`` of frames i and j from the scene's feature maps, with the settings
+    and masks the matches stage used (``cfg`` is the scene's PrepConfig); None when the
+    scene has no feature maps (keypoint matchers)."""
+    if not uses_features(cfg):
+        return None
+    fa, fb = scene.features(i), scene.features(j)
+    if fa is None or fb is None:
+        return None
+    masks = match_masks(scene, cfg, (i, j))
+    filters, spacing = feature_filters(cfg, scene.size[1])
+    return filter_stages(fa.astype(np.float32), fb.astype(np.float32), scene.size, filters,
+                         spacing, None if masks is None else masks[i],
+                         None if masks is None else masks[j])
 
 
 def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:

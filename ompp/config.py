@@ -342,7 +342,7 @@ class LogConfig:
     """Images are logged at most this large (longer side, pixels); tracks are scaled alike."""
     depth_max_side: int = 128
     """Depth maps (prior and snapshots) are logged at most this large: 16-bit depth has no
-    image compression in Rerun, and at 128 px a 32-frame snapshot is under 0.6 MB."""
+    image compression in Rerun; at 128x72 a 32-frame snapshot is 0.59 MB before LZ4."""
     flush_seconds: float = 10.0
     """A file recording batches rows this long before writing a chunk."""
 

@@ -160,17 +160,18 @@ def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConf
     if workers < 1 or threads < 1:
         raise OmppInputError(f"workers and threads: expected at least 1, found {workers} "
                              f"and {threads}")
+    names = {str(f): load_annotated(f).name for f in folders}
+    groups: dict[str, list] = {}   # preparation fingerprint -> the variants that share it
+    for variant, cfg in variants.items():
+        groups.setdefault(cfg.fingerprint("prep", "camera"), []).append((variant, cfg))
     tasks = []
     for folder in folders:
-        name = load_annotated(folder).name
-        groups: dict[str, list] = {}
-        for variant, cfg in variants.items():
-            groups.setdefault(cfg.fingerprint("prep", "camera"), []).append((variant, cfg))
+        name = names[str(folder)]
         for g, (fp, runs) in enumerate(groups.items()):
             tasks.append((name, (str(folder), runs, mode, str(Path(work_root) / name / fp),
                                  baseline and g == 0, threads)))
     tasks.sort(key=lambda t: -len(t[1][1]))
-    results: dict[str, dict[str, dict]] = {load_annotated(f).name: {} for f in folders}
+    results: dict[str, dict[str, dict]] = {name: {} for name in names.values()}
 
     def done(name, rows):
         results[name].update(rows)

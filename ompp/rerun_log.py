@@ -59,6 +59,31 @@ def _scale(size: tuple[int, int], max_side: int) -> float:
     return min(1.0, max_side / max(w, h))
 
 
+def _shrink(img: np.ndarray, max_side: int, interpolation: int) -> np.ndarray:
+    """An (H, W, ...) image scaled down (never up) so its longer side is at most
+    ``max_side``; the size rule that ``_scale`` gives track coordinates."""
+    import cv2
+    h, w = img.shape[:2]
+    s = _scale((w, h), max_side)
+    return img if s == 1.0 else cv2.resize(img, (round(w * s), round(h * s)),
+                                           interpolation=interpolation)
+
+
+def _file_stream(path: str | Path, cfg: LogConfig, blueprint):
+    """A stream writing to the ``.rrd`` at ``path`` with ``blueprint`` (or none) as default."""
+    rr = _rerun()
+    path = Path(path)
+    if path.suffix != ".rrd":
+        raise OmppInputError(f"recording path {str(path)!r}: expected a file ending in .rrd")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # a file has no viewer waiting: batch rows for seconds, not the default 200 ms, so
+    # that per-step scalars share chunks (one chunk per row costs ~2 KB a scalar)
+    stream = rr.RecordingStream(APP_ID, batcher_config=rr.ChunkBatcherConfig(
+        flush_tick=cfg.flush_seconds))
+    stream.set_sinks(rr.FileSink(str(path)), default_blueprint=blueprint)
+    return stream
+
+
 class Recorder:
     """Logs a run to an explicit ``rerun.RecordingStream``.
 
@@ -83,18 +108,8 @@ class Recorder:
     @staticmethod
     def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint: bool = True
                 ) -> "Recorder":
-        rr = _rerun()
-        path = Path(path)
-        if path.suffix != ".rrd":
-            raise OmppInputError(f"recording path {str(path)!r}: expected a file ending in .rrd")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # a file has no viewer waiting: batch rows for seconds, not the default 200 ms, so
-        # that per-step scalars share chunks (one chunk per row costs ~2 KB a scalar)
-        stream = rr.RecordingStream(APP_ID, batcher_config=rr.ChunkBatcherConfig(
-            flush_tick=cfg.flush_seconds))
-        stream.set_sinks(rr.FileSink(str(path)), default_blueprint=default_blueprint()
-                         if blueprint else None)
-        return Recorder(stream, cfg)
+        return Recorder(_file_stream(path, cfg, default_blueprint() if blueprint else None),
+                        cfg)
 
     @staticmethod
     def to_file_and_viewer(path: str | Path, cfg: LogConfig = LogConfig(),
@@ -120,12 +135,10 @@ class Recorder:
                                  "(pip install -e '.[notebooks]'): " + str(e)) from e
         if isinstance(blueprint, str) and blueprint == "fit":
             blueprint = default_blueprint()
-        to_file = Recorder.to_file(path, cfg, blueprint=False)
-        if blueprint is not None:
-            to_file.stream.send_blueprint(blueprint)
-        live = rr.RecordingStream(APP_ID, recording_id=to_file.stream.get_recording_id())
+        to_file = _file_stream(path, cfg, blueprint)
+        live = rr.RecordingStream(APP_ID, recording_id=to_file.get_recording_id())
         viewer = rrn.Viewer(recording=live, blueprint=blueprint, width=width, height=height)
-        rec = Recorder(Tee(to_file.stream, live), cfg)
+        rec = Recorder(Tee(to_file, live), cfg)
         rec.viewer = viewer
         return rec
 
@@ -156,7 +169,7 @@ class Recorder:
         elif img.dtype == bool or np.issubdtype(img.dtype, np.integer):
             self.stream.log(path, rr.SegmentationImage(img.astype(np.uint8)))
         else:
-            self._depth(path, img[None], iteration, first_frame=frame or 0)
+            self._depth(path, img[None], iteration, first_frame=frame)
 
     def points(self, path: str, xy: np.ndarray, colors=None, radii: float = 1.5,
                frame: int | None = None, iteration: int | None = None) -> None:
@@ -198,12 +211,8 @@ class Recorder:
         """(T, H, W, 3) uint8 RGB working frames, JPEG, on the frame timeline."""
         import cv2
         rr = self.rr
-        n, h, w = frames.shape[:3]
-        s = _scale((w, h), self.cfg.max_side)
-        for t in range(n):
-            img = np.asarray(frames[t])
-            if s < 1.0:
-                img = cv2.resize(img, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)
+        for t in range(frames.shape[0]):
+            img = _shrink(np.asarray(frames[t]), self.cfg.max_side, cv2.INTER_AREA)
             # iteration 0 as well: on the iteration timeline the frame view is not empty
             self._at(iteration=0, frame=t)
             self.stream.log(RGB, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality))
@@ -215,17 +224,16 @@ class Recorder:
         self._depth(DEPTH_PRIOR, downsample(torch.as_tensor(np.asarray(prior)).float(),
                                             map_scale), iteration=0)
 
-    def _depth(self, path: str, depth, iteration: int | None, first_frame: int = 0) -> None:
-        """(T, h, w) depth as 16-bit millimetres of its units, at most ``depth_max_side``."""
+    def _depth(self, path: str, depth, iteration: int | None, first_frame: int | None = 0
+               ) -> None:
+        """(T, h, w) depth as 16-bit millimetres of its units, at most ``depth_max_side``,
+        at frames ``first_frame + t`` (None: a single map off the frame timeline)."""
         import cv2
         d = depth.detach().cpu().numpy() if isinstance(depth, torch.Tensor) else np.asarray(depth)
-        h, w = d.shape[1:]
-        s = _scale((w, h), self.cfg.depth_max_side)
         for t in range(d.shape[0]):
-            m = d[t] if s == 1.0 else cv2.resize(d[t], (round(w * s), round(h * s)),
-                                                 interpolation=cv2.INTER_AREA)
+            m = _shrink(d[t], self.cfg.depth_max_side, cv2.INTER_AREA)
             mm = np.clip(np.round(m * 1000.0), 0, 65535).astype(np.uint16)
-            self._at(iteration, first_frame + t)
+            self._at(iteration, None if first_frame is None else first_frame + t)
             self.stream.log(path, self.rr.DepthImage(mm, meter=1000.0))
 
     # ---- fitting ---------------------------------------------------------------------
@@ -297,29 +305,25 @@ class Recorder:
                                                         radii=0.7))
 
     # ---- preparation -----------------------------------------------------------------
-    def matches(self, scene, prep=None, max_pairs: int = 4) -> None:
-        """Long-term matches of a few frame pairs, as points in both frames: those the fit
-        uses (``<pair>/kept``) and, for a feature-map matcher (DINOv2, dense SIFT) with its
-        ``prep`` config, those left after each filter of the chain (``<pair>/<k>_<stage>``)."""
-        from data_prep.match_filters import filter_stages
-        from data_prep.scene import feature_filters, match_masks
+    def matches(self, scene, prep=None, max_pairs: int = 4,
+                pairs: list[tuple[int, int]] | None = None) -> None:
+        """Long-term matches of frame pairs (``pairs``, else ``max_pairs`` evenly chosen
+        matched pairs), as points in both frames: those the fit uses (``<pair>/kept``) and,
+        for a feature-map matcher (DINOv2, dense SIFT) with the scene's ``prep`` config, those
+        left after each filter of the chain (``<pair>/<k>_<stage>``)."""
+        from data_prep.scene import match_stages
         m = scene.matches()
-        size = scene.size
-        s = _scale(size, self.cfg.max_side)
-        staged = prep is not None and prep.matches in ("dinov2", "dense-sift")
-        for k in np.linspace(0, len(m.pairs) - 1, min(max_pairs, len(m.pairs))).astype(int):
-            i, j = (int(v) for v in m.pairs[k])
+        s = _scale(scene.size, self.cfg.max_side)
+        index = {(int(a), int(b)): k for k, (a, b) in enumerate(m.pairs)}
+        if pairs is None:
+            pairs = [tuple(int(v) for v in m.pairs[k]) for k in
+                     np.linspace(0, len(m.pairs) - 1, min(max_pairs, len(m.pairs))).astype(int)]
+        for i, j in pairs:
             base = f"{MATCHES}/{i:03d}_{j:03d}"
-            self._pair_points(f"{base}/kept", i, j, m.of_pair(int(k)) * s)
-            fa, fb = scene.features(i), scene.features(j)
-            if not staged or fa is None or fb is None:
-                continue
-            masks = match_masks(scene, prep, (i, j))
-            filters, spacing = feature_filters(prep, size[1])
-            stages = filter_stages(np.asarray(fa, np.float32), np.asarray(fb, np.float32), size,
-                                   filters, spacing, None if masks is None else masks[i],
-                                   None if masks is None else masks[j])
-            for n, (name, xy, _) in enumerate(stages):
+            if (i, j) in index:
+                self._pair_points(f"{base}/kept", i, j, m.of_pair(index[(i, j)]) * s)
+            stages = match_stages(scene, prep, i, j) if prep is not None else None
+            for n, (name, xy, _) in enumerate(stages or []):
                 slug = name.replace(" + ", "_").replace(" ", "_")
                 self._pair_points(f"{base}/{n}_{slug}", i, j, xy * s)
 
@@ -336,17 +340,14 @@ class Recorder:
         from ompp.overlay import flow_colours
         rr = self.rr
         pairs = set(scene.flow_pairs())
-        s = _scale(scene.size, self.cfg.max_side)
-        out = tuple(round(v * s) for v in scene.size)
         steps = [t for t in range(scene.n_frames - 1) if (t, t + 1) in pairs]
         top = max([float(np.abs(np.asarray(scene.flow(t, t + 1), np.float32)).max())
                    for t in steps] + [1e-6])
         for t in steps:
-            f = np.asarray(scene.flow(t, t + 1), np.float32)
-            mask = np.asarray(scene.mask(t, t + 1)).astype(np.uint8)
-            if s < 1.0:
-                f = cv2.resize(f, out, interpolation=cv2.INTER_AREA)
-                mask = cv2.resize(mask, out, interpolation=cv2.INTER_NEAREST)
+            f = _shrink(np.asarray(scene.flow(t, t + 1), np.float32), self.cfg.max_side,
+                        cv2.INTER_AREA)
+            mask = _shrink(np.asarray(scene.mask(t, t + 1)).astype(np.uint8),
+                           self.cfg.max_side, cv2.INTER_NEAREST)
             self._at(frame=t)
             self.stream.log(f"{FLOW}/colour", rr.Image(flow_colours(f, top)).compress(
                 jpeg_quality=self.cfg.jpeg_quality))

@@ -148,3 +148,19 @@ def test_feature_map_matches_are_logged_after_each_filter(small_video, small_cfg
               "4_spacing", "kept"]
     for stage in stages:
         assert f"{base}/{stage}/frame_{i}" in s and f"{base}/{stage}/frame_{j}" in s, stage
+
+
+def test_named_pairs_log_their_filter_stages_even_when_unmatched(small_video, small_cfg,
+                                                                 tmp_path):
+    from data_prep.scene import match_stages, prepare_scene
+    prep = dataclasses.replace(small_cfg.prep, matches="dense-sift", dense_stride=6)
+    scene = prepare_scene(small_video.frames, tmp_path / "scene", prep, log=lambda m: None)
+    matched = {(int(a), int(b)) for a, b in scene.matches().pairs}
+    pair = next((0, j) for j in range(1, scene.n_frames) if (0, j) not in matched)
+    rec = Recorder.to_file(tmp_path / "m.rrd")
+    rec.matches(scene, prep, pairs=[pair])
+    rec.close()
+    s = recording_summary(tmp_path / "m.rrd")
+    base = f"/prep/matches/{pair[0]:03d}_{pair[1]:03d}"
+    assert f"{base}/0_mutual_max/frame_0" in s and f"{base}/kept/frame_0" not in s
+    assert match_stages(scene, dataclasses.replace(prep, matches="sift"), *pair) is None
