@@ -8,6 +8,22 @@ frame index, so each block inverts exactly and analytically.
   spatial grids, a tiny MLP, a monotonic piecewise-linear map (``ompp.piecewise``).
 - ``AffineCoupling`` (OmniMotion-style, the "No CaDeX++" ablation): ``z' = k z + b`` from a
   global MLP of the conditioning coordinates and the temporal latent code.
+
+Two implementations of the CaDeX++ stack compute the same function with the same parameters
+(``DeformConfig.impl``): ``reference``, the direct transcription (concatenate the inputs of
+the MLP, ``grid_sample`` the grids, autograd through every small operation), and ``fast``:
+
+- the first MLP layer is linear, so its product with the bilinearly interpolated grid
+  features equals the bilinear interpolation of the grid nodes multiplied by it: each block
+  projects its grid nodes and the temporal code of every frame through that layer once per
+  call (``CadexCoupling.fused_table``), and a point then costs one weighted gather of 9
+  rows (``ompp.fused_ops.grid_rows``) instead of a 114 x 56 product per point;
+- the temporal code of every frame is computed once and shared by all blocks and by both
+  halves ``T_i`` and ``T_j^-1``;
+- points travel as three (N,) columns, so a block replaces one column instead of stacking a
+  new (N, 3) tensor (whose column selections cost zero-filled gradients);
+- the piecewise-linear map is one autograd function with a closed-form backward.
+It needs integer frame indices (the temporal code is looked up per frame).
 """
 
 from __future__ import annotations
@@ -16,6 +32,7 @@ import torch
 from torch import Tensor, nn
 
 from ompp.config import DeformConfig, GridConfig
+from ompp.fused_ops import grid_rows, piecewise_linear_fused
 from ompp.grids import SpatialGrids, TemporalGrids
 from ompp.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
 
@@ -61,6 +78,12 @@ class CadexCoupling(nn.Module):
         n_in = 2 + temporal_dim + self.spatial.out_dim
         self.net = mlp([n_in, *cfg.hidden, 2 * cfg.n_control + 2], cfg.leaky_slope,
                        cfg.init_output_scale)
+        sides = [g.shape[-1] for g in self.spatial.grids]
+        offsets = [sum(s * s for s in sides[:k]) for k in range(len(sides))]
+        self.levels = tuple(zip(sides, offsets))
+        """(side, first row) of each spatial grid in ``fused_table``."""
+        self.frame_offset = sum(s * s for s in sides)
+        """Row of frame 0's temporal row in ``fused_table``."""
 
     def params(self, x: Tensor, t_feat: Tensor):
         """Knots of the 1-D map for each point; depend only on the unchanged coordinates."""
@@ -77,6 +100,40 @@ class CadexCoupling(nn.Module):
     def inverse(self, y: Tensor, t_feat: Tensor) -> Tensor:
         z = piecewise_linear_inverse(y[:, self.dim], *self.params(y, t_feat))
         return replace_column(self.dim, y, z)
+
+    def fused_table(self, temporal_all: Tensor) -> Tensor:
+        """(sum S^2 + T + 2, H1) rows whose weighted sums give the first layer's
+        pre-activation: every spatial grid node multiplied by the layer's columns for its
+        grid; for each frame its temporal code multiplied by the temporal columns, plus the
+        bias; then the columns of the two conditioning coordinates.
+        temporal_all: (T, F) temporal code of every frame."""
+        lin = self.net[0]
+        n_t = temporal_all.shape[1]
+        rows, col = [], 2 + n_t
+        for g in self.spatial.grids:
+            c = g.shape[0]
+            rows.append(g.reshape(c, -1).t() @ lin.weight[:, col:col + c].t())
+            col += c
+        rows.append(torch.addmm(lin.bias, temporal_all, lin.weight[:, 2:2 + n_t].t()))
+        rows.append(lin.weight[:, :2].t())
+        return torch.cat(rows, 0)
+
+    def fused(self, cols: list[Tensor], t: Tensor, table: Tensor, inverse: bool = False
+              ) -> list[Tensor]:
+        """The block (or its inverse) on points as three (N,) columns, with the block's
+        ``fused_table``; t: (N,) long frame index. Returns the columns, one replaced."""
+        u, v = torch.tanh(cols[self.cond[0]]), torch.tanh(cols[self.cond[1]])
+        n_rows = table.shape[0]
+        # the first layer and its activation in one operation
+        h = grid_rows(table, u, v, t + self.frame_offset, self.levels,
+                      linear=(n_rows - 2, n_rows - 1), slope=self.cfg.leaky_slope)
+        for layer in list(self.net)[2:]:
+            h = layer(h)
+        out = list(cols)
+        out[self.dim] = piecewise_linear_fused(cols[self.dim], h, self.cfg.n_control,
+                                               self.cfg.min_increment, self.cfg.max_slope,
+                                               inverse)
+        return out
 
 
 class AffineCoupling(nn.Module):
@@ -116,14 +173,36 @@ class Deformation(nn.Module):
         super().__init__()
         if cfg.block not in BLOCKS:
             raise ValueError(f"unknown coupling block {cfg.block!r}: expected {list(BLOCKS)}")
+        if cfg.impl not in ("fast", "reference"):
+            raise ValueError(f"unknown deformation impl {cfg.impl!r}: expected 'fast' or "
+                             "'reference'")
         self.temporal = TemporalGrids(n_frames, grids)
         gen = torch.Generator().manual_seed(seed)
         block = BLOCKS[cfg.block]
         self.blocks = nn.ModuleList(block(d, self.temporal.out_dim, grids, cfg)
                                     for d in coupling_masks(cfg.n_blocks, gen))
+        self.fused = cfg.impl == "fast" and block is CadexCoupling
+        """Whether the fast path runs (it exists for the CaDeX++ block only)."""
+
+    def _use_fused(self, *ts: Tensor) -> bool:
+        return self.fused and not any(t.is_floating_point() for t in ts)
+
+    def _tables(self, device) -> list[Tensor]:
+        f = self.temporal(torch.arange(self.temporal.n_frames, device=device))
+        return [blk.fused_table(f) for blk in self.blocks]
+
+    def _fused_pass(self, cols: list[Tensor], t: Tensor, tables: list[Tensor],
+                    inverse: bool) -> list[Tensor]:
+        order = range(len(self.blocks))
+        for k in (reversed(order) if inverse else order):
+            cols = self.blocks[k].fused(cols, t.long(), tables[k], inverse)
+        return cols
 
     def to_canonical(self, x: Tensor, t: Tensor) -> Tensor:
         """x: (N, 3) in frame t (N,) -> (N, 3) canonical."""
+        if self._use_fused(t):
+            return torch.stack(self._fused_pass(list(x.unbind(1)), t, self._tables(x.device),
+                                                False), 1)
         f = self.temporal(t)
         for blk in self.blocks:
             x = blk(x, f)
@@ -131,6 +210,9 @@ class Deformation(nn.Module):
 
     def from_canonical(self, u: Tensor, t: Tensor) -> Tensor:
         """u: (N, 3) canonical -> (N, 3) in frame t (N,)."""
+        if self._use_fused(t):
+            return torch.stack(self._fused_pass(list(u.unbind(1)), t, self._tables(u.device),
+                                                True), 1)
         f = self.temporal(t)
         for blk in reversed(self.blocks):
             u = blk.inverse(u, f)
@@ -138,4 +220,9 @@ class Deformation(nn.Module):
 
     def forward(self, x: Tensor, t_src: Tensor, t_dst: Tensor) -> Tensor:
         """Carry (N, 3) points from frames t_src to frames t_dst: T_dst^-1(T_src(x))."""
+        if self._use_fused(t_src, t_dst):
+            # one set of tables serves both halves
+            tables = self._tables(x.device)
+            cols = self._fused_pass(list(x.unbind(1)), t_src, tables, False)
+            return torch.stack(self._fused_pass(cols, t_dst, tables, True), 1)
         return self.from_canonical(self.to_canonical(x, t_src), t_dst)

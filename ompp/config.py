@@ -212,6 +212,11 @@ class DeformConfig:
     """Hidden widths of the global MLP of the affine block."""
     affine_max_log_scale: float = 2.0
     """The affine block's scale is ``exp(affine_max_log_scale * tanh(.))``."""
+    impl: Literal["fast", "reference"] = "fast"
+    """How the CaDeX++ stack is computed (the same function and parameters either way; see
+    ``ompp/bijections.py``): ``fast`` (fused first layer, hand-written backward passes) or
+    ``reference`` (the direct transcription, kept to measure against). The affine block has
+    one implementation."""
 
 
 @dataclass(frozen=True)

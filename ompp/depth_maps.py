@@ -44,6 +44,22 @@ class DepthMaps(nn.Module):
     def sample_prior(self, t: Tensor, xy: Tensor) -> Tensor:
         return sample_frames(self.prior_log, t, xy, self.width, self.height).exp()
 
+    def sample_many(self, points: list[tuple[Tensor, Tensor]], prior: bool = False
+                    ) -> list[Tensor]:
+        """``sample`` (or ``sample_prior``) of several sets of (N_k,) frames and (N_k, 2)
+        pixels in one lookup: its backward fills and scatters into the maps once, not once
+        per set. Returns one (N_k,) tensor per set."""
+        maps = self.prior_log if prior else self.log_depth
+        t = torch.cat([p[0] for p in points])
+        xy = torch.cat([p[1] for p in points])
+        d = sample_frames(maps, t, xy, self.width, self.height).exp()
+        return list(d.split([len(p[0]) for p in points]))
+
+    def neighbour_offsets(self, xy: Tensor) -> tuple[Tensor, Tensor]:
+        """xy shifted one map pixel right and one down: the finite-difference positions."""
+        sx, sy = self.step_px
+        return xy + xy.new_tensor([sx, 0.0]), xy + xy.new_tensor([0.0, sy])
+
     def gradients(self, t: Tensor, xy: Tensor, prior: bool = False) -> Tensor:
         """Forward-difference spatial gradient of depth per map pixel. Returns (N, 2)."""
         sx, sy = self.step_px

@@ -37,7 +37,12 @@ def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
                ) -> dict[str, torch.Tensor]:
     """Every loss term of one batch plus ``total``; pure in the model's parameters."""
     lc = cfg.loss
-    xy_pred, z_pred = model.carry(batch.t_src, batch.xy_src, batch.t_dst)
+    use_depth = bool(lc.w_depth or lc.w_depth_prior or lc.w_depth_grad)
+    if cfg.deform.impl == "fast":
+        xy_pred, z_pred, depth = _predict_batched(model, batch, use_depth)
+    else:
+        xy_pred, z_pred = model.carry(batch.t_src, batch.xy_src, batch.t_dst)
+        depth = _depth_terms_reference(model, batch) if use_depth else None
     err = pixel_l1(xy_pred, batch.xy_dst)
     keep = inlier_mask(err, batch.longterm, step, lc).float()
     w_long = longterm_weight(step, lc)
@@ -49,20 +54,47 @@ def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
     if bool(batch.longterm.any()):
         terms["pixel_longterm"] = weighted_mean(err, keep * batch.longterm.float()).detach()
     total = lc.w_pixel * terms["pixel"]
-    if lc.w_depth or lc.w_depth_prior or lc.w_depth_grad:
-        d_dst = model.depth.sample(batch.t_dst, batch.xy_dst)
+    if depth is not None:
+        d_dst, d_prior, grad, grad_prior = depth
         # an occluded point's target pixel shows the occluder: its depth says nothing of it
         terms["depth"] = weighted_mean(depth_consistency(z_pred, d_dst),
                                        weights * batch.depth_ok.float())
-        terms["depth_prior"] = weighted_mean(
-            depth_prior_l1(d_dst, model.depth.sample_prior(batch.t_dst, batch.xy_dst)), weights)
-        terms["depth_grad"] = weighted_mean(depth_gradient_l2(
-            model.depth.gradients(batch.t_dst, batch.xy_dst),
-            model.depth.gradients(batch.t_dst, batch.xy_dst, prior=True)), weights)
+        terms["depth_prior"] = weighted_mean(depth_prior_l1(d_dst, d_prior), weights)
+        terms["depth_grad"] = weighted_mean(depth_gradient_l2(grad, grad_prior), weights)
         total = (total + lc.w_depth * terms["depth"] + lc.w_depth_prior * terms["depth_prior"]
                  + lc.w_depth_grad * terms["depth_grad"])
     terms["total"] = total
     return terms
+
+
+def _depth_terms_reference(model: TrackerModel, batch: Batch):
+    """Optimised and prior depth at the targets and their gradients, one lookup each."""
+    d_dst = model.depth.sample(batch.t_dst, batch.xy_dst)
+    return (d_dst, model.depth.sample_prior(batch.t_dst, batch.xy_dst),
+            model.depth.gradients(batch.t_dst, batch.xy_dst),
+            model.depth.gradients(batch.t_dst, batch.xy_dst, prior=True))
+
+
+def _predict_batched(model: TrackerModel, batch: Batch, use_depth: bool):
+    """``model.carry`` plus the depth terms' lookups, with every lookup of the optimised
+    maps in one call (source depth, target depth and its two neighbours) and the prior's in
+    another. Returns xy_pred (N, 2), z_pred (N,), and (d_dst, d_prior, grad, grad_prior)
+    or None."""
+    depth = model.depth
+    if not use_depth:
+        return (*model.carry(batch.t_src, batch.xy_src, batch.t_dst), None)
+    right, down = depth.neighbour_offsets(batch.xy_dst)
+    t_dst = batch.t_dst
+    d_src, d_dst, d_right, d_down = depth.sample_many(
+        [(batch.t_src, batch.xy_src), (t_dst, batch.xy_dst), (t_dst, right), (t_dst, down)])
+    with torch.no_grad():
+        p_dst, p_right, p_down = depth.sample_many(
+            [(t_dst, batch.xy_dst), (t_dst, right), (t_dst, down)], prior=True)
+    u = model.deform(model.lift(batch.t_src, batch.xy_src, d_src), batch.t_src, batch.t_dst)
+    xy_pred, z_pred = model.lower(u)
+    grad = torch.stack([d_right - d_dst, d_down - d_dst], 1)
+    grad_prior = torch.stack([p_right - p_dst, p_down - p_dst], 1)
+    return xy_pred, z_pred, (d_dst, p_dst, grad, grad_prior)
 
 
 def grad_norm(params) -> float:
@@ -76,7 +108,9 @@ def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
     groups = [{"params": list(model.deform.parameters()), "lr": tc.lr_deform, "name": "deform"}]
     if cfg.depth.optimise:
         groups.append({"params": [model.depth.log_depth], "lr": tc.lr_depth, "name": "depth"})
-    opt = torch.optim.Adam(groups)
+    # the fast path takes Adam's fused kernel (one pass per parameter instead of a dozen
+    # elementwise operations); the reference keeps the default loop it was measured with
+    opt = torch.optim.Adam(groups, fused=cfg.deform.impl == "fast" or None)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=tc.lr_step, gamma=tc.lr_gamma)
     return opt, sched
 

@@ -1,0 +1,142 @@
+"""The fast deformation path computes the reference's function and gradients, with the
+compiled kernels and with the torch operations that stand in for them."""
+
+import dataclasses
+
+import pytest
+import torch
+
+from ompp import kernels
+from ompp.bijections import Deformation
+from ompp.config import DeformConfig, GridConfig
+from ompp.fused_ops import grid_rows, piecewise_linear_fused
+from ompp.grids import lookup_2d
+from ompp.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
+from tests.test_bijections import perturbed
+
+BACKENDS = ["torch"] + (["numba"] if kernels._compiled() is not None else [])
+
+
+@pytest.fixture(params=BACKENDS)
+def backend(request, monkeypatch):
+    """Runs a test once with the torch operations and once with the compiled kernels."""
+    if request.param == "torch":
+        monkeypatch.setattr(kernels, "available", lambda t: False)
+    return request.param
+
+
+def test_numba_kernels_are_tested_here():
+    # the CI install has numba: its kernels must be among the backends checked
+    pytest.importorskip("numba")
+    assert "numba" in BACKENDS
+
+
+def grads(fn, *inputs):
+    leaves = [x.detach().clone().requires_grad_() for x in inputs]
+    out = fn(*leaves)
+    g = torch.randn(out.shape, generator=torch.Generator().manual_seed(7))
+    return out.detach(), torch.autograd.grad((out * g).sum(), leaves, allow_unused=True)
+
+
+@pytest.mark.parametrize("inverse", [False, True])
+@pytest.mark.parametrize("n_control", [2, 4, 6])
+def test_piecewise_linear_fused_equals_the_reference(backend, inverse, n_control):
+    gen = torch.Generator().manual_seed(n_control)
+    z = torch.randn(3000, generator=gen) * 2      # inner pieces and both tails
+    logits = torch.randn(3000, 2 * n_control + 2, generator=gen)
+    ref_map = piecewise_linear_inverse if inverse else piecewise_linear
+
+    def ref(z, lg):
+        return ref_map(z, *knots_from_increments(torch.sigmoid(lg), n_control, 1e-3, 2.0))
+
+    def fused(z, lg):
+        return piecewise_linear_fused(z, lg, n_control, 1e-3, 2.0, inverse)
+
+    y_ref, g_ref = grads(ref, z, logits)
+    y, g = grads(fused, z, logits)
+    assert torch.allclose(y, y_ref, atol=1e-5)
+    for a, b in zip(g, g_ref):
+        assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)
+
+
+@pytest.mark.parametrize("linear", [None, (0, 1)])
+@pytest.mark.parametrize("slope", [None, 0.01])
+def test_grid_rows_equals_grid_sample_lookups(backend, linear, slope):
+    gen = torch.Generator().manual_seed(1)
+    n, c = 2000, 8
+    g1 = torch.randn(c, 5, 5, generator=gen)
+    g2 = torch.randn(c, 7, 7, generator=gen)
+    frames = torch.randn(3, c, generator=gen)
+    lin = torch.randn(2, c, generator=gen)
+    u = torch.rand(n, generator=gen) * 2 - 1
+    v = torch.rand(n, generator=gen) * 2 - 1
+    extra = torch.randint(0, 3, (n,), generator=gen)
+
+    def ref(g1, g2, frames, lin, u, v):
+        uv = torch.stack([u, v], 1)
+        out = lookup_2d(g1, uv) + lookup_2d(g2, uv) + frames[extra]
+        if linear is not None:
+            out = out + u[:, None] * lin[0] + v[:, None] * lin[1]
+        return out if slope is None else torch.nn.functional.leaky_relu(out, slope)
+
+    def fused(g1, g2, frames, lin, u, v):
+        table = torch.cat([lin, g1.reshape(c, -1).t(), g2.reshape(c, -1).t(), frames])
+        return grid_rows(table, u, v, extra + 2 + 25 + 49, ((5, 2), (7, 27)),
+                         linear=linear, slope=slope)
+
+    args = (g1, g2, frames, lin, u, v)
+    y_ref, g_ref = grads(ref, *args)
+    y, g = grads(fused, *args)
+    assert torch.allclose(y, y_ref, atol=1e-5)
+    for k, (a, b) in enumerate(zip(g, g_ref)):
+        if k == 3 and linear is None:
+            continue   # the linear rows are unused
+        assert torch.allclose(a, b, atol=1e-4, rtol=1e-4), k
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_fast_deformation_equals_the_reference(backend, threads, monkeypatch):
+    torch.set_num_threads(threads)
+    monkeypatch.setattr(kernels, "MIN_CHUNK", 256)    # several chunks with two threads
+    try:
+        grids = GridConfig(spatial_resolutions=(6, 12))
+        ref = perturbed(Deformation(9, grids, DeformConfig(impl="reference"), seed=2), 0.05)
+        fast = Deformation(9, grids, DeformConfig(impl="fast"), seed=2)
+        fast.load_state_dict(ref.state_dict())
+        assert fast.fused and not ref.fused
+        gen = torch.Generator().manual_seed(3)
+        x = torch.randn(2000, 3, generator=gen)
+        ts, td = (torch.randint(0, 9, (2000,), generator=gen) for _ in range(2))
+        outs = []
+        for net in (ref, fast):
+            xx = x.clone().requires_grad_()
+            y = net(xx, ts, td)
+            (y * torch.sin(y)).sum().backward()
+            outs.append((y.detach(), xx.grad, [p.grad for p in net.parameters()]))
+            net.zero_grad()
+        assert torch.allclose(outs[0][0], outs[1][0], atol=1e-5)
+        assert torch.allclose(outs[0][1], outs[1][1], atol=1e-4, rtol=1e-4)
+        # parameter gradients sum thousands of terms (some nearly cancel): compare the
+        # whole gradient relative to its size
+        a, b = (torch.cat([p.flatten() for p in o[2]]) for o in outs)
+        assert (a - b).norm() <= 1e-4 * a.norm()
+        # exact inverse on the fast path, in float32
+        u = fast.to_canonical(x, ts)
+        assert (u - x).abs().max() > 1e-2
+        assert (fast.from_canonical(u, ts) - x).abs().max() < 1e-4
+    finally:
+        torch.set_num_threads(1)
+
+
+def test_fast_path_needs_integer_frames_and_cadex_blocks():
+    grids = GridConfig(spatial_resolutions=(4, 8))
+    fast = perturbed(Deformation(5, grids, DeformConfig(), seed=1), 0.05)
+    ref = Deformation(5, grids, DeformConfig(impl="reference"), seed=1)
+    ref.load_state_dict(fast.state_dict())
+    x = torch.rand(10, 3)
+    # fractional frames take the reference computation (the temporal code is interpolated)
+    t = torch.full((10,), 1.5)
+    assert torch.equal(fast.to_canonical(x, t), ref.to_canonical(x, t))
+    assert not Deformation(5, grids, DeformConfig(block="affine")).fused
+    with pytest.raises(ValueError, match="impl"):
+        Deformation(5, grids, DeformConfig(impl="gpu"))
