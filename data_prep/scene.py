@@ -4,22 +4,22 @@ Layout (documented in data_prep/README.md)::
 
     scene/
       stages.json            fingerprint of the settings each finished stage was made with
-      meta.json              frame count, working and input size
+      meta.json              frame count, working and input size, the frame pairs
       frames.npy             (T, H, W, 3) uint8 RGB at the working size
-      flows/I_J.npy          (H, W, 2) float16 direct flow from frame I to frame J
-      masks/I_J.npy          (H, W) bool, forward-backward consistent
-      chained_flows/I_J.npy  chained flow where chaining filled or extended I -> J
-      chained_masks/I_J.npy
-      reliable/I_J.npy       (H, W) bool, "occluded but reliable" (PrepConfig.reliable_max_gap)
+      flows/I_J*.npy         consecutive frames only: (H, W, 2) int16 flow in 1/16 px and
+                             its bit-packed consistent (and reliable) masks
+      pools/I_J.npy          (K, 4) int16 correspondence pool of every frame pair (x, y, dx,
+                             dy), see data_prep/correspondences.py; pools/index.json
       counts.npy             (T, H, W) uint8, partners with a consistent flow per pixel
       features/NNNNN.npy     (h, w, C) float16 dense feature map per frame (DINOv2 or dense
                              SIFT), for the long-term matches and the flow appearance checks
-      depth.npy              (T, H, W) float32 depth prior
+      depth.npy              (T, H, W) float16 depth prior
       depth_valid.npy        (T, H, W) bool depth validity (learned depth only)
       matches.npz            long-term matches (data_prep.matches.Matches)
 
-A stage whose fingerprint matches is reused; a flow pair already on disk is not recomputed,
-so an interrupted preparation resumes. Flows and masks are memory-mapped and read as needed.
+A stage whose fingerprint matches is reused; within the flow stage, frames already done are
+not recomputed, so an interrupted preparation resumes. Pools and flows are memory-mapped and
+read as needed.
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import os
 import shutil
 from dataclasses import asdict
 from pathlib import Path
@@ -35,12 +34,12 @@ from typing import Callable
 
 import numpy as np
 
+from data_prep.correspondences import (Pool, compute_correspondences, load_consecutive,
+                                       pair_name, save_atomic)
 from data_prep.depth import motion_depth
 from data_prep.depth_validity import depth_validity, erode
 from data_prep.descriptors import dense_sift
-from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
-                            feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid,
-                            scaled_threshold, to_gray)
+from data_prep.flow import scaled_threshold, to_gray
 from data_prep.match_filters import feature_map_matches, filter_stages, sample_mask
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.video import existing_input, read_video, resize_frames, working_size
@@ -69,12 +68,6 @@ def source_fingerprint(source: str | Path | np.ndarray) -> str:
             for chunk in iter(lambda: fh.read(1 << 22), b""):
                 h.update(chunk)
     return h.hexdigest()[:12]
-
-
-def _save_atomic(path: Path, arr: np.ndarray) -> None:
-    tmp = path.with_name(path.name + ".tmp.npy")
-    np.save(tmp, arr)
-    os.replace(tmp, path)
 
 
 class Scene:
@@ -115,26 +108,45 @@ class Scene:
         return self._frames
 
     def flow_pairs(self) -> list[tuple[int, int]]:
+        """Every ordered frame pair (i, j) with a correspondence pool."""
         return [tuple(p) for p in self.meta.get("flow_pairs", [])]
 
-    def _pick(self, kind: str, i: int, j: int) -> Path:
-        name = f"{i:05d}_{j:05d}.npy"
-        chained = self.root / f"chained_{kind}" / name
-        return chained if chained.exists() else self.root / kind / name
+    @functools.cached_property
+    def _pool_index(self) -> dict[str, list[int]]:
+        return json.loads((self.root / "pools" / "index.json").read_text())
+
+    def pool(self, i: int, j: int) -> Pool:
+        """The trusted correspondences of frames i -> j (a memory map; see
+        ``data_prep.correspondences.Pool``)."""
+        name = pair_name(i, j)
+        if name not in self._pool_index:
+            raise KeyError(f"no correspondences for frames {i} -> {j}: the scene has pairs "
+                           f"up to {self.meta.get('max_gap')} frames apart")
+        return Pool(np.load(self.root / "pools" / f"{name}.npy", mmap_mode="r"),
+                    self._pool_index[name][1])
+
+    def valid_fraction(self, i: int, j: int) -> float:
+        """Fraction of frame i's pixels with a trusted correspondence in frame j."""
+        w, h = self.size
+        return self._pool_index[pair_name(i, j)][2] / (w * h)
+
+    def _consecutive(self, i: int, j: int):
+        if abs(i - j) != 1:
+            raise ValueError(f"dense flow is kept for consecutive frames only, asked for "
+                             f"{i} -> {j}: use Scene.pool for other pairs")
+        return load_consecutive(self.root, i, j, self.size[0])
 
     def flow(self, i: int, j: int) -> np.ndarray:
-        """(H, W, 2) float16 memory map of the flow from frame i to frame j (the chained
-        version where chaining filled or extended it)."""
-        return np.load(self._pick("flows", i, j), mmap_mode="r")
+        """(H, W, 2) float32 flow from frame i to frame j = i +- 1."""
+        return self._consecutive(i, j).flow
 
     def mask(self, i: int, j: int) -> np.ndarray:
-        """(H, W) bool memory map: where ``flow(i, j)`` is trusted."""
-        return np.load(self._pick("masks", i, j), mmap_mode="r")
+        """(H, W) bool: where ``flow(i, j)`` is cycle-consistent (j = i +- 1)."""
+        return self._consecutive(i, j).mask
 
     def reliable(self, i: int, j: int) -> np.ndarray | None:
-        """(H, W) bool memory map of the "occluded but reliable" pixels of i -> j, or None."""
-        p = self.root / "reliable" / f"{i:05d}_{j:05d}.npy"
-        return np.load(p, mmap_mode="r") if p.exists() else None
+        """(H, W) bool "occluded but reliable" pixels of i -> i +- 1, or None."""
+        return self._consecutive(i, j).reliable
 
     def features(self, t: int) -> np.ndarray | None:
         """(h, w, C) float16 feature map of frame t, or None when the scene has none."""
@@ -150,7 +162,8 @@ class Scene:
         return np.load(self.root / "counts.npy", mmap_mode="r")
 
     def depth(self) -> np.ndarray:
-        return np.load(self.root / "depth.npy")
+        """(T, H, W) float32 depth prior (stored as float16)."""
+        return np.load(self.root / "depth.npy").astype(np.float32)
 
     def matches(self) -> Matches:
         return Matches.load(self.root / "matches.npz")
@@ -202,7 +215,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
             raise ValueError(f"expected (T, H, W, 3) uint8 frames, got {video.shape} {video.dtype}")
         hi, wi = video.shape[1:3]
         w, h = working_size(wi, hi, cfg.max_side)
-        _save_atomic(root / "frames.npy", resize_frames(video, (w, h)))
+        save_atomic(root / "frames.npy", resize_frames(video, (w, h)))
         (root / "meta.json").write_text(json.dumps(dict(
             n_frames=int(video.shape[0]), width=w, height=h, input_width=int(wi),
             input_height=int(hi), source=str(source) if not isinstance(source, np.ndarray)
@@ -221,16 +234,27 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
                                    "cycle_threshold_px", "reference_height", "flow_min_height",
                                    "flow_weights", "raft_variant", "raft_iterations",
                                    "reliable_max_gap", "reliable_single_px",
-                                   "reliable_double_px") + feat_key
-    run("flow", flow_key, lambda fp: _compute_flows(root, cfg, fp, log, device))
-    chain_key = flow_key + fields("chain_max_gap", "chain_rgb_threshold") + (
+                                   "reliable_double_px", "chain_max_gap", "chain_rgb_threshold",
+                                   "pool_points", "pool_seed") + feat_key + (
         fields("chain_min_cos") if feat_key else [])
-    run("chain", chain_key, lambda fp: _chain_flows(root, cfg, log))
+
+    def do_flow(fp):
+        scene = Scene(root)
+        feature = _feature_reader(scene, 2 * max(cfg.flow_max_gap, cfg.chain_max_gap) + 2) \
+            if uses_features(cfg) else None
+        compute_correspondences(root, cfg, fp, log, device, feature)
+        meta = json.loads((root / "meta.json").read_text())
+        index = json.loads((root / "pools" / "index.json").read_text())
+        meta["flow_pairs"] = sorted([int(k[:5]), int(k[6:])] for k in index)
+        meta["max_gap"] = max([abs(a - b) for a, b in meta["flow_pairs"]], default=0)
+        (root / "meta.json").write_text(json.dumps(meta))
+
+    run("flow", flow_key, do_flow)
     depth_key = fields("depth_prior", "constant_depth", "motion_near_depth", "motion_residual_px",
                        "motion_blur_px", "motion_epipolar_px", "motion_independent_depth",
                        "depth_weights", "depth_valid_neighbours", "depth_valid_std",
                        "depth_valid_stride") + [fov_deg]
-    run("depth", (chain_key if cfg.depth_prior == "motion" else frames_key) + depth_key,
+    run("depth", (flow_key if cfg.depth_prior == "motion" else frames_key) + depth_key,
         lambda fp: _compute_depth(root, cfg, log, device, fov_deg))
     match_key = (feat_key or frames_key) + fields(
         "matches", "match_min_gap", "match_max_pairs", "sift_features", "match_ratio",
@@ -253,110 +277,9 @@ def _compute_features(root: Path, cfg: PrepConfig, log: Log, device) -> None:
         extract = lambda f: dense_sift(to_gray(np.asarray(f)), cfg.dense_stride)  # noqa: E731
     for t, f in enumerate(frames):
         feat = extract(np.asarray(f))
-        _save_atomic(out / f"{t:05d}.npy", feat.astype(np.float16))
+        save_atomic(out / f"{t:05d}.npy", feat.astype(np.float16))
     log(f"[prep] features: {cfg.matches} maps {feat.shape[1]}x{feat.shape[0]}x{feat.shape[2]} "
         f"for {len(frames)} frames")
-
-
-def _compute_flows(root: Path, cfg: PrepConfig, fingerprint: str, log: Log, device) -> None:
-    frames = np.load(root / "frames.npy", mmap_mode="r")
-    n, h, w = frames.shape[:3]
-    # pairs already on disk are reused only if they were made with these very settings
-    marker = root / "flows" / "settings.txt"
-    if not marker.exists() or marker.read_text() != fingerprint:
-        for sub in ("flows", "masks", "reliable"):
-            shutil.rmtree(root / sub, ignore_errors=True)
-    for sub in ("flows", "masks") + (("reliable",) if cfg.reliable_max_gap > 0 else ()):
-        (root / sub).mkdir(exist_ok=True)
-    marker.write_text(fingerprint)
-    scene = Scene(root)
-    feature = _feature_reader(scene, cfg.flow_max_gap + 2)
-    estimate = flow_estimator(cfg, device)
-    thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, h)
-    single = scaled_threshold(cfg.reliable_single_px, cfg.reference_height, h)
-    double = scaled_threshold(cfg.reliable_double_px, cfg.reference_height, h)
-    check_appearance = uses_features(cfg)
-    pairs = [(i, j) for i in range(n) for j in range(i + 1, min(n, i + cfg.flow_max_gap + 1))]
-    n_reliable = 0
-    for k, (i, j) in enumerate(pairs):
-        gap = j - i
-        paths = {d: (root / "flows" / f"{a:05d}_{b:05d}.npy", root / "masks" / f"{a:05d}_{b:05d}.npy")
-                 for d, (a, b) in (("f", (i, j)), ("b", (j, i)))}
-        if not all(p.exists() for ps in paths.values() for p in ps):
-            fi, fj = np.asarray(frames[i]), np.asarray(frames[j])
-            fwd, bwd = estimate(fi, fj), estimate(fj, fi)
-            for d, fl, other, (a, b) in (("f", fwd, bwd, (i, j)), ("b", bwd, fwd, (j, i))):
-                m = cycle_mask(fl, other, thr)
-                if check_appearance and gap >= cfg.appearance_min_gap:
-                    m &= appearance_mask(fl, feature(a), feature(b), cfg.appearance_min_cos)
-                if gap <= cfg.reliable_max_gap:
-                    rel = occluded_reliable_mask(fl, other, single, double) & ~m
-                    n_reliable += int(rel.sum())
-                    _save_atomic(root / "reliable" / f"{a:05d}_{b:05d}.npy", rel)
-                _save_atomic(paths[d][1], m)
-                _save_atomic(paths[d][0], fl.astype(np.float16))
-        if (k + 1) % max(1, len(pairs) // 5) == 0:
-            log(f"[prep] flow: {k + 1}/{len(pairs)} pairs")
-    log(f"[prep] flow: {2 * len(pairs)} {cfg.flow_method} flows, cycle threshold {thr:.2f} px"
-        + (f", {n_reliable} occluded-but-reliable pixels" if cfg.reliable_max_gap else ""))
-
-
-def _chain_flows(root: Path, cfg: PrepConfig, log: Log) -> None:
-    """Chained flows (see PrepConfig.chain_max_gap), then the pair list and count maps."""
-    frames = np.load(root / "frames.npy", mmap_mode="r")
-    meta = json.loads((root / "meta.json").read_text())
-    direct = {(int(f.stem[:5]), int(f.stem[6:])) for f in (root / "flows").glob("*_*.npy")
-              if not f.name.endswith(".tmp.npy")}
-    n, h, w = frames.shape[:3]
-    grid = pixel_grid(h, w)
-    pairs = set(direct)
-    filled = 0
-    scene = Scene(root)
-    feats = uses_features(cfg)
-    feature = _feature_reader(scene, 2 * cfg.chain_max_gap + 2)
-    for sub in ("chained_flows", "chained_masks"):
-        shutil.rmtree(root / sub, ignore_errors=True)
-        (root / sub).mkdir()
-    for i in range(n) if cfg.chain_max_gap > 0 else []:
-        src = np.asarray(frames[i])
-        feat_i = feature(i) if feats else None
-        for d in (1, -1):
-            pos, ok = grid.copy(), np.ones((h, w), bool)
-            for k in range(1, cfg.chain_max_gap + 1):
-                a, j = i + d * (k - 1), i + d * k
-                if not 0 <= j < n:
-                    break
-                fl = np.asarray(np.load(root / "flows" / f"{a:05d}_{j:05d}.npy"), np.float32)
-                pos, ok = chain_step(pos, ok, fl, np.load(root / "masks" / f"{a:05d}_{j:05d}.npy"))
-                ok &= colour_consistent(src, np.asarray(frames[j]), pos, cfg.chain_rgb_threshold)
-                if feat_i is not None:
-                    ok &= feature_cosine(feat_i, feature(j), grid, pos, (w, h)) > cfg.chain_min_cos
-                if k == 1:
-                    continue  # the chain of one link is the direct flow
-                name = f"{i:05d}_{j:05d}.npy"
-                chained = pos - grid
-                if (i, j) in direct:
-                    dm = np.load(root / "masks" / name)
-                    take = ok & ~dm
-                    if not take.any():
-                        continue
-                    df = np.asarray(np.load(root / "flows" / name), np.float32)
-                    chained = np.where(take[..., None], chained, df)
-                    mask = dm | take
-                    filled += int(take.sum())
-                else:
-                    mask = ok
-                _save_atomic(root / "chained_masks" / name, mask)
-                _save_atomic(root / "chained_flows" / name, chained.astype(np.float16))
-                pairs.add((i, j))
-    counts = np.zeros((n, h, w), np.uint8)
-    for i, j in pairs:
-        counts[i] += scene.mask(i, j)
-    _save_atomic(root / "counts.npy", counts)
-    meta["flow_pairs"] = sorted(pairs)
-    (root / "meta.json").write_text(json.dumps(meta))
-    log(f"[prep] chain: {len(pairs)} flow pairs in all ({len(pairs) - len(direct)} chained only,"
-        f" {filled} direct pixels filled)")
 
 
 def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float) -> None:
@@ -380,12 +303,12 @@ def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float
         valid = np.stack([depth_validity(d, fov_deg, cfg.depth_valid_neighbours,
                                          cfg.depth_valid_std, cfg.depth_valid_stride)
                           for d in depth])
-        _save_atomic(root / "depth_valid.npy", valid)
+        save_atomic(root / "depth_valid.npy", valid)
         log(f"[prep] depth: {cfg.depth_prior}, median {np.median(depth):.3g}, "
             f"{100 * (1 - valid.mean()):.1f}% of pixels outliers")
     else:
         raise ValueError(f"unknown depth prior {cfg.depth_prior!r}")
-    _save_atomic(root / "depth.npy", depth)
+    save_atomic(root / "depth.npy", depth.astype(np.float16))
     if cfg.depth_prior in ("constant", "motion"):
         near = float((depth < cfg.constant_depth - 1e-3).mean())
         log(f"[prep] depth: {cfg.depth_prior} prior ({100 * near:.0f}% of pixels nearer)")

@@ -95,6 +95,13 @@ class PrepConfig:
     """Double-cycle error below which its flow is still reliable (at ``reference_height``)."""
     reference_height: int = 480
     """Frame height at which the pixel thresholds and spacings hold; they scale with height."""
+    pool_points: int | None = 16_384
+    """Correspondences kept per frame pair (a uniform sample of its trusted pixels; None:
+    all). The scene folder keeps these pools instead of dense flow fields (which it keeps
+    for consecutive frames only); a fit should draw about as many points per pair as a pool
+    holds: the ``cpu`` preset draws about 16k per pair of a 32-frame clip."""
+    pool_seed: int = 0
+    """Seed of the pool samples (per pair, so pools do not depend on the order of work)."""
     depth_prior: Literal["constant", "motion", "zoedepth", "depth-anything"] = "constant"
     """Depth prior: weight-free ``constant`` or ``motion`` (pixels moving unlike the dominant
     homography are placed nearer; see data_prep/depth.py), or metric depth from a learned
@@ -382,10 +389,11 @@ class TrackerConfig:
 def paper() -> TrackerConfig:
     """The authors' release values (22k steps of 96 pairs x 1,024 points, flows up to 16
     frames apart plus chaining, occluded-but-reliable flow for gaps under 3, the depth
-    test). GPU-sized. With ``flow_weights``, ``depth_weights`` and ``dino_weights`` (RAFT,
+    test, every trusted pixel of every pair kept: 22k steps draw hundreds of thousands of
+    points per pair). GPU-sized. With ``flow_weights``, ``depth_weights`` and ``dino_weights`` (RAFT,
     ZoeDepth, DINOv2) it is the release's pipeline; without them its weight-free inputs."""
     return TrackerConfig(name="paper", prep=PrepConfig(flow_max_gap=16, chain_max_gap=16,
-                                                       reliable_max_gap=2))
+                                                       reliable_max_gap=2, pool_points=None))
 
 
 def cpu() -> TrackerConfig:

@@ -1,8 +1,10 @@
-"""Drawing training correspondences: flow pairs and long-term matches, with the release's
-partner-frame distribution, pair weights and curriculum."""
+"""Drawing training correspondences: flow pairs (from the scene's correspondence pools) and
+long-term matches, with the release's partner-frame distribution, pair weights and
+curriculum."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -10,6 +12,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from data_prep.correspondences import FLOW_UNITS
 from data_prep.scene import Scene
 from ompp.config import TrainConfig
 
@@ -55,11 +58,15 @@ def pair_weight(gap: np.ndarray | int, cfg: TrainConfig) -> np.ndarray:
 
 
 CANDIDATES_PER_POINT = 4
-"""Uniform candidate pixels drawn per wanted point; the weighted draw picks among them."""
+"""Candidates drawn from a pair's pool per wanted point; the weighted draw picks among them."""
+
+POOL_CACHE_BYTES = 1 << 30
+"""Pools are read into memory once, up to this many bytes in all; beyond, they are read
+from their memory maps at every draw."""
 
 
 class CorrespondenceSampler:
-    """Draws batches from a prepared scene; flows are read from disk per pair, as needed."""
+    """Draws batches from a prepared scene's correspondence pools and long-term matches."""
 
     def __init__(self, scene: Scene, cfg: TrainConfig, seed: int):
         self.scene = scene
@@ -73,8 +80,18 @@ class CorrespondenceSampler:
         self.p_gap = gap_probabilities(self.max_gap, cfg)
         self.counts = scene.counts()
         self.matches = scene.matches()
-        w, h = scene.size
-        self.size = (w, h)
+        self._pools: dict[tuple[int, int], object] = {}
+        self._cached_bytes = 0
+
+    def _pool(self, i: int, j: int):
+        pool = self._pools.get((i, j))
+        if pool is None:
+            pool = self.scene.pool(i, j)
+            if self._cached_bytes + pool.rows.nbytes <= POOL_CACHE_BYTES:
+                pool = dataclasses.replace(pool, rows=np.array(pool.rows))
+                self._pools[(i, j)] = pool
+                self._cached_bytes += pool.rows.nbytes
+        return pool
 
     def _flow_pair(self, lo: int, hi: int) -> tuple[int, int] | None:
         for _ in range(20):
@@ -87,22 +104,19 @@ class CorrespondenceSampler:
 
     def _flow_points(self, i: int, j: int, m: int
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """m pixels of frame i with a trusted flow to j: sources (m, 2), targets (m, 2), and
-        (m,) bool, False where only the "occluded but reliable" mask vouches for it."""
-        w, h = self.size
-        xs = self.rng.integers(0, w, CANDIDATES_PER_POINT * m)
-        ys = self.rng.integers(0, h, CANDIDATES_PER_POINT * m)
-        consistent = np.asarray(self.scene.mask(i, j)[ys, xs])
-        rel = self.scene.reliable(i, j)
-        valid = consistent if rel is None else consistent | np.asarray(rel[ys, xs])
-        if not valid.any():
+        """m pixels of frame i with a trusted flow to j, drawn from the pair's pool with
+        weights 1 / sqrt(count + 1): sources (m, 2), targets (m, 2), and (m,) bool, False
+        where only the "occluded but reliable" test vouches for it."""
+        pool = self._pool(i, j)
+        if len(pool) == 0:
             return None
-        prob = valid / np.sqrt(self.counts[i][ys, xs].astype(np.float64) + 1.0)
-        pick = self.rng.choice(len(xs), size=m, p=prob / prob.sum())
-        xs, ys = xs[pick], ys[pick]
-        flow = np.asarray(self.scene.flow(i, j)[ys, xs], np.float32)
-        src = np.stack([xs, ys], 1).astype(np.float32)
-        return src, src + flow, consistent[pick]
+        cand = self.rng.integers(0, len(pool), CANDIDATES_PER_POINT * m)
+        rows = np.asarray(pool.rows[cand])
+        prob = 1.0 / np.sqrt(self.counts[i][rows[:, 1], rows[:, 0]].astype(np.float64) + 1.0)
+        pick = self.rng.choice(len(cand), size=m, p=prob / prob.sum())
+        src = rows[pick, :2].astype(np.float32)
+        flow = rows[pick, 2:].astype(np.float32) / FLOW_UNITS
+        return src, src + flow, cand[pick] < pool.n_consistent
 
     def _longterm_pairs(self, lo: int, hi: int) -> np.ndarray:
         p = self.matches.pairs

@@ -106,8 +106,10 @@ def test_scene_layout_caching_and_matches(small_scene, small_video, small_cfg, t
     assert direct <= set(s.flow_pairs())
     assert max(abs(i - j) for i, j in s.flow_pairs()) == small_cfg.prep.chain_max_gap
     f = s.flow(0, 1)
-    assert isinstance(f, np.memmap) and f.shape == (72, 96, 2)
+    assert f.dtype == np.float32 and f.shape == (72, 96, 2)
     assert s.mask(0, 1).dtype == bool and s.counts().max() <= 2 * small_cfg.prep.chain_max_gap
+    with pytest.raises(ValueError, match="consecutive"):
+        s.flow(0, 3)
     m = s.matches()
     assert isinstance(m, Matches) and len(m) > 0
     assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= small_cfg.prep.match_min_gap).all()
@@ -117,14 +119,39 @@ def test_scene_layout_caching_and_matches(small_scene, small_video, small_cfg, t
     assert logs and all("cached" in m for m in logs)
 
 
+def test_pools_sample_the_trusted_pixels(small_scene, small_cfg):
+    s = small_scene
+    size = small_cfg.prep.pool_points
+    for i, j in s.flow_pairs():
+        pool = s.pool(i, j)
+        xy = pool.xy()
+        assert len(pool) <= size and len(np.unique(xy[:, 1] * 96 + xy[:, 0])) == len(pool)
+        assert ((xy >= 0) & (xy < [96, 72])).all()
+        assert len(pool) == min(size, round(s.valid_fraction(i, j) * 96 * 72))
+        if abs(i - j) == 1:   # against the dense field of consecutive frames
+            x, y = xy[:, 0].astype(int), xy[:, 1].astype(int)
+            assert s.mask(i, j)[y, x][:pool.n_consistent].all()
+            assert np.abs(pool.flow() - s.flow(i, j)[y, x]).max() <= 1 / 32
+    with pytest.raises(KeyError, match="no correspondences"):
+        s.pool(0, 11)
+
+
 def test_scene_resumes_flows(small_video, small_cfg, tmp_path):
-    frames = small_video.frames[:4]
+    frames = small_video.frames[:5]
+
+    def die_after_two_frames(msg):
+        if msg.startswith("[prep] flow: 2/"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        prepare_scene(frames, tmp_path, small_cfg.prep, log=die_after_two_frames)
+    done = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "pools").glob("0000[01]_*.npy")}
+    flow = (tmp_path / "flows" / "00003_00004.npy").stat().st_mtime_ns
+    assert done and not (tmp_path / "pools" / "00002.json").exists()
     s = prepare_scene(frames, tmp_path, small_cfg.prep, log=lambda m: None)
-    before = (tmp_path / "flows" / "00000_00001.npy").stat().st_mtime_ns
-    (tmp_path / "stages.json").unlink()  # as if the run died before the stage finished
-    prepare_scene(frames, tmp_path, small_cfg.prep, log=lambda m: None)
-    assert (tmp_path / "flows" / "00000_00001.npy").stat().st_mtime_ns == before
-    assert Scene(tmp_path).n_frames == 4
+    assert {p: (tmp_path / "pools" / p).stat().st_mtime_ns for p in done} == done
+    assert (tmp_path / "flows" / "00003_00004.npy").stat().st_mtime_ns == flow
+    assert s.n_frames == 5 and len(s.flow_pairs()) > len(done)
 
 
 def test_chained_flows_extend_the_gap(tmp_path):
@@ -132,10 +159,15 @@ def test_chained_flows_extend_the_gap(tmp_path):
     from ompp.config import PrepConfig
     tex = texture(np.random.default_rng(0), 120)
     frames = np.stack([np.roll(tex, 2 * t, axis=1)[20:100, 20:100] for t in range(6)])
-    cfg = PrepConfig(flow_max_gap=1, chain_max_gap=3, matches="none")
+    cfg = PrepConfig(flow_max_gap=1, chain_max_gap=3, matches="none", pool_points=None)
     s = prepare_scene(frames, tmp_path, cfg, log=lambda m: None)
     assert (0, 3) in s.flow_pairs() and (5, 2) in s.flow_pairs() and (0, 4) not in s.flow_pairs()
-    f, m = np.asarray(s.flow(0, 3), np.float32), np.asarray(s.mask(0, 3))
+    pool = s.pool(0, 3)   # every trusted pixel (pool_points None)
+    m = np.zeros((80, 80), bool)
+    xy = pool.xy().astype(int)
+    m[xy[:, 1], xy[:, 0]] = True
+    f = np.zeros((80, 80, 2), np.float32)
+    f[xy[:, 1], xy[:, 0]] = pool.flow()
     inner = m[10:-10, 10:50]
     assert inner.mean() > 0.9
     assert np.abs(np.median(f[10:-10, 10:50][inner], axis=0) - [6, 0]).max() < 0.3

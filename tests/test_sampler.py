@@ -33,12 +33,16 @@ def test_batches_follow_the_flow(small_scene):
     flow = ~b.longterm
     gaps = (b.t_dst[flow] - b.t_src[flow]).abs()
     assert ((gaps >= 1) & (gaps <= 3)).all()
-    # flow targets are source + stored flow, and only cycle-consistent pixels are drawn
+    # flow targets are source + stored flow, and only pixels of the pair's pool are drawn
     for k in np.flatnonzero(flow.numpy())[:50]:
         i, j = int(b.t_src[k]), int(b.t_dst[k])
-        x, y = (int(v) for v in b.xy_src[k])
-        assert small_scene.mask(i, j)[y, x]
-        assert np.allclose(b.xy_dst[k].numpy(), [x, y] + small_scene.flow(i, j)[y, x], atol=1e-3)
+        pool = small_scene.pool(i, j)
+        row = np.flatnonzero((pool.xy() == b.xy_src[k].numpy()).all(1))
+        assert len(row) == 1
+        assert np.allclose(b.xy_dst[k].numpy(), pool.xy(row)[0] + pool.flow(row)[0], atol=1e-4)
+        if abs(j - i) == 1:
+            x, y = (int(v) for v in b.xy_src[k])
+            assert small_scene.mask(i, j)[y, x]
     assert np.allclose(b.weight[flow].numpy(), pair_weight(gaps.numpy(), cfg))
 
 
@@ -63,13 +67,13 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
     from ompp.training import loss_terms
     prep = dataclasses.replace(small_cfg.prep, reliable_max_gap=2, matches="dense-sift")
     scene = prepare_scene(small_video.frames, tmp_path, prep, log=lambda m: None)
-    rel = [np.asarray(scene.reliable(i, j)) for i, j in scene.flow_pairs() if abs(j - i) <= 2]
-    assert sum(r.sum() for r in rel) > 0
-    assert scene.reliable(0, 3) is None and scene.features(0) is not None
-    for i, j in scene.flow_pairs():  # disjoint from the direct flow's consistent pixels
-        r = scene.reliable(i, j)
-        if r is not None:
-            assert not (np.asarray(r) & np.load(scene.root / "masks" / f"{i:05d}_{j:05d}.npy")).any()
+    n_reliable = {(i, j): len(scene.pool(i, j)) - scene.pool(i, j).n_consistent
+                  for i, j in scene.flow_pairs()}
+    assert sum(v for (i, j), v in n_reliable.items() if abs(j - i) <= 2) > 0
+    assert all(v == 0 for (i, j), v in n_reliable.items() if abs(j - i) > 2)
+    assert scene.features(0) is not None
+    for i in range(scene.n_frames - 1):  # disjoint from the direct flow's consistent pixels
+        assert not (scene.reliable(i, i + 1) & scene.mask(i, i + 1)).any()
     cfg = TrainConfig(pairs_per_batch=64, points_per_pair=64, pair_max_gap=2,
                       curriculum_start=12, longterm_fraction=0.0)
     b = CorrespondenceSampler(scene, cfg, seed=0).sample(0)
@@ -78,8 +82,12 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
     assert hidden.any() and b.depth_ok.any()
     for k in np.flatnonzero(hidden.numpy())[:20]:
         i, j = int(b.t_src[k]), int(b.t_dst[k])
-        x, y = (int(v) for v in b.xy_src[k])
-        assert scene.reliable(i, j)[y, x] and not scene.mask(i, j)[y, x]
+        pool = scene.pool(i, j)
+        row = np.flatnonzero((pool.xy() == b.xy_src[k].numpy()).all(1))
+        assert len(row) == 1 and not pool.depth_ok(row)[0]
+        if abs(j - i) == 1:
+            x, y = (int(v) for v in b.xy_src[k])
+            assert scene.reliable(i, j)[y, x] and not scene.mask(i, j)[y, x]
     model = TrackerModel(torch.from_numpy(scene.depth()), small_cfg)
     only_hidden = dataclasses.replace(b, depth_ok=torch.zeros_like(b.depth_ok))
     assert loss_terms(model, only_hidden, small_cfg, 0)["depth"].item() == 0.0

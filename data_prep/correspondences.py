@@ -1,0 +1,288 @@
+"""The flow stage of the scene folder: direct and chained flows, reduced to correspondence
+pools.
+
+The optimisation never needs a whole flow field: each step draws a few hundred pixels of a
+frame pair. So instead of every dense field (2 GB for 32 frames at 480p, 7 GB for 100),
+the stage keeps, per ordered frame pair (i, j), a *pool*: a uniform random sample, without
+replacement, of the pixels with a trusted correspondence, with their flow (at most
+``PrepConfig.pool_points`` of them, all of them when None). The sampler then draws from the
+pools with the same 1 / sqrt(count + 1) weights as from the dense masks; since a fit draws
+about as many points per pair as a pool holds, it sees as many distinct correspondences.
+Dense fields are kept for consecutive frames only: chaining walks them, and the depth
+prior, the recordings and the notebooks show them.
+
+Each source frame is processed in turn: its chains in both directions walk the consecutive
+flows (``chain_step``) while the direct flows of its pairs are computed on demand, a pair
+(both directions) at a time, the direction not yet needed held in memory until its source
+frame comes (at most about ``flow_max_gap``^2 / 2 fields). Where the direct flow is valid
+it wins; elsewhere a valid chain fills in; beyond ``flow_max_gap`` the chain alone gives
+the pair.
+
+Files (in the scene folder)::
+
+    flows/I_J.npy          (H, W, 2) int16 flow of consecutive frames, in 1/16 px
+    flows/I_J.mask.npy     (H, ceil(W/8)) uint8 bit-packed consistent mask (np.packbits)
+    flows/I_J.reliable.npy bit-packed "occluded but reliable" mask (reliable_max_gap > 0)
+    pools/I_J.npy          (K, 4) int16 rows x, y, dx, dy (flow in 1/16 px); the rows of
+                           consistent pixels first, then occluded-but-reliable ones
+    pools/index.json       {"I_J": [rows, consistent rows, valid pixels]}
+    counts.npy             (T, H, W) uint8 partners with a consistent correspondence
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
+                            feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid,
+                            scaled_threshold)
+
+FLOW_UNITS = 16
+"""Stored flows are int16 in 1/16 pixel: +-2047 px at a rounding error under 0.04 px."""
+
+Log = Callable[[str], None]
+
+
+def quantise_flow(flow: np.ndarray) -> np.ndarray:
+    """(..., 2) float flow in pixels -> int16 in 1/16 px (clipped to the int16 range)."""
+    return np.clip(np.round(np.asarray(flow, np.float32) * FLOW_UNITS), -32767,
+                   32767).astype(np.int16)
+
+
+def dequantise_flow(q: np.ndarray) -> np.ndarray:
+    """int16 in 1/16 px -> float32 pixels."""
+    return np.asarray(q, np.float32) / FLOW_UNITS
+
+
+def pair_name(i: int, j: int) -> str:
+    return f"{i:05d}_{j:05d}"
+
+
+def save_atomic(path: Path, arr: np.ndarray) -> None:
+    """np.save through a temporary file, so a crash never leaves a half-written array."""
+    tmp = path.with_name(path.name + ".tmp.npy")
+    np.save(tmp, arr)
+    tmp.replace(path)
+
+
+@dataclass(frozen=True)
+class Pool:
+    """Trusted correspondences of one frame pair: rows (K, 4) int16 x, y, dx, dy (flow in
+    1/16 px), the first ``n_consistent`` from cycle-consistent (or chained) flow, the rest
+    "occluded but reliable" (position only, no depth)."""
+
+    rows: np.ndarray
+    n_consistent: int
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def xy(self, idx=slice(None)) -> np.ndarray:
+        """(k, 2) float32 source pixels (x, y)."""
+        return np.asarray(self.rows[idx, :2], np.float32)
+
+    def flow(self, idx=slice(None)) -> np.ndarray:
+        """(k, 2) float32 flow (dx, dy) in pixels."""
+        return dequantise_flow(self.rows[idx, 2:])
+
+    def depth_ok(self, idx=slice(None)) -> np.ndarray:
+        """(k,) bool: False for the occluded-but-reliable rows."""
+        return np.arange(len(self.rows))[idx] < self.n_consistent
+
+
+def draw_pool(consistent: np.ndarray, reliable: np.ndarray | None, flow: np.ndarray,
+              size: int | None, rng: np.random.Generator) -> Pool:
+    """The pool of (H, W) masks and an (H, W, 2) flow: a uniform sample without replacement
+    of ``size`` of the valid pixels (all when None or fewer), consistent ones first.
+    ``reliable`` must be disjoint from ``consistent``."""
+    w = consistent.shape[1]
+    cons = np.flatnonzero(consistent)
+    rel = np.flatnonzero(reliable) if reliable is not None else np.zeros(0, np.int64)
+    n = len(cons) + len(rel)
+    if size is not None and n > size:
+        pick = np.sort(rng.choice(n, size, replace=False))
+        cut = int(np.searchsorted(pick, len(cons)))
+        cons, rel = cons[pick[:cut]], rel[pick[cut:] - len(cons)]
+    idx = np.concatenate([cons, rel])
+    rows = np.empty((len(idx), 4), np.int16)
+    rows[:, 0] = idx % w
+    rows[:, 1] = idx // w
+    rows[:, 2:] = quantise_flow(flow.reshape(-1, 2)[idx])
+    return Pool(rows, len(cons))
+
+
+@dataclass
+class DirectFlow:
+    flow: np.ndarray                 # (H, W, 2) float32
+    mask: np.ndarray                 # (H, W) bool: cycle-consistent (and appearance-checked)
+    reliable: np.ndarray | None      # (H, W) bool, disjoint from mask; None beyond its gap
+
+
+class DirectPairs:
+    """Direct flows on demand: asking for (a, b) computes the pair in both directions and
+    keeps (b, a) until it is asked for."""
+
+    def __init__(self, frames, cfg, feature, device="cpu"):
+        h = frames.shape[1]
+        self.frames, self.cfg, self.feature = frames, cfg, feature
+        self.estimate = flow_estimator(cfg, device)
+        self.thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, h)
+        self.single = scaled_threshold(cfg.reliable_single_px, cfg.reference_height, h)
+        self.double = scaled_threshold(cfg.reliable_double_px, cfg.reference_height, h)
+        self.pending: dict[tuple[int, int], DirectFlow] = {}
+        self.computed = 0
+
+    def get(self, a: int, b: int) -> DirectFlow:
+        if (a, b) in self.pending:
+            return self.pending.pop((a, b))
+        fa, fb = np.asarray(self.frames[a]), np.asarray(self.frames[b])
+        fwd, bwd = self.estimate(fa, fb), self.estimate(fb, fa)
+        self.computed += 1
+        self.pending[(b, a)] = self._checked(bwd, fwd, b, a)
+        return self._checked(fwd, bwd, a, b)
+
+    def _checked(self, fl, other, a, b) -> DirectFlow:
+        cfg = self.cfg
+        gap = abs(b - a)
+        m = cycle_mask(fl, other, self.thr)
+        if self.feature is not None and gap >= cfg.appearance_min_gap:
+            m &= appearance_mask(fl, self.feature(a), self.feature(b), cfg.appearance_min_cos)
+        rel = None
+        if gap <= cfg.reliable_max_gap:
+            rel = occluded_reliable_mask(fl, other, self.single, self.double) & ~m
+        return DirectFlow(fl.astype(np.float32), m, rel)
+
+    def drop_before(self, t: int) -> None:
+        """Forget held flows whose source frame is before t (their frame is done)."""
+        for k in [k for k in self.pending if k[0] < t]:
+            del self.pending[k]
+
+
+def _unpack(packed: np.ndarray, width: int) -> np.ndarray:
+    return np.unpackbits(packed, axis=1, count=width).astype(bool)
+
+
+def save_consecutive(root: Path, i: int, j: int, d: DirectFlow) -> None:
+    name = pair_name(i, j)
+    save_atomic(root / "flows" / f"{name}.npy", quantise_flow(d.flow))
+    save_atomic(root / "flows" / f"{name}.mask.npy", np.packbits(d.mask, axis=1))
+    if d.reliable is not None:
+        save_atomic(root / "flows" / f"{name}.reliable.npy", np.packbits(d.reliable, axis=1))
+
+
+def load_consecutive(root: Path, i: int, j: int, width: int) -> DirectFlow:
+    name = pair_name(i, j)
+    rel = root / "flows" / f"{name}.reliable.npy"
+    return DirectFlow(dequantise_flow(np.load(root / "flows" / f"{name}.npy")),
+                      _unpack(np.load(root / "flows" / f"{name}.mask.npy"), width),
+                      _unpack(np.load(rel), width) if rel.exists() else None)
+
+
+def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device="cpu",
+                            feature: Callable[[int], np.ndarray] | None = None) -> None:
+    """The flow stage: consecutive dense flows, then per source frame its pools and counts.
+
+    ``cfg`` is the PrepConfig; ``feature(t)`` the frame's float32 feature map when the
+    matcher has them (appearance and chain checks). Resumes: a source frame whose pools are
+    complete (``pools/IIIII.json``) is not recomputed, nor a consecutive flow on disk, if
+    they were made with this ``fingerprint``."""
+    frames = np.load(root / "frames.npy", mmap_mode="r")
+    n, h, w = frames.shape[:3]
+    marker = root / "pools" / "settings.txt"
+    if not marker.exists() or marker.read_text() != fingerprint:
+        # (the last four are dense fields of an earlier layout: gigabytes)
+        for sub in ("flows", "pools", "masks", "reliable", "chained_flows", "chained_masks"):
+            shutil.rmtree(root / sub, ignore_errors=True)
+    for sub in ("flows", "pools"):
+        (root / sub).mkdir(exist_ok=True)
+    marker.write_text(fingerprint)
+    direct = DirectPairs(frames, cfg, feature, device)
+
+    # 1. consecutive flows, kept dense
+    for i in range(n - 1):
+        if not (root / "flows" / f"{pair_name(i + 1, i)}.mask.npy").exists():
+            save_consecutive(root, i, i + 1, direct.get(i, i + 1))
+            save_consecutive(root, i + 1, i, direct.get(i + 1, i))
+    consecutive = functools.lru_cache(maxsize=4 * (cfg.chain_max_gap + 2))(
+        lambda a, b: load_consecutive(root, a, b, w))
+
+    # 2. per source frame: chains in both directions, direct flows, pools
+    grid = pixel_grid(h, w)
+    chain_thr = cfg.chain_rgb_threshold
+    reach = max(cfg.flow_max_gap, cfg.chain_max_gap)
+    filled = 0
+    for i in range(n):
+        if (root / "pools" / f"{i:05d}.json").exists():
+            continue
+        src = np.asarray(frames[i])
+        feat_i = feature(i) if feature is not None else None
+        counts = np.zeros((h, w), np.uint8)
+        index = {}
+        for d in (-1, 1):   # backward first: it takes the flows held since earlier frames
+            pos, ok = grid.copy(), np.ones((h, w), bool)
+            for k in range(1, reach + 1):
+                j = i + d * k
+                if not 0 <= j < n:
+                    break
+                walking = k <= cfg.chain_max_gap and cfg.chain_max_gap > 1
+                chaining = walking and k > 1   # the chain of one link is the direct flow
+                if walking:
+                    link = consecutive(j - d, j)
+                    pos, ok = chain_step(pos, ok, link.flow, link.mask)
+                    ok &= colour_consistent(src, np.asarray(frames[j]), pos, chain_thr)
+                    if feat_i is not None:
+                        ok &= feature_cosine(feat_i, feature(j), grid, pos, (w, h)) > \
+                            cfg.chain_min_cos
+                if k == 1:
+                    pair = consecutive(i, j)
+                elif k <= cfg.flow_max_gap:
+                    pair = direct.get(i, j)
+                else:
+                    pair = None
+                if pair is not None:
+                    consistent, flow = pair.mask, pair.flow
+                    if chaining:   # the direct flow wins where it is valid
+                        take = ok & ~pair.mask
+                        filled += int(take.sum())
+                        consistent = pair.mask | take
+                        flow = np.where(take[..., None], pos - grid, pair.flow)
+                    reliable = None if pair.reliable is None else pair.reliable & ~consistent
+                elif chaining:
+                    consistent, flow, reliable = ok, pos - grid, None
+                else:
+                    continue
+                rng = np.random.default_rng([cfg.pool_seed, i, j])
+                pool = draw_pool(consistent, reliable, flow, cfg.pool_points, rng)
+                save_atomic(root / "pools" / f"{pair_name(i, j)}.npy", pool.rows)
+                n_valid = int(consistent.sum() + (0 if reliable is None else reliable.sum()))
+                index[pair_name(i, j)] = [len(pool), pool.n_consistent, n_valid]
+                counts += consistent
+        save_atomic(root / "pools" / f"{i:05d}.counts.npy", counts)
+        (root / "pools" / f"{i:05d}.json").write_text(json.dumps(index))
+        direct.drop_before(i + 1)
+        if (i + 1) % max(1, n // 5) == 0:
+            log(f"[prep] flow: {i + 1}/{n} frames")
+
+    # 3. assemble the per-frame results
+    index, counts = {}, np.zeros((n, h, w), np.uint8)
+    for i in range(n):
+        index.update(json.loads((root / "pools" / f"{i:05d}.json").read_text()))
+        counts[i] = np.load(root / "pools" / f"{i:05d}.counts.npy")
+    save_atomic(root / "counts.npy", counts)
+    (root / "pools" / "index.json").write_text(json.dumps(index))
+    for i in range(n):
+        (root / "pools" / f"{i:05d}.json").unlink()
+        (root / "pools" / f"{i:05d}.counts.npy").unlink()
+    n_direct = sum(1 for k in index if abs(int(k[:5]) - int(k[6:])) <= cfg.flow_max_gap)
+    log(f"[prep] flow: {len(index)} frame pairs ({n_direct} direct, {len(index) - n_direct} "
+        f"chained only; {2 * direct.computed} {cfg.flow_method} flows computed, {filled} "
+        f"direct pixels filled by chains), pools of "
+        f"{'all' if cfg.pool_points is None else cfg.pool_points} correspondences")
+
