@@ -25,7 +25,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from data_prep.flow import pixel_grid
+from data_prep.flow import pixel_grid, vector_length
 
 
 def _ransac_samples(flow: np.ndarray, step: int, valid: np.ndarray | None = None
@@ -51,7 +51,7 @@ def dominant_motion_residual(flow: np.ndarray, step: int, ransac_px: float) -> n
     if hom is None:
         return np.zeros((h, w), np.float32)
     pred = cv2.perspectiveTransform(grid.reshape(-1, 1, 2), hom).reshape(h, w, 2)
-    return np.linalg.norm(grid + flow - pred, axis=-1).astype(np.float32)
+    return vector_length(grid + flow - pred)
 
 
 def epipolar_residual(flow: np.ndarray, valid: np.ndarray | None, step: int, ransac_px: float

@@ -6,6 +6,7 @@ A flow field is (H, W, 2) float32 of (dx, dy): pixel (x, y) of frame i moves to
 
 from __future__ import annotations
 
+import functools
 from typing import Callable
 
 import cv2
@@ -61,10 +62,20 @@ def warp_sample(field: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return cv2.remap(field, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
+@functools.lru_cache(maxsize=4)
 def pixel_grid(h: int, w: int) -> np.ndarray:
-    """(H, W, 2) float32 pixel centres (x, y)."""
+    """(H, W, 2) float32 pixel centres (x, y); read-only (one copy per size is kept, as the
+    flow checks ask for it for every pair)."""
     ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
-    return np.stack([xs, ys], axis=-1)
+    grid = np.stack([xs, ys], axis=-1)
+    grid.setflags(write=False)
+    return grid
+
+
+def vector_length(v: np.ndarray) -> np.ndarray:
+    """|v| of (..., 2) vectors as float32 (np.linalg.norm over a last axis of 2 is about
+    ten times slower)."""
+    return np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1]).astype(np.float32)
 
 
 def cycle_error(fwd: np.ndarray, bwd: np.ndarray) -> np.ndarray:
@@ -72,7 +83,7 @@ def cycle_error(fwd: np.ndarray, bwd: np.ndarray) -> np.ndarray:
     h, w = fwd.shape[:2]
     target = pixel_grid(h, w) + fwd
     back = warp_sample(bwd, target)
-    return np.linalg.norm(fwd + back, axis=-1)
+    return vector_length(fwd + back)
 
 
 def inside(fwd: np.ndarray) -> np.ndarray:
@@ -109,9 +120,13 @@ def chain_step(pos: np.ndarray, ok: np.ndarray, flow: np.ndarray, mask: np.ndarr
 def colour_consistent(src: np.ndarray, dst: np.ndarray, pos: np.ndarray, threshold: float
                       ) -> np.ndarray:
     """(H, W) bool: mean absolute RGB difference (in [0, 1]) between each source pixel and the
-    destination frame at its chained position is below ``threshold``."""
-    warped = warp_sample(dst.astype(np.float32), pos)
-    return np.abs(warped - src.astype(np.float32)).mean(-1) / 255.0 < threshold
+    destination frame at its chained position is below ``threshold``. (H, W, 3) uint8
+    frames; the destination is interpolated in uint8 (half a level of rounding, far below
+    any useful threshold, for half the time of a float copy)."""
+    diff = cv2.absdiff(warp_sample(dst, pos), src)
+    # channels added one by one: numpy's sum over a last axis of 3 is ten times slower
+    total = diff[..., 0].astype(np.uint16) + diff[..., 1] + diff[..., 2]
+    return total < threshold * 255.0 * 3
 
 
 def double_cycle_error(fwd: np.ndarray, bwd: np.ndarray) -> np.ndarray:
@@ -125,7 +140,7 @@ def double_cycle_error(fwd: np.ndarray, bwd: np.ndarray) -> np.ndarray:
     q = grid + fwd
     p2 = q + warp_sample(bwd, q)
     q2 = p2 + warp_sample(fwd, p2)
-    return np.linalg.norm(q2 - q, axis=-1)
+    return vector_length(q2 - q)
 
 
 def occluded_reliable_mask(fwd: np.ndarray, bwd: np.ndarray, single_px: float,

@@ -115,14 +115,23 @@ def mutual_ratio_matches(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float
     if len(desc_a) < 2 or len(desc_b) < 2:
         e = np.zeros(0, np.int64)
         return e, e, np.zeros(0, np.float32)
-    d = np.sqrt(np.maximum(
-        (desc_a ** 2).sum(1)[:, None] + (desc_b ** 2).sum(1)[None] - 2 * desc_a @ desc_b.T, 0))
-    ab = d.argmin(1)
-    ba = d.argmin(0)
+    d2 = np.maximum((desc_a ** 2).sum(1)[:, None] + (desc_b ** 2).sum(1)[None]
+                    - 2 * desc_a @ desc_b.T, 0)
+    ab = d2.argmin(1)
+    ba = d2.argmin(0)
     ia = np.arange(len(desc_a))
     mutual = ba[ab] == ia
-    s_ab = np.sort(d, axis=1)[:, :2]
-    s_ba = np.sort(d, axis=0)[:2].T
+    # the two smallest distances of each row and column, without sorting: the minimum,
+    # then the minimum with the first masked out
+    ib = np.arange(len(desc_b))
+    first_ab, first_ba = d2[ia, ab], d2[ba, ib]
+    d2[ia, ab] = np.inf
+    second_ab = d2.min(1)
+    d2[ia, ab] = first_ab
+    d2[ba, ib] = np.inf
+    second_ba = d2.min(0)
+    s_ab = np.sqrt(np.stack([first_ab, second_ab], 1))
+    s_ba = np.sqrt(np.stack([first_ba, second_ba], 1))
     r_ab = s_ab[:, 0] / np.maximum(s_ab[:, 1], 1e-9)
     r_ba = s_ba[ab, 0] / np.maximum(s_ba[ab, 1], 1e-9)
     keep = mutual & (r_ab < ratio) & (r_ba < ratio)
