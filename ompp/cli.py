@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ompp.config import ABLATIONS, PRESETS, preset, with_ablation
+from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields
 from ompp.device import resolve_device
 from ompp.errors import OmppInputError
 
@@ -27,7 +27,28 @@ def build_config(args):
     cfg = with_priors(cfg, flow=args.flow, flow_weights=args.flow_weights, depth=args.depth,
                       depth_weights=args.depth_weights, matches=args.matches,
                       dino_weights=args.dino_weights)
-    return with_seed(cfg, args.seed)
+    cfg = with_seed(cfg, args.seed)
+    if getattr(args, "set", None):
+        cfg = with_fields(cfg, parse_settings(args.set))
+        log(f"[config] {', '.join(args.set)}")
+    return cfg
+
+
+def parse_settings(items: list[str]) -> dict[str, object]:
+    """``["train.iterations=600", "grids.spatial_resolutions=(8, 64)"]`` -> a dict for
+    ``with_fields`` (values read as Python literals, else kept as text)."""
+    import ast
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name:
+            raise OmppInputError(f"--set {item!r}: expected section.field=value")
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            value = text
+        out[name.strip()] = None if text.strip() == "None" else value
+    return out
 
 
 def write_tracks(path: Path, tracks, occluded, queries) -> None:
@@ -71,8 +92,22 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def cmd_track(args) -> int:
+def track_to_files(source, queries: np.ndarray, cfg, out: Path, work: Path, device,
+                   log=print, recorder=None, overlay: Path | None = None) -> dict:
+    """Track ``queries`` through ``source`` and write ``out`` (.npz) and, when asked, an
+    overlay video; returns the run's timings. One video of ``track`` and ``track-many``."""
     from ompp.pipeline import run_tracker
+    res = run_tracker(source, queries, cfg, work, device=device, log=log, recorder=recorder)
+    write_tracks(out, res.tracks, res.occluded, queries)
+    log(f"[track] wrote {out}")
+    if overlay:
+        from data_prep.video import read_video
+        write_overlay(Path(overlay), read_video(source), res.tracks, res.occluded)
+        log(f"[track] wrote {overlay}")
+    return res.seconds
+
+
+def cmd_track(args) -> int:
     from ompp.queries import load_queries
     cfg = build_config(args)
     queries = load_queries(args.queries)
@@ -81,16 +116,57 @@ def cmd_track(args) -> int:
         raise OmppInputError(f"--out {str(out)!r}: expected a path ending in .npz")
     work = Path(args.work) if args.work else out.with_name(out.stem + "_work")
     log(f"[track] {len(queries)} queries, preset {cfg.name}, work folder {work}")
-    res = run_tracker(args.input, queries, cfg, work, device=resolve_device(args.device), log=log,
-                      recorder=open_recorder(args.rrd, cfg))
-    write_tracks(out, res.tracks, res.occluded, queries)
-    log(f"[track] wrote {out}")
+    track_to_files(args.input, queries, cfg, out, work, resolve_device(args.device), log,
+                   recorder=open_recorder(args.rrd, cfg),
+                   overlay=Path(args.overlay) if args.overlay else None)
     report_recording(args.rrd)
-    if args.overlay:
-        from data_prep.video import read_video
-        write_overlay(Path(args.overlay), read_video(args.input), res.tracks, res.occluded)
-        log(f"[track] wrote {args.overlay}")
     return 0
+
+
+def video_name(path: Path) -> str:
+    """A video's name for its outputs: the file's stem, or the folder's name (its parent's
+    for a ``frames`` folder, as in TAP-Vid-style layouts)."""
+    p = Path(path)
+    if p.is_dir():
+        return p.parent.name if p.name == "frames" and p.parent.name else p.name
+    return p.stem
+
+
+def queries_for(spec: Path, name: str) -> Path:
+    """The queries of video ``name``: ``spec`` itself, or in a folder ``spec`` the file
+    ``name.npy`` (or .txt, .csv)."""
+    if not spec.is_dir():
+        return spec
+    for suffix in (".npy", ".txt", ".csv"):
+        if (spec / f"{name}{suffix}").exists():
+            return spec / f"{name}{suffix}"
+    raise OmppInputError(f"--queries folder {str(spec)!r} has no {name}.npy, .txt or .csv")
+
+
+def cmd_track_many(args) -> int:
+    from ompp.jobs import PrefixLog, Task, run_tasks
+    from ompp.queries import load_queries
+    cfg = build_config(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise OmppInputError(f"--out {str(out)!r}: expected a folder, found a file")
+    device = resolve_device(args.device)
+    tasks = []
+    for inp in args.inputs:
+        name = video_name(Path(inp))
+        queries = load_queries(queries_for(Path(args.queries), name))  # bad input: before work
+        tasks.append(Task(name, track_to_files, (inp, queries, cfg, out / f"{name}.npz",
+                                                 out / f"{name}_work", device, PrefixLog(name)),
+                          dict(overlay=out / f"{name}.mp4" if args.overlay else None)))
+    log(f"[track-many] {len(tasks)} videos, preset {cfg.name}, "
+        + (f"Ray at {args.ray}" if args.ray else f"{args.jobs} worker process(es)")
+        + f", {args.threads or 1} thread(s) each, outputs in {out}")
+    outcomes = run_tasks(tasks, jobs=args.jobs, threads=args.threads or 1,
+                         ray_address=args.ray, log=log)
+    failed = [o for o in outcomes if not o.ok]
+    log(f"[track-many] {len(outcomes) - len(failed)} of {len(outcomes)} videos tracked"
+        + "".join(f"\n  failed: {o.name}: {o.error}" for o in failed))
+    return 1 if failed else 0
 
 
 def open_recorder(path, cfg):
@@ -122,6 +198,7 @@ def cmd_view(args) -> int:
 
 def cmd_eval(args) -> int:
     from ompp.evaluate import evaluate_video, format_table, list_videos
+    from ompp.jobs import PrefixLog, Task, run_tasks
     cfg = build_config(args)
     videos = list_videos(args.dataset)
     if args.videos:
@@ -130,18 +207,26 @@ def cmd_eval(args) -> int:
         if not videos:
             raise OmppInputError(f"--videos {args.videos!r} names no video of {args.dataset}")
     work = Path(args.work) if args.work else Path("ompp-eval-work")
-    results = {}
-    for v in videos:
-        log(f"[eval] {v.name}")
-        results[v.name] = evaluate_video(v, cfg, args.mode, work / v.name,
-                                         device=resolve_device(args.device), log=log,
-                                         baseline=not args.no_baseline,
-                                         occlusion_variants=tuple(args.also_occlusion))
-        r = results[v.name]["ompp"]
-        log(f"[eval] {v.name}: AJ {r['AJ']:.1f} delta_avg {r['delta_avg']:.1f} OA {r['OA']:.1f}")
+    device = resolve_device(args.device)
+    parallel = args.jobs > 1 or args.ray
+    tasks = [Task(v.name, evaluate_video, (v, cfg, args.mode, work / v.name),
+                  dict(device=device, log=PrefixLog(v.name) if parallel else log,
+                       baseline=not args.no_baseline,
+                       occlusion_variants=tuple(args.also_occlusion))) for v in videos]
+    # serial runs keep the process's threads (--threads); workers take one each by default
+    outcomes = run_tasks(tasks, jobs=args.jobs, threads=(args.threads or 1) if parallel
+                         else None, ray_address=args.ray, log=log)
+    results = {o.name: o.value for o in outcomes if o.ok}
+    for name, r in results.items():
+        m = r["ompp"]
+        log(f"[eval] {name}: AJ {m['AJ']:.1f} delta_avg {m['delta_avg']:.1f} OA {m['OA']:.1f}")
+    failed = [o for o in outcomes if not o.ok]
     log(f"\nmode {args.mode}, preset {cfg.name}, ablation {args.ablation}, seed {cfg.train.seed}")
-    log(format_table(results))
-    return 0
+    if results:
+        log(format_table(results))
+    for o in failed:
+        log(f"failed: {o.name}: {o.error}")
+    return 1 if failed else 0
 
 
 def parser() -> argparse.ArgumentParser:
@@ -153,7 +238,11 @@ def parser() -> argparse.ArgumentParser:
         sp.add_argument("--preset", default="cpu", choices=sorted(PRESETS))
         sp.add_argument("--seed", type=int, default=None, help="seed (default: the preset's)")
         sp.add_argument("--device", default="auto", help="auto, cpu or cuda[:k]")
-        sp.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+        sp.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="override a config field, e.g. --set train.iterations=600 "
+                        "(repeatable; names and types are checked)")
+        sp.add_argument("--threads", type=int, default=None,
+                        help="torch CPU threads (with --jobs or --ray: per video, default 1)")
         g = sp.add_argument_group("learned priors (local weights only; default: the preset's "
                                   "weight-free inputs)")
         g.add_argument("--flow", default=None, choices=["dis", "raft"])
@@ -166,6 +255,13 @@ def parser() -> argparse.ArgumentParser:
         g.add_argument("--matches", default=None, choices=["sift", "orb", "dense-sift", "dinov2", "none"])
         g.add_argument("--dino-weights", default=None, metavar="DIR",
                        help="transformers folder of a Dinov2Model")
+
+    def many(sp):
+        sp.add_argument("--jobs", type=int, default=1,
+                        help="videos at once, in worker processes (default 1: one by one)")
+        sp.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="run each video as a task on the Ray cluster at ADDRESS ('auto', "
+                        "'ray://host:10001'; 'local' starts one here); needs the ray extra")
 
     d = sub.add_parser("demo", help="synthetic video end to end, scored against its truth")
     d.add_argument("--out", default="ompp-demo")
@@ -189,7 +285,17 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--also-occlusion", nargs="*", default=[], metavar="TEST",
                    choices=["depth", "cycle", "depth+cycle", "none"],
                    help="also score these occlusion tests on the same fits")
+    many(e)
     common(e)
+    m = sub.add_parser("track-many", help="track many videos, in parallel processes or on Ray")
+    m.add_argument("inputs", nargs="+", help="video files or frame folders")
+    m.add_argument("--queries", required=True,
+                   help="one queries file for every video, or a folder of NAME.npy/.txt/.csv")
+    m.add_argument("--out", required=True,
+                   help="output folder: NAME.npz per video and its work folder NAME_work")
+    m.add_argument("--overlay", action="store_true", help="also write NAME.mp4 per video")
+    many(m)
+    common(m)
     v = sub.add_parser("view", help="open a .rrd recording in the Rerun viewer")
     v.add_argument("path")
     v.add_argument("--web", action="store_true", help="serve the web viewer instead")
@@ -203,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
     try:
         return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval,
-                "view": cmd_view}[args.command](args)
+                "track-many": cmd_track_many, "view": cmd_view}[args.command](args)
     except OmppInputError as e:
         print(f"ompp: error: {e}", file=sys.stderr)
         return 2

@@ -1,0 +1,146 @@
+"""Running many videos at once: local worker processes, or tasks on a Ray cluster.
+
+One task is one video, given as a picklable function and its arguments; each runs with its
+own work folder and ``threads`` torch threads (one by default: on a CPU, one process per
+core with one thread each is the fastest use of the machine, and a fit with the same seed
+and one thread gives the same result in any process). A task that fails is reported with
+its error in one line and the others finish; rerunning resumes each video from its work
+folder.
+
+Ray is optional (``pip install -e '.[ray]'``): ``ray_address`` is passed to ``ray.init``
+("auto" or "ray://host:10001" for a running cluster), or "local" starts a Ray instance on
+this machine with ``jobs`` CPUs.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from ompp.errors import OmppInputError
+
+
+@dataclass(frozen=True)
+class Task:
+    """``fn(*args, **kwargs)`` for the video ``name``."""
+
+    name: str
+    fn: Callable
+    args: tuple = ()
+    kwargs: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    name: str
+    value: Any = None
+    error: str | None = None
+    """One line: the exception's type and message (None when the task succeeded)."""
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+class PrefixLog:
+    """A picklable log function that prints each line after a prefix (the video's name),
+    so that the lines of parallel workers can be told apart."""
+
+    def __init__(self, prefix: str):
+        self.prefix = prefix
+
+    def __call__(self, msg: str) -> None:
+        print(f"[{self.prefix}] {msg}", flush=True)
+
+
+def _run_one(task: Task, threads: int | None) -> Outcome:
+    """Run one task, its exceptions caught (so that a worker pool goes on)."""
+    import torch
+    if threads:
+        torch.set_num_threads(threads)
+    t0 = time.perf_counter()
+    try:
+        value = task.fn(*task.args, **task.kwargs)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:  # noqa: BLE001 - every failure is reported, none is lost
+        # bad input is the user's to fix; anything else also says where it happened
+        last = [] if isinstance(e, OmppInputError) else traceback.extract_tb(e.__traceback__)[-1:]
+        where = f" ({last[0].filename.rsplit('/', 1)[-1]}:{last[0].lineno})" if last else ""
+        return Outcome(task.name, error=f"{type(e).__name__}: {e}{where}",
+                       seconds=time.perf_counter() - t0)
+    return Outcome(task.name, value, seconds=time.perf_counter() - t0)
+
+
+def run_tasks(tasks: list[Task], jobs: int = 1, threads: int | None = 1,
+              ray_address: str | None = None, log: Callable[[str], None] = print
+              ) -> list[Outcome]:
+    """Run every task and return their outcomes in the order given.
+
+    jobs: worker processes (1: in this process, one after another); threads: torch threads
+    per task (None: leave the process's setting); ray_address: run the tasks on Ray instead.
+    """
+    if jobs < 1:
+        raise OmppInputError(f"--jobs: expected at least 1, found {jobs}")
+    if threads is not None and threads < 1:
+        raise OmppInputError(f"--threads: expected at least 1, found {threads}")
+    names = [t.name for t in tasks]
+    if len(set(names)) != len(names):
+        raise OmppInputError(f"two videos share a name (their work folders would collide): "
+                             f"{sorted(n for n in set(names) if names.count(n) > 1)}")
+
+    def report(o: Outcome) -> Outcome:
+        log(f"[jobs] {o.name}: " + ("done" if o.ok else f"FAILED: {o.error}")
+            + f" ({o.seconds:.0f} s)")
+        return o
+
+    if ray_address is not None:
+        return _run_ray(tasks, jobs, threads, ray_address, report)
+    if jobs == 1:
+        return [report(_run_one(t, threads)) for t in tasks]
+    out: dict[str, Outcome] = {}
+    # spawn, not fork: a forked torch (its thread pools, an open recording) is not safe
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
+        futures = [(t.name, ex.submit(_run_one, t, threads)) for t in tasks]
+        for name, f in futures:
+            try:
+                out[name] = report(f.result())
+            except BrokenProcessPool as e:
+                out[name] = report(Outcome(name, error=f"worker process died: {e}"))
+    return [out[t.name] for t in tasks]
+
+
+def _run_ray(tasks, jobs, threads, address, report) -> list[Outcome]:
+    try:
+        import ray
+    except ImportError:
+        raise OmppInputError("--ray needs Ray: pip install -e '.[ray]'") from None
+    started = False
+    if not ray.is_initialized():
+        if address == "local":
+            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+        else:
+            try:
+                ray.init(address=address, include_dashboard=False, log_to_driver=False)
+            except (ConnectionError, ValueError, RuntimeError) as e:
+                raise OmppInputError(f"--ray {address!r}: no Ray cluster there ({e})") from None
+        started = True
+    try:
+        remote = ray.remote(num_cpus=threads or 1, max_retries=0)(_run_one)
+        refs = [(t.name, remote.remote(t, threads)) for t in tasks]
+        outs = []
+        for name, ref in refs:
+            try:
+                outs.append(report(ray.get(ref)))
+            except ray.exceptions.RayError as e:   # the worker itself died
+                outs.append(report(Outcome(name, error=f"Ray task failed: {str(e)[:200]}")))
+        return outs
+    finally:
+        if started:
+            ray.shutdown()

@@ -1,0 +1,94 @@
+"""Many videos at once: worker processes and Ray give the serial results, a failed video
+is reported while the others finish, and a rerun resumes."""
+
+import numpy as np
+import pytest
+
+from data_prep.synthetic import SyntheticSpec, make_video
+from ompp.cli import main
+from ompp.errors import OmppInputError
+from ompp.jobs import Task, run_tasks
+
+
+def square(x):
+    return x * x
+
+
+def fail(x):
+    raise ValueError(f"bad video {x}")
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_failed_task_is_reported_and_the_others_finish(jobs):
+    tasks = [Task("a", square, (3,)), Task("b", fail, (4,)), Task("c", square, (5,))]
+    lines = []
+    out = run_tasks(tasks, jobs=jobs, log=lines.append)
+    assert [o.name for o in out] == ["a", "b", "c"]
+    assert out[0].value == 9 and out[2].value == 25 and out[0].ok and out[2].ok
+    assert not out[1].ok and out[1].error.startswith("ValueError: bad video 4")
+    assert any("b: FAILED" in ln for ln in lines)
+
+
+def test_bad_job_settings_are_named():
+    with pytest.raises(OmppInputError, match="--jobs"):
+        run_tasks([Task("a", square, (1,))], jobs=0)
+    with pytest.raises(OmppInputError, match="share a name"):
+        run_tasks([Task("a", square, (1,)), Task("a", square, (2,))])
+
+
+@pytest.fixture(scope="module")
+def two_videos(tmp_path_factory):
+    d = tmp_path_factory.mktemp("videos")
+    for k in range(2):
+        make_video(SyntheticSpec(width=64, height=48, n_frames=6, n_tracks=20,
+                                 seed=10 + k)).save(d / f"clip{k}")
+    return d
+
+
+def eval_table(args, capfd):
+    rc = main(args)
+    out = capfd.readouterr().out
+    assert rc == 0, out
+    return [ln for ln in out.splitlines() if ln.startswith(("clip", "MEAN"))]
+
+
+def test_eval_in_worker_processes_equals_the_serial_run(two_videos, tmp_path, capfd):
+    common = ["eval", str(two_videos), "--preset", "tiny", "--seed", "2", "--threads", "1"]
+    serial = eval_table(common + ["--work", str(tmp_path / "s")], capfd)
+    parallel = eval_table(common + ["--work", str(tmp_path / "p"), "--jobs", "2"], capfd)
+    strip = [ln.rsplit(maxsplit=1)[0] for ln in serial]   # all but the seconds column
+    assert len(serial) == 6 and [ln.rsplit(maxsplit=1)[0] for ln in parallel] == strip
+    # a rerun resumes each video from its own work folder
+    rc = main(common + ["--work", str(tmp_path / "p"), "--jobs", "2"])
+    assert rc == 0 and "resumed" in capfd.readouterr().out
+
+
+def test_eval_on_a_local_ray_equals_the_serial_run(two_videos, tmp_path, capfd):
+    pytest.importorskip("ray", reason="the ray extra is not installed")
+    common = ["eval", str(two_videos), "--preset", "tiny", "--seed", "2", "--threads", "1"]
+    serial = eval_table(common + ["--work", str(tmp_path / "s")], capfd)
+    ray = eval_table(common + ["--work", str(tmp_path / "r"), "--jobs", "2", "--ray", "local"],
+                     capfd)
+    assert [ln.rsplit(maxsplit=1)[0] for ln in ray] == \
+        [ln.rsplit(maxsplit=1)[0] for ln in serial]
+
+
+def test_track_many_writes_each_video_and_reports_a_failure(two_videos, tmp_path, capfd):
+    q = tmp_path / "q.csv"
+    q.write_text("t, x, y\n0, 10, 12\n3, 30, 20\n")
+    out = tmp_path / "out"
+    rc = main(["track-many", str(two_videos / "clip0" / "frames"), str(two_videos / "clip1" / "frames"),
+               str(tmp_path / "missing.mp4"), "--queries", str(q), "--out", str(out),
+               "--preset", "tiny", "--jobs", "2"])
+    text = capfd.readouterr().out
+    assert rc == 1   # one video failed ...
+    assert "missing: FAILED" in text and "2 of 3 videos tracked" in text
+    for name in ("clip0", "clip1"):   # ... the others finished
+        z = np.load(out / f"{name}.npz")
+        assert z["tracks"].shape == (2, 6, 2) and (out / f"{name}_work").is_dir()
+    serial = tmp_path / "serial"
+    assert main(["track", str(two_videos / "clip1" / "frames"), "--queries", str(q), "--out",
+                 str(serial / "clip1.npz"), "--preset", "tiny"]) == 0
+    capfd.readouterr()
+    assert np.array_equal(np.load(serial / "clip1.npz")["tracks"],
+                          np.load(out / "clip1.npz")["tracks"])
