@@ -51,10 +51,10 @@ def parse_settings(items: list[str]) -> dict[str, object]:
     return out
 
 
-def write_tracks(path: Path, tracks, occluded, queries) -> None:
+def write_tracks(path: Path, tracks, occluded, queries, **extra) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez(path, tracks=tracks.astype(np.float32), occluded=occluded.astype(bool),
-             queries=np.asarray(queries))
+             queries=np.asarray(queries), **extra)
 
 
 def write_overlay(path: Path, frames, tracks, occluded, max_tracks: int = 80) -> None:
@@ -96,9 +96,13 @@ def track_to_files(source, queries: np.ndarray, cfg, out: Path, work: Path, devi
                    log=print, recorder=None, overlay: Path | None = None) -> dict:
     """Track ``queries`` through ``source`` and write ``out`` (.npz) and, when asked, an
     overlay video; returns the run's timings. One video of ``track`` and ``track-many``."""
-    from ompp.pipeline import run_tracker
+    from ompp.pipeline import DenseQueries, run_tracker
     res = run_tracker(source, queries, cfg, work, device=device, log=log, recorder=recorder)
-    write_tracks(out, res.tracks, res.occluded, queries)
+    extra = {}
+    if isinstance(queries, DenseQueries):
+        wi, hi = res.scene.input_size
+        extra["grid_shape"] = np.array(queries.grid_shape(wi, hi))
+    write_tracks(out, res.tracks, res.occluded, res.queries, **extra)
     log(f"[track] wrote {out}")
     if overlay:
         from data_prep.video import read_video
@@ -108,14 +112,21 @@ def track_to_files(source, queries: np.ndarray, cfg, out: Path, work: Path, devi
 
 
 def cmd_track(args) -> int:
+    from ompp.pipeline import DenseQueries
     from ompp.queries import load_queries
+    if (args.queries is None) == (args.dense is None):
+        raise OmppInputError("track: expected either --queries FILE or --dense FRAME")
     cfg = build_config(args)
-    queries = load_queries(args.queries)
+    queries = load_queries(args.queries) if args.queries else DenseQueries(args.dense,
+                                                                           args.dense_stride)
     out = Path(args.out)
     if out.suffix != ".npz":
         raise OmppInputError(f"--out {str(out)!r}: expected a path ending in .npz")
     work = Path(args.work) if args.work else out.with_name(out.stem + "_work")
-    log(f"[track] {len(queries)} queries, preset {cfg.name}, work folder {work}")
+    what = (f"{len(queries)} queries" if args.queries else
+            f"every {args.dense_stride}th pixel of frame {args.dense}" if args.dense_stride > 1
+            else f"every pixel of frame {args.dense}")
+    log(f"[track] {what}, preset {cfg.name}, work folder {work}")
     track_to_files(args.input, queries, cfg, out, work, resolve_device(args.device), log,
                    recorder=open_recorder(args.rrd, cfg),
                    overlay=Path(args.overlay) if args.overlay else None)
@@ -269,7 +280,12 @@ def parser() -> argparse.ArgumentParser:
     common(d)
     t = sub.add_parser("track", help="track queries through a video file or frame folder")
     t.add_argument("input")
-    t.add_argument("--queries", required=True, help=".npy, .txt or .csv of rows t, x, y")
+    t.add_argument("--queries", default=None, help=".npy, .txt or .csv of rows t, x, y")
+    t.add_argument("--dense", type=int, default=None, metavar="FRAME",
+                   help="instead of --queries: track every pixel of this frame (the output "
+                   "adds grid_shape: tracks[r * columns + c] is pixel row r, column c)")
+    t.add_argument("--dense-stride", type=int, default=1, metavar="S",
+                   help="with --dense: every S-th pixel per axis (default 1)")
     t.add_argument("--out", required=True, help="output .npz (tracks, occluded, queries)")
     t.add_argument("--work", default=None, help="cache/checkpoint folder (resumable)")
     t.add_argument("--overlay", default=None, help="also write an mp4 of the tracks")

@@ -11,6 +11,9 @@ Visibility combines leaving the image with one of two tests (``InferenceConfig.o
 
 from __future__ import annotations
 
+import time
+from typing import Callable
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -49,10 +52,16 @@ def outside(xy: Tensor, width: int, height: int) -> Tensor:
 
 @torch.no_grad()
 def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
-                 cfg: InferenceConfig) -> tuple[Tensor, Tensor]:
-    """Carry N points and decide visibility. Returns xy (N, 2) and occluded (N,) bool."""
+                 cfg: InferenceConfig, canonical: Tensor | None = None
+                 ) -> tuple[Tensor, Tensor]:
+    """Carry N points and decide visibility. Returns xy (N, 2) and occluded (N,) bool.
+    ``canonical``: the points' (N, 3) canonical positions when already known (a query
+    tracked to many frames is lifted and carried to the canonical space once)."""
     w, h = model.cam.width, model.cam.height
-    xy_dst, z = model.carry(t_src, xy, t_dst)
+    if canonical is None:
+        xy_dst, z = model.carry(t_src, xy, t_dst)
+    else:
+        xy_dst, z = model.lower(model.deform.from_canonical(canonical, t_dst))
     occluded = outside(xy_dst, w, h)
     if cfg.occlusion == "none":
         return xy_dst, occluded
@@ -66,13 +75,18 @@ def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
     return xy_dst, occluded
 
 
+PROGRESS_EVERY = 10
+"""With more than this many chunks of queries, tracking logs its progress this many times."""
+
+
 @torch.no_grad()
-def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig
-          ) -> tuple[np.ndarray, np.ndarray]:
+def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig,
+          log: Callable[[str], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Track (Q, 3) queries (t, x, y) in working pixels through all frames.
 
     Returns tracks (Q, T, 2) float32 (x, y) and occluded (Q, T) bool. At its own query frame
-    a point is where it was asked for and visible.
+    a point is where it was asked for and visible. Each query is lifted and carried to the
+    canonical space once, then to every frame. ``log`` gets progress lines for many queries.
     """
     n, w, h = model.n_frames, model.cam.width, model.cam.height
     q = validate_queries(queries, n, w, h)
@@ -84,15 +98,23 @@ def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig
     occ = torch.zeros(n_q, n, dtype=torch.bool, device=device)
     frames = torch.arange(n, device=device)
     per = max(1, cfg.batch_points // n)
-    for a in range(0, n_q, per):
+    starts = range(0, n_q, per)
+    every = max(1, len(starts) // PROGRESS_EVERY) if log and len(starts) > PROGRESS_EVERY else 0
+    t0 = time.perf_counter()
+    for c, a in enumerate(starts):
         b = min(n_q, a + per)
         k = b - a
         t_src = qt[a:b].repeat_interleave(n)
         xy = qxy[a:b].repeat_interleave(n, dim=0)
         t_dst = frames.repeat(k)
-        xy_dst, o = map_and_test(model, t_src, xy, t_dst, cfg)
+        u = model.deform.to_canonical(model.lift(qt[a:b], qxy[a:b]), qt[a:b])
+        xy_dst, o = map_and_test(model, t_src, xy, t_dst, cfg, u.repeat_interleave(n, dim=0))
         tracks[a:b] = xy_dst.view(k, n, 2)
         occ[a:b] = o.view(k, n)
+        if every and (c + 1) % every == 0:
+            rate = b * n / (time.perf_counter() - t0)
+            log(f"[track] {b}/{n_q} queries ({rate:.0f} point-frames/s, "
+                f"{(n_q - b) * n / rate:.0f} s left)")
     rows = torch.arange(n_q, device=device)
     tracks[rows, qt] = qxy
     occ[rows, qt] = False

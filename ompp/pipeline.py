@@ -14,9 +14,23 @@ import torch
 from data_prep.scene import Scene, prepare_scene
 from data_prep.weights import pretrained_folder, weights_file
 from ompp.config import InferenceConfig, TrackerConfig
-from ompp.inference import track, validate_queries
+from ompp.errors import OmppInputError
+from ompp.inference import dense_queries, track, validate_queries
 from ompp.rerun_log import NullRecorder
 from ompp.training import FitResult, fit
+
+
+@dataclass(frozen=True)
+class DenseQueries:
+    """Every ``stride``-th pixel of input frame ``frame`` as queries, row-major: dense
+    tracking. Its queries are made once the input size is known."""
+
+    frame: int
+    stride: int = 1
+
+    def grid_shape(self, width: int, height: int) -> tuple[int, int]:
+        """(rows, columns) of the query grid on a ``width`` x ``height`` frame."""
+        return len(range(0, height, self.stride)), len(range(0, width, self.stride))
 
 
 @dataclass
@@ -26,6 +40,7 @@ class TrackResult:
     scene: Scene
     fit: FitResult
     seconds: dict
+    queries: np.ndarray   # (Q, 3) t, x, y in input pixels
 
 
 def to_working(queries: np.ndarray, scene: Scene) -> np.ndarray:
@@ -43,11 +58,12 @@ def to_input(tracks: np.ndarray, scene: Scene) -> np.ndarray:
     return (tracks * np.array([sx, sy], np.float32)).astype(np.float32)
 
 
-def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig
+def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig,
+                log: Callable[[str], None] | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Track (Q, 3) queries given in input pixels. Returns tracks in input pixels, occluded,
     and the same tracks in working pixels (what the recorder draws over working frames)."""
-    working, occ = track(model, to_working(queries, scene), cfg)
+    working, occ = track(model, to_working(queries, scene), cfg, log=log)
     tracks = to_input(working, scene)
     # the query frame keeps the exact query position (no round-off from the rescaling)
     q = np.asarray(queries)
@@ -55,12 +71,13 @@ def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig
     return tracks, occ, working
 
 
-def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str | Path,
+def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
+                work_dir: str | Path,
                 device: torch.device | str = "cpu", log: Callable[[str], None] = print,
                 on_step=None, recorder=None, scene_dir: str | Path | None = None
                 ) -> TrackResult:
     """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
-    (T, H, W, 3) uint8 array); caches and checkpoints live in ``work_dir`` (the prepared
+    (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and checkpoints live in ``work_dir`` (the prepared
     inputs in ``scene_dir`` when given, so runs that differ only in fitting share them). A
     ``recorder`` (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks."""
     work = Path(work_dir)
@@ -70,20 +87,26 @@ def run_tracker(source, queries: np.ndarray, cfg: TrackerConfig, work_dir: str |
                           fov_deg=cfg.camera.fov_deg)
     t1 = time.perf_counter()
     wi, hi = scene.input_size
+    if isinstance(queries, DenseQueries):
+        if not 0 <= queries.frame < scene.n_frames or queries.stride < 1:
+            raise OmppInputError(f"dense tracking of frame {queries.frame} with stride "
+                                 f"{queries.stride}: expected a frame in [0, "
+                                 f"{scene.n_frames - 1}] and a stride of at least 1")
+        queries = dense_queries(queries.frame, wi, hi, queries.stride)
     validate_queries(queries, scene.n_frames, wi, hi)
     recorder = recorder or NullRecorder()
     recorder.prepared(scene, cfg.depth.map_scale, cfg.prep)
     result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step,
                  recorder=recorder)
     t2 = time.perf_counter()
-    tracks, occ, working = track_input(result.model, scene, queries, cfg.inference)
+    tracks, occ, working = track_input(result.model, scene, queries, cfg.inference, log)
     t3 = time.perf_counter()
     recorder.tracks(working, occ, scene.size, final=True)
     recorder.close()
     seconds = dict(prep=t1 - t0, fit=t2 - t1, track=t3 - t2, total=t3 - t0)
     log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"
         f" fit {seconds['fit']:.0f} s, track {seconds['track']:.1f} s")
-    return TrackResult(tracks, occ, scene, result, seconds)
+    return TrackResult(tracks, occ, scene, result, seconds, np.asarray(queries))
 
 
 def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str | None = None,

@@ -45,6 +45,22 @@ def test_track_on_a_five_frame_video(tiny_video, tmp_path, capsys):
     assert rc == 0 and "cached" in stdout and "resumed" in stdout
 
 
+def test_dense_tracking_of_every_pixel_of_a_frame(tiny_video, tmp_path, capsys):
+    out = tmp_path / "dense.npz"
+    rc, stdout, err = run_cli(["track", str(tiny_video / "folder" / "frames"), "--dense", "2",
+                               "--dense-stride", "3", "--out", str(out), "--preset", "tiny"],
+                              capsys)
+    assert rc == 0, err
+    z = np.load(out)
+    rows, cols = z["grid_shape"]
+    assert (rows, cols) == (16, 22) and z["tracks"].shape == (16 * 22, 5, 2)
+    q = z["queries"]   # row-major grid of frame 2, every 3rd pixel
+    assert (q[:, 0] == 2).all() and np.allclose(q[cols + 1, 1:], [3, 3])
+    assert np.allclose(z["tracks"][:, 2], q[:, 1:])
+    rc, _, err = run_cli(["track", str(tiny_video / "clip.mp4"), "--out", str(out)], capsys)
+    assert rc == 2 and "either --queries FILE or --dense FRAME" in err
+
+
 def test_track_on_a_frame_folder_with_npy_queries(tiny_video, tmp_path, capsys):
     q = tmp_path / "q.npy"
     np.save(q, np.array([[1, 5.0, 5.0]]))

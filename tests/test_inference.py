@@ -27,15 +27,34 @@ def test_fresh_model_keeps_points_and_sees_them(identity_model):
 
 
 def test_leaving_the_image_is_occluded(identity_model, monkeypatch):
-    carry = identity_model.carry
+    from_canonical = identity_model.deform.from_canonical
 
-    def shifted(t_src, xy, t_dst):  # every frame after 0 moves 100 px to the right
-        out, z = carry(t_src, xy, t_dst)
-        return out + (t_dst > 0).float()[:, None] * torch.tensor([100.0, 0.0]), z
+    def shifted(u, t):  # every frame after 0 moves far to the right
+        return from_canonical(u, t) + (t > 0).float()[:, None] * torch.tensor([10.0, 0, 0])
 
-    monkeypatch.setattr(identity_model, "carry", shifted)
+    monkeypatch.setattr(identity_model.deform, "from_canonical", shifted)
     tracks, occ = track(identity_model, np.array([[0, 20.0, 15.0]]), InferenceConfig(occlusion="none"))
     assert occ.tolist() == [[False, True, True, True]]
+
+
+@pytest.mark.parametrize("occlusion", ["depth", "cycle"])
+def test_tracks_equal_carrying_each_query_to_each_frame(occlusion):
+    """track() carries each query to the canonical space once; the result is the model's
+    carry from the query frame to every frame."""
+    from ompp.inference import map_and_test
+    from tests.test_bijections import perturbed
+    model = TrackerModel(torch.full((5, 30, 40), 2.0) + torch.rand(5, 30, 40), tiny())
+    perturbed(model.deform, 0.2)
+    q = np.array([[0, 5.0, 5.0], [3, 30.0, 20.0], [4, 12.5, 7.25]])
+    cfg = InferenceConfig(occlusion=occlusion)
+    tracks, occ = track(model, q, cfg)
+    for k, (t, x, y) in enumerate(q):
+        frames = torch.arange(5)
+        xy, o = map_and_test(model, torch.full((5,), int(t)), torch.tensor([[x, y]]).float()
+                             .expand(5, 2), frames, cfg)
+        xy[int(t)], o[int(t)] = torch.tensor([x, y]), False
+        assert np.allclose(tracks[k], xy.numpy(), atol=1e-3) and (occ[k] == o.numpy()).all()
+    assert np.abs(tracks - q[:, None, 1:]).max() > 0.5   # the map is not the identity
 
 
 def test_dense_tracking_shape(identity_model):
