@@ -7,12 +7,23 @@ import sys
 import time
 from pathlib import Path
 
+import os
+
 import numpy as np
-import torch
 
 from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields
-from ompp.device import resolve_device
 from ompp.errors import OmppInputError
+
+OMP_SPIN_COUNT = "30000"
+"""GOMP_SPINCOUNT for runs of the CLI that do not set it: torch's idle OpenMP threads spin
+this long (a few tens of microseconds) before they sleep, instead of GNU OpenMP's default,
+during which an idle worker holds a core that the training step's compiled kernels use for
+their second thread (the 98k-point step with 2 threads: 1.0 s at the default, 0.77 s)."""
+
+
+def resolve_device(name):
+    from ompp.device import resolve_device as resolve
+    return resolve(name)
 
 
 def log(msg: str) -> None:
@@ -320,8 +331,11 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # before torch is imported, which reads it once (and worker processes inherit it)
+    os.environ.setdefault("GOMP_SPINCOUNT", OMP_SPIN_COUNT)
     args = parser().parse_args(argv)
     if getattr(args, "threads", None):
+        import torch
         torch.set_num_threads(args.threads)
     try:
         return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval,

@@ -464,6 +464,25 @@ def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
     return cfg
 
 
+def with_iterations(cfg: TrackerConfig, iterations: int) -> TrackerConfig:
+    """The config fitted for ``iterations`` steps with every step-based schedule (learning
+    rate steps, long-term weight schedule and outlier start, curriculum growth) scaled by
+    the same factor, so that a shorter or longer fit keeps the preset's proportions."""
+    if iterations < 1:
+        raise OmppInputError(f"iterations: expected at least 1, found {iterations}")
+    f = iterations / cfg.train.iterations
+    r = dataclasses.replace
+
+    def scaled(n: int) -> int:
+        return max(1, round(n * f))
+
+    return r(cfg, train=r(cfg.train, iterations=iterations, lr_step=scaled(cfg.train.lr_step),
+                          curriculum_every=scaled(cfg.train.curriculum_every)),
+             loss=r(cfg.loss, longterm_schedule=tuple((0 if s == 0 else scaled(s), w)
+                                                      for s, w in cfg.loss.longterm_schedule),
+                    longterm_outlier_step=scaled(cfg.loss.longterm_outlier_step)))
+
+
 def with_fields(cfg: TrackerConfig, values: dict[str, object]) -> TrackerConfig:
     """The config with fields named ``"section.field"`` replaced, e.g.
     ``{"train.lr_deform": 1e-3, "grids.spatial_resolutions": (8, 64)}``; the notebooks'

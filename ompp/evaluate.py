@@ -93,6 +93,7 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
                       recorder=recorder, scene_dir=scene_dir)
     rows = {"ompp": score(video, q, gt, gt_occ, res.tracks, res.occluded, mode)}
     rows["ompp"]["seconds"] = res.seconds["total"]
+    rows["ompp"].update({f"{k}_seconds": v for k, v in res.seconds.items() if k != "total"})
     for occ in occlusion_variants:
         t0 = time.perf_counter()
         tracks, occluded, _ = track_input(res.fit.model, res.scene, q,

@@ -1,0 +1,279 @@
+"""How fast ompp fits and tracks on this machine: prints the figures and writes them to JSON.
+
+    python benchmarks/fit_speed.py [--parts step,clip,curve,dense,scene] [--out FILE]
+        [--device cpu|cuda] [--data DIR]
+
+Parts (each adds its entry to the JSON; run them together or one at a time):
+
+- ``step``: correspondences per second of one full training step (depth lookups,
+  unprojection, T_i, T_j inverse, projection, every loss term, backward, Adam step) of the
+  ``cpu`` preset's model on a 32-frame 854x480 video, batches of 4k, 16k and 98k
+  correspondences, with 1 and 2 threads, for the fast path and the reference path
+  (``DeformConfig.impl``), measured alternately in this one process; the ratio is the
+  target's figure. With ``--device cuda`` the same on the GPU.
+- ``clip``: prepare, fit and track one 32-frame 480p TAP-Vid-DAVIS clip with the ``cpu``
+  preset on one core (a fresh process, so its peak memory is its own): seconds per stage,
+  AJ, peak resident memory and the scene folder's size.
+- ``curve``: AJ against wall-clock time on two clips for several step counts (the preset's
+  schedules scaled with ``with_iterations``), the clips in two worker processes of one
+  thread each; a plot goes to docs/fit_speed_aj_vs_time.png.
+- ``dense``: every pixel of one 480p frame tracked through all 32 frames (fitted model of
+  the ``clip`` part when there is one, else a fresh one): point-frames per second, 1 and 2
+  threads.
+- ``scene``: preparation time, peak memory and scene size of the 100-frame
+  davis_full/parkour.
+
+Thread counts are set here, not inherited: speed on this shared 2-core machine is compared
+as ratios measured side by side, never across runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+# short OpenMP spin: torch's idle OpenMP worker would otherwise hold the second core while
+# the compiled kernels' second thread wants it (set before torch loads OpenMP)
+os.environ.setdefault("GOMP_SPINCOUNT", "30000")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from ompp.config import preset, with_fields, with_iterations  # noqa: E402
+from ompp.evaluate import DATA_ENV, data_root  # noqa: E402
+
+CLIPS = ("blackswan", "soapbox")
+"""The two clips of the curve (and blackswan the clip of ``clip`` and ``dense``)."""
+
+
+def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[dict]:
+    from ompp.model import TrackerModel
+    from ompp.sampler import Batch
+    from ompp.training import build_optimiser, loss_terms
+    base = preset("cpu")
+    gen = torch.Generator().manual_seed(0)
+    prior = 1.0 + 0.3 * torch.rand(32, 480, 854, generator=gen)
+    out = []
+
+    def batch(n):
+        t_src, t_dst = (torch.randint(0, 32, (n,), generator=gen) for _ in range(2))
+        xy = torch.rand(n, 2, generator=gen) * torch.tensor([853.0, 479.0])
+        return Batch(t_src, xy, t_dst, xy + 3 * torch.randn(n, 2, generator=gen), torch.ones(n),
+                     torch.rand(n, generator=gen) < 0.3, torch.ones(n, dtype=torch.bool)
+                     ).to(device)
+
+    for th in threads:
+        torch.set_num_threads(th)
+        for n in sizes:
+            batches = [batch(n) for _ in range(2)]
+            row = dict(device=device, threads=th, batch=n)
+            for impl in ("fast", "reference"):
+                cfg = with_fields(base, {"deform.impl": impl})
+                model = TrackerModel(prior, cfg).to(device)
+                opt, _ = build_optimiser(model, cfg)
+                reps = max(3, int(4e5 // n)) if device == "cpu" else 20
+                for k in range(reps + 2):   # two warm-up steps
+                    if k == 2:
+                        if device != "cpu":
+                            torch.cuda.synchronize()
+                        t0 = time.perf_counter()
+                    terms = loss_terms(model, batches[k % 2], cfg, 300)
+                    opt.zero_grad(set_to_none=True)
+                    terms["total"].backward()
+                    opt.step()
+                if device != "cpu":
+                    torch.cuda.synchronize()
+                dt = (time.perf_counter() - t0) / reps
+                row[impl] = dict(ms_per_step=1e3 * dt, corr_per_s=n / dt)
+            row["speedup"] = row["fast"]["corr_per_s"] / row["reference"]["corr_per_s"]
+            print(f"[step] {device} threads {th} batch {n:6d}: fast {row['fast']['corr_per_s']:9.0f}"
+                  f" corr/s, reference {row['reference']['corr_per_s']:9.0f} corr/s, "
+                  f"x{row['speedup']:.2f}", flush=True)
+            out.append(row)
+    torch.set_num_threads(1)
+    for th in threads[1:]:   # thread scaling of the fast path
+        for n in sizes:
+            one = next(r for r in out if r["threads"] == 1 and r["batch"] == n)
+            more = next(r for r in out if r["threads"] == th and r["batch"] == n)
+            print(f"[step] fast, {th} threads / 1 thread at batch {n}: "
+                  f"x{more['fast']['corr_per_s'] / one['fast']['corr_per_s']:.2f}")
+    return out
+
+
+CLIP_RUN = r"""
+import json, resource, sys, time
+import torch
+torch.set_num_threads(1)
+from ompp.config import preset
+from ompp.evaluate import evaluate_video
+rows = evaluate_video(sys.argv[1], preset("cpu"), "strided", sys.argv[2], log=lambda m: None,
+                      baseline=False)
+r = rows["ompp"]
+r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print("RESULT", json.dumps(r))
+"""
+
+
+def disk_mb(folder: Path) -> float:
+    return sum(f.stat().st_size for f in folder.rglob("*") if f.is_file()) / 2 ** 20
+
+
+def clip_time(data: Path, work: Path) -> dict:
+    folder = data / "tapvid_davis_32f" / CLIPS[0]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, "-c", CLIP_RUN, str(folder), str(work / "clip")],
+                         capture_output=True, text=True, env=env, cwd=REPO, check=True).stdout
+    r = json.loads(out.split("RESULT", 1)[1])
+    r["scene_mb"] = disk_mb(work / "clip" / "scene")
+    r["clip"] = CLIPS[0]
+    print(f"[clip] {CLIPS[0]}, cpu preset, one core: prep {r['prep_seconds']:.0f} s, fit "
+          f"{r['fit_seconds']:.0f} s, track {r['track_seconds']:.1f} s, total "
+          f"{r['seconds']:.0f} s; AJ {r['AJ']:.1f}; peak memory {r['peak_rss_mb']:.0f} MB; "
+          f"scene {r['scene_mb']:.0f} MB")
+    return r
+
+
+def aj_curve(data: Path, work: Path, steps=(150, 300, 600, 1200, 2400)) -> dict:
+    from ompp.evaluate import evaluate_variants
+    base = preset("cpu")
+    variants = {f"{n} steps": with_iterations(base, n) for n in steps}
+    folders = [data / "tapvid_davis_32f" / c for c in CLIPS]
+    res = evaluate_variants(folders, variants, work / "curve", workers=2, threads=1,
+                            baseline=False, log=lambda m: print(m, flush=True))
+    out = {}
+    for clip, rows in res.items():
+        prep = max(r.get("prep_seconds", 0.0) for r in rows.values())   # the run that prepared
+        out[clip] = [dict(steps=n, AJ=rows[f"{n} steps"]["AJ"],
+                          delta_avg=rows[f"{n} steps"]["delta_avg"],
+                          seconds=prep + rows[f"{n} steps"]["fit_seconds"]
+                          + rows[f"{n} steps"]["track_seconds"]) for n in steps]
+        for p in out[clip]:
+            print(f"[curve] {clip} {p['steps']:5d} steps: AJ {p['AJ']:.1f} in {p['seconds']:.0f} s")
+    plot_curve(out, REPO / "docs" / "fit_speed_aj_vs_time.png")
+    return out
+
+
+def plot_curve(curve: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for clip, pts in curve.items():
+        ax.plot([p["seconds"] for p in pts], [p["AJ"] for p in pts], "o-", label=clip)
+        for p in pts:
+            ax.annotate(str(p["steps"]), (p["seconds"], p["AJ"]), textcoords="offset points",
+                        xytext=(4, -10), fontsize=8)
+    ax.axvline(120, color="grey", ls=":", lw=1)
+    ax.set_xlabel("prepare + fit + track, seconds on one core")
+    ax.set_ylabel("AJ (strided)")
+    ax.set_title("cpu preset, steps scaled (labels: steps)")
+    ax.legend()
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"[curve] plot: {path}")
+
+
+def dense_speed(work: Path, threads=(1, 2)) -> list[dict]:
+    from data_prep.scene import Scene
+    from ompp.inference import dense_queries, track
+    from ompp.model import TrackerModel
+    cfg = preset("cpu")
+    scene_dir = work / "clip" / "scene"
+    if scene_dir.exists():
+        scene = Scene(scene_dir)
+        model = TrackerModel(torch.from_numpy(scene.depth()), cfg)
+        ckpt = work / "clip" / "fit" / "checkpoint.pt"
+        if ckpt.exists():
+            model.load_state_dict(torch.load(ckpt, weights_only=False)["model"])
+        n, (w, h) = scene.n_frames, scene.size
+    else:
+        n, w, h = 32, 854, 480
+        model = TrackerModel(torch.ones(n, h, w), cfg)
+    q = dense_queries(n // 2, w, h)
+    out = []
+    for th in threads:
+        torch.set_num_threads(th)
+        t0 = time.perf_counter()
+        track(model, q, cfg.inference)
+        dt = time.perf_counter() - t0
+        r = dict(threads=th, points=len(q), frames=n, seconds=dt,
+                 point_frames_per_s=len(q) * n / dt)
+        print(f"[dense] {len(q)} pixels x {n} frames, {th} thread(s): {dt:.1f} s "
+              f"({r['point_frames_per_s']:.0f} point-frames/s)", flush=True)
+        out.append(r)
+    torch.set_num_threads(1)
+    return out
+
+
+SCENE_RUN = r"""
+import resource, sys, time
+import torch
+torch.set_num_threads(1)
+from ompp.config import preset
+from data_prep.scene import prepare_scene
+t = time.perf_counter()
+prepare_scene(sys.argv[1], sys.argv[2], preset("cpu").prep, log=lambda m: None)
+print("RESULT", time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def long_scene(data: Path, work: Path) -> dict:
+    frames = data / "davis_full" / "parkour" / "frames"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, "-c", SCENE_RUN, str(frames), str(work / "long")],
+                         capture_output=True, text=True, env=env, cwd=REPO, check=True).stdout
+    secs, rss = out.split("RESULT", 1)[1].split()
+    r = dict(frames=100, prep_seconds=float(secs), peak_rss_mb=int(rss) / 1024,
+             scene_mb=disk_mb(work / "long"))
+    print(f"[scene] parkour, 100 frames: prep {r['prep_seconds']:.0f} s, peak memory "
+          f"{r['peak_rss_mb']:.0f} MB, scene {r['scene_mb']:.0f} MB")
+    return r
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--parts", default="step,clip,curve,dense,scene")
+    p.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "fit_speed.json"))
+    p.add_argument("--work", default="/tmp/ompp-fit-speed")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--data", default=None, help=f"data folder (default ${DATA_ENV} or "
+                   "../shared/data)")
+    args = p.parse_args()
+    parts = args.parts.split(",")
+    data = Path(args.data) if args.data else data_root()
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    out_path = Path(args.out)
+    results = json.loads(out_path.read_text()) if out_path.exists() else {}
+    results["machine"] = dict(cpu=os.cpu_count(), torch=torch.__version__,
+                              date=time.strftime("%Y-%m-%d"))
+    needs_data = {"clip", "curve", "scene"} & set(parts)
+    if needs_data and not (data / "tapvid_davis_32f").is_dir():
+        print(f"skipping {sorted(needs_data)}: no TAP-Vid-DAVIS clips under {data}")
+        parts = [x for x in parts if x not in needs_data]
+    if "step" in parts:
+        results[f"step_{args.device}"] = step_speed(args.device)
+    if "clip" in parts:
+        results["clip"] = clip_time(data, work)
+    if "curve" in parts:
+        results["curve"] = aj_curve(data, work)
+    if "dense" in parts:
+        results["dense"] = dense_speed(work)
+    if "scene" in parts:
+        results["long_scene"] = long_scene(data, work)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(json.dumps(results, indent=1))
+    print(f"wrote {out_path}")
+
+
+if __name__ == "__main__":
+    main()
