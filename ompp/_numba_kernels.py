@@ -64,9 +64,8 @@ def pwl_forward(z, r, n_control, min_increment, max_slope, inverse, y):
 
 
 @_jit
-def pwl_backward(z, r, g, n_control, min_increment, max_slope, inverse, grad_z, grad_r):
-    """Gradients with respect to z and to the sigmoid outputs r (the caller applies the
-    sigmoid's derivative)."""
+def pwl_backward(z, r, g, n_control, min_increment, max_slope, inverse, grad_z, grad_logits):
+    """Gradients with respect to z and to the logits whose sigmoid is r."""
     half = n_control // 2
     last = n_control - 1
     nk = r.shape[1]
@@ -86,8 +85,9 @@ def pwl_backward(z, r, g, n_control, min_increment, max_slope, inverse, grad_z, 
                 idx += 1
             ga[k] = ZERO
             gb[k] = ZERO
+        grad_r = grad_logits[i]
         for k in range(nk):
-            grad_r[i, k] = ZERO
+            grad_r[k] = ZERO
         if idx == 0:
             kl = max_slope * r[i, 2 * n_control] + min_increment
             sl = ONE / kl if inverse else kl
@@ -96,7 +96,7 @@ def pwl_backward(z, r, g, n_control, min_increment, max_slope, inverse, grad_z, 
             gb[0] = gi
             g_slope = (zi - a[0]) * gi
             # d(1/k)/dk = -1/k^2 for the inverse map
-            grad_r[i, 2 * n_control] = max_slope * (-g_slope * sl * sl if inverse else g_slope)
+            grad_r[2 * n_control] = max_slope * (-g_slope * sl * sl if inverse else g_slope)
         elif idx == n_control:
             kr = max_slope * r[i, 2 * n_control + 1] + min_increment
             sr = ONE / kr if inverse else kr
@@ -104,8 +104,8 @@ def pwl_backward(z, r, g, n_control, min_increment, max_slope, inverse, grad_z, 
             ga[last] = -sr * gi
             gb[last] = gi
             g_slope = (zi - a[last]) * gi
-            grad_r[i, 2 * n_control + 1] = max_slope * (-g_slope * sr * sr if inverse
-                                                         else g_slope)
+            grad_r[2 * n_control + 1] = max_slope * (-g_slope * sr * sr if inverse
+                                                      else g_slope)
         else:
             lo = idx - 1
             span = a[lo + 1] - a[lo]
@@ -124,11 +124,13 @@ def pwl_backward(z, r, g, n_control, min_increment, max_slope, inverse, grad_z, 
             acc = ZERO
             for j in range(half):
                 acc += gk[j]
-                grad_r[i, base + half - 1 - j] = -acc
+                grad_r[base + half - 1 - j] = -acc
             acc = ZERO
             for j in range(half - 1, -1, -1):
                 acc += gk[half + j]
-                grad_r[i, base + half + j] = acc
+                grad_r[base + half + j] = acc
+        for k in range(nk):   # through the sigmoid
+            grad_r[k] *= r[i, k] * (ONE - r[i, k])
 
 
 @_inline

@@ -93,11 +93,11 @@ def pwl_backward(z: Tensor, logits: Tensor, g: Tensor, n_control: int, min_incre
     k = _compiled().pwl_backward
     r = torch.sigmoid(logits)
     zn, rn, gn = _np(z), _np(r), _np(g)
-    gz, gr = np.empty_like(zn), np.empty_like(rn)
+    gz, gl = np.empty_like(zn), np.empty_like(rn)
     _run(k, _chunks(len(zn)), lambda s: (zn[s], rn[s], gn[s], n_control,
                                          np.float32(min_increment), np.float32(max_slope),
-                                         inverse, gz[s], gr[s]))
-    return torch.from_numpy(gz), torch.from_numpy(gr) * (r * (1 - r))
+                                         inverse, gz[s], gl[s]))
+    return torch.from_numpy(gz), torch.from_numpy(gl)
 
 
 def _levels(levels) -> tuple[np.ndarray, np.ndarray]:

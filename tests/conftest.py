@@ -1,4 +1,6 @@
 import dataclasses
+import os
+import tempfile
 
 import numpy as np
 import pytest
@@ -10,6 +12,8 @@ from ompp.config import tiny
 
 # one thread: with two, torch slowed ten-fold whenever the other core was busy
 torch.set_num_threads(1)
+# numba's compiled kernels are cached in a temporary folder, not beside the package
+os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(tempfile.gettempdir(), "ompp-numba"))
 
 
 @pytest.fixture(scope="session")
