@@ -70,13 +70,20 @@ def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[
                      torch.rand(n, generator=gen) < 0.3, torch.ones(n, dtype=torch.bool)
                      ).to(device)
 
+    from ompp import kernels
+    compiled = kernels.available
+
     for th in threads:
         torch.set_num_threads(th)
         for n in sizes:
             batches = [batch(n) for _ in range(2)]
             row = dict(device=device, threads=th, batch=n)
-            for impl in ("fast", "reference"):
-                cfg = with_fields(base, {"deform.impl": impl})
+            # the fast path without its compiled kernels (torch operations), at one size
+            variants = ["fast", "reference"] + (["fast_torch"] if n == 16384 and th == 1
+                                                and device == "cpu" else [])
+            for impl in variants:
+                kernels.available = compiled if impl != "fast_torch" else (lambda t: False)
+                cfg = with_fields(base, {"deform.impl": impl.split("_")[0]})
                 model = TrackerModel(prior, cfg).to(device)
                 opt, _ = build_optimiser(model, cfg)
                 reps = max(3, int(4e5 // n)) if device == "cpu" else 20
@@ -93,10 +100,13 @@ def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[
                     torch.cuda.synchronize()
                 dt = (time.perf_counter() - t0) / reps
                 row[impl] = dict(ms_per_step=1e3 * dt, corr_per_s=n / dt)
+            kernels.available = compiled
             row["speedup"] = row["fast"]["corr_per_s"] / row["reference"]["corr_per_s"]
             print(f"[step] {device} threads {th} batch {n:6d}: fast {row['fast']['corr_per_s']:9.0f}"
                   f" corr/s, reference {row['reference']['corr_per_s']:9.0f} corr/s, "
-                  f"x{row['speedup']:.2f}", flush=True)
+                  f"x{row['speedup']:.2f}" + (
+                      f"; fast without numba {row['fast_torch']['corr_per_s']:.0f} corr/s"
+                      if "fast_torch" in row else ""), flush=True)
             out.append(row)
     torch.set_num_threads(1)
     for th in threads[1:]:   # thread scaling of the fast path

@@ -499,6 +499,10 @@ def with_fields(cfg: TrackerConfig, values: dict[str, object]) -> TrackerConfig:
             raise OmppInputError(f"config field {name!r}: {section} has no field {key!r}; "
                                  f"expected one of {[f.name for f in dataclasses.fields(sub)]}")
         old = getattr(sub, key)
+        optional = "None" in str(next(f.type for f in dataclasses.fields(sub) if f.name == key))
+        if value is None and optional:
+            sections.setdefault(section, {})[key] = None
+            continue
         if isinstance(old, bool) != isinstance(value, bool) or (
                 isinstance(old, (int, float)) and not isinstance(old, bool)
                 and not isinstance(value, (int, float))) or (

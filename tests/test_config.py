@@ -65,6 +65,10 @@ def test_with_fields_replaces_named_fields_and_checks_them():
         with_fields(base, {"train.lr_deform": "fast"})
     with pytest.raises(OmppInputError, match="expected an integer"):
         with_fields(base, {"train.iterations": 10.5})
+    # None where the field allows it (int | None), not elsewhere
+    assert with_fields(base, {"prep.pool_points": None}).prep.pool_points is None
+    with pytest.raises(OmppInputError, match="expected a value like"):
+        with_fields(base, {"train.iterations": None})
 
 
 def test_with_iterations_scales_every_step_schedule():
