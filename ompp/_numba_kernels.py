@@ -33,6 +33,27 @@ def _knots(r, i, base, n_control, min_increment, out):
         out[half + j] = acc
 
 
+@_inline
+def _knots_and_piece(z, r, i, n_control, min_increment, inverse, a, b):
+    """Fill a (input knots) and b (output knots) of point i from its sigmoid outputs r and
+    return z's piece: 0 the left tail, B the right tail, k between knots k - 1 and k. The
+    inverse map swaps the two knot sets."""
+    _knots(r, i, n_control if inverse else 0, n_control, min_increment, a)
+    _knots(r, i, 0 if inverse else n_control, n_control, min_increment, b)
+    idx = 0
+    for k in range(n_control):
+        if z >= a[k]:
+            idx += 1
+    return idx
+
+
+@_inline
+def _tail_slope(r, i, column, max_slope, min_increment, inverse):
+    """An outer slope k of point i (column 2B: left, 2B + 1: right), 1 / k for the inverse."""
+    k = max_slope * r[i, column] + min_increment
+    return ONE / k if inverse else k
+
+
 @_jit
 def pwl_forward(z, r, n_control, min_increment, max_slope, inverse, y):
     """y (N,) from z (N,) and the sigmoid outputs r (N, 2B+2); the inverse map swaps the
@@ -40,23 +61,14 @@ def pwl_forward(z, r, n_control, min_increment, max_slope, inverse, y):
     a = np.empty(n_control, np.float32)
     b = np.empty(n_control, np.float32)
     last = n_control - 1
-    a_base = n_control if inverse else 0
-    b_base = 0 if inverse else n_control
     for i in range(z.shape[0]):
         zi = z[i]
-        _knots(r, i, a_base, n_control, min_increment, a)
-        _knots(r, i, b_base, n_control, min_increment, b)
-        idx = 0
-        for k in range(n_control):
-            if zi >= a[k]:
-                idx += 1
+        idx = _knots_and_piece(zi, r, i, n_control, min_increment, inverse, a, b)
         if idx == 0:
-            kl = max_slope * r[i, 2 * n_control] + min_increment
-            sl = ONE / kl if inverse else kl
+            sl = _tail_slope(r, i, 2 * n_control, max_slope, min_increment, inverse)
             y[i] = sl * (zi - a[0]) + b[0]
         elif idx == n_control:
-            kr = max_slope * r[i, 2 * n_control + 1] + min_increment
-            sr = ONE / kr if inverse else kr
+            sr = _tail_slope(r, i, 2 * n_control + 1, max_slope, min_increment, inverse)
             y[i] = sr * (zi - a[last]) + b[last]
         else:
             lo = idx - 1
@@ -77,20 +89,15 @@ def pwl_backward(z, r, g, n_control, min_increment, max_slope, inverse, grad_z, 
     b_base = 0 if inverse else n_control
     for i in range(z.shape[0]):
         zi, gi = z[i], g[i]
-        _knots(r, i, a_base, n_control, min_increment, a)
-        _knots(r, i, b_base, n_control, min_increment, b)
-        idx = 0
+        idx = _knots_and_piece(zi, r, i, n_control, min_increment, inverse, a, b)
         for k in range(n_control):
-            if zi >= a[k]:
-                idx += 1
             ga[k] = ZERO
             gb[k] = ZERO
         grad_r = grad_logits[i]
         for k in range(nk):
             grad_r[k] = ZERO
         if idx == 0:
-            kl = max_slope * r[i, 2 * n_control] + min_increment
-            sl = ONE / kl if inverse else kl
+            sl = _tail_slope(r, i, 2 * n_control, max_slope, min_increment, inverse)
             grad_z[i] = gi * sl
             ga[0] = -sl * gi
             gb[0] = gi
@@ -98,8 +105,7 @@ def pwl_backward(z, r, g, n_control, min_increment, max_slope, inverse, grad_z, 
             # d(1/k)/dk = -1/k^2 for the inverse map
             grad_r[2 * n_control] = max_slope * (-g_slope * sl * sl if inverse else g_slope)
         elif idx == n_control:
-            kr = max_slope * r[i, 2 * n_control + 1] + min_increment
-            sr = ONE / kr if inverse else kr
+            sr = _tail_slope(r, i, 2 * n_control + 1, max_slope, min_increment, inverse)
             grad_z[i] = gi * sr
             ga[last] = -sr * gi
             gb[last] = gi
@@ -147,6 +153,18 @@ def _corner(c, side):
     return lo, p - np.float32(lo)
 
 
+@_inline
+def _cell(u, v, side, offset):
+    """Rows of the cell's lower corners in a side x side grid stored row-major from row
+    ``offset`` (r0 = (v0, u0), r0 + 1, r2 = (v0 + 1, u0), r2 + 1), the fractions and the
+    four bilinear weights."""
+    u0, fu = _corner(u, side)
+    v0, fv = _corner(v, side)
+    r0 = offset + v0 * side + u0
+    return (r0, r0 + side, fu, fv, (ONE - fu) * (ONE - fv), fu * (ONE - fv),
+            (ONE - fu) * fv, fu * fv)
+
+
 @_jit
 def grid_forward(table, u, v, extra, sides, offsets, lin_u, lin_v, slope, out):
     """out = the weighted rows (ompp.fused_ops.grid_rows), through a leaky ReLU of
@@ -164,14 +182,7 @@ def grid_forward(table, u, v, extra, sides, offsets, lin_u, lin_v, slope, out):
                 o[c] += ui * tu[c] + vi * tv[c]
         for lvl in range(sides.shape[0]):
             side = sides[lvl]
-            u0, fu = _corner(ui, side)
-            v0, fv = _corner(vi, side)
-            r0 = offsets[lvl] + v0 * side + u0
-            r2 = r0 + side
-            w0 = (ONE - fu) * (ONE - fv)
-            w1 = fu * (ONE - fv)
-            w2 = (ONE - fu) * fv
-            w3 = fu * fv
+            r0, r2, fu, fv, w0, w1, w2, w3 = _cell(ui, vi, side, offsets[lvl])
             for c in range(d):
                 o[c] += (w0 * table[r0, c] + w1 * table[r0 + 1, c] + w2 * table[r2, c]
                          + w3 * table[r2 + 1, c])
@@ -212,14 +223,7 @@ def grid_backward(table, u, v, extra, sides, offsets, lin_u, lin_v, slope, out, 
         inside_v = vi > -ONE and vi < ONE
         for lvl in range(sides.shape[0]):
             side = sides[lvl]
-            u0, fu = _corner(ui, side)
-            v0, fv = _corner(vi, side)
-            r0 = offsets[lvl] + v0 * side + u0
-            r2 = r0 + side
-            w0 = (ONE - fu) * (ONE - fv)
-            w1 = fu * (ONE - fv)
-            w2 = (ONE - fu) * fv
-            w3 = fu * fv
+            r0, r2, fu, fv, w0, w1, w2, w3 = _cell(ui, vi, side, offsets[lvl])
             d0 = ZERO
             d1 = ZERO
             d2 = ZERO
