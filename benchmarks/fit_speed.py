@@ -22,6 +22,7 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   threads.
 - ``scene``: preparation time, peak memory and scene size of the 100-frame
   davis_full/parkour.
+- ``plot``: redraw the curve's plot from the JSON.
 
 Thread counts are set here, not inherited: speed on this shared 2-core machine is compared
 as ratios measured side by side, never across runs.
@@ -118,8 +119,17 @@ def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[
     return out
 
 
-CLIP_RUN = r"""
-import json, resource, sys, time
+# peak memory as VmHWM of the child's own address space: ru_maxrss would carry over the
+# peak of the benchmark process it was forked from
+PEAK = r"""
+def peak_mb():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+"""
+
+CLIP_RUN = PEAK + r"""
+import json, sys, time
 import torch
 torch.set_num_threads(1)
 from ompp.config import preset
@@ -127,7 +137,7 @@ from ompp.evaluate import evaluate_video
 rows = evaluate_video(sys.argv[1], preset("cpu"), "strided", sys.argv[2], log=lambda m: None,
                       baseline=False)
 r = rows["ompp"]
-r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+r["peak_rss_mb"] = peak_mb()
 print("RESULT", json.dumps(r))
 """
 
@@ -181,7 +191,7 @@ def plot_curve(curve: dict, path: Path) -> None:
         for p in pts:
             ax.annotate(str(p["steps"]), (p["seconds"], p["AJ"]), textcoords="offset points",
                         xytext=(4, -10), fontsize=8)
-    ax.axvline(120, color="grey", ls=":", lw=1)
+    ax.axvline(120, color="grey", ls=":", lw=1, label="2 minutes")
     ax.set_xlabel("prepare + fit + track, seconds on one core")
     ax.set_ylabel("AJ (strided)")
     ax.set_title("cpu preset, steps scaled (labels: steps)")
@@ -224,15 +234,15 @@ def dense_speed(work: Path, threads=(1, 2)) -> list[dict]:
     return out
 
 
-SCENE_RUN = r"""
-import resource, sys, time
+SCENE_RUN = PEAK + r"""
+import sys, time
 import torch
 torch.set_num_threads(1)
 from ompp.config import preset
 from data_prep.scene import prepare_scene
 t = time.perf_counter()
 prepare_scene(sys.argv[1], sys.argv[2], preset("cpu").prep, log=lambda m: None)
-print("RESULT", time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+print("RESULT", time.perf_counter() - t, peak_mb())
 """
 
 
@@ -242,7 +252,7 @@ def long_scene(data: Path, work: Path) -> dict:
     out = subprocess.run([sys.executable, "-c", SCENE_RUN, str(frames), str(work / "long")],
                          capture_output=True, text=True, env=env, cwd=REPO, check=True).stdout
     secs, rss = out.split("RESULT", 1)[1].split()
-    r = dict(frames=100, prep_seconds=float(secs), peak_rss_mb=int(rss) / 1024,
+    r = dict(frames=100, prep_seconds=float(secs), peak_rss_mb=float(rss),
              scene_mb=disk_mb(work / "long"))
     print(f"[scene] parkour, 100 frames: prep {r['prep_seconds']:.0f} s, peak memory "
           f"{r['peak_rss_mb']:.0f} MB, scene {r['scene_mb']:.0f} MB")
@@ -276,6 +286,8 @@ def main() -> None:
         results["clip"] = clip_time(data, work)
     if "curve" in parts:
         results["curve"] = aj_curve(data, work)
+    elif "plot" in parts and "curve" in results:   # redraw from the JSON
+        plot_curve(results["curve"], REPO / "docs" / "fit_speed_aj_vs_time.png")
     if "dense" in parts:
         results["dense"] = dense_speed(work)
     if "scene" in parts:

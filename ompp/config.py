@@ -397,24 +397,28 @@ def paper() -> TrackerConfig:
 
 
 def cpu() -> TrackerConfig:
-    """Best accuracy within a few minutes on 2 CPU cores (measured choices, see the issue
+    """Best accuracy within a few minutes on one CPU core (measured choices, see the issue
     notes): frames at most 854 px wide, direct DIS flows (on frames upscaled to at least 480
-    rows) up to 8 frames apart chained up to
-    12, the weight-free three-layer motion depth prior, 1,200 steps of 32 pairs x 512 points (larger
-    batches cost less per point on a CPU), the release's step-based schedules scaled to the
-    shorter run, and the cycle occlusion test."""
+    rows) up to 8 frames apart chained up to 12, the weight-free three-layer motion depth
+    prior, 2,400 steps of 32 pairs x 512 points (larger batches cost less per point on a
+    CPU; with the fast path 2,400 steps take the time 1,200 took before, and AJ still rose
+    from 1,200 to 2,400 on the curve of docs/fit_speed_aj_vs_time.png), the release's
+    step-based schedules scaled to the shorter run, and the cycle occlusion test."""
     return TrackerConfig(
         name="cpu",
         prep=PrepConfig(max_side=854, flow_max_gap=8, chain_max_gap=12, match_max_pairs=200,
                         sift_features=1500, depth_prior="motion", motion_epipolar_px=1.5,
                         flow_min_height=480),
-        loss=LossConfig(longterm_schedule=((0, 1.0), (240, 0.1), (480, 0.01)),
-                        longterm_outlier_step=480),
-        train=TrainConfig(iterations=1200, pairs_per_batch=32, points_per_pair=512,
-                          lr_step=800, pair_max_gap=12, curriculum_every=12,
+        loss=LossConfig(longterm_schedule=((0, 1.0), (480, 0.1), (960, 0.01)),
+                        longterm_outlier_step=960),
+        train=TrainConfig(iterations=2400, pairs_per_batch=32, points_per_pair=512,
+                          lr_step=1600, pair_max_gap=12, curriculum_every=24,
                           checkpoint_every=200),
         # constant depth gives the depth test no occluder to see; the cycle test does
         inference=InferenceConfig(occlusion="cycle"),
+        # a snapshot every 200 steps: 12 in a fit, which keeps a 32-frame recording within
+        # its 10 MiB budget (each snapshot holds every frame's depth map)
+        log=LogConfig(every=200),
     )
 
 

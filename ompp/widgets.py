@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from ompp.config import TrackerConfig, with_fields
+from ompp.config import TrackerConfig, with_fields, with_iterations
 from ompp.errors import OmppInputError
 
 # (config field, widget kind, widget options); "log" sliders take base-10 exponents
@@ -87,7 +87,12 @@ class FitControls:
         return out
 
     def config(self) -> TrackerConfig:
-        return with_fields(self.base, self.values())
+        """The base config with the widgets' values; a new number of iterations scales the
+        step schedules with it (``with_iterations``), so a short fit keeps its proportions."""
+        values = self.values()
+        n = values.pop("train.iterations", self.base.train.iterations)
+        cfg = with_fields(self.base, values)
+        return cfg if n == cfg.train.iterations else with_iterations(cfg, int(n))
 
     def run(self):
         """Run with the current settings; errors in the settings print under the controls."""

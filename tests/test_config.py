@@ -73,13 +73,13 @@ def test_with_fields_replaces_named_fields_and_checks_them():
 
 def test_with_iterations_scales_every_step_schedule():
     from ompp.config import with_iterations
-    base = preset("cpu")   # 1,200 steps: lr step 800, long-term weight drops at 240 and 480
+    base = preset("cpu")   # 2,400 steps: lr step 1,600, long-term weight drops at 480, 960
     half = with_iterations(base, 600)
     assert half.train.iterations == 600 and half.train.lr_step == 400
     assert half.loss.longterm_schedule == ((0, 1.0), (120, 0.1), (240, 0.01))
     assert half.loss.longterm_outlier_step == 240 and half.train.curriculum_every == 6
     assert half.train.points_per_pair == base.train.points_per_pair
-    assert with_iterations(base, 1200) == base
+    assert with_iterations(base, 2400) == base
     with pytest.raises(OmppInputError, match="at least 1"):
         with_iterations(base, 0)
 

@@ -22,7 +22,9 @@ def test_controls_start_at_the_base_config_and_run_with_the_widget_values():
     cfg = seen[-1]
     assert cfg.train.iterations == 100 and cfg.grids.spatial_resolutions == (6, 20)
     assert cfg.train.lr_deform == pytest.approx(1e-3)
-    assert cfg.loss == base.loss
+    from ompp.config import with_iterations
+    assert cfg.loss == with_iterations(base, 100).loss   # schedules scale with the steps
+    assert cfg.train.lr_step == with_iterations(base, 100).train.lr_step
     controls.button.click()          # the button runs the same path
     assert len(seen) == 2 and seen[-1] == cfg
 
