@@ -110,7 +110,7 @@ def bench_matches(videos, methods):
                 feats = {t: dense_sift(gray[t], prep.dense_stride)
                          for t in sorted({t for p in pairs for t in p})}
                 mt = feature_map_matches(feats, pairs, (w, h), f,
-                                         scaled_threshold(f.min_spacing_px, 480, h))
+                                         scaled_threshold(f.density_radius_px, 480, h))
             else:
                 raise SystemExit(f"unknown matcher {m}")
             sec = time.perf_counter() - t0

@@ -15,8 +15,8 @@ Each source frame is processed in turn: its chains in both directions walk the c
 flows (``chain_step``) while the direct flows of its pairs are computed on demand, a pair
 (both directions) at a time, the direction not yet needed held in memory until its source
 frame comes (at most about ``flow_max_gap``^2 / 2 fields). Where the direct flow is valid
-it wins; elsewhere a valid chain fills in; beyond ``flow_max_gap`` the chain alone gives
-the pair.
+it wins, and the chain goes on from it (``chain_restart``); elsewhere a valid chain fills
+in; beyond ``flow_max_gap`` the chain alone gives the pair.
 
 Files (in the scene folder)::
 
@@ -236,7 +236,8 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
                 if walking:
                     link = consecutive(j - d, j)
                     pos, ok = chain_step(pos, ok, link.flow, link.mask)
-                    ok &= colour_consistent(src, np.asarray(frames[j]), pos, chain_thr)
+                    ok &= colour_consistent(src, np.asarray(frames[j]), pos, chain_thr,
+                                            cfg.chain_rgb_metric)
                     if feat_i is not None:
                         ok &= feature_cosine(feat_i, feature(j), grid, pos, (w, h)) > \
                             cfg.chain_min_cos
@@ -253,6 +254,10 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
                         filled += int(take.sum())
                         consistent = pair.mask | take
                         flow = np.where(take[..., None], pos - grid, pair.flow)
+                    if walking and cfg.chain_restart and k > 1:
+                        # the chain goes on from the direct flow where that is valid
+                        pos = np.where(pair.mask[..., None], grid + pair.flow, pos)
+                        ok = ok | pair.mask
                     reliable = None if pair.reliable is None else pair.reliable & ~consistent
                 elif chaining:
                     consistent, flow, reliable = ok, pos - grid, None

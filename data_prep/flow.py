@@ -117,14 +117,21 @@ def chain_step(pos: np.ndarray, ok: np.ndarray, flow: np.ndarray, mask: np.ndarr
     return nxt, ok & link_ok & inside_
 
 
-def colour_consistent(src: np.ndarray, dst: np.ndarray, pos: np.ndarray, threshold: float
-                      ) -> np.ndarray:
-    """(H, W) bool: mean absolute RGB difference (in [0, 1]) between each source pixel and the
-    destination frame at its chained position is below ``threshold``. (H, W, 3) uint8
-    frames; the destination is interpolated in uint8 (half a level of rounding, far below
-    any useful threshold, for half the time of a float copy)."""
+def colour_consistent(src: np.ndarray, dst: np.ndarray, pos: np.ndarray, threshold: float,
+                      metric: str = "l2") -> np.ndarray:
+    """(H, W) bool: the RGB difference (colours in [0, 1]) between each source pixel and the
+    destination frame at its chained position is below ``threshold``: its L2 norm
+    (``metric="l2"``, the release) or its mean absolute channel difference ("mean-abs").
+    (H, W, 3) uint8 frames; the destination is interpolated in uint8 (half a level of
+    rounding, far below any useful threshold, for half the time of a float copy)."""
     diff = cv2.absdiff(warp_sample(dst, pos), src)
     # channels added one by one: numpy's sum over a last axis of 3 is ten times slower
+    if metric == "l2":
+        d = diff.astype(np.int32)
+        total = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2]
+        return total < (threshold * 255.0) ** 2
+    if metric != "mean-abs":
+        raise ValueError(f"expected metric 'l2' or 'mean-abs', got {metric!r}")
     total = diff[..., 0].astype(np.uint16) + diff[..., 1] + diff[..., 2]
     return total < threshold * 255.0 * 3
 

@@ -12,8 +12,14 @@ from typing import Mapping
 
 import numpy as np
 
-from data_prep.matches import Matches, thin_by_spacing
+from data_prep.matches import Matches
 from ompp.errors import OmppInputError
+
+
+RELEASE_DENSITY_PATCHES = 32.0 / 14.0
+"""The release's pixel density filter, 32 px, in its 14 px DINOv2 patches: the radius never
+drops below this many patches, so a coarse patch grid (dense SIFT on a small frame) is not
+filtered away whole."""
 
 
 def _check_map(feat: np.ndarray, name: str = "feature map") -> np.ndarray:
@@ -69,26 +75,33 @@ def background_mask(feat: np.ndarray, theta_s: float, n_s: int) -> np.ndarray:
     return (similar < n_s).reshape(h, w)
 
 
-def local_similarity(feat: np.ndarray, radius: int) -> np.ndarray:
-    """(h, w) float32: summed cosine between each patch and every patch of its
-    (2 radius + 1)^2 window, itself included; the window stops at the map's border."""
+def local_similarity(feat: np.ndarray, radius: int, window: str = "release") -> np.ndarray:
+    """(h, w) float32: summed cosine between each patch and every patch of its window,
+    itself included; the window stops at the map's border. ``window="paper"``: the
+    (2 radius + 1)^2 window centred on the patch; "release": offsets -radius .. radius - 1
+    (the release slices ``featmap[y-5:y+5, x-5:x+5]`` with exclusive ends: 10 x 10)."""
+    if window not in ("release", "paper"):
+        raise ValueError(f"expected window 'release' or 'paper', got {window!r}")
     f = normalise(feat)
     h, w, _ = f.shape
     out = np.zeros((h, w), np.float32)
+    stop = radius if window == "release" else radius + 1
     # offsets as large as the map reach no patch (and would give mismatched slices)
-    for dy in range(-min(radius, h - 1), min(radius, h - 1) + 1):
-        for dx in range(-min(radius, w - 1), min(radius, w - 1) + 1):
+    for dy in range(-min(radius, h - 1), min(stop, h)):
+        for dx in range(-min(radius, w - 1), min(stop, w)):
             ys, yd = slice(max(0, dy), h + min(0, dy)), slice(max(0, -dy), h + min(0, -dy))
             xs, xd = slice(max(0, dx), w + min(0, dx)), slice(max(0, -dx), w + min(0, -dx))
             out[yd, xd] += (f[yd, xd] * f[ys, xs]).sum(-1)
     return out
 
 
-def local_noise_mask(feat: np.ndarray, radius: int, low: float, high: float) -> np.ndarray:
-    """(h, w) bool, True where the summed local similarity lies in (``low``, ``high``): a
-    patch unlike its neighbourhood is noise, one equal to all of it is flat texture (the
-    release: an 11 x 11 window, radius 5, and (30, 100))."""
-    s = local_similarity(feat, radius)
+def local_noise_mask(feat: np.ndarray, radius: int, low: float, high: float,
+                     window: str = "release") -> np.ndarray:
+    """(h, w) bool, True where the summed local similarity (``local_similarity``) lies in
+    (``low``, ``high``): a patch unlike its neighbourhood is noise, one equal to all of it
+    is flat texture (the release: radius 5, its 10 x 10 window, and (30, 100); with at most
+    100 cells the upper bound never rejects there)."""
+    s = local_similarity(feat, radius, window)
     return (s > low) & (s < high)
 
 
@@ -105,9 +118,10 @@ def sample_mask(mask: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 def sparsity_filter(xy_a: np.ndarray, xy_b: np.ndarray, neighbours: int, radius: float,
                     rounds: int) -> np.ndarray:
-    """(N,) bool: keep a match whose ``neighbours`` nearest other matches all lie within
-    ``radius`` (per axis) of it in both frames; repeated ``rounds`` times on the survivors
-    (the release: 2 neighbours, 4 patches, twice). Isolated matches are usually wrong."""
+    """(N,) bool: keep a match whose ``neighbours`` nearest other matches all lie closer
+    than ``radius`` (Euclidean) to it in both frames; repeated ``rounds`` times on the
+    survivors (the release's ``sparse_filter``: 2 neighbours, 4 patches, twice; then once in
+    pixels with 32 px). Isolated matches are usually wrong. (N, 2) positions (x, y)."""
     xy_a, xy_b = np.asarray(xy_a, np.float64), np.asarray(xy_b, np.float64)
     if xy_a.shape != xy_b.shape or xy_a.ndim != 2 or xy_a.shape[1] != 2:
         raise OmppInputError(f"expected two (N, 2) position arrays; got {xy_a.shape} and "
@@ -118,13 +132,13 @@ def sparsity_filter(xy_a: np.ndarray, xy_b: np.ndarray, neighbours: int, radius:
         if len(idx) <= neighbours:
             keep[:] = False
             break
-        a, b = xy_a[idx], xy_b[idx]
-        d = np.linalg.norm(a[:, None] - a[None], axis=-1)
-        np.fill_diagonal(d, np.inf)
-        near = np.argsort(d, axis=1)[:, :neighbours]
-        ok_a = (np.abs(a[near] - a[:, None]) <= radius).all(axis=(1, 2))
-        ok_b = (np.abs(b[near] - b[:, None]) <= radius).all(axis=(1, 2))
-        keep[idx[~(ok_a & ok_b)]] = False
+        ok = np.ones(len(idx), bool)
+        for pts in (xy_a[idx], xy_b[idx]):
+            d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+            np.fill_diagonal(d, np.inf)
+            near = np.partition(d, neighbours - 1, axis=1)[:, :neighbours]
+            ok &= (near < radius).all(axis=1)
+        keep[idx[~ok]] = False
     return keep
 
 
@@ -142,12 +156,13 @@ def distinctive_mask(feat: np.ndarray, cfg) -> np.ndarray:
     depends on the frame alone, so a frame in many pairs needs it once."""
     keep = background_mask(feat, cfg.background_theta, cfg.background_max_similar)
     if cfg.local_radius > 0:
-        keep &= local_noise_mask(feat, cfg.local_radius, cfg.local_low, cfg.local_high)
+        keep &= local_noise_mask(feat, cfg.local_radius, cfg.local_low, cfg.local_high,
+                                 cfg.local_window)
     return keep
 
 
 def filter_stages(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int, int],
-                  cfg, spacing_px: float, valid_a: np.ndarray | None = None,
+                  cfg, density_px: float, valid_a: np.ndarray | None = None,
                   valid_b: np.ndarray | None = None, distinct_a: np.ndarray | None = None,
                   distinct_b: np.ndarray | None = None
                   ) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -155,7 +170,8 @@ def filter_stages(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int,
     stage: ``mutual max`` (mutual nearest patches above ``cfg.mutual_min_cos``),
     ``background + local noise`` in both frames (``distinctive_mask``, computed here unless
     given as ``distinct_a`` / ``distinct_b``), ``sparsity``, ``validity`` (the (H, W) masks
-    of the frames, when given) and ``spacing`` (thinning to ``spacing_px``).
+    of the frames, when given) and ``density`` (the sparsity filter once more, in pixels: a
+    match stays when its nearest matches lie within ``density_px``; 0 skips it).
 
     ``cfg`` is a ``MatchFilterConfig``; ``frame_size`` is (W, H) in pixels. Returns
     (stage name, matches (N, 4) float32 (x_a, y_a, x_b, y_b) in pixels, cosines (N,))."""
@@ -187,24 +203,28 @@ def filter_stages(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int,
         keep &= sample_mask(valid_b, xy[:, 2:])
     xy, cos = xy[keep], cos[keep]
     out.append(("validity", xy, cos))
-    idx = thin_by_spacing(xy, cos, spacing_px)
-    out.append(("spacing", xy[idx], cos[idx]))
+    if density_px > 0:
+        patch_px = max(frame_size[0] / size_a[0], frame_size[1] / size_a[1])
+        radius = max(density_px, RELEASE_DENSITY_PATCHES * patch_px)
+        keep = sparsity_filter(xy[:, :2], xy[:, 2:], cfg.sparsity_neighbours, radius, 1)
+        xy, cos = xy[keep], cos[keep]
+    out.append(("density", xy, cos))
     return out
 
 
 def filtered_matches(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int, int],
-                     cfg, spacing_px: float, valid_a: np.ndarray | None = None,
+                     cfg, density_px: float, valid_a: np.ndarray | None = None,
                      valid_b: np.ndarray | None = None, distinct_a: np.ndarray | None = None,
                      distinct_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The matches that pass every stage of ``filter_stages``: (N, 4) float32 (x_a, y_a,
     x_b, y_b) in pixels and their cosines (N,)."""
-    _, xy, cos = filter_stages(feat_a, feat_b, frame_size, cfg, spacing_px, valid_a, valid_b,
+    _, xy, cos = filter_stages(feat_a, feat_b, frame_size, cfg, density_px, valid_a, valid_b,
                                distinct_a, distinct_b)[-1]
     return xy, cos
 
 
 def feature_map_matches(feats: Mapping[int, np.ndarray], pairs: list[tuple[int, int]],
-                        frame_size: tuple[int, int], cfg, spacing_px: float,
+                        frame_size: tuple[int, int], cfg, density_px: float,
                         valid: Mapping[int, np.ndarray] | None = None) -> Matches:
     """``filtered_matches`` for every frame pair, from one feature map per frame (DINOv2 or
     a dense descriptor), with each frame's distinctive-patch mask computed once; ``valid``
@@ -212,7 +232,7 @@ def feature_map_matches(feats: Mapping[int, np.ndarray], pairs: list[tuple[int, 
     distinct = {f: distinctive_mask(feats[f], cfg) for f in sorted({f for p in pairs for f in p})}
     per_pair, scores = [], []
     for i, j in pairs:
-        xy, sc = filtered_matches(feats[i], feats[j], frame_size, cfg, spacing_px,
+        xy, sc = filtered_matches(feats[i], feats[j], frame_size, cfg, density_px,
                                   valid_a=None if valid is None else valid[i],
                                   valid_b=None if valid is None else valid[j],
                                   distinct_a=distinct[i], distinct_b=distinct[j])

@@ -235,6 +235,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
                                    "flow_weights", "raft_variant", "raft_iterations",
                                    "reliable_max_gap", "reliable_single_px",
                                    "reliable_double_px", "chain_max_gap", "chain_rgb_threshold",
+                                   "chain_rgb_metric", "chain_restart",
                                    "pool_points", "pool_seed") + feat_key + (
         fields("chain_min_cos") if feat_key else [])
 
@@ -325,9 +326,9 @@ def match_masks(scene: Scene, cfg: PrepConfig, frames_used) -> dict[int, np.ndar
 
 
 def feature_filters(cfg: PrepConfig, height: int):
-    """The filter settings of a feature-map matcher and their spacing in pixels."""
+    """The filter settings of a feature-map matcher and their density radius in pixels."""
     filters = cfg.dino_filters if cfg.matches == "dinov2" else cfg.dense_filters
-    return filters, scaled_threshold(filters.min_spacing_px, cfg.reference_height, height)
+    return filters, scaled_threshold(filters.density_radius_px, cfg.reference_height, height)
 
 
 def match_stages(scene: Scene, cfg: PrepConfig, i: int, j: int
@@ -341,9 +342,9 @@ def match_stages(scene: Scene, cfg: PrepConfig, i: int, j: int
     if fa is None or fb is None:
         return None
     masks = match_masks(scene, cfg, (i, j))
-    filters, spacing = feature_filters(cfg, scene.size[1])
+    filters, density = feature_filters(cfg, scene.size[1])
     return filter_stages(fa.astype(np.float32), fb.astype(np.float32), scene.size, filters,
-                         spacing, None if masks is None else masks[i],
+                         density, None if masks is None else masks[i],
                          None if masks is None else masks[j])
 
 
@@ -366,9 +367,9 @@ def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
                 m = m.filtered(lambda k, xy: sample_mask(masks[m.pairs[k][0]], xy[:, :2])
                                & sample_mask(masks[m.pairs[k][1]], xy[:, 2:]))
         else:
-            filters, spacing = feature_filters(cfg, h)
+            filters, density = feature_filters(cfg, h)
             feats = {f: scene.features(f).astype(np.float32) for f in used}
-            m = feature_map_matches(feats, pairs, (w, h), filters, spacing, valid=masks)
+            m = feature_map_matches(feats, pairs, (w, h), filters, density, valid=masks)
     else:
         raise ValueError(f"unknown matcher {cfg.matches!r}")
     m.save(root / "matches.npz")

@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields
+from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields, with_iterations
 from ompp.errors import OmppInputError
 
 OMP_SPIN_COUNT = "30000"
@@ -39,6 +39,9 @@ def build_config(args):
                       depth_weights=args.depth_weights, matches=args.matches,
                       dino_weights=args.dino_weights)
     cfg = with_seed(cfg, args.seed)
+    if getattr(args, "iterations", None) is not None:
+        cfg = with_iterations(cfg, args.iterations)
+        log(f"[config] {args.iterations} steps, schedules scaled")
     if getattr(args, "set", None):
         cfg = with_fields(cfg, parse_settings(args.set))
         log(f"[config] {', '.join(args.set)}")
@@ -222,7 +225,7 @@ def cmd_eval(args) -> int:
     from ompp.evaluate import evaluate_video, format_table, list_videos
     from ompp.jobs import PrefixLog, Task, run_tasks
     cfg = build_config(args)
-    videos = list_videos(args.dataset)
+    videos = list_videos(args.dataset, args.truth)
     if args.videos:
         names = set(args.videos.split(","))
         videos = [v for v in videos if v.name in names]
@@ -234,14 +237,16 @@ def cmd_eval(args) -> int:
     tasks = [Task(v.name, evaluate_video, (v, cfg, args.mode, work / v.name),
                   dict(device=device, log=PrefixLog(v.name) if parallel else log,
                        baseline=not args.no_baseline,
-                       occlusion_variants=tuple(args.also_occlusion))) for v in videos]
+                       occlusion_variants=tuple(args.also_occlusion),
+                       truth=args.truth)) for v in videos]
     # serial runs keep the process's threads (--threads); workers take one each by default
     outcomes = run_tasks(tasks, jobs=args.jobs, threads=(args.threads or 1) if parallel
                          else None, ray_address=args.ray, log=log)
     results = {o.name: o.value for o in outcomes if o.ok}
     for name, r in results.items():
         m = r["ompp"]
-        log(f"[eval] {name}: AJ {m['AJ']:.1f} delta_avg {m['delta_avg']:.1f} OA {m['OA']:.1f}")
+        log(f"[eval] {name}: " + " ".join(f"{k} {m[k]:.1f}" for k in
+                                          ("AJ", "delta_avg", "OA", "delta_seg") if k in m))
     failed = [o for o in outcomes if not o.ok]
     log(f"\nmode {args.mode}, preset {cfg.name}, ablation {args.ablation}, seed {cfg.train.seed}")
     if results:
@@ -265,6 +270,9 @@ def parser() -> argparse.ArgumentParser:
                         "(repeatable; names and types are checked)")
         sp.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (with --jobs or --ray: per video, default 1)")
+        sp.add_argument("--iterations", type=int, default=None, metavar="N",
+                        help="fit N steps with the preset's step schedules scaled to match "
+                        "(learning-rate steps, long-term weights, curriculum)")
         g = sp.add_argument_group("learned priors (local weights only; default: the preset's "
                                   "weight-free inputs)")
         g.add_argument("--flow", default=None, choices=["dis", "raft"])
@@ -302,13 +310,16 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--overlay", default=None, help="also write an mp4 of the tracks")
     t.add_argument("--rrd", default=None, metavar="PATH", help="also write a Rerun recording")
     common(t)
-    e = sub.add_parser("eval", help="score on a TAP-Vid-style dataset folder")
+    e = sub.add_parser("eval", help="score on a TAP-Vid-style or BADJA-style dataset folder")
     e.add_argument("dataset")
     e.add_argument("--mode", default="strided", choices=["strided", "first"])
     e.add_argument("--work", default=None)
     e.add_argument("--videos", default=None, help="comma-separated subset of video names")
     e.add_argument("--ablation", default="full", choices=ABLATIONS)
     e.add_argument("--no-baseline", action="store_true", help="skip the chained-flow rows")
+    e.add_argument("--truth", default=None, metavar="DIR",
+                   help="score each video's first frames against the annotations of the "
+                   "clip of the same name in DIR (e.g. davis_full against tapvid_davis_32f)")
     e.add_argument("--also-occlusion", nargs="*", default=[], metavar="TEST",
                    choices=["depth", "cycle", "depth+cycle", "none"],
                    help="also score these occlusion tests on the same fits")

@@ -28,8 +28,10 @@ class MatchFilterConfig:
     background_max_similar: int = 100
     """N_s: ... and a patch with this many similar ones or more is background."""
     local_radius: int = 5
-    """The local noise filter sums cosines over a (2 r + 1)^2 window (release 11 x 11);
-    0 turns the filter off."""
+    """The local noise filter sums cosines over a window of this radius (0 turns it off)..."""
+    local_window: Literal["release", "paper"] = "release"
+    """... "release": offsets -r .. r-1 (10 x 10 for r = 5, the release's slice with
+    exclusive ends); "paper": the centred (2 r + 1)^2 window (11 x 11)."""
     local_low: float = 30.0
     """theta_l: summed local similarity must exceed this (noise below) ..."""
     local_high: float = 100.0
@@ -37,11 +39,13 @@ class MatchFilterConfig:
     sparsity_neighbours: int = 2
     """A match is kept only if this many nearest other matches ..."""
     sparsity_radius: float = 4.0
-    """... lie within this many patches per axis in both frames ..."""
+    """... lie closer than this many patches (Euclidean) in both frames ..."""
     sparsity_rounds: int = 2
     """... applied this many times."""
-    min_spacing_px: float = 32.0
-    """Surviving matches are thinned to this spacing (pixels at ``reference_height``)."""
+    density_radius_px: float = 32.0
+    """Last, the sparsity filter once more in pixels (at ``reference_height``): a match stays
+    when its ``sparsity_neighbours`` nearest matches lie within this distance in both frames
+    (release ``sparse_filter(mindist=32)``; it removes isolated matches, it does not thin)."""
 
 
 @dataclass(frozen=True)
@@ -72,8 +76,14 @@ class PrepConfig:
     the pixels where a direct flow failed its check and give the gaps beyond
     ``flow_max_gap``; the direct flow wins where it is valid."""
     chain_rgb_threshold: float = 0.3
-    """A chain stops at the first frame whose colour differs from the source pixel's by more
-    than this (mean absolute RGB difference in [0, 1])."""
+    """A chained correspondence is dropped where its colour differs from the source pixel's
+    by more than this (``chain_rgb_metric`` of the RGB difference, colours in [0, 1])."""
+    chain_rgb_metric: Literal["l2", "mean-abs"] = "l2"
+    """"l2" (release): the L2 norm of the RGB difference; "mean-abs": the mean absolute
+    channel difference (ompp before issue 11, three times looser for a grey shift)."""
+    chain_restart: bool = True
+    """True (release): at every gap the chain restarts from the direct flow wherever that is
+    valid, so it survives a failed link. False: a chain ends at its first failed link."""
     cycle_threshold_px: float = 3.0
     """Forward-backward error below which a flow vector is kept, at ``reference_height``."""
     appearance_min_gap: int = 3
@@ -166,9 +176,9 @@ class PrepConfig:
     while dense SIFT descriptors of neighbouring cells are nearly orthogonal (summed local
     cosine about 1 on fine texture), so every match failed it."""
     match_min_spacing_px: float = 4.0
-    """Matches of one pair closer than this (in the first frame, at ``reference_height``) are
-    thinned to the best one. The release thins DINOv2 matches to 32 px; for SIFT that cost
-    blackswan 13 AJ points (53.2 -> 40.4), so the weight-free default keeps them dense."""
+    """SIFT / ORB matches of one pair closer than this (in the first frame, at
+    ``reference_height``) are thinned to the best one (duplicates of one keypoint). Thinning
+    SIFT matches to 32 px cost blackswan 13 AJ points (53.2 -> 40.4)."""
 
 
 @dataclass(frozen=True)
@@ -244,6 +254,12 @@ class DepthConfig:
     """Maps are stored at this fraction of the working image resolution (release 0.3)."""
     optimise: bool = True
     """Whether the depth maps are optimised (False freezes them at the prior)."""
+    values: Literal["log", "linear"] = "log"
+    """What is optimised: log-depth (ompp; depth stays positive, and a step changes depth
+    in proportion to it) or linear depth (the release)."""
+    sampling: Literal["bilinear", "nearest"] = "bilinear"
+    """Maps area-downsampled from the prior and read bilinearly (ompp), or
+    nearest-neighbour resized and read (the release)."""
 
 
 @dataclass(frozen=True)
@@ -264,6 +280,26 @@ class LossConfig:
     """From this step on, long-term matches with error above factor x median are dropped."""
     longterm_outlier_factor: float = 2.0
     """Factor of the median error above which a long-term match is an outlier."""
+    mask_invalid: bool = True
+    """As the release: predictions nearer the camera plane than ``min_depth`` (|z|, behind
+    the camera included) or projected outside the frame by more than ``mask_padding_px``
+    leave the pixel term (and, at the camera plane, the depth term); the bounded
+    ``outlier`` term pulls them back.
+    False: every prediction counts (z clamped at 1e-6), as before; one point behind the
+    camera then gives a ~1e8 px term that swamps the batch."""
+    min_depth: float = 1e-2
+    """|z| below which a prediction is masked (release 1e-2), camera depth units."""
+    mask_padding_px: float = 0.0
+    """Pixels past the frame edge a prediction may land and still count (release 0)."""
+    w_outlier: float = 1.0
+    """Weight of the outlier term: for masked predictions, the L1 distance in camera space
+    between the predicted point and the target lifted with its (detached) optimised depth,
+    times focal / target depth (about pixels near the target, but no division by the
+    prediction's own z, so it stays bounded). The release computes but does not use one."""
+    separate_means: bool = True
+    """As the release: the flow and long-term terms are averaged over their own
+    correspondences, then weighted (``longterm_schedule``). False: one weighted mean over
+    the pooled batch, where the long-term share follows how many matches a batch drew."""
     hard_weight_max: float = 0.0
     """0: plain L1 (the paper). Above 0, each correspondence is weighted by its own error over
     the batch's median error, clipped to [1 / hard_weight_max, hard_weight_max]: a minority
@@ -280,8 +316,25 @@ class TrainConfig:
     """Frame pairs per step."""
     points_per_pair: int = 1024
     """Correspondences per frame pair."""
+    batch_layout: Literal["stacked", "split"] = "stacked"
+    """"stacked" (release): ``pairs_per_batch`` flow pairs x ``points_per_pair``, plus
+    ``longterm_pairs`` long-term pairs x b points, b the smallest match count of any
+    long-term pair (at least ``longterm_min_points``). "split": one budget of
+    ``pairs_per_batch`` pairs, ``longterm_fraction`` of them long-term, each of up to
+    ``points_per_pair`` matches (ompp before issue 11)."""
+    longterm_pairs: int = 96
+    """Long-term pairs per step in the "stacked" layout (release 96)."""
+    longterm_min_points: int = 4
+    """Smallest b of the "stacked" layout (release 4)."""
+    longterm_max_points: int = 1024
+    """Largest b of the "stacked" layout. The release has no cap, but its filtered DINOv2
+    matches number tens per pair; SIFT gives hundreds (blackswan: at least 304 per pair),
+    which would make the long-term batch as large as the flow batch."""
     longterm_fraction: float = 0.5
-    """Fraction of the pairs that come from long-term matches (when there are any)."""
+    """"split" layout: fraction of the pairs that come from long-term matches."""
+    sample_replace: bool = False
+    """False (release): a pair's points are drawn without replacement, with probability
+    proportional to 1 / sqrt(count + 1). True: with replacement (13-43% duplicates)."""
     lr_deform: float = 3e-3
     """Adam learning rate of the deformation network and its grids."""
     lr_depth: float = 5e-3
@@ -306,8 +359,6 @@ class TrainConfig:
     """... and grows by this many frames ..."""
     curriculum_every: int = 100
     """... every this many steps."""
-    eps_d: float = 0.04
-    """Depth-test threshold during training (normalised scene units)."""
     seed: int = 1234
     """Random seed of initialisation and sampling."""
     checkpoint_every: int = 500
@@ -324,7 +375,8 @@ class InferenceConfig:
     """How visibility is decided besides leaving the image: the paper's depth test, the
     weight-free cycle test, both (occluded if either says so), or none."""
     eps_d: float = 0.02
-    """Depth-test threshold at evaluation (normalised scene units)."""
+    """Depth-test threshold at evaluation, in camera depth units (those of the depth maps:
+    metres for a metric prior), as the release (0.02)."""
     cycle_threshold_px: float = 8.0
     """Cycle test: occluded when the round trip misses the query by more than this, at
     ``reference_height``."""
@@ -400,8 +452,9 @@ def cpu() -> TrackerConfig:
     """Best accuracy within a few minutes on one CPU core (measured choices, see the issue
     notes): frames at most 854 px wide, direct DIS flows (on frames upscaled to at least 480
     rows) up to 8 frames apart chained up to 12, the weight-free three-layer motion depth
-    prior, 2,400 steps of 32 pairs x 512 points (larger batches cost less per point on a
-    CPU; with the fast path 2,400 steps take the time 1,200 took before, and AJ still rose
+    prior, 2,400 steps of 24 flow pairs x 512 points plus 24 long-term pairs of at most
+    128 matches (about the 16k correspondences of 32 pairs x 512 before; larger batches
+    cost less per point on a CPU; with the fast path 2,400 steps take the time 1,200 took before, and AJ still rose
     from 1,200 to 2,400 on the curve of docs/fit_speed_aj_vs_time.png), the release's
     step-based schedules scaled to the shorter run, and the cycle occlusion test."""
     return TrackerConfig(
@@ -411,7 +464,8 @@ def cpu() -> TrackerConfig:
                         flow_min_height=480),
         loss=LossConfig(longterm_schedule=((0, 1.0), (480, 0.1), (960, 0.01)),
                         longterm_outlier_step=960),
-        train=TrainConfig(iterations=2400, pairs_per_batch=32, points_per_pair=512,
+        train=TrainConfig(iterations=2400, pairs_per_batch=24, points_per_pair=512,
+                          longterm_pairs=24, longterm_max_points=128,
                           lr_step=1600, pair_max_gap=12, curriculum_every=24,
                           checkpoint_every=200),
         # constant depth gives the depth test no occluder to see; the cycle test does
@@ -431,7 +485,7 @@ def tiny() -> TrackerConfig:
                                  sift_features=300, match_max_pairs=20, flow_min_height=0),
         grids=dataclasses.replace(base.grids, spatial_resolutions=(8, 24)),
         train=dataclasses.replace(base.train, iterations=60, pairs_per_batch=8,
-                                  points_per_pair=64, checkpoint_every=0, lr_step=1000,
+                                  longterm_pairs=8, points_per_pair=64, checkpoint_every=0, lr_step=1000,
                                   curriculum_every=10),
     )
 
@@ -462,10 +516,26 @@ def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
                  depth=r(cfg.depth, optimise=False),
                  loss=r(cfg.loss, w_depth=0.0, w_depth_prior=0.0, w_depth_grad=0.0))
     if ablation == "no-longterm":
-        return r(cfg, prep=r(cfg.prep, matches="none"), train=r(cfg.train, longterm_fraction=0.0))
+        return r(cfg, prep=r(cfg.prep, matches="none"), train=r(cfg.train, longterm_fraction=0.0,
+                                                             longterm_pairs=0))
     if ablation == "no-cadex":
         return r(cfg, deform=r(cfg.deform, block="affine"))
     return cfg
+
+
+def occlusion_fallback(cfg: TrackerConfig) -> tuple[TrackerConfig, str | None]:
+    """Under a constant depth prior (the ``paper`` preset without depth weights) every
+    surface starts at one depth, so the depth test finds no occluder and calls every point
+    visible. Such a config gets the cycle test instead; returns it and a one-line note (None
+    when nothing changed)."""
+    occ = cfg.inference.occlusion
+    if cfg.prep.depth_prior != "constant" or "depth" not in occ:
+        return cfg, None
+    new = dataclasses.replace(cfg, inference=dataclasses.replace(cfg.inference,
+                                                                 occlusion="cycle"))
+    return new, (f"[config] a constant depth prior gives the {occ!r} occlusion test no "
+                 "occluders: using the cycle test (give depth weights, e.g. --depth-weights, "
+                 "for the paper's depth test)")
 
 
 def with_iterations(cfg: TrackerConfig, iterations: int) -> TrackerConfig:

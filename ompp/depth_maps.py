@@ -6,53 +6,68 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ompp.sampling_ops import sample_frames
+from ompp.sampling_ops import sample_frames, sample_frames_nearest
+
+MIN_LINEAR_DEPTH = 1e-4
+"""Linear maps are read clamped at this depth: a step may push a value through zero."""
 
 
-def downsample(depth: Tensor, scale: float) -> Tensor:
-    """(T, H, W) -> (T, h, w) with h = round(H * scale) (at least 2), area-averaged."""
+def downsample(depth: Tensor, scale: float, mode: str = "area") -> Tensor:
+    """(T, H, W) -> (T, h, w) with h = round(H * scale) (at least 2), area-averaged or
+    (``mode="nearest"``) nearest-neighbour."""
     n, h, w = depth.shape
     size = (max(2, round(h * scale)), max(2, round(w * scale)))
-    return F.interpolate(depth[:, None], size=size, mode="area")[:, 0]
+    return F.interpolate(depth[:, None], size=size, mode=mode)[:, 0]
 
 
 class DepthMaps(nn.Module):
-    """Depth of every frame, stored as log-depth at ``scale`` of the frame resolution.
+    """Depth of every frame at ``scale`` of the frame resolution, stored as log-depth or as
+    depth (``values``) and read bilinearly or at the nearest map pixel (``sampling``).
 
     Positions are pixels (x, y) of the full ``width`` x ``height`` frame.
     """
 
-    def __init__(self, prior: Tensor, scale: float, optimise: bool = True):
+    def __init__(self, prior: Tensor, scale: float, optimise: bool = True,
+                 values: str = "log", sampling: str = "bilinear"):
         super().__init__()
         if prior.ndim != 3 or not bool((prior > 0).all()):
             raise ValueError(f"expected a positive (T, H, W) depth prior, got {tuple(prior.shape)}")
+        if values not in ("log", "linear") or sampling not in ("bilinear", "nearest"):
+            raise ValueError(f"expected values 'log'|'linear' and sampling 'bilinear'|'nearest',"
+                             f" got {values!r}, {sampling!r}")
         self.height, self.width = prior.shape[1:]
-        low = downsample(prior.float(), scale)
-        self.register_buffer("prior_log", low.log())
-        self.log_depth = nn.Parameter(low.log().clone(), requires_grad=optimise)
+        self.values, self.sampling = values, sampling
+        low = downsample(prior.float(), scale, "area" if sampling == "bilinear" else "nearest")
+        stored = low.log() if values == "log" else low
+        self.register_buffer("prior_maps", stored.clone())
+        self.maps = nn.Parameter(stored.clone(), requires_grad=optimise)
 
     @property
     def step_px(self) -> tuple[float, float]:
         """One map pixel in frame pixels (x, y): the finite-difference step."""
-        h, w = self.log_depth.shape[1:]
+        h, w = self.maps.shape[1:]
         return (self.width - 1) / max(w - 1, 1), (self.height - 1) / max(h - 1, 1)
+
+    def _read(self, maps: Tensor, t: Tensor, xy: Tensor) -> Tensor:
+        read = sample_frames if self.sampling == "bilinear" else sample_frames_nearest
+        v = read(maps, t, xy, self.width, self.height)
+        return v.exp() if self.values == "log" else v.clamp(min=MIN_LINEAR_DEPTH)
 
     def sample(self, t: Tensor, xy: Tensor) -> Tensor:
         """Optimised depth at (N,) frames and (N, 2) pixels. Returns (N,)."""
-        return sample_frames(self.log_depth, t, xy, self.width, self.height).exp()
+        return self._read(self.maps, t, xy)
 
     def sample_prior(self, t: Tensor, xy: Tensor) -> Tensor:
-        return sample_frames(self.prior_log, t, xy, self.width, self.height).exp()
+        return self._read(self.prior_maps, t, xy)
 
     def sample_many(self, points: list[tuple[Tensor, Tensor]], prior: bool = False
                     ) -> list[Tensor]:
         """``sample`` (or ``sample_prior``) of several sets of (N_k,) frames and (N_k, 2)
         pixels in one lookup: its backward fills and scatters into the maps once, not once
         per set. Returns one (N_k,) tensor per set."""
-        maps = self.prior_log if prior else self.log_depth
         t = torch.cat([p[0] for p in points])
         xy = torch.cat([p[1] for p in points])
-        d = sample_frames(maps, t, xy, self.width, self.height).exp()
+        d = self._read(self.prior_maps if prior else self.maps, t, xy)
         return list(d.split([len(p[0]) for p in points]))
 
     def neighbour_offsets(self, xy: Tensor) -> tuple[Tensor, Tensor]:
@@ -70,5 +85,6 @@ class DepthMaps(nn.Module):
         return torch.stack([dx, dy], dim=1)
 
     def full(self) -> Tensor:
-        """All optimised maps at storage resolution, (T, h, w)."""
-        return self.log_depth.exp()
+        """All optimised maps at storage resolution as depth, (T, h, w)."""
+        m = self.maps
+        return m.exp() if self.values == "log" else m.clamp(min=MIN_LINEAR_DEPTH)

@@ -2,7 +2,10 @@
 
 A dataset folder holds one folder per video with ``frames/`` and ``annotations.npz``
 (``points`` (N, T, 2) x, y in frame pixels; ``occluded`` (N, T); ``height``, ``width``), the
-layout of ``../shared/data/tapvid_davis_32f``.
+layout of ``../shared/data/tapvid_davis_32f``, or ``badja.npz`` (joint tracks of long
+videos, ``ompp.badja``, ``../shared/data/badja_dev``). Longer videos without tracks of
+their own are scored on their first frames against another folder's annotations of the
+same clips (``truth``, e.g. ``davis_full`` against ``tapvid_davis_32f``).
 """
 
 from __future__ import annotations
@@ -17,10 +20,12 @@ from typing import Callable
 import numpy as np
 
 from data_prep.video import read_video
+from ompp.badja import is_joint_video, joint_queries, joint_scores, load_joint_video
 from ompp.baseline import chain_flow
 from ompp.config import TrackerConfig
 from ompp.errors import OmppInputError
-from ompp.metrics import first_queries, strided_queries, tapvid_metrics, temporal_coherence
+from ompp.metrics import (first_queries, reappearance_mask, strided_queries, tapvid_metrics,
+                          temporal_coherence)
 from ompp.pipeline import run_tracker, track_input
 
 DATA_ENV = "OMPP_DATA"
@@ -44,25 +49,40 @@ class Annotated:
     height: int
 
 
-def load_annotated(folder: str | Path) -> Annotated:
+def load_annotated(folder: str | Path, truth: str | Path | None = None) -> Annotated:
+    """The video in ``folder`` with its ``annotations.npz``, or (``truth``) with the
+    annotations of the clip of the same name in the folder ``truth``: a longer video scored
+    on the annotated first frames (``../shared/data/davis_full`` against
+    ``tapvid_davis_32f``)."""
     folder = Path(folder)
-    ann = folder / "annotations.npz"
+    ann = (Path(truth) / folder.name if truth is not None else folder) / "annotations.npz"
     if not ann.exists() or not (folder / "frames").is_dir():
         raise OmppInputError(f"{str(folder)!r} is not an annotated video: expected frames/ and "
-                             "annotations.npz")
+                             f"{str(ann)!r}")
     with np.load(ann) as z:
         return Annotated(folder.name, folder / "frames", z["points"].astype(np.float64),
                          z["occluded"].astype(bool), int(z["width"]), int(z["height"]))
 
 
-def list_videos(dataset: str | Path) -> list[Path]:
+def list_videos(dataset: str | Path, truth: str | Path | None = None) -> list[Path]:
+    """The video folders of ``dataset``: those with ``annotations.npz`` or ``badja.npz``,
+    or (``truth``) those with frames whose name has annotations in ``truth``."""
     d = Path(dataset)
     if not d.is_dir():
         raise OmppInputError(f"dataset folder {str(d)!r} does not exist")
-    vids = sorted(p for p in d.iterdir() if (p / "annotations.npz").exists())
+    if truth is not None and not Path(truth).is_dir():
+        raise OmppInputError(f"truth folder {str(truth)!r} does not exist")
+
+    def scored(p: Path) -> bool:
+        if truth is not None:
+            return (p / "frames").is_dir() and (Path(truth) / p.name / "annotations.npz").exists()
+        return (p / "annotations.npz").exists() or is_joint_video(p)
+
+    vids = sorted(p for p in d.iterdir() if scored(p))
     if not vids:
         raise OmppInputError(f"dataset folder {str(d)!r} holds no video folder with "
-                             "annotations.npz")
+                             + ("annotations in the truth folder" if truth is not None else
+                                "annotations.npz or badja.npz"))
     return vids
 
 
@@ -75,22 +95,60 @@ def sample_queries(video: Annotated, mode: str):
 
 
 def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> dict:
+    """TAP-Vid metrics and TC of one video, plus ``AJ_reid``: AJ on the frames beyond a
+    ground-truth occlusion (``reappearance_mask``; NaN where no point comes back)."""
     m = tapvid_metrics(q, gt, gt_occ, tracks, occ, mode, video.width, video.height)
     m["TC"] = temporal_coherence(gt, gt_occ, tracks, video.width, video.height)
+    back = reappearance_mask(q[:, 0], gt_occ)
+    m["n_reid"] = float((back & ~gt_occ).sum())
+    m["AJ_reid"] = (tapvid_metrics(q, gt, gt_occ, tracks, occ, mode, video.width,
+                                   video.height, subset=back)["AJ"]
+                    if m["n_reid"] else float("nan"))
     return m
+
+
+def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path,
+                    device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
+                    recorder=None, scene_dir: str | Path | None = None) -> dict[str, dict]:
+    """Rows {"ompp", "chained-flow"} of delta_seg and delta_avg for one BADJA-style clip
+    (``ompp.badja``)."""
+    video = load_joint_video(folder)
+    q, joints = joint_queries(video)
+    res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log,
+                      recorder=recorder, scene_dir=scene_dir)
+    rows = {"ompp": joint_scores(video, q, joints, res.tracks)}
+    rows["ompp"]["seconds"] = res.seconds["total"]
+    if baseline:
+        t0 = time.perf_counter()
+        bt, _ = chain_flow(read_video(video.frames_dir), q)
+        rows["chained-flow"] = joint_scores(video, q, joints, bt)
+        rows["chained-flow"]["seconds"] = time.perf_counter() - t0
+    return rows
 
 
 def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: str | Path,
                    device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
                    occlusion_variants: tuple[str, ...] = (), recorder=None,
-                   scene_dir: str | Path | None = None) -> dict[str, dict]:
+                   scene_dir: str | Path | None = None, truth: str | Path | None = None
+                   ) -> dict[str, dict]:
     """Rows {"ompp": metrics, "chained-flow": metrics} for one annotated video, plus a row
     "ompp/occ=NAME" per other occlusion test, scored on the same fitted model. ``recorder``
-    and ``scene_dir`` go to ``run_tracker``."""
-    video = load_annotated(folder)
+    and ``scene_dir`` go to ``run_tracker``. A BADJA-style folder is scored by
+    ``evaluate_joints``. With ``truth`` the whole video in ``folder`` is fitted and its
+    first frames are scored against the annotations of the same clip in ``truth``."""
+    if truth is None and is_joint_video(folder):
+        return evaluate_joints(folder, cfg, work_dir, device, log, baseline, recorder,
+                               scene_dir)
+    video = load_annotated(folder, truth)
     q, gt, gt_occ = sample_queries(video, mode)
     res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log,
                       recorder=recorder, scene_dir=scene_dir)
+    n_ann = gt.shape[1]
+    if res.tracks.shape[1] < n_ann:
+        raise OmppInputError(f"{video.name}: {res.tracks.shape[1]} frames, but the "
+                             f"annotations cover {n_ann}")
+    res = dataclasses.replace(res, tracks=res.tracks[:, :n_ann],
+                              occluded=res.occluded[:, :n_ann])
     rows = {"ompp": score(video, q, gt, gt_occ, res.tracks, res.occluded, mode)}
     rows["ompp"]["seconds"] = res.seconds["total"]
     rows["ompp"].update({f"{k}_seconds": v for k, v in res.seconds.items() if k != "total"})
@@ -98,31 +156,45 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
         t0 = time.perf_counter()
         tracks, occluded, _ = track_input(res.fit.model, res.scene, q,
                                        dataclasses.replace(cfg.inference, occlusion=occ))
+        tracks, occluded = tracks[:, :n_ann], occluded[:, :n_ann]
         rows[f"ompp/occ={occ}"] = score(video, q, gt, gt_occ, tracks, occluded, mode)
         rows[f"ompp/occ={occ}"]["seconds"] = time.perf_counter() - t0
     if baseline:
         t0 = time.perf_counter()
-        bt, bo = chain_flow(read_video(video.frames_dir), q)
+        # a chain to a frame uses only the frames up to it: the annotated ones suffice
+        bt, bo = chain_flow(read_video(video.frames_dir)[:n_ann], q)
         rows["chained-flow"] = score(video, q, gt, gt_occ, bt, bo, mode)
         rows["chained-flow"]["seconds"] = time.perf_counter() - t0
     return rows
 
 
-COLUMNS = ("AJ", "delta_avg", "OA", "TC", "seconds")
+COLUMNS = ("AJ", "delta_avg", "OA", "TC", "AJ_reid", "delta_seg", "seconds")
+"""Table columns, those that some row has: TAP-Vid folders give AJ ... AJ_reid (AJ on
+points back from an occlusion), BADJA folders delta_seg and delta_avg."""
 
 
 def format_table(results: dict[str, dict[str, dict]]) -> str:
-    """results[video][method] = metrics -> a text table with per-video rows and the mean."""
+    """results[video][method] = metrics -> a text table with per-video rows and the mean
+    (over the videos that have a value: AJ_reid is missing where no point comes back)."""
     methods = sorted({m for r in results.values() for m in r})
-    lines = [f"{'video':<16}{'method':<14}" + "".join(f"{c:>10}" for c in COLUMNS)]
+    cols = [c for c in COLUMNS if any(c in x for r in results.values() for x in r.values())]
+
+    def cell(v) -> str:
+        return f"{v:>10.2f}" if v is not None and np.isfinite(v) else f"{'-':>10}"
+
+    lines = [f"{'video':<16}{'method':<14}" + "".join(f"{c:>10}" for c in cols)]
     for v, r in results.items():
         for m in methods:
             if m in r:
-                lines.append(f"{v:<16}{m:<14}" + "".join(f"{r[m][c]:>10.2f}" for c in COLUMNS))
+                lines.append(f"{v:<16}{m:<14}" + "".join(cell(r[m].get(c)) for c in cols))
     for m in methods:
         vals = [r[m] for r in results.values() if m in r]
-        lines.append(f"{'MEAN':<16}{m:<14}" + "".join(
-            f"{np.mean([x[c] for x in vals]):>10.2f}" for c in COLUMNS))
+
+        def mean(c):
+            xs = [x[c] for x in vals if c in x and np.isfinite(x[c])]
+            return float(np.mean(xs)) if xs else None
+
+        lines.append(f"{'MEAN':<16}{m:<14}" + "".join(cell(mean(c)) for c in cols))
     return "\n".join(lines)
 
 

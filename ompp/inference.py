@@ -3,7 +3,8 @@
 Visibility combines leaving the image with one of two tests (``InferenceConfig.occlusion``):
 
 - depth test (the paper): the mapped point is occluded in frame j when the optimised depth at
-  its predicted pixel lies in front of it by more than ``eps_d`` (normalised scene units);
+  its predicted pixel lies in front of it by more than ``eps_d`` (camera depth units, those of
+  the depth maps, as the release);
 - cycle test (weight-free): lift the predicted pixel with frame j's own depth, carry it back
   to the query frame; the point is occluded when it does not come back to the query pixel.
   Where a different surface covers the predicted pixel, that surface maps elsewhere.
@@ -67,7 +68,7 @@ def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
         return xy_dst, occluded
     d_dst = model.depth.sample(t_dst, xy_dst)
     if "depth" in cfg.occlusion:
-        occluded |= (z - d_dst) / model.depth_scale() > cfg.eps_d
+        occluded |= z - d_dst > cfg.eps_d
     if "cycle" in cfg.occlusion:
         back, _ = model.lower(model.deform(model.lift(t_dst, xy_dst, d_dst), t_dst, t_src))
         thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, h)
@@ -90,7 +91,7 @@ def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig,
     """
     n, w, h = model.n_frames, model.cam.width, model.cam.height
     q = validate_queries(queries, n, w, h)
-    device = model.depth.log_depth.device
+    device = model.depth.maps.device
     qt = torch.as_tensor(q[:, 0], device=device).long()
     qxy = torch.as_tensor(q[:, 1:], device=device).float()
     n_q = len(q)

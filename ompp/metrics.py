@@ -71,12 +71,31 @@ def evaluation_mask(query_t: np.ndarray, n_frames: int, mode: str) -> np.ndarray
     raise OmppInputError(f"unknown query mode {mode!r}: expected 'first' or 'strided'")
 
 
+def reappearance_mask(query_t: np.ndarray, gt_occluded: np.ndarray) -> np.ndarray:
+    """(Q, T) bool: the frames of each track that lie beyond a ground-truth occlusion as
+    seen from its query frame (later frames after a hidden one, earlier frames before
+    one). There a tracker must find the point again after losing sight of it: what a
+    chain of flows cannot do. (Q,) query frames, (Q, T) bool occluded."""
+    occ = np.asarray(gt_occluded, bool)
+    n = occ.shape[1]
+    t = np.arange(n)[None]
+    qt = np.round(query_t).astype(np.int64)[:, None]
+    after = np.where(t > qt, occ, False)
+    before = np.where(t < qt, occ, False)
+    # a hidden frame strictly between the query and t, on t's side
+    seen_after = np.cumsum(after, axis=1) - after > 0
+    seen_before = (np.cumsum(before[:, ::-1], axis=1) - before[:, ::-1] > 0)[:, ::-1]
+    return ((t > qt) & seen_after) | ((t < qt) & seen_before)
+
+
 def tapvid_metrics(queries: np.ndarray, gt_tracks: np.ndarray, gt_occluded: np.ndarray,
                    pred_tracks: np.ndarray, pred_occluded: np.ndarray, mode: str,
-                   width: int, height: int) -> dict[str, float]:
+                   width: int, height: int, subset: np.ndarray | None = None
+                   ) -> dict[str, float]:
     """AJ, delta_avg and OA (in percent) of one video, plus the per-threshold values.
 
     All positions in pixels of a width x height frame; scored at 256x256 as TAP-Vid does.
+    ``subset``: (Q, T) bool, score only these frames (e.g. ``reappearance_mask``).
     """
     _check_tracks(gt_tracks, gt_occluded, "ground truth")
     _check_tracks(pred_tracks, pred_occluded, "predicted")
@@ -87,6 +106,8 @@ def tapvid_metrics(queries: np.ndarray, gt_tracks: np.ndarray, gt_occluded: np.n
         raise OmppInputError(f"queries: expected shape ({gt_tracks.shape[0]}, 3), got "
                              f"{queries.shape}")
     scored = evaluation_mask(queries[:, 0], gt_tracks.shape[1], mode)
+    if subset is not None:
+        scored = scored & np.asarray(subset, bool)
     visible = ~gt_occluded.astype(bool)
     pred_visible = ~pred_occluded.astype(bool)
     n_scored = scored.sum()

@@ -18,7 +18,8 @@ class TrackerModel(nn.Module):
         super().__init__()
         n_frames, height, width = prior.shape
         self.cam = Pinhole(width, height, cfg.camera.fov_deg)
-        self.depth = DepthMaps(prior, cfg.depth.map_scale, cfg.depth.optimise)
+        self.depth = DepthMaps(prior, cfg.depth.map_scale, cfg.depth.optimise,
+                               cfg.depth.values, cfg.depth.sampling)
         self.bound = bound or initial_bound(prior, self.cam, cfg.camera.scene_bound_fraction)
         self.deform = Deformation(n_frames, cfg.grids, cfg.deform, seed=cfg.train.seed)
         self.n_frames = n_frames
@@ -35,10 +36,6 @@ class TrackerModel(nn.Module):
     def carry(self, t_src: Tensor, xy: Tensor, t_dst: Tensor) -> tuple[Tensor, Tensor]:
         """Pixels (N, 2) of frames t_src -> pixels (N, 2) and depth (N,) in frames t_dst."""
         return self.lower(self.deform(self.lift(t_src, xy), t_src, t_dst))
-
-    def depth_scale(self) -> float:
-        """Scene units per camera depth unit along z: converts depth gaps for ``eps_d``."""
-        return float(self.bound.scale[2])
 
 
 def initial_bound(prior: Tensor, cam: Pinhole, fraction: float, max_points: int = 200_000

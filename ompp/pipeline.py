@@ -13,7 +13,7 @@ import torch
 
 from data_prep.scene import Scene, prepare_scene
 from data_prep.weights import pretrained_folder, weights_file
-from ompp.config import InferenceConfig, TrackerConfig
+from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.errors import OmppInputError
 from ompp.inference import dense_queries, track, validate_queries
 from ompp.rerun_log import NullRecorder
@@ -81,6 +81,9 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
     inputs in ``scene_dir`` when given, so runs that differ only in fitting share them). A
     ``recorder`` (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks."""
     work = Path(work_dir)
+    cfg, note = occlusion_fallback(cfg)
+    if note:
+        log(note)
     t0 = time.perf_counter()
     scene = prepare_scene(source, Path(scene_dir) if scene_dir else work / "scene", cfg.prep,
                           log, device=device,

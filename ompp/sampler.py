@@ -80,18 +80,27 @@ class CorrespondenceSampler:
         self.p_gap = gap_probabilities(self.max_gap, cfg)
         self.counts = scene.counts()
         self.matches = scene.matches()
+        sizes = np.diff(self.matches.offsets)
+        # the "stacked" layout's b: every long-term pair gives the same number of points
+        self.longterm_points = min(cfg.longterm_max_points, max(
+            cfg.longterm_min_points, int(sizes.min()) if len(sizes) else 0))
         self._pools: dict[tuple[int, int], object] = {}
         self._cached_bytes = 0
 
     def _pool(self, i: int, j: int):
-        pool = self._pools.get((i, j))
-        if pool is None:
-            pool = self.scene.pool(i, j)
-            if self._cached_bytes + pool.rows.nbytes <= POOL_CACHE_BYTES:
-                pool = dataclasses.replace(pool, rows=np.array(pool.rows))
-                self._pools[(i, j)] = pool
-                self._cached_bytes += pool.rows.nbytes
-        return pool
+        """The pair's pool and its rows' (n,) sampling weights 1 / sqrt(count + 1)."""
+        cached = self._pools.get((i, j))
+        if cached is not None:
+            return cached
+        pool = self.scene.pool(i, j)
+        rows = np.array(pool.rows)
+        prob = 1.0 / np.sqrt(self.counts[i][rows[:, 1], rows[:, 0]].astype(np.float64) + 1.0)
+        nbytes = rows.nbytes + prob.nbytes
+        if self._cached_bytes + nbytes <= POOL_CACHE_BYTES:
+            pool = dataclasses.replace(pool, rows=rows)
+            self._pools[(i, j)] = (pool, prob)
+            self._cached_bytes += nbytes
+        return pool, prob
 
     def _flow_pair(self, lo: int, hi: int) -> tuple[int, int] | None:
         for _ in range(20):
@@ -105,18 +114,22 @@ class CorrespondenceSampler:
     def _flow_points(self, i: int, j: int, m: int
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """m pixels of frame i with a trusted flow to j, drawn from the pair's pool with
-        weights 1 / sqrt(count + 1): sources (m, 2), targets (m, 2), and (m,) bool, False
-        where only the "occluded but reliable" test vouches for it."""
-        pool = self._pool(i, j)
+        weights 1 / sqrt(count + 1) (without replacement unless ``sample_replace``): sources
+        (m', 2), targets (m', 2), and (m',) bool, False where only the "occluded but
+        reliable" test vouches for it. m' = min(m, pool size) without replacement."""
+        pool, prob = self._pool(i, j)
         if len(pool) == 0:
             return None
-        cand = self.rng.integers(0, len(pool), CANDIDATES_PER_POINT * m)
-        rows = np.asarray(pool.rows[cand])
-        prob = 1.0 / np.sqrt(self.counts[i][rows[:, 1], rows[:, 0]].astype(np.float64) + 1.0)
-        pick = self.rng.choice(len(cand), size=m, p=prob / prob.sum())
-        src = rows[pick, :2].astype(np.float32)
-        flow = rows[pick, 2:].astype(np.float32) / FLOW_UNITS
-        return src, src + flow, cand[pick] < pool.n_consistent
+        if self.cfg.sample_replace:
+            cand = self.rng.integers(0, len(pool), CANDIDATES_PER_POINT * m)
+            p = prob[cand]
+            pick = cand[self.rng.choice(len(cand), size=m, p=p / p.sum())]
+        else:
+            pick = weighted_sample(prob, m, self.rng)
+        rows = np.asarray(pool.rows[pick])
+        src = rows[:, :2].astype(np.float32)
+        flow = rows[:, 2:].astype(np.float32) / FLOW_UNITS
+        return src, src + flow, pick < pool.n_consistent
 
     def _longterm_pairs(self, lo: int, hi: int) -> np.ndarray:
         p = self.matches.pairs
@@ -124,13 +137,26 @@ class CorrespondenceSampler:
             return np.zeros(0, np.int64)
         return np.flatnonzero((p[:, 0] >= lo) & (p[:, 1] < hi))
 
+    def _longterm_part(self, k: int, m: int):
+        xy = self.matches.of_pair(int(k))
+        xy = xy[self.rng.choice(len(xy), size=min(len(xy), m), replace=False)]
+        i, j = (int(v) for v in self.matches.pairs[k])
+        if self.rng.random() < 0.5:
+            return (i, xy[:, :2], j, xy[:, 2:], 1.0, True, True)
+        return (j, xy[:, 2:], i, xy[:, :2], 1.0, True, True)
+
     def sample(self, step: int) -> Batch:
         cfg = self.cfg
         lo, hi = curriculum_window(step, self.n, cfg)
         long_idx = self._longterm_pairs(lo, hi)
-        n_long = int(round(cfg.pairs_per_batch * cfg.longterm_fraction)) if len(long_idx) else 0
+        if cfg.batch_layout == "stacked":
+            n_flow, n_long = cfg.pairs_per_batch, cfg.longterm_pairs if len(long_idx) else 0
+            long_points = self.longterm_points
+        else:
+            n_long = int(round(cfg.pairs_per_batch * cfg.longterm_fraction)) if len(long_idx) else 0
+            n_flow, long_points = cfg.pairs_per_batch - n_long, cfg.points_per_pair
         parts = []  # (t_src, xy_src, t_dst, xy_dst, weight, longterm, depth_ok)
-        for _ in range(cfg.pairs_per_batch - n_long):
+        for _ in range(n_flow):
             pair = self._flow_pair(lo, hi)
             pts = pair and self._flow_points(*pair, cfg.points_per_pair)
             if pts:
@@ -138,17 +164,21 @@ class CorrespondenceSampler:
                 parts.append((i, pts[0], j, pts[1], float(pair_weight(j - i, cfg)), False,
                               pts[2]))
         for k in self.rng.choice(long_idx, size=n_long) if n_long else []:
-            xy = self.matches.of_pair(int(k))
-            sel = self.rng.choice(len(xy), size=min(len(xy), cfg.points_per_pair), replace=False)
-            xy = xy[sel]
-            i, j = (int(v) for v in self.matches.pairs[k])
-            if self.rng.random() < 0.5:
-                parts.append((i, xy[:, :2], j, xy[:, 2:], 1.0, True, True))
-            else:
-                parts.append((j, xy[:, 2:], i, xy[:, :2], 1.0, True, True))
+            parts.append(self._longterm_part(k, long_points))
         if not parts:
             raise RuntimeError(f"no correspondences in frames [{lo}, {hi}) at step {step}")
         return _collate(parts)
+
+
+def weighted_sample(prob: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
+    """min(m, n) distinct indices of (n,) positive weights, each draw in proportion to the
+    weights of those not yet drawn (Efraimidis-Spirakis: the m smallest of E / w, E
+    standard exponential), in one O(n) pass."""
+    n = len(prob)
+    if m >= n:
+        return rng.permutation(n)
+    keys = rng.standard_exponential(n) / prob
+    return np.argpartition(keys, m)[:m]
 
 
 def _collate(parts) -> Batch:

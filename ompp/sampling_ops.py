@@ -42,3 +42,19 @@ def sample_frames(maps: Tensor, t: Tensor, xy: Tensor, width: int, height: int) 
     out = (at(y0, x0) * (1 - fx) * (1 - fy) + at(y0, x1) * fx * (1 - fy)
            + at(y1, x0) * (1 - fx) * fy + at(y1, x1) * fx * fy)
     return out[:, 0] if squeeze else out
+
+
+def sample_frames_nearest(maps: Tensor, t: Tensor, xy: Tensor, width: int, height: int
+                          ) -> Tensor:
+    """``sample_frames`` at the nearest map pixel instead of bilinearly (the release's
+    depth lookups). Gradients flow to ``maps`` only. Shapes as ``sample_frames``."""
+    squeeze = maps.dim() == 3
+    if squeeze:
+        maps = maps.unsqueeze(1)
+    n_frames, channels, h, w = maps.shape
+    u = pixels_to_unit(xy, width, height)
+    px = ((u[:, 0] + 1) * 0.5 * (w - 1)).detach().round().clamp(0, w - 1).long()
+    py = ((u[:, 1] + 1) * 0.5 * (h - 1)).detach().round().clamp(0, h - 1).long()
+    flat = maps.permute(0, 2, 3, 1).reshape(n_frames * h * w, channels)
+    out = flat[t.long() * (h * w) + py * w + px]
+    return out[:, 0] if squeeze else out

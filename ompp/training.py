@@ -14,8 +14,8 @@ from data_prep.scene import Scene
 from ompp.checkpoint import load_checkpoint, save_checkpoint
 from ompp.config import TrackerConfig
 from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, hard_weights,
-                         inlier_mask,
-                         longterm_weight, pixel_l1, weighted_mean)
+                         inlier_mask, longterm_weight, outlier_l1, pixel_l1, project_for_loss,
+                         split_mean, weighted_mean)
 from ompp.model import TrackerModel
 from ompp.rerun_log import NullRecorder
 from ompp.sampler import Batch, CorrespondenceSampler
@@ -35,34 +35,55 @@ class FitResult:
 
 def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
                ) -> dict[str, torch.Tensor]:
-    """Every loss term of one batch plus ``total``; pure in the model's parameters."""
+    """Every loss term of one batch plus ``total``; pure in the model's parameters.
+
+    Flow and long-term correspondences are averaged apart and then weighted
+    (``LossConfig.separate_means``); predictions behind or at the camera plane or off the
+    frame leave the pixel and depth terms for the bounded ``outlier`` term
+    (``LossConfig.mask_invalid``)."""
     lc = cfg.loss
     use_depth = bool(lc.w_depth or lc.w_depth_prior or lc.w_depth_grad)
     if cfg.deform.impl == "fast":
-        xy_pred, z_pred, depth = _predict_batched(model, batch, use_depth)
+        points, depth = _predict_batched(model, batch, use_depth)
     else:
-        xy_pred, z_pred = model.carry(batch.t_src, batch.xy_src, batch.t_dst)
+        points = model.bound.denormalise(
+            model.deform(model.lift(batch.t_src, batch.xy_src), batch.t_src, batch.t_dst))
         depth = _depth_terms_reference(model, batch) if use_depth else None
-    err = pixel_l1(xy_pred, batch.xy_dst)
-    keep = inlier_mask(err, batch.longterm, step, lc).float()
+    cam = model.cam
+    xy_pred, z_pred, valid, z_ok = project_for_loss(points, cam, lc)
+    err = torch.where(valid, pixel_l1(xy_pred, batch.xy_dst), 0.0)
+    keep = inlier_mask(err, batch.longterm & valid, step, lc) & valid
     w_long = longterm_weight(step, lc)
-    weights = batch.weight * keep * torch.where(batch.longterm, w_long, 1.0)
-    weights = weights * hard_weights(err, lc.hard_weight_max)
-    terms = {"pixel": weighted_mean(err, weights)}
-    flow_w = batch.weight * (~batch.longterm).float()
-    terms["pixel_flow"] = weighted_mean(err, flow_w).detach()
+    weights = batch.weight * keep.float() * hard_weights(err, lc.hard_weight_max, valid)
+
+    def combine(values: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        return split_mean(values, w, batch.longterm, w_long, lc.separate_means)
+
+    terms = {"pixel": combine(err, weights)}
+    terms["pixel_flow"] = weighted_mean(err, weights * (~batch.longterm).float()).detach()
     if bool(batch.longterm.any()):
-        terms["pixel_longterm"] = weighted_mean(err, keep * batch.longterm.float()).detach()
+        terms["pixel_longterm"] = weighted_mean(err, weights * batch.longterm.float()).detach()
     total = lc.w_pixel * terms["pixel"]
+    d_dst = None
     if depth is not None:
         d_dst, d_prior, grad, grad_prior = depth
         # an occluded point's target pixel shows the occluder: its depth says nothing of it
-        terms["depth"] = weighted_mean(depth_consistency(z_pred, d_dst),
-                                       weights * batch.depth_ok.float())
-        terms["depth_prior"] = weighted_mean(depth_prior_l1(d_dst, d_prior), weights)
-        terms["depth_grad"] = weighted_mean(depth_gradient_l2(grad, grad_prior), weights)
+        w_all = batch.weight * torch.where(batch.longterm, keep, True).float()
+        terms["depth"] = combine(torch.where(z_ok, depth_consistency(z_pred, d_dst), 0.0),
+                                 w_all * (batch.depth_ok & z_ok).float())
+        terms["depth_prior"] = combine(depth_prior_l1(d_dst, d_prior), w_all)
+        terms["depth_grad"] = combine(depth_gradient_l2(grad, grad_prior), w_all)
         total = (total + lc.w_depth * terms["depth"] + lc.w_depth_prior * terms["depth_prior"]
                  + lc.w_depth_grad * terms["depth_grad"])
+    if lc.mask_invalid and lc.w_outlier:
+        if d_dst is None:
+            with torch.no_grad():
+                d_dst = model.depth.sample(batch.t_dst, batch.xy_dst)
+        out_w = batch.weight * (~valid).float()
+        terms["outlier"] = (outlier_l1(points, batch.xy_dst, d_dst.detach(), cam) * out_w
+                            ).sum() / batch.weight.sum().clamp(min=1e-12)
+        terms["n_masked"] = (~valid).sum().float().detach()
+        total = total + lc.w_outlier * terms["outlier"]
     terms["total"] = total
     return terms
 
@@ -76,13 +97,14 @@ def _depth_terms_reference(model: TrackerModel, batch: Batch):
 
 
 def _predict_batched(model: TrackerModel, batch: Batch, use_depth: bool):
-    """``model.carry`` plus the depth terms' lookups, with every lookup of the optimised
+    """The carried points and the depth terms' lookups, with every lookup of the optimised
     maps in one call (source depth, target depth and its two neighbours) and the prior's in
-    another. Returns xy_pred (N, 2), z_pred (N,), and (d_dst, d_prior, grad, grad_prior)
-    or None."""
+    another. Returns camera-space points (N, 3) in frames t_dst, and (d_dst, d_prior, grad,
+    grad_prior) or None."""
     depth = model.depth
     if not use_depth:
-        return (*model.carry(batch.t_src, batch.xy_src, batch.t_dst), None)
+        u = model.deform(model.lift(batch.t_src, batch.xy_src), batch.t_src, batch.t_dst)
+        return model.bound.denormalise(u), None
     right, down = depth.neighbour_offsets(batch.xy_dst)
     t_dst = batch.t_dst
     d_src, d_dst, d_right, d_down = depth.sample_many(
@@ -91,10 +113,9 @@ def _predict_batched(model: TrackerModel, batch: Batch, use_depth: bool):
         p_dst, p_right, p_down = depth.sample_many(
             [(t_dst, batch.xy_dst), (t_dst, right), (t_dst, down)], prior=True)
     u = model.deform(model.lift(batch.t_src, batch.xy_src, d_src), batch.t_src, batch.t_dst)
-    xy_pred, z_pred = model.lower(u)
     grad = torch.stack([d_right - d_dst, d_down - d_dst], 1)
     grad_prior = torch.stack([p_right - p_dst, p_down - p_dst], 1)
-    return xy_pred, z_pred, (d_dst, p_dst, grad, grad_prior)
+    return model.bound.denormalise(u), (d_dst, p_dst, grad, grad_prior)
 
 
 def grad_norm(params) -> float:
@@ -107,7 +128,7 @@ def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
     tc = cfg.train
     groups = [{"params": list(model.deform.parameters()), "lr": tc.lr_deform, "name": "deform"}]
     if cfg.depth.optimise:
-        groups.append({"params": [model.depth.log_depth], "lr": tc.lr_depth, "name": "depth"})
+        groups.append({"params": [model.depth.maps], "lr": tc.lr_depth, "name": "depth"})
     # the fast path takes Adam's fused kernel (one pass per parameter instead of a dozen
     # elementwise operations); the reference keeps the default loop it was measured with
     opt = torch.optim.Adam(groups, fused=cfg.deform.impl == "fast" or None)
@@ -148,7 +169,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
             log(f"[fit] resumed from step {start}")
     t0 = time.perf_counter()
     bad = 0
-    depth_params = [model.depth.log_depth] if cfg.depth.optimise else []
+    depth_params = [model.depth.maps] if cfg.depth.optimise else []
     for step in range(start, tc.iterations):
         batch = sampler.sample(step).to(device)
         terms = loss_terms(model, batch, cfg, step)

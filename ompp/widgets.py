@@ -18,7 +18,7 @@ CONTROLS: tuple[tuple[str, str, dict], ...] = (
     ("train.iterations", "int", dict(min=20, max=3000, step=20)),
     ("train.lr_deform", "log", dict(min=-4.0, max=-1.0, step=0.1)),
     ("train.lr_depth", "log", dict(min=-4.0, max=-1.0, step=0.1)),
-    ("train.longterm_fraction", "float", dict(min=0.0, max=1.0, step=0.05)),
+    ("train.longterm_pairs", "int", dict(min=0, max=128, step=4)),
     ("loss.w_pixel", "log", dict(min=-2.0, max=2.0, step=0.1)),
     ("loss.w_depth", "log", dict(min=-1.0, max=3.0, step=0.1)),
     ("loss.w_depth_prior", "log", dict(min=-2.0, max=2.0, step=0.1)),

@@ -1,5 +1,7 @@
 import math
 
+import pytest
+
 import torch
 
 from ompp.camera import Pinhole, project, scene_bound, unproject
@@ -64,7 +66,29 @@ def test_sample_frames_at_pixel_centres_and_depth_maps():
     assert torch.allclose(v[3], (maps[2, 2, 3] + maps[2, 2, 4]) / 2)
     prior = torch.full((2, 40, 60), 2.0)
     dm = DepthMaps(prior, 0.3)
-    assert dm.log_depth.shape == (2, 12, 18)
+    assert dm.maps.shape == (2, 12, 18)
     d = dm.sample(torch.tensor([0, 1]), torch.tensor([[10.3, 20.7], [59.0, 39.0]]))
     assert torch.allclose(d, torch.tensor([2.0, 2.0]))
     assert dm.gradients(torch.tensor([0]), torch.tensor([[5.0, 5.0]])).abs().max() < 1e-6
+
+
+def test_linear_nearest_depth_maps_as_released():
+    prior = torch.arange(1, 2 * 6 * 8 + 1, dtype=torch.float32).reshape(2, 6, 8)
+    dm = DepthMaps(prior, 1.0, values="linear", sampling="nearest")
+    assert torch.equal(dm.full(), prior) and torch.equal(dm.maps.detach(), prior)
+    t = torch.tensor([1, 1, 0])
+    xy = torch.tensor([[2.4, 3.4], [2.6, 3.4], [7.2, 5.2]], requires_grad=True)
+    d = dm.sample(t, xy)
+    assert d.tolist() == [prior[1, 3, 2].item(), prior[1, 3, 3].item(), prior[0, 5, 7].item()]
+    d.sum().backward()
+    assert xy.grad is None or xy.grad.abs().max() == 0        # no gradient to positions
+    assert int((dm.maps.grad != 0).sum()) == 3                 # one map pixel per lookup
+    # a linear step of -2 on a depth of 1 reads as the clamp, never as a negative depth
+    with torch.no_grad():
+        dm.maps[0, 0, 0] = -1.0
+    assert dm.sample(torch.tensor([0]), torch.tensor([[0.0, 0.0]])).item() > 0
+    # the log maps hold log-depth, and read back the same depth
+    log_maps = DepthMaps(prior, 1.0)
+    assert torch.allclose(log_maps.maps.exp(), prior) and torch.allclose(log_maps.full(), prior)
+    with pytest.raises(ValueError, match="linear"):
+        DepthMaps(prior, 1.0, values="inverse")

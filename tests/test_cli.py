@@ -116,3 +116,57 @@ def test_eval_on_a_synthetic_dataset(tmp_path, capsys):
 def test_entry_point_runs_as_a_module():
     r = subprocess.run([sys.executable, "-m", "ompp.cli", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "demo" in r.stdout
+
+
+def test_iterations_flag_scales_the_schedules():
+    from ompp.cli import build_config, parser
+    from ompp.config import preset, with_iterations
+    args = parser().parse_args(["eval", "data", "--iterations", "600"])
+    cfg = build_config(args)
+    assert cfg == with_iterations(preset("cpu"), 600)
+    assert cfg.train.iterations == 600 and cfg.train.lr_step == 400
+    assert cfg.loss.longterm_schedule == ((0, 1.0), (120, 0.1), (240, 0.01))
+
+
+def _write_badja(video, folder, every=2):
+    """A synthetic video as a BADJA-style clip: its true tracks as joints every few frames."""
+    video.save(folder)
+    (folder / "annotations.npz").unlink()
+    idx = np.arange(0, video.frames.shape[0], every)
+    np.savez(folder / "badja.npz", frame_idx=idx, joints_xy=video.points[:, idx].transpose(1, 0, 2),
+             visible=~video.occluded[:, idx].T, seg_area=np.full(len(idx), 400.0),
+             n_frames=video.frames.shape[0])
+
+
+def test_badja_scoring_by_hand(tmp_path):
+    from ompp.badja import joint_queries, joint_scores, load_joint_video
+    video = make_video(SyntheticSpec(width=64, height=48, n_frames=6, n_tracks=8, seed=0))
+    _write_badja(video, tmp_path / "clip")
+    v = load_joint_video(tmp_path / "clip")
+    q, joints = joint_queries(v)
+    assert len(q) == len(joints) and (q[:, 0] % 2 == 0).all()
+    truth = video.points[joints].astype(np.float64)
+    assert joint_scores(v, q, joints, truth)["delta_seg"] == pytest.approx(100.0)
+    # 0.2 sqrt(400) = 4 px: off by 3 px is right, by 5 px wrong
+    assert joint_scores(v, q, joints, truth + [3.0, 0.0])["delta_seg"] == pytest.approx(100.0)
+    assert joint_scores(v, q, joints, truth + [5.0, 0.0])["delta_seg"] == pytest.approx(0.0)
+
+
+def test_eval_reads_badja_clips_and_scores_long_videos_on_annotated_frames(tmp_path, capsys):
+    video = make_video(SyntheticSpec(width=64, height=48, n_frames=8, n_tracks=20, seed=1))
+    _write_badja(video, tmp_path / "badja" / "clip")
+    rc, out, err = run_cli(["eval", str(tmp_path / "badja"), "--preset", "tiny", "--work",
+                            str(tmp_path / "w")], capsys)
+    assert rc == 0, err
+    header = [line for line in out.splitlines() if line.startswith("video")][0]
+    assert "delta_seg" in header and "chained-flow" in out
+    # a longer video scored on its first frames against a shorter clip's annotations
+    video.save(tmp_path / "full" / "clip")
+    short = make_video(SyntheticSpec(width=64, height=48, n_frames=8, n_tracks=20, seed=1))
+    (tmp_path / "truth" / "clip").mkdir(parents=True)
+    np.savez(tmp_path / "truth" / "clip" / "annotations.npz", points=short.points[:, :5],
+             occluded=short.occluded[:, :5], height=48, width=64)
+    rc, out, err = run_cli(["eval", str(tmp_path / "full"), "--truth", str(tmp_path / "truth"),
+                            "--preset", "tiny", "--work", str(tmp_path / "w2")], capsys)
+    assert rc == 0, err
+    assert "AJ_reid" in out and "MEAN" in out

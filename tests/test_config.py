@@ -2,7 +2,7 @@ import dataclasses
 
 import pytest
 
-from ompp.config import ABLATIONS, PRESETS, preset, with_ablation
+from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields
 from ompp.errors import OmppInputError
 
 
@@ -28,7 +28,8 @@ def test_paper_preset_holds_the_release_values():
     assert (p.depth_valid_neighbours, p.depth_valid_std) == (20, 2.0)
     f = p.dino_filters
     assert (f.mutual_min_cos, f.background_theta, f.background_max_similar) == (0.75, 0.55, 100)
-    assert (f.local_radius, f.local_low, f.local_high, f.min_spacing_px) == (5, 30.0, 100.0, 32.0)
+    assert (f.local_radius, f.local_low, f.local_high, f.density_radius_px) == (5, 30.0, 100.0, 32.0)
+    assert f.local_window == "release" and f.sparsity_radius == 4.0
     assert (f.sparsity_neighbours, f.sparsity_radius, f.sparsity_rounds) == (2, 4.0, 2)
 
 
@@ -92,3 +93,14 @@ def test_cli_settings_are_parsed_as_literals():
         "deform.impl": "reference", "prep.max_side": None}
     with pytest.raises(OmppInputError, match="section.field=value"):
         parse_settings(["train.iterations"])
+
+
+def test_constant_depth_falls_back_to_the_cycle_test():
+    from ompp.config import occlusion_fallback, paper
+    cfg, note = occlusion_fallback(paper())
+    assert cfg.inference.occlusion == "cycle" and "cycle test" in note
+    assert paper().inference.occlusion == "depth"
+    cpu_cfg = preset("cpu")
+    assert occlusion_fallback(cpu_cfg) == (cpu_cfg, None)
+    metric = with_fields(paper(), {"prep.depth_prior": "zoedepth"})
+    assert occlusion_fallback(metric) == (metric, None)

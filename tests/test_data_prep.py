@@ -1,3 +1,5 @@
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
@@ -214,3 +216,24 @@ def test_keypoint_matches_recover_a_known_shift(detector):
     inner = (m.xy[:, 0] > 10) & (m.xy[:, 0] < 185) & (m.xy[:, 1] > 10) & (m.xy[:, 1] < 190)
     assert inner.sum() >= 20
     assert (np.linalg.norm(d[inner] - [7, 3], axis=1) < 1.5).mean() > 0.9
+
+
+def test_chains_restart_from_the_direct_flow(small_video, small_cfg, tmp_path):
+    """With restarts a chain survives a failed link wherever the direct flow of that gap is
+    valid, so the pairs beyond ``flow_max_gap`` (chain only) get more correspondences."""
+    import json
+    from data_prep.scene import prepare_scene
+    valid = {}
+    for restart in (True, False):
+        prep = dataclasses.replace(small_cfg.prep, flow_max_gap=2, chain_max_gap=6,
+                                   chain_restart=restart)
+        root = tmp_path / f"restart{restart}"
+        prepare_scene(small_video.frames, root, prep, log=lambda m: None)
+        index = json.loads((root / "pools" / "index.json").read_text())
+        valid[restart] = {k: v[2] for k, v in index.items()}
+    far = [k for k in valid[True] if abs(int(k[:5]) - int(k[6:])) > 2]
+    assert far and set(valid[False]) <= set(valid[True])
+    direct = [k for k in valid[True] if abs(int(k[:5]) - int(k[6:])) <= 2]
+    assert all(valid[True][k] == valid[False][k] for k in direct if abs(int(k[:5]) - int(k[6:])) == 1)
+    assert all(valid[True][k] >= valid[False].get(k, 0) for k in far)
+    assert sum(valid[True][k] for k in far) > sum(valid[False].get(k, 0) for k in far)

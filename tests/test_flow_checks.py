@@ -101,3 +101,15 @@ def test_depth_validity_flags_flying_pixels_on_a_plane():
     # with stride 2 the outlier test runs on every other pixel; the mask keeps full size
     coarse = depth_validity(depth, 40.0, 20, 2.0, stride=2)
     assert coarse.shape == depth.shape and not coarse[10, 20]
+
+
+def test_chain_colour_check_is_the_l2_norm_of_the_rgb_difference():
+    from data_prep.flow import colour_consistent
+    src = np.full((4, 5, 3), 100, np.uint8)
+    grid = np.stack(np.meshgrid(np.arange(5.0), np.arange(4.0)), -1).astype(np.float32)
+    dst = src + np.uint8(51)          # 0.2 on every channel: L2 0.35, mean 0.2
+    assert not colour_consistent(src, dst, grid, 0.3).any()
+    assert colour_consistent(src, dst, grid, 0.3, "mean-abs").all()
+    one = src.copy()
+    one[..., 0] += 64                 # 0.25 on one channel: L2 0.25 < 0.3
+    assert colour_consistent(src, one, grid, 0.3).all()

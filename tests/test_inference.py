@@ -74,3 +74,19 @@ def test_dense_tracking_shape(identity_model):
 def test_bad_queries_are_named(q, msg):
     with pytest.raises(OmppInputError, match=msg.replace("[", r"\[").replace("]", r"\]")):
         validate_queries(q, 4, 40, 30)
+
+
+def test_depth_test_threshold_is_in_camera_depth_units(monkeypatch):
+    """eps_d compares camera depths (the maps' units), whatever the scene bound's z scale."""
+    import math
+    from ompp.camera import SceneBound
+    model = TrackerModel(torch.full((2, 30, 40), 10.0), tiny(),
+                         bound=SceneBound((0.0, 0.0, 10.0), (1.0, 1.0, 5.0)))
+    monkeypatch.setattr(model.deform, "to_canonical", lambda u, t: u)
+    monkeypatch.setattr(model.deform, "from_canonical", lambda u, t: u)
+    q = np.array([[0, 20.0, 15.0]])
+    for gap, hidden in ((0.03, True), (0.01, False)):
+        with torch.no_grad():
+            model.depth.maps[1] = math.log(10.0 - gap)   # a surface in front, in frame 1
+        _, occ = track(model, q, InferenceConfig(occlusion="depth", eps_d=0.02))
+        assert occ.tolist() == [[False, hidden]], gap

@@ -27,3 +27,52 @@ def test_hard_weights():
     w = hard_weights(err, 10.0)
     assert w.tolist() == pytest.approx([0.1, 0.5, 1.0, 1.0, 10.0])
     assert hard_weights(err, 0.0).tolist() == [1.0] * 5
+
+
+def test_a_point_behind_the_camera_has_a_bounded_loss_and_gradient():
+    from ompp.camera import Pinhole, unproject
+    from ompp.losses import outlier_l1, project_for_loss
+    cam = Pinhole(160, 120)
+    g = torch.Generator().manual_seed(0)
+    xy_dst = 2 + torch.rand(4096, 2, generator=g) * torch.tensor([155.0, 115.0])
+    d_dst = 1.0 + torch.rand(4096, generator=g)
+    pts = unproject(xy_dst, d_dst, cam) + 0.001 * torch.randn(4096, 3, generator=g)
+    pts[0, 2] = -0.05                    # behind the camera
+    pts[1, 0] = 50.0                     # far off the frame, in front of the camera
+    pts.requires_grad_(True)
+
+    def total(cfg):
+        xy, z, valid, z_ok = project_for_loss(pts, cam, cfg)
+        err = torch.where(valid, pixel_l1(xy, xy_dst), 0.0)
+        loss = weighted_mean(err, valid.float())
+        if cfg.mask_invalid:
+            loss = loss + (outlier_l1(pts, xy_dst, d_dst, cam) * (~valid).float()).mean()
+        return loss, valid
+
+    loss, valid = total(LossConfig())
+    assert valid.tolist()[:3] == [False, False, True] and int((~valid).sum()) == 2
+    grad, = torch.autograd.grad(loss, pts)
+    assert torch.isfinite(loss) and loss.item() < 10.0
+    # the pull-back on the hidden point is at most focal / depth per unit of the batch mean
+    assert torch.isfinite(grad).all() and grad.abs().max().item() < cam.focal
+    assert grad[0].abs().sum() > 0 and grad[1].abs().sum() > 0   # both are pulled back
+    # without the mask the one point behind the camera swamps the batch
+    bad, _ = total(LossConfig(mask_invalid=False))
+    assert bad.item() > 1e4
+
+
+def test_flow_and_longterm_terms_are_averaged_apart():
+    from ompp.losses import split_mean
+    lt_few = torch.tensor([False] * 8 + [True] * 2)
+    lt_many = torch.tensor([False] * 2 + [True] * 8)
+    values = lambda lt: torch.where(lt, 10.0, 1.0)   # flow error 1, long-term error 10
+    w = torch.ones(10)
+    # separate means: 1 + 0.5 x 10 whatever the counts
+    for lt in (lt_few, lt_many):
+        assert split_mean(values(lt), w, lt, 0.5, True).item() == pytest.approx(6.0)
+    # pooled: the long-term share follows its count
+    assert split_mean(values(lt_few), w, lt_few, 0.5, False).item() == pytest.approx(18 / 9)
+    assert split_mean(values(lt_many), w, lt_many, 0.5, False).item() == pytest.approx(42 / 6)
+    # no long-term correspondence: the flow mean alone
+    none = torch.zeros(10, dtype=torch.bool)
+    assert split_mean(torch.full((10,), 3.0), w, none, 0.5, True).item() == pytest.approx(3.0)

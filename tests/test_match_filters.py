@@ -54,10 +54,15 @@ def test_background_filter_counts_similar_patches():
 
 def test_local_similarity_by_hand_and_noise_filter():
     flat = np.ones((20, 20, 8), np.float32)
-    s = local_similarity(flat, radius=5)
+    s = local_similarity(flat, radius=5, window="paper")
     assert s[10, 10] == pytest.approx(121) and s[0, 0] == pytest.approx(36)
     assert s[0, 10] == pytest.approx(66)   # 6 rows x 11 columns
-    m = local_noise_mask(flat, CFG.local_radius, CFG.local_low, CFG.local_high)
+    # the release's slice [y-5:y+5, x-5:x+5] has exclusive ends: 10 x 10 in the interior,
+    # 5 x 5 at the top-left corner, rows 14-19 and 10 columns at the bottom edge
+    r = local_similarity(flat, radius=5)
+    assert r[10, 10] == pytest.approx(100) and r[0, 0] == pytest.approx(25)
+    assert r[19, 10] == pytest.approx(60) and r[10, 19] == pytest.approx(60)
+    m = local_noise_mask(flat, CFG.local_radius, CFG.local_low, CFG.local_high, "paper")
     assert not m[10, 10] and m[0, 0] and m[0, 10]   # flat interior rejected, 36 and 66 kept
     noise = one_hot_map(12, 12, 144)               # unlike every neighbour: sum 1
     assert not local_noise_mask(noise, CFG.local_radius, CFG.local_low, CFG.local_high).any()
@@ -79,10 +84,43 @@ def test_sparsity_second_round_removes_what_the_first_left_alone():
     two = sparsity_filter(xy, xy, 2, 4.0, 2)
     assert one.tolist() == [True, True, True, False, False]
     assert two.tolist() == [True, True, True, False, False]
-    # remove point 0: then 1 and 2 have only each other plus 3 (5 away from 1)
+    # remove point 0: then 1 and 2 have only each other plus 3, 4 px from 2: the release
+    # keeps distances strictly below the radius, so 2 fails too
     xy2 = xy[1:]
-    assert sparsity_filter(xy2, xy2, 2, 4.0, 1).tolist() == [False, True, False, False]
-    assert sparsity_filter(xy2, xy2, 2, 4.0, 2).tolist() == [False] * 4
+    assert sparsity_filter(xy2, xy2, 2, 4.0, 1).tolist() == [False] * 4
+    assert sparsity_filter(xy2, xy2, 2, 4.5, 1).tolist() == [False, True, False, False]
+    assert sparsity_filter(xy2, xy2, 2, 4.5, 2).tolist() == [False] * 4
+
+
+def test_sparsity_radius_is_euclidean():
+    # the last point's two nearest lie 3.5 px away on each axis: within 4 per axis, but
+    # 4.3 px away
+    xy = np.array([[0, 0], [1, 0], [0, 1], [3.5, 3.5]], np.float64)
+    assert sparsity_filter(xy, xy, 2, 4.0, 1).tolist() == [True, True, True, False]
+    assert sparsity_filter(xy, xy, 2, 4.5, 1).tolist() == [True] * 4
+
+
+def test_density_stage_removes_isolated_matches_and_keeps_clusters_whole():
+    from data_prep.match_filters import filter_stages
+    a = smooth_map(12, 16)
+    b = smooth_map(12, 16, shift=2)
+    cfg = MatchFilterConfig(mutual_min_cos=0.95, local_low=0.0, local_high=1e9,
+                            background_max_similar=1000)
+    # 10 px patches: a 32 px density radius keeps every match of the dense grid (no thinning)
+    stages = filter_stages(a, b, (160, 120), cfg, 32.0)
+    assert len(stages[-1][1]) == len(stages[-2][1]) > 50
+    # a validity mask that leaves a block and one far patch: the density stage drops the
+    # isolated match and keeps the block
+    valid = np.zeros((120, 160), bool)
+    valid[:50, :50] = True
+    valid[100:110, 120:130] = True
+    st = filter_stages(a, b, (160, 120), cfg, 32.0, valid_a=valid)
+    before, after = st[-2][1], st[-1][1]
+    assert (before[:, 0] > 100).sum() == 1 and len(after) == len(before) - 1
+    assert (after[:, 0] < 50).all()
+    # the radius never drops below the release's 32 / 14 patches: a 9 px radius on 10 px
+    # patches would otherwise remove every match of the grid
+    assert len(filter_stages(a, b, (160, 120), cfg, 9.0)[-1][1]) == len(stages[-1][1])
 
 
 def test_sample_mask_is_false_off_the_map():
@@ -110,7 +148,7 @@ def test_filtered_matches_chain_in_pixels():
     # the columns that leave the frame find only look-alikes (cosine 0.9): theta_m 0.95 drops them
     cfg = MatchFilterConfig(mutual_min_cos=0.95, local_low=0.0, local_high=1e9,
                             background_max_similar=1000)
-    xy, cos = filtered_matches(a, b, (160, 120), cfg, spacing_px=0.0)
+    xy, cos = filtered_matches(a, b, (160, 120), cfg, density_px=0.0)
     assert len(xy) > 50 and np.allclose(cos, 1.0, atol=1e-5)
     assert np.allclose(xy[:, 2] - xy[:, 0], 20.0) and np.allclose(xy[:, 3], xy[:, 1])
     # a validity mask that drops the left half of frame a
@@ -118,17 +156,14 @@ def test_filtered_matches_chain_in_pixels():
     valid[:, :80] = False
     xy2, _ = filtered_matches(a, b, (160, 120), cfg, 0.0, valid_a=valid)
     assert len(xy2) < len(xy) and (xy2[:, 0] >= 80).all()
-    # thinning keeps one match per 40 px cell of frame a
-    xy3, _ = filtered_matches(a, b, (160, 120), cfg, 40.0)
-    cells = {tuple(c) for c in np.floor(xy3[:, :2] / 40).astype(int)}
-    assert len(cells) == len(xy3)
     assert np.allclose(patch_to_pixel(np.array([[0, 0]]), (16, 12), (160, 120)), [[4.5, 4.5]])
 
 
 def test_local_similarity_on_a_map_smaller_than_its_window():
     # a 3 x 2 map under an 11 x 11 window: every patch sums all six (a flat map: cosine 1)
-    s = local_similarity(np.ones((2, 3, 4), np.float32), radius=5)
-    assert np.allclose(s, 6.0)
+    for window in ("paper", "release"):
+        s = local_similarity(np.ones((2, 3, 4), np.float32), radius=5, window=window)
+        assert np.allclose(s, 6.0)
 
 
 def test_filter_stages_only_remove_and_end_in_the_filtered_matches():
@@ -141,7 +176,7 @@ def test_filter_stages_only_remove_and_end_in_the_filtered_matches():
     valid[:, :80] = False
     stages = filter_stages(a, b, (160, 120), cfg, 40.0, valid_a=valid)
     assert [s[0] for s in stages] == ["mutual max", "background + local noise", "sparsity",
-                                      "validity", "spacing"]
+                                      "validity", "density"]
     for (_, before, _), (name, after, _) in zip(stages, stages[1:]):
         kept = {tuple(r) for r in before.tolist()}
         assert len(after) <= len(before) and all(tuple(r) in kept for r in after.tolist()), name

@@ -105,3 +105,35 @@ def test_flow_disagreement():
     assert flow_disagreement(tracks, occ, lambda j, xy: np.full_like(xy, 2.0)) == pytest.approx(0)
     d = flow_disagreement(tracks, occ, lambda j, xy: np.tile([2.0, 5.0], (len(xy), 1)))
     assert d == pytest.approx(3.0)
+
+
+def test_reappearance_mask_by_hand():
+    from ompp.metrics import reappearance_mask
+    occ = np.array([[0, 0, 1, 1, 0, 0],      # query 0: hidden at 2-3, back at 4-5
+                    [0, 1, 0, 0, 0, 0],      # query 3: hidden at 1, so 0 is beyond it
+                    [0, 0, 0, 0, 0, 0]], bool)
+    got = reappearance_mask(np.array([0, 3, 2]), occ)
+    assert got.astype(int).tolist() == [[0, 0, 0, 1, 1, 1],
+                                        [1, 0, 0, 0, 0, 0],
+                                        [0, 0, 0, 0, 0, 0]]
+
+
+def test_reidentification_aj_scores_only_points_back_from_an_occlusion():
+    from ompp.evaluate import Annotated, format_table, score
+    gt = np.zeros((2, 6, 2))
+    gt[..., 0] = np.arange(6) * 10.0
+    occ = np.array([[0, 0, 1, 1, 0, 0], [0, 0, 0, 0, 0, 0]], bool)
+    q = np.array([[0, 0.0, 0.0], [0, 0.0, 0.0]])
+    video = Annotated("v", None, gt, occ, 256, 256)
+    pred = gt.copy()
+    good = score(video, q, gt, occ, pred, occ, "first")
+    assert good["AJ_reid"] == pytest.approx(100.0) and good["n_reid"] == 2
+    lost = pred.copy()
+    lost[0, 4:] += 100.0                      # the point is not found again
+    bad = score(video, q, gt, occ, lost, occ, "first")
+    assert bad["AJ_reid"] == pytest.approx(0.0) and bad["AJ"] > 50
+    never = score(video, q, gt, np.zeros_like(occ), pred, np.zeros_like(occ), "first")
+    assert np.isnan(never["AJ_reid"])
+    table = format_table({"a": {"ompp": good}, "b": {"ompp": never}})
+    mean = [line for line in table.splitlines() if line.startswith("MEAN")][0]
+    assert "AJ_reid" in table.splitlines()[0] and "100.00" in mean and "nan" not in table

@@ -145,7 +145,7 @@ def test_feature_map_matches_are_logged_after_each_filter(small_video, small_cfg
     i, j = (int(v) for v in scene.matches().pairs[0])
     base = f"/prep/matches/{i:03d}_{j:03d}"
     stages = ["0_mutual_max", "1_background_local_noise", "2_sparsity", "3_validity",
-              "4_spacing", "kept"]
+              "4_density", "kept"]
     for stage in stages:
         assert f"{base}/{stage}/frame_{i}" in s and f"{base}/{stage}/frame_{j}" in s, stage
 

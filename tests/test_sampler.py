@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -47,7 +49,8 @@ def test_batches_follow_the_flow(small_scene):
 
 
 def test_longterm_half_of_the_pairs(small_scene):
-    cfg = TrainConfig(pairs_per_batch=10, points_per_pair=16, curriculum_start=100)
+    cfg = TrainConfig(pairs_per_batch=10, points_per_pair=16, curriculum_start=100,
+                      batch_layout="split")
     b = CorrespondenceSampler(small_scene, cfg, seed=1).sample(0)
     assert b.longterm.any() and (~b.longterm).any()
     lt = b.longterm
@@ -92,3 +95,47 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
     only_hidden = dataclasses.replace(b, depth_ok=torch.zeros_like(b.depth_ok))
     assert loss_terms(model, only_hidden, small_cfg, 0)["depth"].item() == 0.0
     assert loss_terms(model, b, small_cfg, 0)["depth"].item() > 0.0
+
+
+def test_weighted_sample_without_replacement_follows_the_weights():
+    from ompp.sampler import weighted_sample
+    rng = np.random.default_rng(0)
+    prob = np.array([1.0, 2.0, 4.0, 1.0])
+    picks = [weighted_sample(prob, 2, rng) for _ in range(4000)]
+    assert all(len(set(p.tolist())) == 2 for p in picks)
+    # P(first draw = k) is prob_k / sum: the single draw is the proportional case
+    first = np.bincount([int(weighted_sample(prob, 1, rng)[0]) for _ in range(8000)],
+                        minlength=4) / 8000
+    assert np.allclose(first, prob / prob.sum(), atol=0.02)
+    assert sorted(weighted_sample(prob, 9, rng).tolist()) == [0, 1, 2, 3]
+
+
+def test_flow_points_of_a_pair_are_distinct(small_scene):
+    cfg = TrainConfig(pairs_per_batch=16, points_per_pair=256, curriculum_start=100,
+                      longterm_pairs=0)
+    b = CorrespondenceSampler(small_scene, cfg, seed=3).sample(0)
+    keys = np.stack([b.t_src.numpy(), b.t_dst.numpy(), b.xy_src[:, 0].numpy(),
+                     b.xy_src[:, 1].numpy()], 1)
+    assert len(np.unique(keys, axis=0)) == len(keys)
+    dup = CorrespondenceSampler(small_scene, dataclasses.replace(cfg, sample_replace=True),
+                                seed=3).sample(0)
+    keys = np.stack([dup.t_src.numpy(), dup.t_dst.numpy(), dup.xy_src[:, 0].numpy(),
+                     dup.xy_src[:, 1].numpy()], 1)
+    assert len(np.unique(keys, axis=0)) < len(keys)   # with replacement: duplicates
+
+
+def test_stacked_batch_adds_longterm_pairs_of_b_points(small_scene):
+    cfg = TrainConfig(pairs_per_batch=6, points_per_pair=32, curriculum_start=100,
+                      longterm_pairs=5)
+    s = CorrespondenceSampler(small_scene, cfg, seed=1)
+    sizes = np.diff(small_scene.matches().offsets)
+    assert s.longterm_points == min(1024, max(4, int(sizes.min())))
+    b = s.sample(0)
+    pairs = {(int(i), int(j)) for i, j, lt in zip(b.t_src, b.t_dst, b.longterm) if not lt}
+    assert int((~b.longterm).sum()) <= 6 * 32 and len(pairs) >= 1
+    assert 0 < int(b.longterm.sum()) <= 5 * s.longterm_points
+    if sizes.min() >= 4:   # every pair has at least b matches: exactly b from each
+        assert int(b.longterm.sum()) == 5 * s.longterm_points
+    split = CorrespondenceSampler(small_scene, dataclasses.replace(cfg, batch_layout="split"),
+                                  seed=1).sample(0)
+    assert int(split.longterm.sum()) > 0 and int((~split.longterm).sum()) <= 3 * 32

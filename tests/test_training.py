@@ -79,6 +79,6 @@ def test_ablations_run(small_scene, small_cfg, ablation):
     res = fit(small_scene, cfg, None, log=lambda m: None)
     assert len(res.history) == 5
     if ablation == "no-depth":
-        assert not res.model.depth.log_depth.requires_grad and "depth" not in res.history[0]
+        assert not res.model.depth.maps.requires_grad and "depth" not in res.history[0]
     if ablation == "no-longterm":
         assert all(h["n_longterm"] == 0 for h in res.history)
