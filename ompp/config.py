@@ -256,7 +256,8 @@ class DepthConfig:
     """Whether the depth maps are optimised (False freezes them at the prior)."""
     values: Literal["log", "linear"] = "log"
     """What is optimised: log-depth (ompp; depth stays positive, and a step changes depth
-    in proportion to it) or linear depth (the release)."""
+    in proportion to it) or linear depth (the release). Kept ours: on the 10 dev clips at
+    600 steps, log + bilinear 52.47 AJ, the release's linear + nearest 50.90."""
     sampling: Literal["bilinear", "nearest"] = "bilinear"
     """Maps area-downsampled from the prior and read bilinearly (ompp), or
     nearest-neighbour resized and read (the release)."""
@@ -286,7 +287,8 @@ class LossConfig:
     leave the pixel term (and, at the camera plane, the depth term); the bounded
     ``outlier`` term pulls them back.
     False: every prediction counts (z clamped at 1e-6), as before; one point behind the
-    camera then gives a ~1e8 px term that swamps the batch."""
+    camera then gives a ~1e8 px term that swamps the batch. On the 10 dev clips at 600
+    steps neutral (52.47 AJ against 52.48 without): kept for the bounded loss."""
     min_depth: float = 1e-2
     """|z| below which a prediction is masked (release 1e-2), camera depth units."""
     mask_padding_px: float = 0.0
@@ -299,7 +301,9 @@ class LossConfig:
     separate_means: bool = True
     """As the release: the flow and long-term terms are averaged over their own
     correspondences, then weighted (``longterm_schedule``). False: one weighted mean over
-    the pooled batch, where the long-term share follows how many matches a batch drew."""
+    the pooled batch, where the long-term share follows how many matches a batch drew.
+    On the 10 dev clips at 600 steps 52.47 AJ against 52.72 pooled (within run-to-run
+    noise): the release's way kept."""
     hard_weight_max: float = 0.0
     """0: plain L1 (the paper). Above 0, each correspondence is weighted by its own error over
     the batch's median error, clipped to [1 / hard_weight_max, hard_weight_max]: a minority
@@ -321,7 +325,8 @@ class TrainConfig:
     ``longterm_pairs`` long-term pairs x b points, b the smallest match count of any
     long-term pair (at least ``longterm_min_points``). "split": one budget of
     ``pairs_per_batch`` pairs, ``longterm_fraction`` of them long-term, each of up to
-    ``points_per_pair`` matches (ompp before issue 11)."""
+    ``points_per_pair`` matches (ompp before issue 11). On the 10 dev clips at 600 steps
+    "stacked" 52.47 AJ, "split" (32 pairs) 51.23."""
     longterm_pairs: int = 96
     """Long-term pairs per step in the "stacked" layout (release 96)."""
     longterm_min_points: int = 4
@@ -334,7 +339,8 @@ class TrainConfig:
     """"split" layout: fraction of the pairs that come from long-term matches."""
     sample_replace: bool = False
     """False (release): a pair's points are drawn without replacement, with probability
-    proportional to 1 / sqrt(count + 1). True: with replacement (13-43% duplicates)."""
+    proportional to 1 / sqrt(count + 1). True: with replacement (13-43% duplicates). On
+    the 10 dev clips at 600 steps 52.47 AJ without, 52.20 with."""
     lr_deform: float = 3e-3
     """Adam learning rate of the deformation network and its grids."""
     lr_depth: float = 5e-3
