@@ -83,7 +83,10 @@ class PrepConfig:
     channel difference (ompp before issue 11, three times looser for a grey shift)."""
     chain_restart: bool = True
     """True (release): at every gap the chain restarts from the direct flow wherever that is
-    valid, so it survives a failed link. False: a chain ends at its first failed link."""
+    valid, so it survives a failed link. False: a chain ends at its first failed link.
+    With the L2 colour check, on the 10 dev clips at 600 steps: 52.47 AJ against 53.21 for
+    the old chains, a difference carried by bmx-trees alone (+6.6, a clip that swings 11-26
+    AJ between settings at 600 steps): the release's way kept."""
     cycle_threshold_px: float = 3.0
     """Forward-backward error below which a flow vector is kept, at ``reference_height``."""
     appearance_min_gap: int = 3
