@@ -461,20 +461,21 @@ def cpu() -> TrackerConfig:
     """Best accuracy within a few minutes on one CPU core (measured choices, see the issue
     notes): frames at most 854 px wide, direct DIS flows (on frames upscaled to at least 480
     rows) up to 8 frames apart chained up to 12, the weight-free three-layer motion depth
-    prior, 2,400 steps of 24 flow pairs x 512 points plus 24 long-term pairs of at most
-    128 matches (about the 16k correspondences of 32 pairs x 512 before; larger batches
+    prior, 2,400 steps of 32 pairs x 512 points, half of them long-term (larger batches
     cost less per point on a CPU; with the fast path 2,400 steps take the time 1,200 took before, and AJ still rose
     from 1,200 to 2,400 on the curve of docs/fit_speed_aj_vs_time.png), the release's
     step-based schedules scaled to the shorter run, and the cycle occlusion test."""
     return TrackerConfig(
         name="cpu",
+        # ours, not the release's, for items 1, 2, 3, 5 and 7 of issue 11: together the
+        # release's ways measured 56.31 AJ on the 10 dev clips at 2,400 steps, ours 59.18
         prep=PrepConfig(max_side=854, flow_max_gap=8, chain_max_gap=12, match_max_pairs=200,
                         sift_features=1500, depth_prior="motion", motion_epipolar_px=1.5,
-                        flow_min_height=480),
+                        flow_min_height=480, chain_restart=False, chain_rgb_metric="mean-abs"),
         loss=LossConfig(longterm_schedule=((0, 1.0), (480, 0.1), (960, 0.01)),
-                        longterm_outlier_step=960),
-        train=TrainConfig(iterations=2400, pairs_per_batch=24, points_per_pair=512,
-                          longterm_pairs=24, longterm_max_points=128,
+                        longterm_outlier_step=960, mask_invalid=False, separate_means=False),
+        train=TrainConfig(iterations=2400, pairs_per_batch=32, points_per_pair=512,
+                          batch_layout="split", sample_replace=True,
                           lr_step=1600, pair_max_gap=12, curriculum_every=24,
                           checkpoint_every=200),
         # constant depth gives the depth test no occluder to see; the cycle test does
@@ -494,7 +495,7 @@ def tiny() -> TrackerConfig:
                                  sift_features=300, match_max_pairs=20, flow_min_height=0),
         grids=dataclasses.replace(base.grids, spatial_resolutions=(8, 24)),
         train=dataclasses.replace(base.train, iterations=60, pairs_per_batch=8,
-                                  longterm_pairs=8, points_per_pair=64, checkpoint_every=0, lr_step=1000,
+                                  points_per_pair=64, checkpoint_every=0, lr_step=1000,
                                   curriculum_every=10),
     )
 
