@@ -28,7 +28,7 @@ import functools
 import hashlib
 import json
 import shutil
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Callable
 
@@ -42,7 +42,7 @@ from data_prep.descriptors import dense_sift
 from data_prep.flow import scaled_threshold, to_gray
 from data_prep.match_filters import feature_map_matches, filter_stages, sample_mask
 from data_prep.matches import Matches, long_range_pairs, sift_matches
-from data_prep.video import existing_input, read_video, resize_frames, working_size
+from data_prep.video import existing_input, list_frames, read_video, resize_frames, working_size
 from ompp.config import CameraConfig, PrepConfig
 
 Log = Callable[[str], None]
@@ -61,7 +61,9 @@ def source_fingerprint(source: str | Path | np.ndarray) -> str:
         h.update(np.ascontiguousarray(source).tobytes())
         return h.hexdigest()[:12]
     p = existing_input(source).resolve()
-    files = sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
+    # the frames only: the project's own outputs written into the folder (``--out``)
+    # must not make every rerun prepare again
+    files = list_frames(p) if p.is_dir() else [p]
     for f in files:
         h.update(f.name.encode() + b"\0")
         with open(f, "rb") as fh:
@@ -182,6 +184,40 @@ def _feature_reader(scene: "Scene", frames_in_play: int) -> Callable[[int], np.n
         lambda t: scene.features(t).astype(np.float32))
 
 
+STAGE_FIELDS: dict[str, tuple[str, ...]] = {
+    "frames": ("max_side",),
+    "features": ("matches", "dense_stride", "dino_weights", "dino_max_side"),
+    "flow": ("flow_method", "dis_preset", "flow_max_gap", "cycle_threshold_px",
+             "reference_height", "flow_min_height", "flow_weights", "raft_variant",
+             "raft_iterations", "reliable_max_gap", "reliable_single_px", "reliable_double_px",
+             "chain_max_gap", "chain_rgb_threshold", "chain_rgb_metric", "chain_restart",
+             "chain_min_cos", "appearance_min_gap", "appearance_min_cos", "pool_points",
+             "pool_seed"),
+    "depth": ("depth_prior", "constant_depth", "motion_near_depth", "motion_residual_px",
+              "motion_blur_px", "motion_epipolar_px", "motion_independent_depth",
+              "depth_weights", "depth_valid_neighbours", "depth_valid_std",
+              "depth_valid_stride"),
+    "matches": ("matches", "match_min_gap", "match_max_pairs", "sift_features", "match_ratio",
+                "match_min_spacing_px", "reference_height", "dense_filters", "dense_stride",
+                "dino_filters", "depth_valid_erode_px", "appearance_min_gap",
+                "appearance_min_cos"),
+}
+"""The PrepConfig fields each stage reads. A stage's cache key is all of them plus its
+inputs' keys; ``stage_settings`` refuses a PrepConfig with a field in no stage, so a new
+field can never be left out of every key (which would silently reuse a stale stage)."""
+
+
+def stage_settings(cfg: PrepConfig, stage: str) -> dict:
+    """{field: value} of what ``stage`` reads from ``cfg`` (``STAGE_FIELDS``)."""
+    names = {f.name for f in fields(cfg)}
+    listed = {n for group in STAGE_FIELDS.values() for n in group}
+    if names - listed or listed - names:
+        raise RuntimeError(f"STAGE_FIELDS and {type(cfg).__name__} disagree: in no stage "
+                           f"{sorted(names - listed)}, no such field {sorted(listed - names)}")
+    d = asdict(cfg)
+    return {n: d[n] for n in STAGE_FIELDS[stage]}
+
+
 def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepConfig,
                   log: Log = print, device="cpu", fov_deg: float = CameraConfig.fov_deg) -> Scene:
     """Build (or reuse) the scene folder for ``source``: a video path, a frame folder, or a
@@ -191,7 +227,6 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
     root.mkdir(parents=True, exist_ok=True)
     stages_path = root / "stages.json"
     stages = json.loads(stages_path.read_text()) if stages_path.exists() else {}
-    c = asdict(cfg)
 
     def run(name: str, key, fn) -> None:
         fp = _fingerprint(key)
@@ -202,12 +237,12 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         stages[name] = fp
         stages_path.write_text(json.dumps(stages, indent=1))
 
-    def fields(*names):
-        return [c[k] for k in names]
+    def key(stage: str, *upstream) -> dict:
+        return {"stage": stage_settings(cfg, stage), "inputs": list(upstream)}
 
-    # every later key starts with frames_key, so new frames invalidate every stage
+    # every later key holds frames_key, so new frames invalidate every stage
     src_fp = source_fingerprint(source)
-    frames_key = [src_fp, c["max_side"]]
+    frames_key = key("frames", src_fp)
 
     def do_frames():
         video = source if isinstance(source, np.ndarray) else read_video(source)
@@ -223,21 +258,13 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         log(f"[prep] frames: {video.shape[0]} frames, input {wi}x{hi}, working {w}x{h}")
 
     run("frames", frames_key, lambda fp: do_frames())
-    feat_key = []
+    feat_key = None
     if uses_features(cfg):
-        feat_key = frames_key + fields("matches", "dense_stride", "dino_weights", "dino_max_side")
+        feat_key = key("features", frames_key)
         run("features", feat_key, lambda fp: _compute_features(root, cfg, log, device))
-        feat_key = feat_key + fields("appearance_min_gap", "appearance_min_cos")
     else:
         shutil.rmtree(root / "features", ignore_errors=True)
-    flow_key = frames_key + fields("flow_method", "dis_preset", "flow_max_gap",
-                                   "cycle_threshold_px", "reference_height", "flow_min_height",
-                                   "flow_weights", "raft_variant", "raft_iterations",
-                                   "reliable_max_gap", "reliable_single_px",
-                                   "reliable_double_px", "chain_max_gap", "chain_rgb_threshold",
-                                   "chain_rgb_metric", "chain_restart",
-                                   "pool_points", "pool_seed") + feat_key + (
-        fields("chain_min_cos") if feat_key else [])
+    flow_key = key("flow", frames_key, feat_key)
 
     def do_flow(fp):
         scene = Scene(root)
@@ -251,16 +278,9 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         (root / "meta.json").write_text(json.dumps(meta))
 
     run("flow", flow_key, do_flow)
-    depth_key = fields("depth_prior", "constant_depth", "motion_near_depth", "motion_residual_px",
-                       "motion_blur_px", "motion_epipolar_px", "motion_independent_depth",
-                       "depth_weights", "depth_valid_neighbours", "depth_valid_std",
-                       "depth_valid_stride") + [fov_deg]
-    run("depth", (flow_key if cfg.depth_prior == "motion" else frames_key) + depth_key,
+    run("depth", key("depth", flow_key if cfg.depth_prior == "motion" else frames_key, fov_deg),
         lambda fp: _compute_depth(root, cfg, log, device, fov_deg))
-    match_key = (feat_key or frames_key) + fields(
-        "matches", "match_min_gap", "match_max_pairs", "sift_features", "match_ratio",
-        "match_min_spacing_px", "reference_height", "dense_filters", "dense_stride",
-        "dino_filters", "depth_valid_erode_px") + [stages.get("depth")]
+    match_key = key("matches", feat_key or frames_key, stages.get("depth"))
     run("matches", match_key, lambda fp: _compute_matches(root, cfg, log))
     return Scene(root)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -39,18 +40,90 @@ def read_video(path: str | Path) -> np.ndarray:
     return np.stack(frames)
 
 
-def _read_folder(p: Path) -> list[np.ndarray]:
-    files = sorted(f for f in p.iterdir() if f.suffix.lower() in FRAME_SUFFIXES)
+def _natural_key(name: str) -> tuple[str, tuple[int, ...]]:
+    """(name with each run of digits as '#', the runs as numbers): frame_2 before frame_10."""
+    return re.sub(r"\d+", "#", name), tuple(int(d) for d in re.findall(r"\d+", name))
+
+
+def list_frames(folder: str | Path) -> list[Path]:
+    """The frame files of a folder in time order: by the numbers in their names (natural
+    order, so ``frame_2`` comes before ``frame_10``), other files ignored.
+
+    Raises OmppInputError when there is no frame, or when the names give no unambiguous
+    order: names that differ other than in their numbers (``left_1``, ``right_1``: two
+    streams?) or numbers that tie (``1.png`` and ``01.png``)."""
+    p = Path(folder)
+    files = [f for f in p.iterdir() if f.is_file() and f.suffix.lower() in FRAME_SUFFIXES]
     if not files:
         raise OmppInputError(f"folder {str(p)!r} holds no frames: expected files ending in "
                              f"{sorted(FRAME_SUFFIXES)}")
-    out = []
-    for f in files:
-        img = cv2.imread(str(f), cv2.IMREAD_COLOR)
-        if img is None:
-            raise OmppInputError(f"frame {str(f)!r} could not be read as an image")
-        out.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
-    return out
+    keys = {f: _natural_key(f.stem) for f in files}
+    by_pattern: dict[str, Path] = {}
+    for f, (pattern, _) in keys.items():
+        by_pattern.setdefault(pattern, f)
+    if len(by_pattern) > 1:
+        a, b = sorted(by_pattern.values())[:2]
+        raise OmppInputError(f"frames of {str(p)!r} are named in more than one pattern "
+                             f"({a.name!r}, {b.name!r}): expected one name with a frame "
+                             "number, e.g. frame_1.jpg ... frame_12.jpg")
+    seen: dict[tuple[int, ...], Path] = {}
+    for f, (_, numbers) in keys.items():
+        if numbers in seen:
+            raise OmppInputError(f"frames {seen[numbers].name!r} and {f.name!r} of {str(p)!r} "
+                                 "carry the same frame number: their order is ambiguous")
+        seen[numbers] = f
+    return sorted(files, key=lambda f: keys[f][1])
+
+
+def _complete(data: bytes, suffix: str) -> bool:
+    """Whether an encoded image ends as its format requires: decoders fill a truncated
+    JPEG with grey and only warn, so a cut-off file would be fitted as if it were whole."""
+    if suffix in (".jpg", ".jpeg"):
+        # the end-of-image marker after the last start-of-scan (an EXIF thumbnail has its
+        # own, earlier one; 0xFF in scan data is always stuffed, so FFD9 cannot occur there)
+        sos = data.rfind(b"\xff\xda")
+        return sos >= 0 and data.find(b"\xff\xd9", sos) >= 0
+    if suffix == ".png":
+        return b"IEND" in data[-12:]
+    if suffix == ".bmp":
+        return len(data) >= 6 and int.from_bytes(data[2:6], "little") <= len(data)
+    return True
+
+
+def read_frame(path: str | Path) -> np.ndarray:
+    """One frame file as (H, W, 3) uint8 RGB; OmppInputError when it does not decode whole."""
+    f = Path(path)
+    data = f.read_bytes()
+    if not _complete(data, f.suffix.lower()):
+        raise OmppInputError(f"frame {str(f)!r} is truncated or damaged ({len(data)} bytes, "
+                             f"no end-of-image marker): expected a complete "
+                             f"{f.suffix.lstrip('.').upper()} file")
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        raise OmppInputError(f"frame {str(f)!r} could not be read as an image")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def probe_video(source: str | Path | np.ndarray) -> tuple[int, int, int]:
+    """(frames, width, height) of a video file, frame folder or (T, H, W, 3) array, cheaply
+    where it can be (a folder: its file count and first frame), so that queries can be
+    checked before minutes of preparation."""
+    if isinstance(source, np.ndarray):
+        if source.ndim != 4 or source.shape[-1] != 3:
+            raise OmppInputError(f"video array: expected shape (T, H, W, 3), found "
+                                 f"{source.shape}")
+        return source.shape[0], source.shape[2], source.shape[1]
+    p = existing_input(source)
+    if p.is_dir():
+        files = list_frames(p)
+        h, w = read_frame(files[0]).shape[:2]
+        return len(files), w, h
+    frames = read_video(p)   # a container's frame count is a hint, not a fact
+    return frames.shape[0], frames.shape[2], frames.shape[1]
+
+
+def _read_folder(p: Path) -> list[np.ndarray]:
+    return [read_frame(f) for f in list_frames(p)]
 
 
 def _read_file(p: Path) -> list[np.ndarray]:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from data_prep.video import list_frames, read_frame
 from ompp.errors import OmppInputError
 from ompp.metrics import THRESHOLDS, to_tapvid_raster
 
@@ -40,18 +41,12 @@ def is_joint_video(folder: str | Path) -> bool:
 
 
 def load_joint_video(folder: str | Path) -> JointVideo:
-    import cv2
     folder = Path(folder)
     if not is_joint_video(folder):
         raise OmppInputError(f"{str(folder)!r} is not a joint-annotated video: expected "
                              f"frames/ and {BADJA_FILE}")
-    frames = sorted(p for p in (folder / "frames").iterdir() if p.suffix.lower() in
-                    (".jpg", ".jpeg", ".png"))
-    if not frames:
-        raise OmppInputError(f"{str(folder / 'frames')!r} holds no .jpg or .png frame")
-    first = cv2.imread(str(frames[0]))
-    if first is None:
-        raise OmppInputError(f"cannot decode {str(frames[0])!r}")
+    frames = list_frames(folder / "frames")
+    first = read_frame(frames[0])
     with np.load(folder / BADJA_FILE) as z:
         v = JointVideo(folder.name, folder / "frames", z["frame_idx"].astype(np.int64),
                        z["joints_xy"].astype(np.float64), z["visible"].astype(bool),

@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields, with_iterations
-from ompp.errors import OmppInputError
+from ompp.errors import FitError, FitInterrupted, OmppInputError
 
 OMP_SPIN_COUNT = "30000"
 """GOMP_SPINCOUNT for runs of the CLI that do not set it: torch's idle OpenMP threads spin
@@ -66,16 +66,33 @@ def parse_settings(items: list[str]) -> dict[str, object]:
 
 
 def write_tracks(path: Path, tracks, occluded, queries, **extra) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, tracks=tracks.astype(np.float32), occluded=occluded.astype(bool),
-             queries=np.asarray(queries), **extra)
+    from ompp.outputs import atomic_output
+    with atomic_output(path) as tmp:
+        np.savez(tmp, tracks=tracks.astype(np.float32), occluded=occluded.astype(bool),
+                 queries=np.asarray(queries), **extra)
 
 
 def write_overlay(path: Path, frames, tracks, occluded, max_tracks: int = 80) -> None:
     from data_prep.video import write_video
+    from ompp.outputs import atomic_output
     from ompp.overlay import draw_tracks
     keep = np.linspace(0, len(tracks) - 1, min(max_tracks, len(tracks))).round().astype(int)
-    write_video(path, draw_tracks(frames, tracks[keep], occluded[keep]))
+    with atomic_output(path) as tmp:
+        write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep]))
+
+
+def check_outputs(out=None, overlay=None, rrd=None, work=None) -> None:
+    """Every path a run will write, checked before any work (a bad one would otherwise
+    fail only after the whole fit)."""
+    from ompp.outputs import check_output, check_work_folder
+    if out is not None:
+        check_output(out, "--out", ".npz")
+    if overlay is not None:
+        check_output(overlay, "--overlay", ".mp4")
+    if rrd is not None:
+        check_output(rrd, "--rrd", ".rrd")
+    if work is not None:
+        check_work_folder(work)
 
 
 def cmd_demo(args) -> int:
@@ -134,9 +151,8 @@ def cmd_track(args) -> int:
     queries = load_queries(args.queries) if args.queries else DenseQueries(args.dense,
                                                                            args.dense_stride)
     out = Path(args.out)
-    if out.suffix != ".npz":
-        raise OmppInputError(f"--out {str(out)!r}: expected a path ending in .npz")
     work = Path(args.work) if args.work else out.with_name(out.stem + "_work")
+    check_outputs(out, args.overlay, args.rrd, work)
     what = (f"{len(queries)} queries" if args.queries else
             f"every {args.dense_stride}th pixel of frame {args.dense}" if args.dense_stride > 1
             else f"every pixel of frame {args.dense}")
@@ -209,16 +225,29 @@ def report_recording(path) -> None:
 
 def cmd_view(args) -> int:
     """Open a recording in the Rerun viewer (native, or the web viewer with --web)."""
-    import shutil
     import subprocess
     p = Path(args.path)
     if p.suffix != ".rrd" or not p.is_file():
         raise OmppInputError(f"{str(p)!r}: expected an existing .rrd recording")
+    exe = rerun_executable()
+    # the viewer's own default binds every interface (0.0.0.0): here only what is asked
+    cmd = [exe, str(p), "--bind", args.bind] + (["--serve-web"] if args.web else [])
+    return subprocess.call(cmd)
+
+
+def rerun_executable() -> str:
+    """The ``rerun`` viewer that came with this interpreter's rerun-sdk (beside
+    ``sys.executable``, so an inactive virtual environment still finds its own), else the
+    one on PATH."""
+    import shutil
+    here = Path(sys.executable).parent / ("rerun.exe" if os.name == "nt" else "rerun")
+    if here.is_file() and os.access(here, os.X_OK):
+        return str(here)
     exe = shutil.which("rerun")
     if exe is None:
-        raise OmppInputError("the rerun viewer is not on PATH (it comes with rerun-sdk)")
-    cmd = [exe, str(p)] + (["--serve-web", "--bind", args.bind] if args.web else [])
-    return subprocess.call(cmd)
+        raise OmppInputError("the rerun viewer was found neither beside "
+                             f"{sys.executable} nor on PATH (it comes with rerun-sdk)")
+    return exe
 
 
 def cmd_eval(args) -> int:
@@ -256,21 +285,57 @@ def cmd_eval(args) -> int:
     return 1 if failed else 0
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """Bad arguments end with one line naming the problem (and where help is), as bad
+    input does, instead of argparse's usage block."""
+
+    def error(self, message: str):
+        self.exit(2, f"ompp: error: {message} (see {self.prog} --help)\n")
+
+
+def counted(what: str, least: int = 1):
+    """An argparse type: an integer of at least ``least`` (argparse names the option
+    ``what`` in its message)."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, found {text!r}")
+        if v < least:
+            raise argparse.ArgumentTypeError(f"expected at least {least}, found {v}")
+        return v
+    return parse
+
+
+MAX_SEED = 2 ** 63 - 1
+"""The largest seed torch's generators take (numpy's would take more)."""
+
+
+def seed_value(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, found {text!r}")
+    if not 0 <= v <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"expected a seed in [0, 2**63 - 1], found {v}")
+    return v
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ompp", description="Track any pixel through a video "
+    p = OneLineParser(prog="ompp", description="Track any pixel through a video "
                                 "(CaDeX++ test-time optimisation).")
     sub = p.add_subparsers(dest="command", required=True)
 
     def common(sp):
         sp.add_argument("--preset", default="cpu", choices=sorted(PRESETS))
-        sp.add_argument("--seed", type=int, default=None, help="seed (default: the preset's)")
+        sp.add_argument("--seed", type=seed_value, default=None, help="seed (default: the preset's)")
         sp.add_argument("--device", default="auto", help="auto, cpu or cuda[:k]")
         sp.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                         help="override a config field, e.g. --set train.iterations=600 "
                         "(repeatable; names and types are checked)")
-        sp.add_argument("--threads", type=int, default=None,
+        sp.add_argument("--threads", type=counted("--threads"), default=None,
                         help="torch CPU threads (with --jobs or --ray: per video, default 1)")
-        sp.add_argument("--iterations", type=int, default=None, metavar="N",
+        sp.add_argument("--iterations", type=counted("--iterations"), default=None, metavar="N",
                         help="fit N steps with the preset's step schedules scaled to match "
                         "(learning-rate steps, long-term weights, curriculum)")
         g = sp.add_argument_group("learned priors (local weights only; default: the preset's "
@@ -287,7 +352,7 @@ def parser() -> argparse.ArgumentParser:
                        help="transformers folder of a Dinov2Model")
 
     def many(sp):
-        sp.add_argument("--jobs", type=int, default=1,
+        sp.add_argument("--jobs", type=counted("--jobs"), default=1,
                         help="videos at once, in worker processes (default 1: one by one)")
         sp.add_argument("--ray", default=None, metavar="ADDRESS",
                         help="run each video as a task on the Ray cluster at ADDRESS ('auto', "
@@ -300,10 +365,10 @@ def parser() -> argparse.ArgumentParser:
     t = sub.add_parser("track", help="track queries through a video file or frame folder")
     t.add_argument("input")
     t.add_argument("--queries", default=None, help=".npy, .txt or .csv of rows t, x, y")
-    t.add_argument("--dense", type=int, default=None, metavar="FRAME",
+    t.add_argument("--dense", type=counted("--dense", least=0), default=None, metavar="FRAME",
                    help="instead of --queries: track every pixel of this frame (the output "
                    "adds grid_shape: tracks[r * columns + c] is pixel row r, column c)")
-    t.add_argument("--dense-stride", type=int, default=1, metavar="S",
+    t.add_argument("--dense-stride", type=counted("--dense-stride"), default=1, metavar="S",
                    help="with --dense: every S-th pixel per axis (default 1)")
     t.add_argument("--out", required=True, help="output .npz (tracks, occluded, queries)")
     t.add_argument("--work", default=None, help="cache/checkpoint folder (resumable)")
@@ -337,14 +402,19 @@ def parser() -> argparse.ArgumentParser:
     v = sub.add_parser("view", help="open a .rrd recording in the Rerun viewer")
     v.add_argument("path")
     v.add_argument("--web", action="store_true", help="serve the web viewer instead")
-    v.add_argument("--bind", default="127.0.0.1", help="with --web: address to bind")
+    v.add_argument("--bind", default="127.0.0.1",
+                   help="address the viewer's server listens on (default 127.0.0.1: this "
+                   "machine only; 0.0.0.0 for every interface)")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     # before torch is imported, which reads it once (and worker processes inherit it)
     os.environ.setdefault("GOMP_SPINCOUNT", OMP_SPIN_COUNT)
-    args = parser().parse_args(argv)
+    try:
+        args = parser().parse_args(argv)
+    except SystemExit as e:   # bad arguments (one line printed) or --help
+        return int(e.code or 0)
     if getattr(args, "threads", None):
         import torch
         torch.set_num_threads(args.threads)
@@ -354,9 +424,22 @@ def main(argv: list[str] | None = None) -> int:
     except OmppInputError as e:
         print(f"ompp: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("ompp: interrupted (rerun the same command to resume)", file=sys.stderr)
+    except FitInterrupted as e:
+        print(f"ompp: interrupted: {e}", file=sys.stderr)
         return 130
+    except KeyboardInterrupt:
+        print("ompp: interrupted; finished preparation stages are kept: rerun the same "
+              "command to resume", file=sys.stderr)
+        return 130
+    except FitError as e:
+        print(f"ompp: error: the fit failed: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:
+        # disk full, a folder gone, permissions changed while running
+        where = f" ({e.filename})" if e.filename else ""
+        print(f"ompp: error: {e.strerror or e}{where}; finished stages and checkpoints are "
+              "kept: free the space and rerun to resume", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

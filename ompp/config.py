@@ -371,9 +371,24 @@ class TrainConfig:
     seed: int = 1234
     """Random seed of initialisation and sampling."""
     checkpoint_every: int = 500
-    """Steps between checkpoints in the work folder (0: never)."""
+    """Steps between checkpoints in the work folder (0: by time only)."""
+    checkpoint_seconds: float = 60.0
+    """Also a checkpoint when this many seconds passed since the last one (0: by steps
+    only), so a kill never loses more than a minute of fitting."""
     max_bad_steps: int = 20
-    """Consecutive non-finite losses after which fitting stops with an error."""
+    """Consecutive skipped steps (non-finite loss or gradient) after which fitting stops
+    with an error."""
+    rollback_after: int = 5
+    """Consecutive skipped steps after which the model and optimiser return to the last
+    good state (kept in memory every ``rollback_every`` steps)."""
+    rollback_every: int = 100
+    """Steps between in-memory copies of the last good state."""
+
+
+RUN_CONTROL_FIELDS = ("checkpoint_every", "checkpoint_seconds", "max_bad_steps",
+                      "rollback_after", "rollback_every")
+"""TrainConfig fields that steer how a fit is run and saved, not what it computes: they
+are left out of the fit's fingerprint, so changing them keeps its checkpoints."""
 
 
 @dataclass(frozen=True)
@@ -495,7 +510,7 @@ def tiny() -> TrackerConfig:
                                  sift_features=300, match_max_pairs=20, flow_min_height=0),
         grids=dataclasses.replace(base.grids, spatial_resolutions=(8, 24)),
         train=dataclasses.replace(base.train, iterations=60, pairs_per_batch=8,
-                                  points_per_pair=64, checkpoint_every=0, lr_step=1000,
+                                  points_per_pair=64, checkpoint_every=20, lr_step=1000,
                                   curriculum_every=10),
     )
 

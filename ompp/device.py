@@ -11,7 +11,10 @@ def resolve_device(name: str | None = "auto") -> torch.device:
     """``auto`` picks a CUDA GPU when one is usable, else the CPU; ``cpu``/``cuda[:k]`` as named."""
     if name in (None, "auto"):
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(name)
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, TypeError):
+        raise OmppInputError(f"device {name!r}: expected auto, cpu or cuda[:k]") from None
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise OmppInputError(f"device {name!r} was asked for but no CUDA GPU is usable here")
     return dev

@@ -27,6 +27,7 @@ from ompp.errors import OmppInputError
 from ompp.metrics import (first_queries, reappearance_mask, strided_queries, tapvid_metrics,
                           temporal_coherence)
 from ompp.pipeline import run_tracker, track_input
+from ompp.training import fit_fingerprint
 
 DATA_ENV = "OMPP_DATA"
 
@@ -208,7 +209,7 @@ def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, wo
     for k, (name, cfg) in enumerate(runs):
         # one folder per fitting setup: a run fitted before (same settings, same inputs)
         # resumes from its final checkpoint instead of fitting again
-        fit_key = cfg.fingerprint("grids", "deform", "camera", "depth", "loss", "train")
+        fit_key = fit_fingerprint(cfg)
         rows = evaluate_video(folder, cfg, mode, Path(work) / f"fit-{fit_key}",
                               log=lambda m: None, baseline=baseline and k == 0,
                               scene_dir=scene)

@@ -12,12 +12,14 @@ import numpy as np
 import torch
 
 from data_prep.scene import Scene, prepare_scene
+from data_prep.video import probe_video
 from data_prep.weights import pretrained_folder, weights_file
 from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.errors import OmppInputError
 from ompp.inference import dense_queries, track, validate_queries
 from ompp.rerun_log import NullRecorder
 from ompp.training import FitResult, fit
+from ompp.workdir import work_folder
 
 
 @dataclass(frozen=True)
@@ -80,7 +82,17 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
     (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and checkpoints live in ``work_dir`` (the prepared
     inputs in ``scene_dir`` when given, so runs that differ only in fitting share them). A
     ``recorder`` (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks."""
-    work = Path(work_dir)
+    if not isinstance(queries, DenseQueries):
+        # bad queries fail now, not after minutes of preparation
+        n, wi, hi = probe_video(source)
+        validate_queries(queries, n, wi, hi)
+    with work_folder(work_dir, log):
+        return _run_in_folder(source, queries, cfg, Path(work_dir), device, log, on_step,
+                              recorder, scene_dir)
+
+
+def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log, on_step,
+                   recorder, scene_dir) -> TrackResult:
     cfg, note = occlusion_fallback(cfg)
     if note:
         log(note)

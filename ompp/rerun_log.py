@@ -69,13 +69,21 @@ def _shrink(img: np.ndarray, max_side: int, interpolation: int) -> np.ndarray:
                                            interpolation=interpolation)
 
 
+def partial_path(path: str | Path) -> Path:
+    """Where a recording for ``path`` is written until it is closed: ``NAME.partial.rrd``
+    beside it. A killed run leaves that file, readable up to its last flush, and the
+    previous ``NAME.rrd`` untouched; closing renames it over ``path``."""
+    p = Path(path)
+    return p.with_name(p.stem + ".partial.rrd")
+
+
 def _file_stream(path: str | Path, cfg: LogConfig, blueprint):
-    """A stream writing to the ``.rrd`` at ``path`` with ``blueprint`` (or none) as default."""
+    """A stream writing to ``partial_path(path)`` with ``blueprint`` (or none) as default."""
+    from ompp.outputs import check_output
     rr = _rerun()
-    path = Path(path)
-    if path.suffix != ".rrd":
-        raise OmppInputError(f"recording path {str(path)!r}: expected a file ending in .rrd")
+    path = check_output(path, "recording path", ".rrd")
     path.parent.mkdir(parents=True, exist_ok=True)
+    path = partial_path(path)
     # a file has no viewer waiting: batch rows for seconds, not the default 200 ms, so
     # that per-step scalars share chunks (one chunk per row costs ~2 KB a scalar)
     stream = rr.RecordingStream(APP_ID, batcher_config=rr.ChunkBatcherConfig(
@@ -97,6 +105,7 @@ class Recorder:
         self.stream = stream
         self.cfg = cfg
         self.viewer = None  # the live notebook viewer of ``to_file_and_viewer``
+        self.path: Path | None = None  # the .rrd a file recorder is renamed to on closing
         # class names and colours of the masks, on their parents (static, a few bytes)
         for parent, names, colours in ((OCCLUSION.rsplit("/", 1)[0], ("visible", "occluded"),
                                         (VISIBLE_RGB, OCCLUDED_RGB)),
@@ -108,8 +117,11 @@ class Recorder:
     @staticmethod
     def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint: bool = True
                 ) -> "Recorder":
-        return Recorder(_file_stream(path, cfg, default_blueprint() if blueprint else None),
-                        cfg)
+        """A recorder writing the ``.rrd`` at ``path`` (``partial_path(path)`` until closed)."""
+        rec = Recorder(_file_stream(path, cfg, default_blueprint() if blueprint else None),
+                       cfg)
+        rec.path = Path(path)
+        return rec
 
     @staticmethod
     def to_file_and_viewer(path: str | Path, cfg: LogConfig = LogConfig(),
@@ -140,12 +152,16 @@ class Recorder:
         viewer = rrn.Viewer(recording=live, blueprint=blueprint, width=width, height=height)
         rec = Recorder(Tee(to_file, live), cfg)
         rec.viewer = viewer
+        rec.path = Path(path)
         return rec
 
     def close(self) -> None:
-        """Flush and close the sinks: a file gets its footer (chunk index) only when closed."""
+        """Flush and close the sinks: a file gets its footer (chunk index) only when closed,
+        and then takes its final name."""
         self.stream.flush()
         self.stream.disconnect()
+        if self.path is not None and partial_path(self.path).exists():
+            os.replace(partial_path(self.path), self.path)
 
     # ---- time ------------------------------------------------------------------------
     def _at(self, iteration: int | None = None, frame: int | None = None) -> None:
@@ -237,6 +253,12 @@ class Recorder:
             self.stream.log(path, self.rr.DepthImage(mm, meter=1000.0))
 
     # ---- fitting ---------------------------------------------------------------------
+    def replay_history(self, history: list[dict]) -> None:
+        """The per-step scalars of a fit resumed from a checkpoint (``row["step"]`` each), so
+        that the recording of a rerun shows the whole fit, not only its last steps."""
+        for row in history:
+            self.fit_step(int(row["step"]), row)
+
     def fit_step(self, step: int, row: dict) -> None:
         """Scalars of one step: loss terms (``row`` keys not in the bookkeeping set), learning
         rates ``lr/<group>``, gradient norms ``grad/<group>`` and correspondence counts."""

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import copy
+import hashlib
+import json
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,17 +18,14 @@ import torch
 
 from data_prep.scene import Scene
 from ompp.checkpoint import load_checkpoint, save_checkpoint
-from ompp.config import TrackerConfig
+from ompp.config import RUN_CONTROL_FIELDS, TrackerConfig
+from ompp.errors import FitError, FitInterrupted
 from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, hard_weights,
                          inlier_mask, longterm_weight, outlier_l1, pixel_l1, project_for_loss,
                          split_mean, weighted_mean)
 from ompp.model import TrackerModel
 from ompp.rerun_log import NullRecorder
 from ompp.sampler import Batch, CorrespondenceSampler
-
-
-class FitError(RuntimeError):
-    """The optimisation cannot go on (e.g. the loss stays non-finite)."""
 
 
 @dataclass
@@ -136,13 +139,56 @@ def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
     return opt, sched
 
 
+def fit_fingerprint(cfg: TrackerConfig) -> str:
+    """Identity of what a fit computes: every sub-config it reads, less the run-control
+    fields (``RUN_CONTROL_FIELDS``: checkpoint and recovery settings)."""
+    d = {k: cfg.to_dict()[k] for k in ("grids", "deform", "camera", "depth", "loss", "train")}
+    for name in RUN_CONTROL_FIELDS:
+        d["train"].pop(name)
+    return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+@contextlib.contextmanager
+def _stop_requests():
+    """SIGINT and SIGTERM set a flag that the loop checks between steps, so that the fit
+    stops on a step boundary with a checkpoint; a second signal stops at once. Only the
+    main thread can take signals: elsewhere the flag stays unset."""
+    flag = {"stop": None}
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum, frame):
+        if flag["stop"] is not None:
+            raise KeyboardInterrupt
+        flag["stop"] = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield flag
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _copy_state(model, opt) -> tuple[dict, dict]:
+    return ({k: v.detach().clone() for k, v in model.state_dict().items()},
+            copy.deepcopy(opt.state_dict()))
+
+
 def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         device: torch.device | str = "cpu", log: Callable[[str], None] = print,
         on_step: Callable[[int, dict, TrackerModel], None] | None = None,
         recorder=None) -> FitResult:
     """Optimise a fresh model on ``scene``; resumes from ``work_dir/checkpoint.pt`` when it
     holds a checkpoint made with the same settings. ``recorder`` (``ompp.rerun_log``) gets
-    every step's scalars and, every ``cfg.log.every`` steps, a snapshot of the model."""
+    every step's scalars and, every ``cfg.log.every`` steps, a snapshot of the model.
+
+    Checkpoints are written every ``checkpoint_every`` steps or ``checkpoint_seconds``,
+    and on Ctrl-C / SIGTERM before ``FitInterrupted`` is raised. A step whose loss or
+    gradient is not finite is skipped; ``rollback_after`` in a row return the model to its
+    last good state, ``max_bad_steps`` in a row end the fit with ``FitError``. A checkpoint
+    that cannot be written (disk full) costs a warning, not the fit."""
     tc = cfg.train
     recorder = recorder or NullRecorder()
     torch.manual_seed(tc.seed)
@@ -154,12 +200,11 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     ckpt_path = Path(work_dir) / "checkpoint.pt" if work_dir else None
     if ckpt_path is not None:
         ckpt_path.parent.mkdir(parents=True, exist_ok=True)
-    fp = cfg.fingerprint("grids", "deform", "camera", "depth", "loss", "train") + ":" + \
-        scene.fingerprint()
+    fp = fit_fingerprint(cfg) + ":" + scene.fingerprint()
     history: list[dict] = []
     start = 0
     if ckpt_path is not None:
-        state = load_checkpoint(ckpt_path, fp)
+        state = load_checkpoint(ckpt_path, fp, log)
         if state is not None:
             model.load_state_dict(state["model"])
             opt.load_state_dict(state["optimiser"])
@@ -167,46 +212,89 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
             sampler.rng.bit_generator.state = state["rng"]
             history, start = state["history"], state["step"]
             log(f"[fit] resumed from step {start}")
-    t0 = time.perf_counter()
-    bad = 0
-    depth_params = [model.depth.maps] if cfg.depth.optimise else []
-    for step in range(start, tc.iterations):
-        batch = sampler.sample(step).to(device)
-        terms = loss_terms(model, batch, cfg, step)
-        loss = terms["total"]
-        if not torch.isfinite(loss):
-            bad += 1
-            opt.zero_grad(set_to_none=True)
-            if bad >= tc.max_bad_steps:
-                raise FitError(f"loss was not finite for {bad} steps in a row (last at step "
-                               f"{step}): lower the learning rates or check the inputs")
-            continue
-        bad = 0
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        grads = {"grad/deform": grad_norm(model.deform.parameters())}
-        if depth_params:
-            grads["grad/depth"] = float(torch.nn.utils.clip_grad_norm_(depth_params,
-                                                                       tc.depth_grad_clip))
-        lrs = {f"lr/{g['name']}": g["lr"] for g in opt.param_groups}
-        opt.step()
-        sched.step()
-        row = {k: float(v.detach()) for k, v in terms.items()}
-        row.update(step=step, n_flow=int((~batch.longterm).sum()),
-                   n_longterm=int(batch.longterm.sum()), **grads, **lrs)
-        history.append(row)
-        recorder.fit_step(step, row)
-        if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
-            recorder.snapshot(step + 1, model, cfg.inference)
-        if on_step is not None:
-            on_step(step, row, model)
-        if (step + 1) % max(1, tc.iterations // 10) == 0 or step == tc.iterations - 1:
-            log(f"[fit] step {step + 1}/{tc.iterations}  loss {row['total']:.3f}  "
-                f"flow px {row['pixel_flow']:.2f}  ({time.perf_counter() - t0:.0f} s)")
-        if ckpt_path is not None and tc.checkpoint_every and (step + 1) % tc.checkpoint_every == 0:
-            save_checkpoint(ckpt_path, step + 1, fp, model, opt, sched,
+            if history:
+                recorder.replay_history(history)
+                log(f"[fit] {len(history)} logged steps of the earlier run replayed into "
+                    "the recording")
+
+    def save(step: int) -> bool:
+        if ckpt_path is None:
+            return False
+        try:
+            save_checkpoint(ckpt_path, step, fp, model, opt, sched,
                             sampler.rng.bit_generator.state, history)
-    if ckpt_path is not None:
-        save_checkpoint(ckpt_path, tc.iterations, fp, model, opt, sched,
-                        sampler.rng.bit_generator.state, history)
+            return True
+        except OSError as e:
+            log(f"[fit] warning: checkpoint at step {step} not written ({e.strerror or e}); "
+                "fitting goes on")
+            return False
+
+    t0 = time.perf_counter()
+    last_save = time.monotonic()
+    bad = rollbacks = skipped = 0
+    good = _copy_state(model, opt)
+    depth_params = [model.depth.maps] if cfg.depth.optimise else []
+    with _stop_requests() as stop:
+        for step in range(start, tc.iterations):
+            batch = sampler.sample(step).to(device)
+            terms = loss_terms(model, batch, cfg, step)
+            loss = terms["total"]
+            opt.zero_grad(set_to_none=True)
+            finite = bool(torch.isfinite(loss))
+            if finite:
+                loss.backward()
+                grads = {"grad/deform": grad_norm(model.deform.parameters())}
+                if depth_params:
+                    grads["grad/depth"] = float(torch.nn.utils.clip_grad_norm_(
+                        depth_params, tc.depth_grad_clip))
+                finite = all(np.isfinite(v) for v in grads.values())
+            if not finite:
+                bad += 1
+                skipped += 1
+                opt.zero_grad(set_to_none=True)
+                if bad >= tc.max_bad_steps:
+                    raise FitError(f"loss or gradient was not finite for {bad} steps in a row "
+                                   f"(last at step {step}): lower the learning rates or check "
+                                   "the inputs")
+                if bad % tc.rollback_after == 0:
+                    model.load_state_dict(good[0])
+                    opt.load_state_dict(copy.deepcopy(good[1]))
+                    rollbacks += 1
+                    log(f"[fit] warning: {bad} non-finite steps in a row at step {step}: "
+                        "back to the last good state")
+                continue
+            bad = 0
+            lrs = {f"lr/{g['name']}": g["lr"] for g in opt.param_groups}
+            opt.step()
+            sched.step()
+            row = {k: float(v.detach()) for k, v in terms.items()}
+            row.update(step=step, n_flow=int((~batch.longterm).sum()),
+                       n_longterm=int(batch.longterm.sum()), **grads, **lrs)
+            history.append(row)
+            if tc.rollback_every and (step + 1) % tc.rollback_every == 0:
+                good = _copy_state(model, opt)
+            recorder.fit_step(step, row)
+            if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
+                recorder.snapshot(step + 1, model, cfg.inference)
+            if on_step is not None:
+                on_step(step, row, model)
+            if (step + 1) % max(1, tc.iterations // 10) == 0 or step == tc.iterations - 1:
+                log(f"[fit] step {step + 1}/{tc.iterations}  loss {row['total']:.3f}  "
+                    f"flow px {row['pixel_flow']:.2f}  ({time.perf_counter() - t0:.0f} s)")
+            if stop["stop"] is not None:
+                saved = save(step + 1)
+                raise FitInterrupted(
+                    f"{stop['stop']} at step {step + 1}/{tc.iterations}; " +
+                    ("checkpoint saved: rerun the same command to resume" if saved else
+                     "no checkpoint (no work folder, or it could not be written)"))
+            due = ((tc.checkpoint_every and (step + 1) % tc.checkpoint_every == 0)
+                   or (tc.checkpoint_seconds
+                       and time.monotonic() - last_save >= tc.checkpoint_seconds))
+            if due and step + 1 < tc.iterations:
+                save(step + 1)
+                last_save = time.monotonic()
+    if skipped:
+        log(f"[fit] {skipped} step(s) skipped for a non-finite loss or gradient, "
+            f"{rollbacks} rollback(s)")
+    save(tc.iterations)
     return FitResult(model, history, time.perf_counter() - t0, start)

@@ -1,0 +1,95 @@
+"""Writing results safely: every output is checked before any work and written whole or
+not at all.
+
+A result is written to a temporary file beside its destination and renamed over it, so a
+failure while writing (disk full, a kill) leaves the previous good file in place rather
+than one that does not open. ``os.replace`` is atomic within one file system, which the
+same folder guarantees.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+from ompp.errors import OmppInputError
+
+
+def writable(folder: Path) -> bool:
+    """Whether a file can be made in ``folder``, by trying (permission bits say nothing
+    for root, or for read-only and special file systems)."""
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".ompp-probe-"):
+            return True
+    except OSError:
+        return False
+
+
+def check_output(path: str | Path, what: str, suffix: str | None = None) -> Path:
+    """``path`` as a Path when a file can be written there, else OmppInputError naming why:
+    the path is a folder, lies under a file, or its folder is not writable. ``suffix``
+    (".npz") is the ending expected. Missing folders are fine: they are made on writing."""
+    p = Path(path)
+    if suffix is not None and p.suffix != suffix:
+        raise OmppInputError(f"{what} {str(p)!r}: expected a file ending in {suffix}")
+    if p.is_dir():
+        raise OmppInputError(f"{what} {str(p)!r} is a folder: expected a file path")
+    parent = p.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OmppInputError(f"{what} {str(p)!r} lies under {str(parent)!r}, which is a file")
+    if not writable(parent):
+        raise OmppInputError(f"{what} {str(p)!r}: cannot write in {str(parent)!r}")
+    if p.exists() and not os.access(p, os.W_OK):
+        # a read-only file could still be renamed over, but the user marked it as kept
+        raise OmppInputError(f"{what} {str(p)!r} exists and is read-only")
+    return p
+
+
+def check_work_folder(path: str | Path) -> Path:
+    """A work folder must be (or become) a folder: OmppInputError when it is a file or
+    lies under one, or cannot be written."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OmppInputError(f"work folder {str(p)!r} is a file: expected a folder")
+    parent = p
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OmppInputError(f"work folder {str(p)!r} lies under {str(parent)!r}, "
+                             "which is a file")
+    if not writable(parent):
+        raise OmppInputError(f"work folder {str(p)!r}: cannot write in {str(parent)!r}")
+    return p
+
+
+def temporary_beside(path: Path) -> Path:
+    """A hidden name in the same folder that keeps the suffix (writers such as ``np.savez``
+    and OpenCV's choose their format by it)."""
+    return path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path to write; on success it replaces ``path``, on any error it is
+    removed and ``path`` is left as it was."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_beside(p)
+    try:
+        yield tmp
+        os.replace(tmp, p)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all."""
+    with atomic_output(path) as tmp:
+        tmp.write_text(text)
