@@ -386,7 +386,7 @@ def parser() -> argparse.ArgumentParser:
                    help="score each video's first frames against the annotations of the "
                    "clip of the same name in DIR (e.g. davis_full against tapvid_davis_32f)")
     e.add_argument("--also-occlusion", nargs="*", default=[], metavar="TEST",
-                   choices=["depth", "cycle", "depth+cycle", "none"],
+                   choices=["depth", "cycle", "depth+cycle", "depth&cycle", "none"],
                    help="also score these occlusion tests on the same fits")
     many(e)
     common(e)

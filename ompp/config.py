@@ -395,17 +395,28 @@ are left out of the fit's fingerprint, so changing them keeps its checkpoints.""
 class InferenceConfig:
     """Tracking queries with a fitted model."""
 
-    occlusion: Literal["depth", "cycle", "depth+cycle", "none"] = "depth"
+    occlusion: Literal["depth", "cycle", "depth+cycle", "depth&cycle", "none"] = "depth"
     """How visibility is decided besides leaving the image: the paper's depth test, the
-    weight-free cycle test, both (occluded if either says so), or none."""
+    weight-free cycle test, either of them (``depth+cycle``: occluded if either says so),
+    both (``depth&cycle``: occluded only if both say so), or none."""
+    depth_test: Literal["absolute", "relative"] = "absolute"
+    """The depth test's margin: ``absolute`` (``eps_d`` camera depth units, the release's),
+    or ``relative`` (``eps_rel`` of the surface's depth): depth maps of unknown scale, as
+    the weight-free motion prior's, give an absolute margin no meaning."""
     eps_d: float = 0.02
     """Depth-test threshold at evaluation, in camera depth units (those of the depth maps:
     metres for a metric prior), as the release (0.02)."""
+    eps_rel: float = 0.05
+    """Relative depth test: occluded when the point lies behind the surface at its pixel
+    by more than this fraction of that surface's depth."""
     cycle_threshold_px: float = 8.0
     """Cycle test: occluded when the round trip misses the query by more than this, at
     ``reference_height``."""
     reference_height: int = 480
     """Frame height at which ``cycle_threshold_px`` holds."""
+    cycle_median_frames: int = 1
+    """Tracking: the round trip's miss is the running median over this many frames (odd; 1:
+    none) before the threshold, so a one-frame miss does not flip a track to occluded."""
     batch_points: int = 65_536
     """Points mapped at once during inference."""
 

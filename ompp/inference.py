@@ -1,10 +1,12 @@
 """Tracking queries with a fitted model: positions in every frame and visibility.
 
-Visibility combines leaving the image with one of two tests (``InferenceConfig.occlusion``):
+Visibility combines leaving the image with one of two tests, or either, or both
+(``InferenceConfig.occlusion``):
 
 - depth test (the paper): the mapped point is occluded in frame j when the optimised depth at
   its predicted pixel lies in front of it by more than ``eps_d`` (camera depth units, those of
-  the depth maps, as the release);
+  the depth maps, as the release), or by more than ``eps_rel`` of that depth
+  (``depth_test="relative"``, for depth of unknown scale);
 - cycle test (weight-free): lift the predicted pixel with frame j's own depth, carry it back
   to the query frame; the point is occluded when it does not come back to the query pixel.
   Where a different surface covers the predicted pixel, that surface maps elsewhere.
@@ -52,28 +54,68 @@ def outside(xy: Tensor, width: int, height: int) -> Tensor:
 
 
 @torch.no_grad()
-def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
-                 cfg: InferenceConfig, canonical: Tensor | None = None
-                 ) -> tuple[Tensor, Tensor]:
-    """Carry N points and decide visibility. Returns xy (N, 2) and occluded (N,) bool.
-    ``canonical``: the points' (N, 3) canonical positions when already known (a query
-    tracked to many frames is lifted and carried to the canonical space once)."""
+def occlusion_evidence(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
+                       cfg: InferenceConfig, canonical: Tensor | None = None
+                       ) -> tuple[Tensor, Tensor, Tensor | None, Tensor | None]:
+    """Carry N points and measure what the occlusion tests read.
+
+    Returns xy (N, 2) in frames ``t_dst``, off (N,) bool (outside the image), behind (N,)
+    bool (the depth test's verdict; None when ``cfg.occlusion`` has no depth test) and the
+    round trip's miss (N,) in working pixels (None without the cycle test). ``canonical``: the points' (N, 3) canonical positions when already known."""
     w, h = model.cam.width, model.cam.height
     if canonical is None:
         xy_dst, z = model.carry(t_src, xy, t_dst)
     else:
         xy_dst, z = model.lower(model.deform.from_canonical(canonical, t_dst))
-    occluded = outside(xy_dst, w, h)
+    off = outside(xy_dst, w, h)
     if cfg.occlusion == "none":
-        return xy_dst, occluded
+        return xy_dst, off, None, None
     d_dst = model.depth.sample(t_dst, xy_dst)
+    behind = miss = None
     if "depth" in cfg.occlusion:
-        occluded |= z - d_dst > cfg.eps_d
+        behind = (z - d_dst > cfg.eps_d if cfg.depth_test == "absolute"
+                  else z > d_dst * (1 + cfg.eps_rel))
     if "cycle" in cfg.occlusion:
         back, _ = model.lower(model.deform(model.lift(t_dst, xy_dst, d_dst), t_dst, t_src))
-        thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, h)
-        occluded |= (back - xy).norm(dim=1) > thr
-    return xy_dst, occluded
+        miss = (back - xy).norm(dim=1)
+    return xy_dst, off, behind, miss
+
+
+def decide_occlusion(off: Tensor, behind: Tensor | None, miss: Tensor | None,
+                     cfg: InferenceConfig, height: int) -> Tensor:
+    """Occluded flags from ``occlusion_evidence`` (any shape, all alike) in frames ``height``
+    rows high: off the image, or the configured combination of the depth test and the
+    round trip's miss."""
+    if cfg.occlusion == "none":
+        return off
+    thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, height)
+    cycle = miss > thr if miss is not None else None
+    if behind is not None and cycle is not None:
+        test = behind & cycle if "&" in cfg.occlusion else behind | cycle
+    else:
+        test = behind if behind is not None else cycle
+    return off | test
+
+
+def median_in_time(x: Tensor, frames: int) -> Tensor:
+    """(Q, T) -> (Q, T): the running median over ``frames`` (odd) frames of each row, the
+    ends repeated. One frame whose round trip misses among frames that do not is noise of
+    the fit, while an occlusion lasts."""
+    if frames <= 1:
+        return x
+    r = frames // 2
+    padded = torch.cat([x[:, :1].expand(-1, r), x, x[:, -1:].expand(-1, r)], 1)
+    return padded.unfold(1, frames, 1).median(dim=2).values
+
+
+@torch.no_grad()
+def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
+                 cfg: InferenceConfig, canonical: Tensor | None = None
+                 ) -> tuple[Tensor, Tensor]:
+    """Carry N points and decide visibility point by point (no smoothing in time).
+    Returns xy (N, 2) and occluded (N,) bool."""
+    xy_dst, off, behind, miss = occlusion_evidence(model, t_src, xy, t_dst, cfg, canonical)
+    return xy_dst, decide_occlusion(off, behind, miss, cfg, model.cam.height)
 
 
 PROGRESS_EVERY = 10
@@ -109,9 +151,13 @@ def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig,
         xy = qxy[a:b].repeat_interleave(n, dim=0)
         t_dst = frames.repeat(k)
         u = model.deform.to_canonical(model.lift(qt[a:b], qxy[a:b]), qt[a:b])
-        xy_dst, o = map_and_test(model, t_src, xy, t_dst, cfg, u.repeat_interleave(n, dim=0))
+        xy_dst, off, behind, miss = occlusion_evidence(model, t_src, xy, t_dst, cfg,
+                                                       u.repeat_interleave(n, dim=0))
+        if miss is not None:
+            miss = median_in_time(miss.view(k, n), cfg.cycle_median_frames)
+        occ[a:b] = decide_occlusion(off.view(k, n), None if behind is None else
+                                    behind.view(k, n), miss, cfg, h)
         tracks[a:b] = xy_dst.view(k, n, 2)
-        occ[a:b] = o.view(k, n)
         if every and (c + 1) % every == 0:
             rate = b * n / (time.perf_counter() - t0)
             log(f"[track] {b}/{n_q} queries ({rate:.0f} point-frames/s, "

@@ -90,3 +90,51 @@ def test_depth_test_threshold_is_in_camera_depth_units(monkeypatch):
             model.depth.maps[1] = math.log(10.0 - gap)   # a surface in front, in frame 1
         _, occ = track(model, q, InferenceConfig(occlusion="depth", eps_d=0.02))
         assert occ.tolist() == [[False, hidden]], gap
+
+
+def test_median_in_time_by_hand():
+    from ompp.inference import median_in_time
+    x = torch.tensor([[0.0, 9.0, 0.0, 0.0, 5.0, 6.0, 7.0]])
+    assert median_in_time(x, 1).tolist() == x.tolist()
+    # a one-frame spike goes, a lasting rise stays; the ends repeat their value
+    assert median_in_time(x, 3).tolist() == [[0.0, 0.0, 0.0, 0.0, 5.0, 6.0, 7.0]]
+
+
+def test_occlusion_combinations_and_relative_depth():
+    from ompp.inference import decide_occlusion
+    off = torch.tensor([False, False, False, False, True])
+    behind = torch.tensor([False, True, False, True, False])
+    miss = torch.tensor([0.0, 0.0, 20.0, 20.0, 0.0])   # working pixels
+    cfg = InferenceConfig(cycle_threshold_px=8.0, reference_height=480)
+    either = decide_occlusion(off, behind, miss, dataclasses.replace(cfg, occlusion="depth+cycle"), 480)
+    both = decide_occlusion(off, behind, miss, dataclasses.replace(cfg, occlusion="depth&cycle"), 480)
+    assert either.tolist() == [False, True, True, True, True]
+    assert both.tolist() == [False, False, False, True, True]
+    # a frame half the reference height halves the threshold: 5 px then misses
+    small = decide_occlusion(off, None, torch.full((5,), 5.0),
+                             dataclasses.replace(cfg, occlusion="cycle"), 240)
+    assert small.tolist() == [True] * 5
+
+
+def test_relative_depth_test_ignores_the_depth_scale(monkeypatch):
+    # every tracked point 10% behind its surface: occluded at any depth scale for the
+    # relative test (5%), but for the absolute one (0.02 units) only where depth is large
+    q = np.array([[0, 5.0, 5.0], [3, 30.0, 20.0]])
+    rel = InferenceConfig(occlusion="depth", depth_test="relative", eps_rel=0.05)
+    absolute = InferenceConfig(occlusion="depth", eps_d=0.02)
+    seen = {}
+    for scale in (0.1, 2.0):
+        model = TrackerModel(torch.full((4, 30, 40), scale), tiny())
+        real = model.lower
+
+        def farther(p, real=real):
+            xy, z = real(p)
+            return xy, z / 0.9
+        monkeypatch.setattr(model, "lower", farther)
+        for name, cfg in (("rel", rel), ("abs", absolute)):
+            _, occluded = track(model, q, cfg)
+            off_query = np.ones_like(occluded)
+            off_query[np.arange(2), q[:, 0].astype(int)] = False
+            seen[name, scale] = bool(occluded[off_query].all())
+    assert seen["rel", 0.1] and seen["rel", 2.0]
+    assert seen["abs", 2.0] and not seen["abs", 0.1]
