@@ -138,3 +138,13 @@ def test_relative_depth_test_ignores_the_depth_scale(monkeypatch):
             seen[name, scale] = bool(occluded[off_query].all())
     assert seen["rel", 0.1] and seen["rel", 2.0]
     assert seen["abs", 2.0] and not seen["abs", 0.1]
+
+
+def test_many_queries_print_progress(identity_model):
+    q = np.stack([np.zeros(100_000), np.random.default_rng(0).uniform(0, 39, 100_000),
+                  np.random.default_rng(1).uniform(0, 29, 100_000)], 1)
+    lines = []
+    tracks, _ = track(identity_model, q, InferenceConfig(occlusion="none", batch_points=4_000),
+                      log=lines.append)
+    assert tracks.shape == (100_000, 4, 2)
+    assert 5 <= len(lines) <= 10 and all("queries" in m and "s left" in m for m in lines), lines

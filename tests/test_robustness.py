@@ -377,3 +377,17 @@ def test_rerun_with_rrd_on_a_finished_fit_replays_its_history(tiny_video, tmp_pa
     rows = {k: v["rows"] for k, v in recording_summary(tmp_path / "r.rrd").items()
             if k.lstrip("/").startswith(LOSS + "/total")}
     assert list(rows.values()) == [60], rows
+
+
+def test_disk_full_during_preparation_is_one_line(tiny_video, tmp_path, capsys, monkeypatch):
+    import data_prep.correspondences as corr
+    q = tmp_path / "q.txt"
+    q.write_text("0 10 10\n")
+
+    def full(path, arr, *a, **k):
+        raise OSError(28, "No space left on device", str(path))
+    monkeypatch.setattr(corr.np, "save", full)
+    one_line_error(["track", str(tiny_video), "--queries", str(q), "--out",
+                    str(tmp_path / "t.npz"), "--preset", "tiny"], capsys,
+                   "No space left on device", rc=1)
+    assert not (tmp_path / "t.npz").exists()
