@@ -81,6 +81,21 @@ def write_overlay(path: Path, frames, tracks, occluded, max_tracks: int = 80) ->
         write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep]))
 
 
+def write_results(path: Path, head: str, results: dict, failed: list[str]) -> None:
+    """The eval table: JSON (every metric, per video and method) for a ``.json`` path, else
+    the text table as printed; written whole or not at all."""
+    import json
+    from ompp.evaluate import format_table
+    from ompp.outputs import write_text
+    if path.suffix == ".json":
+        text = json.dumps(dict(settings=head, results=results, failed=failed), indent=1,
+                          default=float)
+    else:
+        text = "\n".join([head, format_table(results) if results else ""] +
+                         [f"failed: {f}" for f in failed]) + "\n"
+    write_text(path, text)
+
+
 def check_outputs(out=None, overlay=None, rrd=None, work=None) -> None:
     """Every path a run will write, checked before any work (a bad one would otherwise
     fail only after the whole fit)."""
@@ -261,6 +276,10 @@ def cmd_eval(args) -> int:
         if not videos:
             raise OmppInputError(f"--videos {args.videos!r} names no video of {args.dataset}")
     work = Path(args.work) if args.work else Path("ompp-eval-work")
+    if args.out:
+        from ompp.outputs import check_output
+        check_output(args.out, "--out")
+    check_outputs(work=work)
     device = resolve_device(args.device)
     parallel = args.jobs > 1 or args.ray
     tasks = [Task(v.name, evaluate_video, (v, cfg, args.mode, work / v.name),
@@ -277,11 +296,15 @@ def cmd_eval(args) -> int:
         log(f"[eval] {name}: " + " ".join(f"{k} {m[k]:.1f}" for k in
                                           ("AJ", "delta_avg", "OA", "delta_seg") if k in m))
     failed = [o for o in outcomes if not o.ok]
-    log(f"\nmode {args.mode}, preset {cfg.name}, ablation {args.ablation}, seed {cfg.train.seed}")
+    head = f"mode {args.mode}, preset {cfg.name}, ablation {args.ablation}, seed {cfg.train.seed}"
+    log("\n" + head)
     if results:
         log(format_table(results))
     for o in failed:
         log(f"failed: {o.name}: {o.error}")
+    if args.out:
+        write_results(Path(args.out), head, results, [f"{o.name}: {o.error}" for o in failed])
+        log(f"[eval] wrote {args.out}")
     return 1 if failed else 0
 
 
@@ -378,7 +401,10 @@ def parser() -> argparse.ArgumentParser:
     e = sub.add_parser("eval", help="score on a TAP-Vid-style or BADJA-style dataset folder")
     e.add_argument("dataset")
     e.add_argument("--mode", default="strided", choices=["strided", "first"])
-    e.add_argument("--work", default=None)
+    e.add_argument("--work", default=None, help="cache/checkpoint folder (resumable; "
+                   "default ompp-eval-work)")
+    e.add_argument("--out", default=None, metavar="FILE",
+                   help="also write the table to FILE (.json: every metric; else text)")
     e.add_argument("--videos", default=None, help="comma-separated subset of video names")
     e.add_argument("--ablation", default="full", choices=ABLATIONS)
     e.add_argument("--no-baseline", action="store_true", help="skip the chained-flow rows")

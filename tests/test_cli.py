@@ -108,9 +108,14 @@ def test_eval_on_a_synthetic_dataset(tmp_path, capsys):
         make_video(SyntheticSpec(width=64, height=48, n_frames=6, n_tracks=20, seed=k)).save(
             tmp_path / "data" / f"v{k}")
     rc, out, err = run_cli(["eval", str(tmp_path / "data"), "--preset", "tiny", "--work",
-                            str(tmp_path / "w")], capsys)
+                            str(tmp_path / "w"), "--out", str(tmp_path / "t" / "eval.json")],
+                           capsys)
     assert rc == 0, err
     assert "MEAN" in out and "chained-flow" in out and "v1" in out
+    import json
+    saved = json.loads((tmp_path / "t" / "eval.json").read_text())
+    assert set(saved["results"]) == {"v0", "v1"} and "AJ" in saved["results"]["v0"]["ompp"]
+    assert "preset tiny" in saved["settings"]
 
 
 def test_entry_point_runs_as_a_module():
