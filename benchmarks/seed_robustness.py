@@ -1,0 +1,66 @@
+"""Seed robustness as the paper's Table 4: the same clips fitted with several seeds, with and
+without the depth prior; prints min, max, mean and std of delta_avg and AJ per clip.
+
+    python benchmarks/seed_robustness.py [--clips breakdance,dogs-jump,parkour]
+        [--seeds 5] [--iterations N] [--jobs 2] [--work DIR] [--out FILE]
+
+"without the depth prior" is the ``no-depth`` ablation (constant depth, maps frozen, depth
+losses off). Variants that share preparation share one prepared scene per clip, so the
+seeds cost only their fits. One worker process per core, one thread each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ompp.config import preset, with_ablation, with_iterations
+from ompp.evaluate import data_root, evaluate_variants
+from ompp.pipeline import with_seed
+
+
+def summary(values: list[float]) -> dict[str, float]:
+    v = np.asarray(values, float)
+    return dict(min=float(v.min()), max=float(v.max()), mean=float(v.mean()),
+                std=float(v.std(ddof=1)) if len(v) > 1 else 0.0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--clips", default="breakdance,dogs-jump,parkour")
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--work", default="ompp-seed-work")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    base = preset("cpu")
+    if args.iterations:
+        base = with_iterations(base, args.iterations)
+    variants = {}
+    for prior, cfg in (("prior", base), ("no-prior", with_ablation(base, "no-depth"))):
+        for s in range(args.seeds):
+            variants[f"{prior}/seed{s}"] = with_seed(cfg, 1000 + s)
+    folders = [data_root() / "tapvid_davis_32f" / c for c in args.clips.split(",")]
+    res = evaluate_variants(folders, variants, args.work, workers=args.jobs, baseline=False)
+    table = {}
+    print(f"{'clip':<14}{'prior':<10}{'metric':<10}{'min':>8}{'max':>8}{'mean':>8}{'std':>8}")
+    for clip, rows in res.items():
+        for prior in ("prior", "no-prior"):
+            for metric in ("delta_avg", "AJ"):
+                vals = [rows[k][metric] for k in rows if k.startswith(prior + "/")]
+                s = table.setdefault(clip, {}).setdefault(prior, {})[metric] = summary(vals)
+                print(f"{clip:<14}{prior:<10}{metric:<10}" +
+                      "".join(f"{s[k]:8.2f}" for k in ("min", "max", "mean", "std")))
+    if args.out:
+        Path(args.out).write_text(json.dumps(dict(iterations=args.iterations or
+                                                  base.train.iterations, seeds=args.seeds,
+                                                  table=table, runs=res), indent=1,
+                                             default=float))
+
+
+if __name__ == "__main__":
+    main()
