@@ -490,7 +490,8 @@ def cpu() -> TrackerConfig:
     prior, 2,400 steps of 32 pairs x 512 points, half of them long-term (larger batches
     cost less per point on a CPU; with the fast path 2,400 steps take the time 1,200 took before, and AJ still rose
     from 1,200 to 2,400 on the curve of docs/fit_speed_aj_vs_time.png), the release's
-    step-based schedules scaled to the shorter run, and the cycle occlusion test."""
+    step-based schedules scaled to the shorter run, and occlusion where both the relative
+    depth test and the cycle test agree."""
     return TrackerConfig(
         name="cpu",
         # ours, not the release's, for items 1, 2, 3, 5 and 7 of issue 11: together the
@@ -504,8 +505,13 @@ def cpu() -> TrackerConfig:
                           batch_layout="split", sample_replace=True,
                           lr_step=1600, pair_max_gap=12, curriculum_every=24,
                           checkpoint_every=200),
-        # constant depth gives the depth test no occluder to see; the cycle test does
-        inference=InferenceConfig(occlusion="cycle"),
+        # occluded only where the point lies behind its pixel's surface (by 5% of that
+        # surface's depth: the motion prior has no scale) and that surface maps elsewhere.
+        # On the 10 dev clips at 2,400 steps (issue 11), OA 82.0 -> 88.5 against 87.7 for
+        # always-visible, AJ 59.18 -> 58.13; the most AJ (cycle test at 16 px with a
+        # 3-frame median, 59.36) stays below always-visible on OA (84.2)
+        inference=InferenceConfig(occlusion="depth&cycle", depth_test="relative",
+                                  eps_rel=0.05, cycle_threshold_px=16.0),
         # a snapshot every 200 steps: 12 in a fit, which keeps a 32-frame recording within
         # its 10 MiB budget (each snapshot holds every frame's depth map)
         log=LogConfig(every=200),

@@ -102,5 +102,8 @@ def test_constant_depth_falls_back_to_the_cycle_test():
     assert paper().inference.occlusion == "depth"
     cpu_cfg = preset("cpu")
     assert occlusion_fallback(cpu_cfg) == (cpu_cfg, None)
+    # the cpu preset's "depth&cycle" would see nothing at all under constant depth
+    flat, note = occlusion_fallback(with_fields(cpu_cfg, {"prep.depth_prior": "constant"}))
+    assert flat.inference.occlusion == "cycle" and "'depth&cycle'" in note
     metric = with_fields(paper(), {"prep.depth_prior": "zoedepth"})
     assert occlusion_fallback(metric) == (metric, None)
