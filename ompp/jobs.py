@@ -15,6 +15,9 @@ this machine with ``jobs`` CPUs.
 from __future__ import annotations
 
 import multiprocessing
+import os
+import signal
+import threading
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor
@@ -59,6 +62,26 @@ class PrefixLog:
         print(f"[{self.prefix}] {msg}", flush=True)
 
 
+_INTERRUPTED = threading.Event()
+"""Set in a worker when a task ended on a signal (the fit saved its checkpoint first)."""
+
+PARENT_GRACE_S = 60.0
+"""A worker whose parent died gets SIGTERM (a fit then saves at the end of its step) and
+exits at most this long after, instead of fitting the tasks still queued to it."""
+
+
+def _watch_parent(parent: int) -> None:
+    """Worker initializer: a daemon thread that ends this worker when ``parent`` is gone
+    (killed with ``kill -9``, say), which the pool itself never notices."""
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGTERM)
+        _INTERRUPTED.wait(PARENT_GRACE_S)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def _run_one(task: Task, threads: int | None) -> Outcome:
     """Run one task, its exceptions caught (so that a worker pool goes on)."""
     import torch
@@ -68,6 +91,7 @@ def _run_one(task: Task, threads: int | None) -> Outcome:
     try:
         value = task.fn(*task.args, **task.kwargs)
     except KeyboardInterrupt:
+        _INTERRUPTED.set()
         raise
     except BaseException as e:  # noqa: BLE001 - every failure is reported, none is lost
         # bad input is the user's to fix; anything else also says where it happened
@@ -106,7 +130,8 @@ def run_tasks(tasks: list[Task], jobs: int = 1, threads: int | None = 1,
         return [report(_run_one(t, threads)) for t in tasks]
     out: dict[str, Outcome] = {}
     # spawn, not fork: a forked torch (its thread pools, an open recording) is not safe
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_watch_parent, initargs=(os.getpid(),)) as ex:
         futures = [(t.name, ex.submit(_run_one, t, threads)) for t in tasks]
         for name, f in futures:
             try:

@@ -92,3 +92,40 @@ def test_track_many_writes_each_video_and_reports_a_failure(two_videos, tmp_path
     capfd.readouterr()
     assert np.array_equal(np.load(serial / "clip1.npz")["tracks"],
                           np.load(out / "clip1.npz")["tracks"])
+
+
+def test_workers_end_when_their_parent_is_killed(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    pid_file = tmp_path / "worker.pid"
+    code = f"""
+from ompp.jobs import Task, run_tasks
+body = "import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(120)"
+run_tasks([Task("a", exec, (body,)), Task("b", exec, (body,))], jobs=2)
+"""
+    parent = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.time() + 60
+        while not (pid_file.exists() and pid_file.read_text()) and time.time() < deadline:
+            time.sleep(0.2)
+        worker = int(pid_file.read_text())
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+        deadline = time.time() + 15
+        while time.time() < deadline:
+            try:
+                os.kill(worker, 0)
+            except ProcessLookupError:
+                break
+            # a dead child of a dead parent is reaped by init; until then it is a zombie
+            if open(f"/proc/{worker}/stat").read().split()[2] == "Z":
+                break
+            time.sleep(0.2)
+        else:
+            os.kill(worker, signal.SIGKILL)
+            raise AssertionError("the worker outlived its parent by 15 s")
+    finally:
+        parent.kill()
