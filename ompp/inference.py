@@ -61,7 +61,9 @@ def occlusion_evidence(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Te
 
     Returns xy (N, 2) in frames ``t_dst``, off (N,) bool (outside the image), behind (N,)
     bool (the depth test's verdict; None when ``cfg.occlusion`` has no depth test) and the
-    round trip's miss (N,) in working pixels (None without the cycle test). ``canonical``: the points' (N, 3) canonical positions when already known."""
+    round trip's miss (N,) in working pixels (None without the cycle test).
+    ``canonical``: the points' (N, 3) canonical positions when already known (a query
+    tracked to many frames is lifted and carried to the canonical space once)."""
     w, h = model.cam.width, model.cam.height
     if canonical is None:
         xy_dst, z = model.carry(t_src, xy, t_dst)

@@ -28,6 +28,18 @@ def writable(folder: Path) -> bool:
         return False
 
 
+def _check_writable_above(folder: Path, p: Path, what: str) -> None:
+    """OmppInputError unless the nearest existing folder at or above ``folder`` (where
+    ``p`` will be made) is a folder that can be written."""
+    parent = folder
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OmppInputError(f"{what} {str(p)!r} lies under {str(parent)!r}, which is a file")
+    if not writable(parent):
+        raise OmppInputError(f"{what} {str(p)!r}: cannot write in {str(parent)!r}")
+
+
 def check_output(path: str | Path, what: str, suffix: str | None = None) -> Path:
     """``path`` as a Path when a file can be written there, else OmppInputError naming why:
     the path is a folder, lies under a file, or its folder is not writable. ``suffix``
@@ -37,13 +49,7 @@ def check_output(path: str | Path, what: str, suffix: str | None = None) -> Path
         raise OmppInputError(f"{what} {str(p)!r}: expected a file ending in {suffix}")
     if p.is_dir():
         raise OmppInputError(f"{what} {str(p)!r} is a folder: expected a file path")
-    parent = p.parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise OmppInputError(f"{what} {str(p)!r} lies under {str(parent)!r}, which is a file")
-    if not writable(parent):
-        raise OmppInputError(f"{what} {str(p)!r}: cannot write in {str(parent)!r}")
+    _check_writable_above(p.parent, p, what)
     if p.exists() and not os.access(p, os.W_OK):
         # a read-only file could still be renamed over, but the user marked it as kept
         raise OmppInputError(f"{what} {str(p)!r} exists and is read-only")
@@ -56,14 +62,7 @@ def check_work_folder(path: str | Path) -> Path:
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise OmppInputError(f"work folder {str(p)!r} is a file: expected a folder")
-    parent = p
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise OmppInputError(f"work folder {str(p)!r} lies under {str(parent)!r}, "
-                             "which is a file")
-    if not writable(parent):
-        raise OmppInputError(f"work folder {str(p)!r}: cannot write in {str(parent)!r}")
+    _check_writable_above(p, p, "work folder")
     return p
 
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import hashlib
-import json
+import dataclasses
 import signal
 import threading
 import time
@@ -18,7 +17,7 @@ import torch
 
 from data_prep.scene import Scene
 from ompp.checkpoint import load_checkpoint, save_checkpoint
-from ompp.config import RUN_CONTROL_FIELDS, TrackerConfig
+from ompp.config import RUN_CONTROL_FIELDS, TrackerConfig, TrainConfig
 from ompp.errors import FitError, FitInterrupted
 from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, hard_weights,
                          inlier_mask, longterm_weight, outlier_l1, pixel_l1, project_for_loss,
@@ -142,10 +141,10 @@ def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
 def fit_fingerprint(cfg: TrackerConfig) -> str:
     """Identity of what a fit computes: every sub-config it reads, less the run-control
     fields (``RUN_CONTROL_FIELDS``: checkpoint and recovery settings)."""
-    d = {k: cfg.to_dict()[k] for k in ("grids", "deform", "camera", "depth", "loss", "train")}
-    for name in RUN_CONTROL_FIELDS:
-        d["train"].pop(name)
-    return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    defaults = TrainConfig()
+    steady = dataclasses.replace(cfg, train=dataclasses.replace(
+        cfg.train, **{name: getattr(defaults, name) for name in RUN_CONTROL_FIELDS}))
+    return steady.fingerprint("grids", "deform", "camera", "depth", "loss", "train")
 
 
 @contextlib.contextmanager
