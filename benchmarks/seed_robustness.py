@@ -15,17 +15,9 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
 from ompp.config import preset, with_ablation, with_iterations
-from ompp.evaluate import data_root, evaluate_variants
+from ompp.evaluate import data_root, evaluate_variants, spread
 from ompp.pipeline import with_seed
-
-
-def summary(values: list[float]) -> dict[str, float]:
-    v = np.asarray(values, float)
-    return dict(min=float(v.min()), max=float(v.max()), mean=float(v.mean()),
-                std=float(v.std(ddof=1)) if len(v) > 1 else 0.0)
 
 
 def main() -> None:
@@ -52,7 +44,7 @@ def main() -> None:
         for prior in ("prior", "no-prior"):
             for metric in ("delta_avg", "AJ"):
                 vals = [rows[k][metric] for k in rows if k.startswith(prior + "/")]
-                s = table.setdefault(clip, {}).setdefault(prior, {})[metric] = summary(vals)
+                s = table.setdefault(clip, {}).setdefault(prior, {})[metric] = spread(vals)
                 print(f"{clip:<14}{prior:<10}{metric:<10}" +
                       "".join(f"{s[k]:8.2f}" for k in ("min", "max", "mean", "std")))
     if args.out:

@@ -242,7 +242,11 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
             finite = bool(torch.isfinite(loss))
             if finite:
                 loss.backward()
-                grads = {"grad/deform": grad_norm(model.deform.parameters())}
+                if tc.deform_grad_clip > 0:
+                    grads = {"grad/deform": float(torch.nn.utils.clip_grad_norm_(
+                        list(model.deform.parameters()), tc.deform_grad_clip))}
+                else:
+                    grads = {"grad/deform": grad_norm(model.deform.parameters())}
                 if depth_params:
                     grads["grad/depth"] = float(torch.nn.utils.clip_grad_norm_(
                         depth_params, tc.depth_grad_clip))

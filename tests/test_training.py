@@ -82,3 +82,20 @@ def test_ablations_run(small_scene, small_cfg, ablation):
         assert not res.model.depth.maps.requires_grad and "depth" not in res.history[0]
     if ablation == "no-longterm":
         assert all(h["n_longterm"] == 0 for h in res.history)
+
+
+def test_deformation_gradients_are_clipped_when_asked(small_scene, small_cfg):
+    clip = 1e-3
+    cfg = short(small_cfg, 3)
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, deform_grad_clip=clip))
+    seen = []
+
+    def check(step, row, model):
+        grads = [p.grad for p in model.deform.parameters() if p.grad is not None]
+        seen.append((row["grad/deform"], float(torch.linalg.vector_norm(
+            torch.stack([torch.linalg.vector_norm(g) for g in grads])))))
+
+    fit(small_scene, cfg, None, log=lambda m: None, on_step=check)
+    assert len(seen) == 3
+    for before, after in seen:
+        assert before > clip and after <= clip * 1.01, (before, after)
