@@ -204,7 +204,8 @@ def plot_curve(curve: dict, path: Path) -> None:
 
 def dense_speed(work: Path, threads=(1, 2)) -> list[dict]:
     from data_prep.scene import Scene
-    from ompp.inference import dense_queries, track
+    from ompp.inference import track
+    from ompp.queries import dense_queries
     from ompp.model import TrackerModel
     cfg = preset("cpu")
     scene_dir = work / "clip" / "scene"

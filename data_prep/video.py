@@ -161,14 +161,46 @@ def resize_frames(frames: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return np.stack([cv2.resize(f, (w, h), interpolation=cv2.INTER_AREA) for f in frames])
 
 
-def write_video(path: str | Path, frames: np.ndarray, fps: float = 10.0) -> None:
-    """Write (T, H, W, 3) uint8 RGB frames as an mp4 (mp4v codec)."""
+DEFAULT_FPS = 24.0
+"""Frame rate of a frame folder or an array, which carry none (DAVIS is filmed at 24)."""
+
+
+def video_fps(source) -> float:
+    """The frame rate of a video file as its container states it; ``DEFAULT_FPS`` for a
+    frame folder, an array, or a file that states none."""
+    if isinstance(source, (str, Path)) and Path(source).is_file():
+        cap = cv2.VideoCapture(str(source))
+        try:
+            fps = cap.get(cv2.CAP_PROP_FPS)
+        finally:
+            cap.release()
+        if fps and np.isfinite(fps) and 0 < fps <= 1000:
+            return float(fps)
+    return DEFAULT_FPS
+
+
+def write_video(path: str | Path, frames: np.ndarray, fps: float = DEFAULT_FPS) -> None:
+    """Write (T, H, W, 3) uint8 RGB frames as an H.264 mp4 (yuv420p, the index at the front)
+    that browsers, notebooks and players open, through imageio-ffmpeg's bundled ffmpeg.
+    An odd width or height is padded by one black pixel, as yuv420p needs even sizes."""
+    import imageio_ffmpeg
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or not len(frames):
+        raise OmppInputError(f"video frames: expected (T>0, H, W, 3) uint8, found "
+                             f"{frames.shape} {frames.dtype}")
     t, h, w, _ = frames.shape
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-    if not writer.isOpened():
-        raise OmppInputError(f"cannot write video {str(path)!r}")
+    ph, pw = h + h % 2, w + w % 2
+    writer = imageio_ffmpeg.write_frames(
+        str(path), (pw, ph), fps=float(fps), codec="libx264", pix_fmt_in="rgb24",
+        pix_fmt_out="yuv420p", quality=None, bitrate=None, macro_block_size=1,
+        ffmpeg_log_level="error", output_params=["-crf", "20", "-movflags", "+faststart"])
     try:
+        writer.send(None)
         for f in frames:
-            writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+            if (ph, pw) != (h, w):
+                f = np.pad(f, ((0, ph - h), (0, pw - w), (0, 0)))
+            writer.send(np.ascontiguousarray(f))
+    except (OSError, RuntimeError) as e:
+        raise OmppInputError(f"cannot write video {str(path)!r}: {e}") from None
     finally:
-        writer.release()
+        writer.close()

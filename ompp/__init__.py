@@ -14,3 +14,16 @@ Conversions to other conventions (TAP-Vid's ``(t, y, x)`` at 256x256, ``grid_sam
 """
 
 __version__ = "0.1.0"
+
+__all__ = ["track", "Tracks", "show"]
+
+
+def __getattr__(name):
+    # imported on first use, so that ``import ompp`` stays light (no torch, no OpenCV)
+    if name in ("track", "Tracks"):
+        from ompp import api
+        return getattr(api, name)
+    if name == "show":
+        from ompp.overlay import show
+        return show
+    raise AttributeError(f"module 'ompp' has no attribute {name!r}")

@@ -13,6 +13,7 @@ import numpy as np
 
 from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields, with_iterations
 from ompp.errors import FitError, FitInterrupted, OmppInputError
+from ompp.overlay import OVERLAY_MAX_TRACKS
 
 OMP_SPIN_COUNT = "30000"
 """GOMP_SPINCOUNT for runs of the CLI that do not set it: torch's idle OpenMP threads spin
@@ -65,22 +66,6 @@ def parse_settings(items: list[str]) -> dict[str, object]:
     return out
 
 
-def write_tracks(path: Path, tracks, occluded, queries, **extra) -> None:
-    from ompp.outputs import atomic_output
-    with atomic_output(path) as tmp:
-        np.savez(tmp, tracks=tracks.astype(np.float32), occluded=occluded.astype(bool),
-                 queries=np.asarray(queries), **extra)
-
-
-def write_overlay(path: Path, frames, tracks, occluded, max_tracks: int = 80) -> None:
-    from data_prep.video import write_video
-    from ompp.outputs import atomic_output
-    from ompp.overlay import draw_tracks
-    keep = np.linspace(0, len(tracks) - 1, min(max_tracks, len(tracks))).round().astype(int)
-    with atomic_output(path) as tmp:
-        write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep]))
-
-
 def write_results(path: Path, head: str, results: dict, failed: list[str]) -> None:
     """The eval table: JSON (every metric, per video and method) for a ``.json`` path, else
     the text table as printed; written whole or not at all."""
@@ -112,8 +97,11 @@ def check_outputs(out=None, overlay=None, rrd=None, work=None) -> None:
 
 def cmd_demo(args) -> int:
     from data_prep.synthetic import SyntheticSpec, make_video
+    from data_prep.video import DEFAULT_FPS
+    from ompp.api import Tracks
     from ompp.evaluate import load_annotated, score
     from ompp.metrics import strided_queries
+    from ompp.overlay import write_overlay
     from ompp.pipeline import run_tracker
     cfg = build_config(args)
     out = Path(args.out)
@@ -128,8 +116,8 @@ def cmd_demo(args) -> int:
     res = run_tracker(folder / "frames", q, cfg, out / "work", device=resolve_device(args.device),
                       log=log, recorder=rec)
     m = score(ann, q, gt, gt_occ, res.tracks, res.occluded, "strided")
-    write_tracks(out / "tracks.npz", res.tracks, res.occluded, q)
-    write_overlay(out / "overlay.mp4", video.frames, res.tracks, res.occluded)
+    Tracks(res.tracks, res.occluded, q).save(out / "tracks.npz")
+    write_overlay(out / "overlay.mp4", video.frames, res.tracks, res.occluded, DEFAULT_FPS)
     log(f"[demo] strided, {len(q)} queries: AJ {m['AJ']:.1f}  delta_avg {m['delta_avg']:.1f}  "
         f"OA {m['OA']:.1f}  TC {m['TC']:.2f}")
     log(f"[demo] wrote {out / 'tracks.npz'} and {out / 'overlay.mp4'} "
@@ -138,43 +126,58 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def track_to_files(source, queries: np.ndarray, cfg, out: Path, work: Path, device,
-                   log=print, recorder=None, overlay: Path | None = None) -> dict:
-    """Track ``queries`` through ``source`` and write ``out`` (.npz) and, when asked, an
-    overlay video; returns the run's timings. One video of ``track`` and ``track-many``."""
+def track_to_files(source, queries, cfg, out: Path, work: Path, device,
+                   log=print, recorder=None, overlay: Path | None = None,
+                   overlay_tracks: int | None = None, fps: float | None = None) -> dict:
+    """Track ``queries`` ((Q, 3) rows t, x, y or ``DenseQueries``) through ``source`` and
+    write ``out`` (.npz) and, when asked, an overlay video; returns the run's timings. One
+    video of ``track`` and ``track-many``."""
+    from ompp.api import Tracks
     from ompp.pipeline import DenseQueries, run_tracker
     res = run_tracker(source, queries, cfg, work, device=device, log=log, recorder=recorder)
-    extra = {}
-    if isinstance(queries, DenseQueries):
-        wi, hi = res.scene.input_size
-        extra["grid_shape"] = np.array(queries.grid_shape(wi, hi))
-    write_tracks(out, res.tracks, res.occluded, res.queries, **extra)
+    gs = queries.grid_shape(*res.scene.input_size) if isinstance(queries, DenseQueries) else None
+    Tracks(res.tracks, res.occluded, res.queries, gs).save(out)
     log(f"[track] wrote {out}")
     if overlay:
-        from data_prep.video import read_video
-        write_overlay(Path(overlay), read_video(source), res.tracks, res.occluded)
-        log(f"[track] wrote {overlay}")
+        from data_prep.video import read_video, video_fps
+        from ompp.overlay import write_overlay
+        rate = fps or video_fps(source)
+        n = write_overlay(Path(overlay), read_video(source), res.tracks, res.occluded, rate,
+                          overlay_tracks)
+        log(f"[track] wrote {overlay}: {n} of {len(res.tracks)} tracks at {rate:g} fps"
+            + ("" if n == len(res.tracks) else " (--overlay-tracks 0 draws every one)"))
     return res.seconds
 
 
 def cmd_track(args) -> int:
+    from data_prep.video import probe_video
     from ompp.pipeline import DenseQueries
-    from ompp.queries import load_queries
-    if (args.queries is None) == (args.dense is None):
-        raise OmppInputError("track: expected either --queries FILE or --dense FRAME")
+    from ompp.queries import load_queries, square_grid
+    given = [o for o, v in (("--queries", args.queries), ("--grid", args.grid),
+                            ("--dense", args.dense)) if v is not None]
+    if len(given) != 1:
+        raise OmppInputError("track: expected one of --queries FILE, --grid N or --dense "
+                             f"FRAME, found {' and '.join(given) if given else 'none'}")
     cfg = build_config(args)
-    queries = load_queries(args.queries) if args.queries else DenseQueries(args.dense,
-                                                                           args.dense_stride)
     out = Path(args.out)
     work = Path(args.work) if args.work else out.with_name(out.stem + "_work")
     check_outputs(out, args.overlay, args.rrd, work)
-    what = (f"{len(queries)} queries" if args.queries else
-            f"every {args.dense_stride}th pixel of frame {args.dense}" if args.dense_stride > 1
-            else f"every pixel of frame {args.dense}")
+    if args.queries:
+        queries = load_queries(args.queries)
+        what = f"{len(queries)} queries"
+    elif args.grid:
+        _, w, h = probe_video(args.input)
+        queries = square_grid(args.grid, w, h, args.grid_frame)
+        what = f"a {args.grid} x {args.grid} grid on frame {args.grid_frame}"
+    else:
+        queries = DenseQueries(args.dense, args.dense_stride)
+        what = (f"every {args.dense_stride}th pixel of frame {args.dense}"
+                if args.dense_stride > 1 else f"every pixel of frame {args.dense}")
     log(f"[track] {what}, preset {cfg.name}, work folder {work}")
     track_to_files(args.input, queries, cfg, out, work, resolve_device(args.device), log,
                    recorder=open_recorder(args.rrd, cfg),
-                   overlay=Path(args.overlay) if args.overlay else None)
+                   overlay=Path(args.overlay) if args.overlay else None,
+                   overlay_tracks=args.overlay_tracks, fps=args.fps)
     report_recording(args.rrd)
     return 0
 
@@ -213,7 +216,8 @@ def cmd_track_many(args) -> int:
         queries = load_queries(queries_for(Path(args.queries), name))  # bad input: before work
         tasks.append(Task(name, track_to_files, (inp, queries, cfg, out / f"{name}.npz",
                                                  out / f"{name}_work", device, PrefixLog(name)),
-                          dict(overlay=out / f"{name}.mp4" if args.overlay else None)))
+                          dict(overlay=out / f"{name}.mp4" if args.overlay else None,
+                               overlay_tracks=args.overlay_tracks, fps=args.fps)))
     log(f"[track-many] {len(tasks)} videos, preset {cfg.name}, "
         + (f"Ray at {args.ray}" if args.ray else f"{args.jobs} worker process(es)")
         + f", {args.threads or 1} thread(s) each, outputs in {out}")
@@ -275,7 +279,7 @@ def cmd_eval(args) -> int:
         videos = [v for v in videos if v.name in names]
         if not videos:
             raise OmppInputError(f"--videos {args.videos!r} names no video of {args.dataset}")
-    work = Path(args.work) if args.work else Path("ompp-eval-work")
+    work = Path(args.work)
     if args.out:
         from ompp.outputs import check_output
         check_output(args.out, "--out")
@@ -330,6 +334,19 @@ def counted(what: str, least: int = 1):
     return parse
 
 
+def positive(what: str):
+    """An argparse type: a finite number above 0."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, found {text!r}")
+        if not 0 < v < float("inf"):
+            raise argparse.ArgumentTypeError(f"expected a number above 0, found {text}")
+        return v
+    return parse
+
+
 MAX_SEED = 2 ** 63 - 1
 """The largest seed torch's generators take (numpy's would take more)."""
 
@@ -344,69 +361,113 @@ def seed_value(text: str) -> int:
     return v
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's help ends with its default (none shown where there is none)."""
+
+    def _get_help_string(self, action):
+        d = action.default
+        if d is None or d is False or d == [] or d == argparse.SUPPRESS or action.help is None:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def parser() -> argparse.ArgumentParser:
+    from ompp import __version__
     p = OneLineParser(prog="ompp", description="Track any pixel through a video "
-                                "(CaDeX++ test-time optimisation).")
+                      "(CaDeX++ test-time optimisation).", formatter_class=HelpFormatter)
+    p.add_argument("--version", action="version", version=f"ompp {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
+    def add(name, help_text):
+        return sub.add_parser(name, help=help_text, description=help_text,
+                              formatter_class=HelpFormatter)
+
     def common(sp):
-        sp.add_argument("--preset", default="cpu", choices=sorted(PRESETS))
-        sp.add_argument("--seed", type=seed_value, default=None, help="seed (default: the preset's)")
+        sp.add_argument("--preset", default="cpu", choices=sorted(PRESETS),
+                        help="named configuration: cpu (about 10 min per 32-frame clip on "
+                        "one core), paper (the release's values, GPU-sized), tiny (seconds)")
+        sp.add_argument("--seed", type=seed_value, default=None,
+                        help="random seed (default: the preset's, 1234)")
         sp.add_argument("--device", default="auto", help="auto, cpu or cuda[:k]")
         sp.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                         help="override a config field, e.g. --set train.iterations=600 "
                         "(repeatable; names and types are checked)")
         sp.add_argument("--threads", type=counted("--threads"), default=None,
-                        help="torch CPU threads (with --jobs or --ray: per video, default 1)")
+                        help="torch CPU threads (default: torch's; with --jobs or --ray: per "
+                        "video, 1)")
         sp.add_argument("--iterations", type=counted("--iterations"), default=None, metavar="N",
                         help="fit N steps with the preset's step schedules scaled to match "
                         "(learning-rate steps, long-term weights, curriculum)")
         g = sp.add_argument_group("learned priors (local weights only; default: the preset's "
                                   "weight-free inputs)")
-        g.add_argument("--flow", default=None, choices=["dis", "raft"])
+        g.add_argument("--flow", default=None, choices=["dis", "raft"],
+                       help="optical flow: OpenCV DIS or RAFT")
         g.add_argument("--flow-weights", default=None, metavar="FILE",
                        help="torchvision RAFT state dict (raft_large or raft_small)")
         g.add_argument("--depth", default=None,
-                       choices=["constant", "motion", "zoedepth", "depth-anything"])
+                       choices=["constant", "motion", "zoedepth", "depth-anything"],
+                       help="depth prior")
         g.add_argument("--depth-weights", default=None, metavar="DIR",
                        help="transformers folder of a ZoeDepth / Depth Anything model")
-        g.add_argument("--matches", default=None, choices=["sift", "orb", "dense-sift", "dinov2", "none"])
+        g.add_argument("--matches", default=None,
+                       choices=["sift", "orb", "dense-sift", "dinov2", "none"],
+                       help="long-term matches")
         g.add_argument("--dino-weights", default=None, metavar="DIR",
                        help="transformers folder of a Dinov2Model")
 
     def many(sp):
         sp.add_argument("--jobs", type=counted("--jobs"), default=1,
-                        help="videos at once, in worker processes (default 1: one by one)")
+                        help="videos at once, in worker processes (1: one by one)")
         sp.add_argument("--ray", default=None, metavar="ADDRESS",
                         help="run each video as a task on the Ray cluster at ADDRESS ('auto', "
                         "'ray://host:10001'; 'local' starts one here); needs the ray extra")
 
-    d = sub.add_parser("demo", help="synthetic video end to end, scored against its truth")
-    d.add_argument("--out", default="ompp-demo")
+    def overlay_options(sp):
+        sp.add_argument("--overlay-tracks", type=counted("--overlay-tracks", least=0),
+                        default=None, metavar="N",
+                        help="tracks drawn in the overlay: all of them up to "
+                        f"{OVERLAY_MAX_TRACKS}, else that many spread over the queries "
+                        "(default); N: at most N; 0: every one")
+        sp.add_argument("--fps", type=positive("--fps"), default=None,
+                        help="overlay frame rate (default: the input video's; 24 for a "
+                        "frame folder)")
+
+    d = add("demo", "synthetic video end to end, scored against its truth")
+    d.add_argument("--out", default="ompp-demo", help="output folder")
     d.add_argument("--rrd", default=None, metavar="PATH", help="also write a Rerun recording")
     common(d)
-    t = sub.add_parser("track", help="track queries through a video file or frame folder")
-    t.add_argument("input")
-    t.add_argument("--queries", default=None, help=".npy, .txt or .csv of rows t, x, y")
+    t = add("track", "track queries through a video file or frame folder")
+    t.add_argument("input", help="video file or folder of frames")
+    t.add_argument("--queries", default=None,
+                   help=".npy, .txt or .csv of rows t, x, y (zero-based frame, input pixels)")
+    t.add_argument("--grid", type=counted("--grid"), default=None, metavar="N",
+                   help="instead of --queries: an N x N grid of points on frame --grid-frame")
+    t.add_argument("--grid-frame", type=counted("--grid-frame", least=0), default=0,
+                   metavar="FRAME", help="the frame of the --grid points")
     t.add_argument("--dense", type=counted("--dense", least=0), default=None, metavar="FRAME",
                    help="instead of --queries: track every pixel of this frame (the output "
                    "adds grid_shape: tracks[r * columns + c] is pixel row r, column c)")
     t.add_argument("--dense-stride", type=counted("--dense-stride"), default=1, metavar="S",
-                   help="with --dense: every S-th pixel per axis (default 1)")
+                   help="with --dense: every S-th pixel per axis")
     t.add_argument("--out", required=True, help="output .npz (tracks, occluded, queries)")
-    t.add_argument("--work", default=None, help="cache/checkpoint folder (resumable)")
-    t.add_argument("--overlay", default=None, help="also write an mp4 of the tracks")
+    t.add_argument("--work", default=None,
+                   help="cache/checkpoint folder, resumable (default: OUT's name + _work)")
+    t.add_argument("--overlay", default=None, metavar="MP4",
+                   help="also write an H.264 mp4 of the tracks (occluded points hollow)")
+    overlay_options(t)
     t.add_argument("--rrd", default=None, metavar="PATH", help="also write a Rerun recording")
     common(t)
-    e = sub.add_parser("eval", help="score on a TAP-Vid-style or BADJA-style dataset folder")
-    e.add_argument("dataset")
-    e.add_argument("--mode", default="strided", choices=["strided", "first"])
-    e.add_argument("--work", default=None, help="cache/checkpoint folder (resumable; "
-                   "default ompp-eval-work)")
+    e = add("eval", "score on a TAP-Vid-style or BADJA-style dataset folder")
+    e.add_argument("dataset", help="folder of annotated clips")
+    e.add_argument("--mode", default="strided", choices=["strided", "first"],
+                   help="TAP-Vid query mode")
+    e.add_argument("--work", default="ompp-eval-work", help="cache/checkpoint folder "
+                   "(resumable)")
     e.add_argument("--out", default=None, metavar="FILE",
                    help="also write the table to FILE (.json: every metric; else text)")
     e.add_argument("--videos", default=None, help="comma-separated subset of video names")
-    e.add_argument("--ablation", default="full", choices=ABLATIONS)
+    e.add_argument("--ablation", default="full", choices=ABLATIONS,
+                   help="the paper's ablations")
     e.add_argument("--no-baseline", action="store_true", help="skip the chained-flow rows")
     e.add_argument("--truth", default=None, metavar="DIR",
                    help="score each video's first frames against the annotations of the "
@@ -416,21 +477,22 @@ def parser() -> argparse.ArgumentParser:
                    help="also score these occlusion tests on the same fits")
     many(e)
     common(e)
-    m = sub.add_parser("track-many", help="track many videos, in parallel processes or on Ray")
+    m = add("track-many", "track many videos, in parallel processes or on Ray")
     m.add_argument("inputs", nargs="+", help="video files or frame folders")
     m.add_argument("--queries", required=True,
                    help="one queries file for every video, or a folder of NAME.npy/.txt/.csv")
     m.add_argument("--out", required=True,
                    help="output folder: NAME.npz per video and its work folder NAME_work")
     m.add_argument("--overlay", action="store_true", help="also write NAME.mp4 per video")
+    overlay_options(m)
     many(m)
     common(m)
-    v = sub.add_parser("view", help="open a .rrd recording in the Rerun viewer")
-    v.add_argument("path")
+    v = add("view", "open a .rrd recording in the Rerun viewer")
+    v.add_argument("path", help="the .rrd file")
     v.add_argument("--web", action="store_true", help="serve the web viewer instead")
     v.add_argument("--bind", default="127.0.0.1",
-                   help="address the viewer's server listens on (default 127.0.0.1: this "
-                   "machine only; 0.0.0.0 for every interface)")
+                   help="address the viewer's server listens on (127.0.0.1: this machine "
+                   "only; 0.0.0.0 for every interface)")
     return p
 
 

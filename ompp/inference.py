@@ -25,6 +25,7 @@ from data_prep.flow import scaled_threshold
 from ompp.config import InferenceConfig
 from ompp.errors import OmppInputError
 from ompp.model import TrackerModel
+from ompp.queries import dense_queries
 
 
 def validate_queries(queries: np.ndarray, n_frames: int, width: int, height: int) -> np.ndarray:
@@ -168,12 +169,6 @@ def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig,
     tracks[rows, qt] = qxy
     occ[rows, qt] = False
     return tracks.cpu().numpy().astype(np.float32), occ.cpu().numpy()
-
-
-def dense_queries(t: int, width: int, height: int, stride: int = 1) -> np.ndarray:
-    """Queries (t, x, y) for every ``stride``-th pixel of frame t, row-major."""
-    ys, xs = np.mgrid[0:height:stride, 0:width:stride]
-    return np.stack([np.full(xs.size, t), xs.ravel(), ys.ravel()], 1).astype(np.float64)
 
 
 def track_dense(model: TrackerModel, t: int, cfg: InferenceConfig, stride: int = 1

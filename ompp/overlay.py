@@ -1,23 +1,34 @@
-"""Drawing tracks over frames (visible points filled, occluded ones hollow) and writing mp4."""
+"""Drawing tracks over frames (visible points filled, occluded ones hollow), writing them as
+an H.264 mp4 and playing them inline in a notebook."""
 
 from __future__ import annotations
 
-import cv2
+from pathlib import Path
+
 import numpy as np
-from matplotlib import colormaps
+
+OVERLAY_MAX_TRACKS = 1000
+"""Tracks drawn by default: all of them up to this many, else this many spread evenly over
+the queries (drawing dense tracking's every pixel would hide the video and take minutes)."""
 
 
 def track_colours(n: int) -> np.ndarray:
     """(n, 3) uint8 RGB, spread over a cyclic colour map."""
+    from matplotlib import colormaps
     cmap = colormaps["hsv"]
     return (np.array([cmap(k / max(n, 1))[:3] for k in range(n)]) * 255).astype(np.uint8)
 
 
 def draw_tracks(frames: np.ndarray, tracks: np.ndarray, occluded: np.ndarray,
-                trail: int = 6, radius: int = 3) -> np.ndarray:
+                trail: int = 6, radius: int | None = None) -> np.ndarray:
     """frames (T, H, W, 3) uint8 RGB, tracks (Q, T, 2) (x, y) in their pixels, occluded (Q, T).
-    Returns new frames with the last ``trail`` positions of each visible track drawn."""
+    Returns new frames with each point drawn (filled where visible, hollow where occluded)
+    and the last ``trail`` steps of its visible path; ``radius`` defaults to 1/120 of the
+    frame's shorter side (4 px at 480 rows), so points stay visible on large frames."""
+    import cv2
     out = np.array(frames, copy=True)
+    if radius is None:
+        radius = max(2, round(min(out.shape[1:3]) / 120))
     cols = track_colours(len(tracks))
     for t in range(len(out)):
         img = out[t]
@@ -36,6 +47,7 @@ def draw_tracks(frames: np.ndarray, tracks: np.ndarray, occluded: np.ndarray,
 def flow_colours(flow: np.ndarray, max_px: float | None = None) -> np.ndarray:
     """(H, W, 2) flow (dx, dy) -> (H, W, 3) uint8 RGB in the usual colour wheel: hue is the
     direction, saturation the length relative to ``max_px`` (default: the largest length)."""
+    import cv2
     mag = np.linalg.norm(flow, axis=-1)
     ang = np.arctan2(flow[..., 1], flow[..., 0])
     top = float(max_px if max_px else max(mag.max(), 1e-6))
@@ -44,3 +56,53 @@ def flow_colours(flow: np.ndarray, max_px: float | None = None) -> np.ndarray:
     hsv[..., 1] = np.clip(mag / top * 255, 0, 255).astype(np.uint8)
     hsv[..., 2] = 255
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+
+
+def pick_tracks(n: int, max_tracks: int | None = None) -> np.ndarray:
+    """Indices of the tracks to draw: all of ``n`` when ``max_tracks`` is 0, else at most
+    ``max_tracks`` (default ``OVERLAY_MAX_TRACKS``) spread evenly over them."""
+    limit = OVERLAY_MAX_TRACKS if max_tracks is None else max_tracks
+    if limit < 0:
+        raise ValueError(f"max_tracks: expected 0 (all) or more, found {max_tracks}")
+    if limit == 0 or n <= limit:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, limit).round().astype(int))
+
+
+def write_overlay(path: str | Path, frames: np.ndarray, tracks: np.ndarray,
+                  occluded: np.ndarray, fps: float, max_tracks: int | None = None) -> int:
+    """Draw tracks (Q, T, 2) over frames (T, H, W, 3) and write them to ``path`` (H.264 mp4 at
+    ``fps``), whole or not at all. Returns how many tracks were drawn."""
+    from data_prep.video import write_video
+    from ompp.outputs import atomic_output
+    keep = pick_tracks(len(tracks), max_tracks)
+    with atomic_output(path) as tmp:
+        write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep]), fps)
+    return len(keep)
+
+
+def show(tracks, video, fps: float | None = None, max_tracks: int | None = None,
+         width: int = 640):
+    """Play tracks over a video inline in a notebook (an HTML5 ``<video>`` of the H.264
+    overlay), for users outside Rerun. ``tracks`` is an ``ompp.Tracks`` or an ``.npz`` path
+    written by ``ompp track``; ``video`` a (T, H, W, 3) array, video file or frame folder.
+    Returns an ``IPython.display.HTML`` (the last line of a cell shows it)."""
+    import base64
+    import tempfile
+
+    from IPython.display import HTML
+
+    from ompp.api import Tracks, as_video
+    from data_prep.video import read_video, video_fps
+    t = tracks if isinstance(tracks, Tracks) else Tracks.load(tracks)
+    src = as_video(video)
+    frames = src if isinstance(src, np.ndarray) else read_video(src)
+    if frames.shape[0] != t.tracks.shape[1]:
+        raise ValueError(f"show: the tracks have {t.tracks.shape[1]} frames, the video "
+                         f"{frames.shape[0]}")
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "overlay.mp4"
+        write_overlay(path, frames, t.tracks, t.occluded, fps or video_fps(src), max_tracks)
+        data = base64.b64encode(path.read_bytes()).decode("ascii")
+    return HTML(f'<video width="{width}" controls autoplay loop muted playsinline '
+                f'src="data:video/mp4;base64,{data}"></video>')

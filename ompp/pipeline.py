@@ -16,7 +16,8 @@ from data_prep.video import probe_video
 from data_prep.weights import pretrained_folder, weights_file
 from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.errors import OmppInputError
-from ompp.inference import dense_queries, track, validate_queries
+from ompp.inference import track, validate_queries
+from ompp.queries import dense_queries
 from ompp.rerun_log import NullRecorder
 from ompp.training import FitResult, fit
 from ompp.workdir import work_folder

@@ -1,7 +1,10 @@
-"""Reading query files: .npy (Q, 3) or .txt / .csv rows ``t, x, y``."""
+"""Queries (t, x, y): read from files (.npy (Q, 3) or .txt / .csv rows ``t, x, y``) or made
+on a grid of one frame (every pixel, an even grid of about n points, or CoTracker's
+``grid_size`` x ``grid_size``)."""
 
 from __future__ import annotations
 
+import math
 import pickle
 from pathlib import Path
 
@@ -51,3 +54,40 @@ def load_queries(path: str | Path) -> np.ndarray:
         raise OmppInputError(f"queries file {str(p)!r}: expected rows t, x, y (shape (Q>0, 3)), "
                              f"found shape {q.shape}")
     return q
+
+
+def dense_queries(t: int, width: int, height: int, stride: int = 1) -> np.ndarray:
+    """(Q, 3) queries (t, x, y) for every ``stride``-th pixel of frame t, row-major."""
+    ys, xs = np.mgrid[0:height:stride, 0:width:stride]
+    return np.stack([np.full(xs.size, t), xs.ravel(), ys.ravel()], 1).astype(np.float64)
+
+
+def grid_queries(t: int, size: tuple[int, int], n: int) -> np.ndarray:
+    """About ``n`` (t, x, y) queries on an even grid of frame t of ``size`` (width, height),
+    one at the centre of each cell, so the grid keeps the frame's aspect ratio."""
+    w, h = size
+    cols = max(1, round(math.sqrt(n * w / h)))
+    rows = max(1, round(n / cols))
+    ys, xs = np.meshgrid((np.arange(rows) + 0.5) * h / rows - 0.5,
+                         (np.arange(cols) + 0.5) * w / cols - 0.5, indexing="ij")
+    return np.stack([np.full(xs.size, float(t)), xs.ravel(), ys.ravel()], 1)
+
+
+GRID_MARGIN = 1 / 64
+"""Inset of a ``grid_size`` grid from each border, as a fraction of the frame's width or
+height (CoTracker's ``get_points_on_a_grid`` uses the same)."""
+
+
+def square_grid(grid_size: int, width: int, height: int, t: int = 0) -> np.ndarray:
+    """(grid_size**2, 3) queries (t, x, y): ``grid_size`` columns by ``grid_size`` rows
+    evenly spaced over frame t, inset by ``GRID_MARGIN`` of the frame, row-major (CoTracker's
+    ``grid_size``)."""
+    if isinstance(grid_size, bool) or not isinstance(grid_size, (int, np.integer)) \
+            or grid_size < 1:
+        raise OmppInputError(f"grid size: expected a whole number of at least 1, found "
+                             f"{grid_size!r}")
+    mx, my = GRID_MARGIN * width, GRID_MARGIN * height
+    xs = np.linspace(mx, width - 1 - mx, grid_size) if grid_size > 1 else np.array([(width - 1) / 2])
+    ys = np.linspace(my, height - 1 - my, grid_size) if grid_size > 1 else np.array([(height - 1) / 2])
+    gy, gx = np.meshgrid(ys, xs, indexing="ij")
+    return np.stack([np.full(gx.size, float(t)), gx.ravel(), gy.ravel()], 1)

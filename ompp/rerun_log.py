@@ -19,6 +19,7 @@ import torch
 
 from ompp.config import InferenceConfig, LogConfig
 from ompp.errors import OmppInputError
+from ompp.queries import grid_queries
 
 APP_ID = "ompp"
 ITERATION = "iteration"
@@ -403,16 +404,6 @@ def occlusion_grid(n_frames: int, size: tuple[int, int], cells: int) -> np.ndarr
     ys, xs = np.meshgrid(np.linspace(0, h - 1, gh), np.linspace(0, w - 1, gw), indexing="ij")
     t = np.full(xs.size, n_frames // 2, np.float64)
     return np.stack([t, xs.ravel(), ys.ravel()], 1)
-
-
-def grid_queries(t: int, size: tuple[int, int], n: int) -> np.ndarray:
-    """About ``n`` (t, x, y) queries on an even grid of frame t, inset from the border."""
-    w, h = size
-    cols = max(1, round(math.sqrt(n * w / h)))
-    rows = max(1, round(n / cols))
-    ys, xs = np.meshgrid((np.arange(rows) + 0.5) * h / rows - 0.5,
-                         (np.arange(cols) + 0.5) * w / cols - 0.5, indexing="ij")
-    return np.stack([np.full(xs.size, float(t)), xs.ravel(), ys.ravel()], 1)
 
 
 def default_blueprint():

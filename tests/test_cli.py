@@ -58,7 +58,7 @@ def test_dense_tracking_of_every_pixel_of_a_frame(tiny_video, tmp_path, capsys):
     assert (q[:, 0] == 2).all() and np.allclose(q[cols + 1, 1:], [3, 3])
     assert np.allclose(z["tracks"][:, 2], q[:, 1:])
     rc, _, err = run_cli(["track", str(tiny_video / "clip.mp4"), "--out", str(out)], capsys)
-    assert rc == 2 and "either --queries FILE or --dense FRAME" in err
+    assert rc == 2 and "one of --queries FILE, --grid N or --dense FRAME" in err
 
 
 def test_track_on_a_frame_folder_with_npy_queries(tiny_video, tmp_path, capsys):

@@ -14,7 +14,8 @@ from ompp.config import LogConfig
 from ompp.errors import OmppInputError
 from ompp.pipeline import run_tracker
 from ompp.rerun_log import (DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOSS, OCCLUSION, RGB, TRACKS,
-                            NullRecorder, Recorder, grid_queries, recording_summary)
+                            NullRecorder, Recorder, recording_summary)
+from ompp.queries import grid_queries
 
 pytest.importorskip("rerun", reason="rerun-sdk is a dependency: pip install -e .")
 
