@@ -43,6 +43,7 @@ import numpy as np
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
                             feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid,
                             scaled_threshold)
+from ompp.progress import Progress
 
 FLOW_UNITS = 16
 """Stored flows are int16 in 1/16 pixel: +-2047 px at a rounding error under 0.04 px."""
@@ -206,10 +207,12 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     direct = DirectPairs(frames, cfg, feature, device)
 
     # 1. consecutive flows, kept dense
-    for i in range(n - 1):
-        if not (root / "flows" / f"{pair_name(i + 1, i)}.mask.npy").exists():
-            save_consecutive(root, i, i + 1, direct.get(i, i + 1))
-            save_consecutive(root, i + 1, i, direct.get(i + 1, i))
+    with Progress(n - 1, "prep", log, "flow pairs") as bar:
+        for i in range(n - 1):
+            if not (root / "flows" / f"{pair_name(i + 1, i)}.mask.npy").exists():
+                save_consecutive(root, i, i + 1, direct.get(i, i + 1))
+                save_consecutive(root, i + 1, i, direct.get(i + 1, i))
+            bar.update(1)
     consecutive = functools.lru_cache(maxsize=4 * (cfg.chain_max_gap + 2))(
         lambda a, b: load_consecutive(root, a, b, w))
 
@@ -218,8 +221,10 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     chain_thr = cfg.chain_rgb_threshold
     reach = max(cfg.flow_max_gap, cfg.chain_max_gap)
     filled = 0
+    bar = Progress(n, "prep", log, "frames of flow")
     for i in range(n):
         if (root / "pools" / f"{i:05d}.json").exists():
+            bar.update(1)
             continue
         src = np.asarray(frames[i])
         feat_i = feature(i) if feature is not None else None
@@ -272,8 +277,8 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
         save_atomic(root / "pools" / f"{i:05d}.counts.npy", counts)
         (root / "pools" / f"{i:05d}.json").write_text(json.dumps(index))
         direct.drop_before(i + 1)
-        if (i + 1) % max(1, n // 5) == 0:
-            log(f"[prep] flow: {i + 1}/{n} frames")
+        bar.update(1)
+    bar.close()
 
     # 3. assemble the per-frame results
     index, counts = {}, np.zeros((n, h, w), np.uint8)

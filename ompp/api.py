@@ -150,6 +150,7 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     from ompp.config import preset as named
     from ompp.device import resolve_device
     from ompp.pipeline import DenseQueries, run_tracker, with_seed
+    from ompp.progress import progress_mode
     from ompp.rerun_log import Recorder
     cfg = config if config is not None else named(preset)
     if not isinstance(cfg, TrackerConfig):
@@ -163,6 +164,8 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     dev = resolve_device(device)
     recorder = Recorder.to_file(rrd, cfg.log) if rrd else None
     with contextlib.ExitStack() as stack:
+        if not progress:
+            stack.enter_context(progress_mode("off"))
         folder = Path(work) if work is not None else Path(
             stack.enter_context(tempfile.TemporaryDirectory(prefix="ompp-")))
         res = run_tracker(source, q, cfg, folder / "run" if work is None else folder,

@@ -203,6 +203,8 @@ def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, wo
                baseline: bool, threads: int) -> dict[str, dict]:
     """Fits of one video that share prepared inputs, one after another (a worker's task)."""
     import torch
+
+    from ompp.progress import progress_mode
     torch.set_num_threads(threads)
     out: dict[str, dict] = {}
     scene = Path(work) / "scene"
@@ -210,9 +212,10 @@ def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, wo
         # one folder per fitting setup: a run fitted before (same settings, same inputs)
         # resumes from its final checkpoint instead of fitting again
         fit_key = fit_fingerprint(cfg)
-        rows = evaluate_video(folder, cfg, mode, Path(work) / f"fit-{fit_key}",
-                              log=lambda m: None, baseline=baseline and k == 0,
-                              scene_dir=scene)
+        with progress_mode("off"):   # the table's lines are the progress
+            rows = evaluate_video(folder, cfg, mode, Path(work) / f"fit-{fit_key}",
+                                  log=lambda m: None, baseline=baseline and k == 0,
+                                  scene_dir=scene)
         out[name] = rows["ompp"]
         if "chained-flow" in rows:
             out["chained-flow"] = rows["chained-flow"]

@@ -14,7 +14,6 @@ Visibility combines leaving the image with one of two tests, or either, or both
 
 from __future__ import annotations
 
-import time
 from typing import Callable
 
 import numpy as np
@@ -25,6 +24,7 @@ from data_prep.flow import scaled_threshold
 from ompp.config import InferenceConfig
 from ompp.errors import OmppInputError
 from ompp.model import TrackerModel
+from ompp.progress import Progress
 from ompp.queries import dense_queries
 
 
@@ -121,8 +121,8 @@ def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
     return xy_dst, decide_occlusion(off, behind, miss, cfg, model.cam.height)
 
 
-PROGRESS_EVERY = 10
-"""With more than this many chunks of queries, tracking logs its progress this many times."""
+PROGRESS_CHUNKS = 10
+"""Tracking shows its progress when it takes more than this many chunks of queries."""
 
 
 @torch.no_grad()
@@ -145,9 +145,9 @@ def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig,
     frames = torch.arange(n, device=device)
     per = max(1, cfg.batch_points // n)
     starts = range(0, n_q, per)
-    every = max(1, len(starts) // PROGRESS_EVERY) if log and len(starts) > PROGRESS_EVERY else 0
-    t0 = time.perf_counter()
-    for c, a in enumerate(starts):
+    bar = Progress(n_q, "track", log, unit="queries") \
+        if log and len(starts) > PROGRESS_CHUNKS else None
+    for a in starts:
         b = min(n_q, a + per)
         k = b - a
         t_src = qt[a:b].repeat_interleave(n)
@@ -161,10 +161,10 @@ def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig,
         occ[a:b] = decide_occlusion(off.view(k, n), None if behind is None else
                                     behind.view(k, n), miss, cfg, h)
         tracks[a:b] = xy_dst.view(k, n, 2)
-        if every and (c + 1) % every == 0:
-            rate = b * n / (time.perf_counter() - t0)
-            log(f"[track] {b}/{n_q} queries ({rate:.0f} point-frames/s, "
-                f"{(n_q - b) * n / rate:.0f} s left)")
+        if bar is not None:
+            bar.update(k)
+    if bar is not None:
+        bar.close()
     rows = torch.arange(n_q, device=device)
     tracks[rows, qt] = qxy
     occ[rows, qt] = False

@@ -87,9 +87,11 @@ def _run_one(task: Task, threads: int | None) -> Outcome:
     import torch
     if threads:
         torch.set_num_threads(threads)
+    from ompp.progress import progress_mode
     t0 = time.perf_counter()
     try:
-        value = task.fn(*task.args, **task.kwargs)
+        with progress_mode("lines"):   # bars of tasks side by side would garble each other
+            value = task.fn(*task.args, **task.kwargs)
     except KeyboardInterrupt:
         _INTERRUPTED.set()
         raise

@@ -23,6 +23,7 @@ from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, h
                          inlier_mask, longterm_weight, outlier_l1, pixel_l1, project_for_loss,
                          split_mean, weighted_mean)
 from ompp.model import TrackerModel
+from ompp.progress import Progress
 from ompp.rerun_log import NullRecorder
 from ompp.sampler import Batch, CorrespondenceSampler
 
@@ -233,7 +234,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     bad = rollbacks = skipped = 0
     good = _copy_state(model, opt)
     depth_params = [model.depth.maps] if cfg.depth.optimise else []
-    with _stop_requests() as stop:
+    with _stop_requests() as stop, Progress(tc.iterations, "fit", log, "step", start) as bar:
         for step in range(start, tc.iterations):
             batch = sampler.sample(step).to(device)
             terms = loss_terms(model, batch, cfg, step)
@@ -281,9 +282,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
                 recorder.snapshot(step + 1, model, cfg.inference)
             if on_step is not None:
                 on_step(step, row, model)
-            if (step + 1) % max(1, tc.iterations // 10) == 0 or step == tc.iterations - 1:
-                log(f"[fit] step {step + 1}/{tc.iterations}  loss {row['total']:.3f}  "
-                    f"flow px {row['pixel_flow']:.2f}  ({time.perf_counter() - t0:.0f} s)")
+            bar.update(1, loss=row["total"], flow_px=row["pixel_flow"])
             if stop["stop"] is not None:
                 saved = save(step + 1)
                 raise FitInterrupted(

@@ -147,4 +147,5 @@ def test_many_queries_print_progress(identity_model):
     tracks, _ = track(identity_model, q, InferenceConfig(occlusion="none", batch_points=4_000),
                       log=lines.append)
     assert tracks.shape == (100_000, 4, 2)
-    assert 5 <= len(lines) <= 10 and all("queries" in m and "s left" in m for m in lines), lines
+    assert 5 <= len(lines) <= 11 and all("queries" in m for m in lines), lines
+    assert all("s left" in m for m in lines[:-1]) and "100000/100000" in lines[-1], lines

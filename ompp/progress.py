@@ -1,0 +1,98 @@
+"""Progress of the long loops (flow pairs, fitting, tracking): a tqdm bar with rate and ETA
+on a terminal or in a notebook, one line per tenth in logs that are not interactive.
+
+The mode is ``auto`` unless ``OMPP_PROGRESS`` (``bar``, ``lines`` or ``off``) or
+``progress_mode`` says otherwise: ``auto`` draws bars when standard error is a terminal or
+the code runs in a Jupyter kernel, and writes lines otherwise (files, CI, worker processes).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import os
+import sys
+import time
+from typing import Callable, Iterator
+
+MODES = ("auto", "bar", "lines", "off")
+
+_mode: contextvars.ContextVar[str | None] = contextvars.ContextVar("ompp_progress", default=None)
+
+
+def _chosen() -> str:
+    mode = _mode.get() or os.environ.get("OMPP_PROGRESS", "auto")
+    if mode not in MODES:
+        raise ValueError(f"OMPP_PROGRESS: expected one of {MODES}, found {mode!r}")
+    if mode != "auto":
+        return mode
+    interactive = getattr(sys.stderr, "isatty", lambda: False)() or "ipykernel" in sys.modules
+    return "bar" if interactive else "lines"
+
+
+@contextlib.contextmanager
+def progress_mode(mode: str) -> Iterator[None]:
+    """Within this block, progress is shown as ``mode`` (one of ``MODES``)."""
+    if mode not in MODES:
+        raise ValueError(f"progress mode: expected one of {MODES}, found {mode!r}")
+    token = _mode.set(mode)
+    try:
+        yield
+    finally:
+        _mode.reset(token)
+
+
+class Progress:
+    """``total`` steps of the task ``tag`` (as in ``[fit]``); ``update`` after each one with
+    the figures to show beside the count (``loss=1.2``)."""
+
+    def __init__(self, total: int, tag: str, log: Callable[[str], None], unit: str = "it",
+                 start: int = 0, tenths: bool = True):
+        self.total, self.tag, self.log, self.unit = total, tag, log, unit
+        self.done = start
+        self.start = start
+        self.t0 = time.perf_counter()
+        self.tenths = tenths
+        self.mode = _chosen()
+        self.bar = None
+        if self.mode == "bar":
+            from tqdm.auto import tqdm
+            self.bar = tqdm(total=total, initial=start, desc=tag, unit=unit, leave=True,
+                            dynamic_ncols=True, file=sys.stderr)
+
+    def update(self, n: int = 1, **figures) -> None:
+        before = self.done
+        self.done += n
+        text = "  ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
+                         for k, v in figures.items())
+        if self.bar is not None:
+            self.bar.update(n)
+            if figures:
+                self.bar.set_postfix_str(text, refresh=False)
+            return
+        if self.mode != "lines" or not self.tenths:
+            return
+        step = max(1, self.total // 10)
+        if self.done // step > before // step or self.done == self.total:
+            self.log(self.line(text))
+
+    def line(self, figures: str = "") -> str:
+        """``[tag] done/total  figures  (elapsed s, rate/s, ETA s)``."""
+        spent = time.perf_counter() - self.t0
+        rate = (self.done - self.start) / spent if spent > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
+        eta = f", {left:.0f} s left" if self.done < self.total and rate > 0 else ""
+        return (f"[{self.tag}] {self.unit} {self.done}/{self.total}"
+                + (f"  {figures}" if figures else "") + f"  ({spent:.0f} s, "
+                f"{rate:.3g} {self.unit}/s{eta})")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def __enter__(self) -> "Progress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,47 @@
+import pytest
+
+from ompp.progress import Progress, progress_mode
+
+
+def test_lines_come_once_per_tenth_with_rate_and_time_left():
+    lines = []
+    with progress_mode("lines"), Progress(50, "fit", lines.append, "step") as bar:
+        for _ in range(50):
+            bar.update(1, loss=0.5)
+    assert len(lines) == 10, lines
+    assert lines[0].startswith("[fit] step 5/50  loss 0.500  (") and "step/s" in lines[0]
+    assert all("s left" in m for m in lines[:-1]) and "s left" not in lines[-1]
+
+
+def test_a_resumed_task_counts_from_where_it_was():
+    lines = []
+    with progress_mode("lines"), Progress(10, "fit", lines.append, "step", start=6) as bar:
+        for _ in range(4):
+            bar.update(1)
+    assert lines[0].startswith("[fit] step 7/10") and lines[-1].startswith("[fit] step 10/10")
+
+
+def test_bars_go_to_stderr_and_not_to_the_log(capsys):
+    lines = []
+    with progress_mode("bar"), Progress(20, "track", lines.append, "queries") as bar:
+        for _ in range(20):
+            bar.update(1)
+    assert lines == []
+    err = capsys.readouterr().err
+    assert "track" in err and "20/20" in err
+
+
+def test_off_shows_nothing(capsys):
+    lines = []
+    with progress_mode("off"), Progress(20, "fit", lines.append) as bar:
+        bar.update(20)
+    assert lines == [] and capsys.readouterr().err == ""
+
+
+def test_unknown_modes_are_refused(monkeypatch):
+    with pytest.raises(ValueError, match="expected one of"):
+        with progress_mode("fancy"):
+            pass
+    monkeypatch.setenv("OMPP_PROGRESS", "loud")
+    with pytest.raises(ValueError, match="OMPP_PROGRESS"):
+        Progress(3, "fit", print)
