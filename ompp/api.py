@@ -162,7 +162,12 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
                  lambda: probe_video(source))
     say = (log or print) if progress else (lambda m: None)
     dev = resolve_device(device)
-    recorder = Recorder.to_file(rrd, cfg.log) if rrd else None
+    recorder = None
+    if rrd:
+        from ompp.rerun_log import recording_name
+        recorder = Recorder.to_file(rrd, cfg.log)
+        recorder.identify(recording_name(source if isinstance(source, (str, Path)) else
+                                         "array", cfg), cfg)
     with contextlib.ExitStack() as stack:
         if not progress:
             stack.enter_context(progress_mode("off"))

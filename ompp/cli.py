@@ -112,10 +112,13 @@ def cmd_demo(args) -> int:
         f"{video.frames.shape[2]}x{video.frames.shape[1]}, {len(video.points)} tracks -> {folder}")
     ann = load_annotated(folder)
     q, gt, gt_occ = strided_queries(ann.points, ann.occluded)
-    rec = open_recorder(args.rrd, cfg)
+    rec = open_recorder(args.rrd, cfg, "synthetic demo")
     res = run_tracker(folder / "frames", q, cfg, out / "work", device=resolve_device(args.device),
-                      log=log, recorder=rec)
+                      log=log, recorder=rec, truth=(gt, gt_occ), close_recorder=False)
     m = score(ann, q, gt, gt_occ, res.tracks, res.occluded, "strided")
+    if rec is not None:
+        rec.metrics({k: m[k] for k in ("AJ", "delta_avg", "OA", "TC")})
+        rec.close()
     Tracks(res.tracks, res.occluded, q).save(out / "tracks.npz")
     write_overlay(out / "overlay.mp4", video.frames, res.tracks, res.occluded, DEFAULT_FPS)
     log(f"[demo] strided, {len(q)} queries: AJ {m['AJ']:.1f}  delta_avg {m['delta_avg']:.1f}  "
@@ -175,7 +178,7 @@ def cmd_track(args) -> int:
                 if args.dense_stride > 1 else f"every pixel of frame {args.dense}")
     log(f"[track] {what}, preset {cfg.name}, work folder {work}")
     track_to_files(args.input, queries, cfg, out, work, resolve_device(args.device), log,
-                   recorder=open_recorder(args.rrd, cfg),
+                   recorder=open_recorder(args.rrd, cfg, args.input),
                    overlay=Path(args.overlay) if args.overlay else None,
                    overlay_tracks=args.overlay_tracks, fps=args.fps)
     report_recording(args.rrd)
@@ -229,11 +232,15 @@ def cmd_track_many(args) -> int:
     return 1 if failed else 0
 
 
-def open_recorder(path, cfg):
+def open_recorder(path, cfg, source=None):
+    """The recorder of ``--rrd PATH`` (None without), named after the input, preset and seed,
+    holding the config and this command line."""
     if not path:
         return None
-    from ompp.rerun_log import Recorder
-    return Recorder.to_file(path, cfg.log)
+    from ompp.rerun_log import Recorder, recording_name
+    rec = Recorder.to_file(path, cfg.log)
+    rec.identify(recording_name(source, cfg), cfg, ["ompp", *sys.argv[1:]])
+    return rec
 
 
 def report_recording(path) -> None:

@@ -469,6 +469,17 @@ class TrackerConfig:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def as_text(self) -> str:
+        """Every field as a line ``section.field = value`` (the form ``--set`` takes), the
+        preset's name first: what a recording stores to say how it was made."""
+        lines = [f"# preset {self.name}"]
+        for f in dataclasses.fields(self):
+            sub = getattr(self, f.name)
+            if dataclasses.is_dataclass(sub):
+                lines += [f"{f.name}.{g.name} = {getattr(sub, g.name)!r}"
+                          for g in dataclasses.fields(sub)]
+        return "\n".join(lines) + "\n"
+
     def fingerprint(self, *parts: str) -> str:
         """Short hash of the named sub-configs (all when none): keys the on-disk caches."""
         d = self.to_dict()

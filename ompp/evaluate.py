@@ -143,7 +143,8 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
     video = load_annotated(folder, truth)
     q, gt, gt_occ = sample_queries(video, mode)
     res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log,
-                      recorder=recorder, scene_dir=scene_dir)
+                      recorder=recorder, scene_dir=scene_dir, close_recorder=False,
+                      truth=None if truth is not None else (gt, gt_occ))
     n_ann = gt.shape[1]
     if res.tracks.shape[1] < n_ann:
         raise OmppInputError(f"{video.name}: {res.tracks.shape[1]} frames, but the "
@@ -151,6 +152,9 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
     res = dataclasses.replace(res, tracks=res.tracks[:, :n_ann],
                               occluded=res.occluded[:, :n_ann])
     rows = {"ompp": score(video, q, gt, gt_occ, res.tracks, res.occluded, mode)}
+    if recorder is not None:
+        recorder.metrics({k: rows["ompp"][k] for k in ("AJ", "delta_avg", "OA", "TC")})
+        recorder.close()
     rows["ompp"]["seconds"] = res.seconds["total"]
     rows["ompp"].update({f"{k}_seconds": v for k, v in res.seconds.items() if k != "total"})
     for occ in occlusion_variants:

@@ -14,6 +14,7 @@ Visibility combines leaving the image with one of two tests, or either, or both
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -25,7 +26,7 @@ from ompp.config import InferenceConfig
 from ompp.errors import OmppInputError
 from ompp.model import TrackerModel
 from ompp.progress import Progress
-from ompp.queries import dense_queries
+from ompp.queries import dense_queries, grid_queries, occlusion_grid, occlusion_grid_shape
 
 
 def validate_queries(queries: np.ndarray, n_frames: int, width: int, height: int) -> np.ndarray:
@@ -179,3 +180,33 @@ def track_dense(model: TrackerModel, t: int, cfg: InferenceConfig, stride: int =
     tracks, occ = track(model, q, cfg)
     gh, gw = len(range(0, h, stride)), len(range(0, w, stride))
     return tracks.reshape(gh, gw, model.n_frames, 2), occ.reshape(gh, gw, model.n_frames)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The model's state as a recording shows it during the fit, in working pixels.
+
+    depth (T, h, w) the current depth maps; occlusion (gh, gw, T) bool, the predicted
+    occlusion in every frame of a grid of the middle frame's points; tracks (Q, T, 2) and
+    occluded (Q, T) of an even grid of frame 0's points."""
+
+    depth: np.ndarray
+    occlusion: np.ndarray
+    tracks: np.ndarray
+    occluded: np.ndarray
+
+
+@torch.no_grad()
+def snapshot(model: TrackerModel, cfg: InferenceConfig, occlusion_cells: int,
+             track_points: int) -> Snapshot:
+    """Track a ``occlusion_cells``-wide grid of the middle frame and about ``track_points``
+    points of frame 0 through every frame, with the current depth maps."""
+    n = model.n_frames
+    size = (model.cam.width, model.cam.height)
+    grid = occlusion_grid(n, size, occlusion_cells)
+    queries = grid_queries(0, size, track_points)
+    tracks, occ = track(model, np.concatenate([grid, queries]), cfg)
+    g = len(grid)
+    gh, gw = occlusion_grid_shape(size, occlusion_cells)
+    return Snapshot(model.depth.full().detach().cpu().numpy(), occ[:g].reshape(gh, gw, n),
+                    tracks[g:], occ[g:])

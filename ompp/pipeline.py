@@ -77,23 +77,26 @@ def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig,
 def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
                 work_dir: str | Path,
                 device: torch.device | str = "cpu", log: Callable[[str], None] = print,
-                on_step=None, recorder=None, scene_dir: str | Path | None = None
-                ) -> TrackResult:
+                on_step=None, recorder=None, scene_dir: str | Path | None = None,
+                truth: tuple[np.ndarray, np.ndarray] | None = None,
+                close_recorder: bool = True) -> TrackResult:
     """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
     (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and checkpoints live in ``work_dir`` (the prepared
     inputs in ``scene_dir`` when given, so runs that differ only in fitting share them). A
-    ``recorder`` (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks."""
+    ``recorder`` (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks,
+    and ``truth`` ((Q, T, 2) input-pixel tracks and (Q, T) occlusion) where known; it is
+    closed at the end unless ``close_recorder`` is False (to log metrics after scoring)."""
     if not isinstance(queries, DenseQueries):
         # bad queries fail now, not after minutes of preparation
         n, wi, hi = probe_video(source)
         validate_queries(queries, n, wi, hi)
     with work_folder(work_dir, log):
         return _run_in_folder(source, queries, cfg, Path(work_dir), device, log, on_step,
-                              recorder, scene_dir)
+                              recorder, scene_dir, truth, close_recorder)
 
 
 def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log, on_step,
-                   recorder, scene_dir) -> TrackResult:
+                   recorder, scene_dir, truth, close_recorder) -> TrackResult:
     cfg, note = occlusion_fallback(cfg)
     if note:
         log(note)
@@ -118,7 +121,12 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log,
     tracks, occ, working = track_input(result.model, scene, queries, cfg.inference, log)
     t3 = time.perf_counter()
     recorder.tracks(working, occ, scene.size, final=True)
-    recorder.close()
+    if truth is not None:
+        sx, sy = scene.to_input_scale
+        recorder.truth(np.asarray(truth[0], np.float32) / np.array([sx, sy], np.float32),
+                       np.asarray(truth[1], bool), scene.size)
+    if close_recorder:
+        recorder.close()
     seconds = dict(prep=t1 - t0, fit=t2 - t1, track=t3 - t2, total=t3 - t0)
     log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"
         f" fit {seconds['fit']:.0f} s, track {seconds['track']:.1f} s")

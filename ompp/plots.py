@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ompp.records import StepRecord
+
 
 def metric_bars(results: dict[str, dict[str, dict]], metric: str = "AJ", title: str = ""):
     """results[video][variant] = metrics -> grouped bars of ``metric``, with the mean over
@@ -43,16 +45,14 @@ def seed_spread(values: dict[str, list[float]], metric: str = "delta_avg"):
     return fig
 
 
-def loss_curves(history: list[dict], terms: tuple[str, ...] | None = None):
+def loss_curves(history: list[StepRecord], terms: tuple[str, ...] | None = None):
     """Per-step loss terms of a fit's history (``FitResult.history``), log scale."""
     import matplotlib.pyplot as plt
-    skip = ("step", "n_flow", "n_longterm")
-    terms = terms or tuple(k for k in history[0] if k not in skip
-                           and not k.startswith(("lr/", "grad/")))
-    steps = [r["step"] for r in history]
+    terms = terms or tuple(history[0].losses)
+    steps = [r.step for r in history]
     fig, ax = plt.subplots(figsize=(6, 3))
     for k in terms:
-        v = np.array([r.get(k, np.nan) for r in history], np.float64)
+        v = np.array([r.losses.get(k, np.nan) for r in history], np.float64)
         if np.nanmax(np.abs(v), initial=0) > 0:
             ax.plot(steps, np.abs(v), label=k, lw=1)
     ax.set_yscale("log")

@@ -91,3 +91,20 @@ def square_grid(grid_size: int, width: int, height: int, t: int = 0) -> np.ndarr
     ys = np.linspace(my, height - 1 - my, grid_size) if grid_size > 1 else np.array([(height - 1) / 2])
     gy, gx = np.meshgrid(ys, xs, indexing="ij")
     return np.stack([np.full(gx.size, float(t)), gx.ravel(), gy.ravel()], 1)
+
+
+def occlusion_grid_shape(size: tuple[int, int], cells: int) -> tuple[int, int]:
+    """(rows, columns) of ``occlusion_grid``: ``cells`` columns (at least 2) and the rows
+    that keep the frame's aspect ratio."""
+    w, h = size
+    gw = max(2, cells)
+    return max(2, round(gw * h / w)), gw
+
+
+def occlusion_grid(n_frames: int, size: tuple[int, int], cells: int) -> np.ndarray:
+    """(gh * gw, 3) queries (t, x, y) on a grid of the middle frame."""
+    gh, gw = occlusion_grid_shape(size, cells)
+    w, h = size
+    ys, xs = np.meshgrid(np.linspace(0, h - 1, gh), np.linspace(0, w - 1, gw), indexing="ij")
+    t = np.full(xs.size, n_frames // 2, np.float64)
+    return np.stack([t, xs.ravel(), ys.ravel()], 1)

@@ -17,15 +17,21 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ompp.config import InferenceConfig, LogConfig
+from typing import TYPE_CHECKING
+
+from ompp.config import LogConfig
 from ompp.errors import OmppInputError
-from ompp.queries import grid_queries
+from ompp.records import StepRecord
+
+if TYPE_CHECKING:
+    from ompp.inference import Snapshot
 
 APP_ID = "ompp"
 ITERATION = "iteration"
 FRAME = "frame"
 
 LOSS = "fit/loss"                 # fit/loss/<term>: every loss term and the total
+LOG_LOSS = "fit/log10_loss"       # fit/log10_loss/<term>: the same, log10 (the default view)
 LR = "fit/lr"                     # fit/lr/<group>
 GRAD_NORM = "fit/grad_norm"       # fit/grad_norm/<group>
 CORRESPONDENCES = "fit/correspondences"  # .../flow and .../longterm per step
@@ -40,19 +46,42 @@ DEPTH_PRIOR = "depth/prior"       # the prior they started from (mm)
 OCCLUSION = "occlusion/predicted"  # predicted occlusion of a grid of points, per frame
 MATCHES = "prep/matches"          # long-term matches of sample pairs
 FLOW = "prep/flow"                # flow of consecutive frames and its cycle mask
+TRUTH = "video/rgb/truth"         # ground-truth tracks where known (frame timeline only)
+CONFIG = "run/config"             # the full configuration (text, static)
+COMMAND = "run/command"           # the command line (text, static)
+METRICS = "run/metrics"           # final scores where the truth is known (text, static)
 NOTEBOOK = "notebook"             # notebook/<name>/...: what a step-by-step notebook shows
 
 VISIBLE_RGB = (40, 220, 90)
 OCCLUDED_RGB = (230, 40, 40)
+TRUTH_RGB = (60, 200, 255)
 
 
 class NullRecorder:
-    """Logging switched off: every method accepts the arguments and does nothing."""
+    """Logging switched off: ``Recorder``'s methods, each doing nothing (a test checks that
+    the two have the same methods, so a misspelt call fails here too)."""
 
     enabled = False
 
-    def __getattr__(self, name):
-        return lambda *a, **k: None
+    def identify(self, name, config=None, command=None) -> None: ...
+    def metrics(self, values, title="metrics") -> None: ...
+    def close(self) -> None: ...
+    def image(self, path, img, frame=None, iteration=None) -> None: ...
+    def points(self, path, xy, colors=None, radii=1.5, frame=None, iteration=None) -> None: ...
+    def lines(self, path, strips, colors=None, radii=0.5, frame=None, iteration=None) -> None: ...
+    def series(self, path, values, timeline=None, start=0) -> None: ...
+    def prepared(self, scene, map_scale, prep=None) -> None: ...
+    def frames(self, frames) -> None: ...
+    def depth_prior(self, prior, map_scale) -> None: ...
+    def replay_history(self, history) -> None: ...
+    def fit_step(self, record) -> None: ...
+    def snapshot_due(self, step, last=False) -> bool:
+        return False
+    def snapshot(self, step, snap, size) -> None: ...
+    def tracks(self, tracks, occluded, size, iteration=None, final=False) -> None: ...
+    def truth(self, tracks, occluded, size) -> None: ...
+    def matches(self, scene, prep=None, max_pairs=4, pairs=None) -> None: ...
+    def flows(self, scene) -> None: ...
 
 
 def _scale(size: tuple[int, int], max_side: int) -> float:
@@ -156,6 +185,36 @@ class Recorder:
         rec.path = Path(path)
         return rec
 
+    # ---- identity --------------------------------------------------------------------
+    def identify(self, name: str, config=None, command: str | list[str] | None = None
+                 ) -> None:
+        """Say what this recording is, so that the viewer's recording list tells runs apart:
+        its ``name`` (for example ``blackswan · cpu · seed 1234``), the full
+        ``TrackerConfig`` as a text document (``run/config``, lines ``section.field =
+        value``) and the command line (``run/command``), also as recording properties."""
+        rr = self.rr
+        self.stream.send_recording_name(name)
+        props = dict(name=name)
+        if config is not None:
+            props.update(preset=config.name, seed=int(config.train.seed))
+            self.stream.log(CONFIG, rr.TextDocument(
+                f"```\n{config.as_text()}```", media_type=rr.MediaType.MARKDOWN), static=True)
+        if command is not None:
+            text = command if isinstance(command, str) else " ".join(command)
+            props["command"] = text
+            self.stream.log(COMMAND, rr.TextDocument(text), static=True)
+        self.stream.send_property("run", rr.AnyValues(**props))
+
+    def metrics(self, values: dict[str, float], title: str = "metrics") -> None:
+        """Final scores (``{"AJ": 61.2, ...}``) as a table (``run/metrics``) and properties."""
+        rr = self.rr
+        rows = [(k, float(v)) for k, v in values.items() if isinstance(v, (int, float))]
+        table = "| metric | value |\n|---|---|\n" + "".join(
+            f"| {k} | {v:.2f} |\n" for k, v in rows)
+        self.stream.log(METRICS, rr.TextDocument(f"## {title}\n\n{table}",
+                                                 media_type=rr.MediaType.MARKDOWN), static=True)
+        self.stream.send_property(title, rr.AnyValues(**{k: v for k, v in rows}))
+
     def close(self) -> None:
         """Flush and close the sinks: a file gets its footer (chunk index) only when closed,
         and then takes its final name."""
@@ -254,55 +313,41 @@ class Recorder:
             self.stream.log(path, self.rr.DepthImage(mm, meter=1000.0))
 
     # ---- fitting ---------------------------------------------------------------------
-    def replay_history(self, history: list[dict]) -> None:
-        """The per-step scalars of a fit resumed from a checkpoint (``row["step"]`` each), so
-        that the recording of a rerun shows the whole fit, not only its last steps."""
-        for row in history:
-            self.fit_step(int(row["step"]), row)
+    def replay_history(self, history: list[StepRecord]) -> None:
+        """The per-step scalars of a fit resumed from a checkpoint, so that the recording of
+        a rerun shows the whole fit, not only its last steps."""
+        for record in history:
+            self.fit_step(record)
 
-    def fit_step(self, step: int, row: dict) -> None:
-        """Scalars of one step: loss terms (``row`` keys not in the bookkeeping set), learning
-        rates ``lr/<group>``, gradient norms ``grad/<group>`` and correspondence counts."""
+    def fit_step(self, record: StepRecord) -> None:
+        """Scalars of one step: each loss term (and its log10, which the default view plots:
+        the first steps' spike would flatten a linear plot), learning rates, gradient norms
+        and correspondence counts, at ``record.step`` on the iteration timeline."""
         rr = self.rr
-        self._at(iteration=step)
-        for k, v in row.items():
-            if k in ("step", "n_flow", "n_longterm"):
-                continue
-            if k.startswith("lr/"):
-                path = f"{LR}/{k[3:]}"
-            elif k.startswith("grad/"):
-                path = f"{GRAD_NORM}/{k[5:]}"
-            else:
-                path = f"{LOSS}/{k}"
-            if math.isfinite(v):
-                self.stream.log(path, rr.Scalars(float(v)))
-        self.stream.log(f"{CORRESPONDENCES}/flow", rr.Scalars(float(row.get("n_flow", 0))))
-        self.stream.log(f"{CORRESPONDENCES}/longterm", rr.Scalars(float(row.get("n_longterm", 0))))
+        self._at(iteration=record.step)
+        for group, values in ((LOSS, record.losses), (LR, record.lrs),
+                              (GRAD_NORM, record.grad_norms)):
+            for k, v in values.items():
+                if math.isfinite(v):
+                    self.stream.log(f"{group}/{k}", rr.Scalars(float(v)))
+                    if group == LOSS and v > 0:
+                        self.stream.log(f"{LOG_LOSS}/{k}", rr.Scalars(math.log10(v)))
+        self.stream.log(f"{CORRESPONDENCES}/flow", rr.Scalars(float(record.n_flow)))
+        self.stream.log(f"{CORRESPONDENCES}/longterm", rr.Scalars(float(record.n_longterm)))
 
     def snapshot_due(self, step: int, last: bool = False) -> bool:
         return self.cfg.every > 0 and (last or step % self.cfg.every == 0)
 
-    def snapshot(self, step: int, model, inference: InferenceConfig) -> None:
-        """Current depth maps, the predicted occlusion of a grid of points from the middle
-        frame, and the current tracks of ``cfg.track_points`` query points."""
-        from ompp.inference import track
-        n = model.n_frames
-        size = (model.cam.width, model.cam.height)
-        with torch.no_grad():
-            self._depth(DEPTH, model.depth.full(), iteration=step)
-            grid = occlusion_grid(n, size, self.cfg.occlusion_grid)
-            queries = grid_queries(0, size, self.cfg.track_points)
-            tracks, occ = track(model, np.concatenate([grid, queries]), inference)
-        g = len(grid)
-        self._occlusion(step, occ[:g], size)
-        self.tracks(tracks[g:], occ[g:], size, iteration=step)
-
-    def _occlusion(self, step: int, occ: np.ndarray, size: tuple[int, int]) -> None:
-        gh, gw = occlusion_grid_shape(size, self.cfg.occlusion_grid)
-        for t in range(occ.shape[1]):
+    def snapshot(self, step: int, snap: Snapshot, size: tuple[int, int]) -> None:
+        """A ``Snapshot`` of the model at ``step`` (made by ``ompp.inference.snapshot`` with
+        ``cfg.occlusion_grid`` and ``cfg.track_points``) on a ``size`` (w, h) frame: depth
+        maps, the occlusion grid per frame, and the grid's tracks."""
+        self._depth(DEPTH, snap.depth, iteration=step)
+        for t in range(snap.occlusion.shape[2]):
             self._at(step, t)
             self.stream.log(OCCLUSION, self.rr.SegmentationImage(
-                occ[:, t].reshape(gh, gw).astype(np.uint8)))
+                snap.occlusion[:, :, t].astype(np.uint8)))
+        self.tracks(snap.tracks, snap.occluded, size, iteration=step)
 
     def tracks(self, tracks: np.ndarray, occluded: np.ndarray, size: tuple[int, int],
                iteration: int | None = None, final: bool = False) -> None:
@@ -327,33 +372,70 @@ class Recorder:
                 self.stream.log(trails, rr.LineStrips2D(tracks[:, lo:t + 1] * s, colors=cols,
                                                         radii=0.7))
 
+    def truth(self, tracks: np.ndarray, occluded: np.ndarray, size: tuple[int, int]) -> None:
+        """Ground-truth (Q, T, 2) working-pixel tracks beside the final ones (cyan, where
+        visible), on the frame timeline."""
+        if len(tracks) > self.cfg.final_tracks:
+            keep = np.linspace(0, len(tracks) - 1, self.cfg.final_tracks).round().astype(int)
+            tracks, occluded = tracks[keep], occluded[keep]
+        s = _scale(size, self.cfg.max_side)
+        for t in range(tracks.shape[1]):
+            self._at(None, t)
+            xy = tracks[~occluded[:, t], t] * s
+            self.stream.log(TRUTH, self.rr.Points2D(xy, colors=TRUTH_RGB, radii=2.5))
+
     # ---- preparation -----------------------------------------------------------------
     def matches(self, scene, prep=None, max_pairs: int = 4,
                 pairs: list[tuple[int, int]] | None = None) -> None:
         """Long-term matches of frame pairs (``pairs``, else ``max_pairs`` evenly chosen
-        matched pairs), as points in both frames: those the fit uses (``<pair>/kept``) and,
-        for a feature-map matcher (DINOv2, dense SIFT) with the scene's ``prep`` config, those
-        left after each filter of the chain (``<pair>/<k>_<stage>``)."""
+        matched pairs), drawn on their frames: one image (``prep/matches/frames``) with a row
+        per pair, frame i left and frame j right, and a line between the two ends of each
+        match. Green: those the fit uses (``<pair>/kept``); for a feature-map matcher
+        (DINOv2, dense SIFT) given the scene's ``prep`` config, also those each filter of the
+        chain removed, in that filter's colour (``<pair>/removed/<k>_<filter>``)."""
+        import cv2
+
         from data_prep.scene import match_stages
+        from ompp.overlay import track_colours
         m = scene.matches()
+        if len(m.pairs) == 0 and pairs is None:
+            return
         s = _scale(scene.size, self.cfg.max_side)
         index = {(int(a), int(b)): k for k, (a, b) in enumerate(m.pairs)}
         if pairs is None:
             pairs = [tuple(int(v) for v in m.pairs[k]) for k in
                      np.linspace(0, len(m.pairs) - 1, min(max_pairs, len(m.pairs))).astype(int)]
-        for i, j in pairs:
-            base = f"{MATCHES}/{i:03d}_{j:03d}"
-            if (i, j) in index:
-                self._pair_points(f"{base}/kept", i, j, m.of_pair(index[(i, j)]) * s)
-            stages = match_stages(scene, prep, i, j) if prep is not None else None
-            for n, (name, xy, _) in enumerate(stages or []):
-                slug = name.replace(" + ", "_").replace(" ", "_")
-                self._pair_points(f"{base}/{n}_{slug}", i, j, xy * s)
-
-    def _pair_points(self, path: str, i: int, j: int, xy: np.ndarray) -> None:
+        frames = scene.frames()
+        rows = [np.concatenate([_shrink(np.asarray(frames[f]), self.cfg.max_side,
+                                        cv2.INTER_AREA) for f in (i, j)], axis=1)
+                for i, j in pairs]
         self._at()
-        self.stream.log(f"{path}/frame_{i}", self.rr.Points2D(xy[:, :2], radii=1.5))
-        self.stream.log(f"{path}/frame_{j}", self.rr.Points2D(xy[:, 2:], radii=1.5))
+        self.stream.log(f"{MATCHES}/frames", self.rr.Image(np.concatenate(rows)).compress(
+            jpeg_quality=self.cfg.jpeg_quality))
+        for k, (i, j) in enumerate(pairs):
+            base = f"{MATCHES}/{i:03d}_{j:03d}"
+            h, w2 = rows[k].shape[:2]
+            shift = (w2 // 2, k * h)
+            stages = match_stages(scene, prep, i, j) if prep is not None else None
+            colours = track_colours(max(1, len(stages or [])))
+            for n in range(1, len(stages or [])):
+                name = stages[n][0].replace(" + ", "_").replace(" ", "_")
+                gone = _rows_not_in(stages[n - 1][1], stages[n][1])
+                self._match_lines(f"{base}/removed/{n}_{name}", gone * s, shift, colours[n])
+            if (i, j) in index:
+                self._match_lines(f"{base}/kept", m.of_pair(index[(i, j)]) * s, shift,
+                                  VISIBLE_RGB)
+
+    def _match_lines(self, path: str, xy: np.ndarray, shift: tuple[int, int], colour) -> None:
+        """(N, 4) matches (x_i, y_i, x_j, y_j) as segments from frame i to frame j, the pair's
+        row of the matches image starting ``shift[1]`` down and frame j ``shift[0]`` right."""
+        dx, dy = shift
+        ends = np.stack([xy[:, :2] + np.array([0.0, dy]), xy[:, 2:] + np.array([dx, dy])],
+                        axis=1).astype(np.float32)
+        self._at()
+        self.stream.log(path, self.rr.LineStrips2D(ends, colors=colour, radii=0.6))
+        self.stream.log(f"{path}/ends", self.rr.Points2D(ends.reshape(-1, 2), colors=colour,
+                                                        radii=1.5))
 
     def flows(self, scene) -> None:
         """Per frame t: the flow t -> t+1 in the colour wheel (JPEG; saturation 1 at the
@@ -377,6 +459,13 @@ class Recorder:
             self.stream.log(f"{FLOW}/cycle_mask", rr.SegmentationImage(mask))
 
 
+def _rows_not_in(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """The rows of ``before`` (N, 4) that are not rows of ``after``: what a filter removed."""
+    kept = {tuple(r) for r in np.asarray(after).tolist()}
+    rows = [r for r in np.asarray(before).tolist() if tuple(r) not in kept]
+    return np.asarray(rows, np.float64).reshape(-1, 4)
+
+
 class Tee:
     """Streams of one recording written alike: each call goes to every stream in turn."""
 
@@ -391,45 +480,57 @@ class Tee:
         return call
 
 
-def occlusion_grid_shape(size: tuple[int, int], cells: int) -> tuple[int, int]:
-    w, h = size
-    gw = max(2, cells)
-    return max(2, round(gw * h / w)), gw
-
-
-def occlusion_grid(n_frames: int, size: tuple[int, int], cells: int) -> np.ndarray:
-    """(gh * gw, 3) queries (t, x, y) on a grid of the middle frame."""
-    gh, gw = occlusion_grid_shape(size, cells)
-    w, h = size
-    ys, xs = np.meshgrid(np.linspace(0, h - 1, gh), np.linspace(0, w - 1, gw), indexing="ij")
-    t = np.full(xs.size, n_frames // 2, np.float64)
-    return np.stack([t, xs.ravel(), ys.ravel()], 1)
-
-
 def default_blueprint():
-    """Loss curves (and, in tabs, learning rates, gradient norms, correspondence counts)
-    beside the frames with tracks; depth, prior and occlusion below. It opens on the
-    ``iteration`` timeline: the views then show the last frame as the fit goes; on the
-    ``frame`` timeline they replay the video at the latest snapshot, with the final tracks."""
+    """Loss curves on a log10 scale (and, in tabs, the linear losses, learning rates,
+    gradient norms, correspondence counts) beside the frames with tracks (and the ground
+    truth where known); below, in tabs: depth, prior and occlusion; the prepared flows with
+    their cycle masks; the long-term matches; the run's config, command and metrics. It opens
+    on the ``iteration`` timeline: the views then show the last frame as the fit goes; on
+    the ``frame`` timeline they replay the video at the latest snapshot, with the final
+    tracks."""
     import rerun.blueprint as rrb
+    legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop)
+
+    def series(origin, name):
+        return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend)
+
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
                 rrb.Vertical(
-                    rrb.TimeSeriesView(origin=LOSS, name="loss terms"),
                     rrb.Tabs(
-                        rrb.TimeSeriesView(origin=GRAD_NORM, name="gradient norms"),
-                        rrb.TimeSeriesView(origin=LR, name="learning rates"),
-                        rrb.TimeSeriesView(origin=CORRESPONDENCES, name="correspondences"),
+                        series(LOG_LOSS, "loss terms (log10)"),
+                        series(LOSS, "loss terms"),
+                    ),
+                    rrb.Tabs(
+                        series(GRAD_NORM, "gradient norms"),
+                        series(LR, "learning rates"),
+                        series(CORRESPONDENCES, "correspondences"),
                     ),
                     row_shares=[2, 1],
                 ),
                 rrb.Spatial2DView(origin=VIDEO, name="frames and tracks"),
             ),
-            rrb.Horizontal(
-                rrb.Spatial2DView(origin=DEPTH, name="depth (optimised)"),
-                rrb.Spatial2DView(origin=DEPTH_PRIOR, name="depth prior"),
-                rrb.Spatial2DView(origin=OCCLUSION, name="occlusion of the middle frame's grid"),
+            rrb.Tabs(
+                rrb.Horizontal(
+                    rrb.Spatial2DView(origin=DEPTH, name="depth (optimised)"),
+                    rrb.Spatial2DView(origin=DEPTH_PRIOR, name="depth prior"),
+                    rrb.Spatial2DView(origin=OCCLUSION,
+                                      name="occlusion of the middle frame's grid"),
+                    name="depth and occlusion",
+                ),
+                rrb.Horizontal(
+                    rrb.Spatial2DView(origin=f"{FLOW}/colour", name="flow t -> t+1"),
+                    rrb.Spatial2DView(origin=f"{FLOW}/cycle_mask", name="its cycle mask"),
+                    name="prepared flows",
+                ),
+                rrb.Spatial2DView(origin=MATCHES, name="long-term matches"),
+                rrb.Horizontal(
+                    rrb.TextDocumentView(origin=METRICS, name="metrics"),
+                    rrb.TextDocumentView(origin=CONFIG, name="config"),
+                    rrb.TextDocumentView(origin=COMMAND, name="command"),
+                    name="run",
+                ),
             ),
             row_shares=[3, 2],
         ),
@@ -466,6 +567,17 @@ def recording_summary(path: str | Path) -> dict[str, dict]:
         e["static"] |= "static=True" in rest
         e["timelines"] |= timelines
     return out
+
+
+def recording_name(source, cfg) -> str:
+    """``clip · cpu · seed 1234``: what the viewer's recording list shows for a run."""
+    from pathlib import Path as _P
+    if source is None or not isinstance(source, (str, _P)):
+        what = "array" if source is not None else "run"
+    else:
+        p = _P(source)
+        what = p.parent.name if p.name == "frames" and p.parent.name else (p.stem or str(p))
+    return f"{what} · {cfg.name} · seed {cfg.train.seed}"
 
 
 def _rerun():

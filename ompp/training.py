@@ -19,11 +19,13 @@ from data_prep.scene import Scene
 from ompp.checkpoint import load_checkpoint, save_checkpoint
 from ompp.config import RUN_CONTROL_FIELDS, TrackerConfig, TrainConfig
 from ompp.errors import FitError, FitInterrupted
+from ompp.inference import snapshot
 from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, hard_weights,
                          inlier_mask, longterm_weight, outlier_l1, pixel_l1, project_for_loss,
                          split_mean, weighted_mean)
 from ompp.model import TrackerModel
 from ompp.progress import Progress
+from ompp.records import StepRecord
 from ompp.rerun_log import NullRecorder
 from ompp.sampler import Batch, CorrespondenceSampler
 
@@ -31,7 +33,7 @@ from ompp.sampler import Batch, CorrespondenceSampler
 @dataclass
 class FitResult:
     model: TrackerModel
-    history: list[dict] = field(default_factory=list)
+    history: list[StepRecord] = field(default_factory=list)
     seconds: float = 0.0
     resumed_from: int = 0
 
@@ -201,7 +203,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     if ckpt_path is not None:
         ckpt_path.parent.mkdir(parents=True, exist_ok=True)
     fp = fit_fingerprint(cfg) + ":" + scene.fingerprint()
-    history: list[dict] = []
+    history: list[StepRecord] = []
     start = 0
     if ckpt_path is not None:
         state = load_checkpoint(ckpt_path, fp, log)
@@ -210,7 +212,8 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
             opt.load_state_dict(state["optimiser"])
             sched.load_state_dict(state["scheduler"])
             sampler.rng.bit_generator.state = state["rng"]
-            history, start = state["history"], state["step"]
+            history = [StepRecord.from_row(r) for r in state["history"]]
+            start = state["step"]
             log(f"[fit] resumed from step {start}")
             if history:
                 recorder.replay_history(history)
@@ -222,7 +225,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
             return False
         try:
             save_checkpoint(ckpt_path, step, fp, model, opt, sched,
-                            sampler.rng.bit_generator.state, history)
+                            sampler.rng.bit_generator.state, [r.as_row() for r in history])
             return True
         except OSError as e:
             log(f"[fit] warning: checkpoint at step {step} not written ({e.strerror or e}); "
@@ -244,12 +247,12 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
             if finite:
                 loss.backward()
                 if tc.deform_grad_clip > 0:
-                    grads = {"grad/deform": float(torch.nn.utils.clip_grad_norm_(
+                    grads = {"deform": float(torch.nn.utils.clip_grad_norm_(
                         list(model.deform.parameters()), tc.deform_grad_clip))}
                 else:
-                    grads = {"grad/deform": grad_norm(model.deform.parameters())}
+                    grads = {"deform": grad_norm(model.deform.parameters())}
                 if depth_params:
-                    grads["grad/depth"] = float(torch.nn.utils.clip_grad_norm_(
+                    grads["depth"] = float(torch.nn.utils.clip_grad_norm_(
                         depth_params, tc.depth_grad_clip))
                 finite = all(np.isfinite(v) for v in grads.values())
             if not finite:
@@ -268,21 +271,23 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
                         "back to the last good state")
                 continue
             bad = 0
-            lrs = {f"lr/{g['name']}": g["lr"] for g in opt.param_groups}
+            lrs = {g["name"]: g["lr"] for g in opt.param_groups}
             opt.step()
             sched.step()
-            row = {k: float(v.detach()) for k, v in terms.items()}
-            row.update(step=step, n_flow=int((~batch.longterm).sum()),
-                       n_longterm=int(batch.longterm.sum()), **grads, **lrs)
+            row = StepRecord(step, {k: float(v.detach()) for k, v in terms.items()}, lrs, grads,
+                             int((~batch.longterm).sum()), int(batch.longterm.sum()))
             history.append(row)
             if tc.rollback_every and (step + 1) % tc.rollback_every == 0:
                 good = _copy_state(model, opt)
-            recorder.fit_step(step, row)
+            recorder.fit_step(row)
             if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
-                recorder.snapshot(step + 1, model, cfg.inference)
+                recorder.snapshot(step + 1, snapshot(model, cfg.inference,
+                                                     recorder.cfg.occlusion_grid,
+                                                     recorder.cfg.track_points),
+                                  (model.cam.width, model.cam.height))
             if on_step is not None:
                 on_step(step, row, model)
-            bar.update(1, loss=row["total"], flow_px=row["pixel_flow"])
+            bar.update(1, loss=row.total, flow_px=row.losses["pixel_flow"])
             if stop["stop"] is not None:
                 saved = save(step + 1)
                 raise FitInterrupted(

@@ -13,8 +13,10 @@ import pytest
 from ompp.config import LogConfig
 from ompp.errors import OmppInputError
 from ompp.pipeline import run_tracker
-from ompp.rerun_log import (DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOSS, OCCLUSION, RGB, TRACKS,
-                            NullRecorder, Recorder, recording_summary)
+from ompp.records import StepRecord
+from ompp.rerun_log import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOG_LOSS,
+                            LOSS, MATCHES, METRICS, OCCLUSION, RGB, TRACKS, TRUTH, NullRecorder,
+                            Recorder, recording_summary)
 from ompp.queries import grid_queries
 
 pytest.importorskip("rerun", reason="rerun-sdk is a dependency: pip install -e .")
@@ -26,8 +28,13 @@ def recorded(small_video, small_cfg, tmp_path_factory):
     cfg = dataclasses.replace(small_cfg, log=LogConfig(every=20, track_points=16,
                                                        occlusion_grid=8))
     rec = Recorder.to_file(d / "run.rrd", cfg.log)
+    rec.identify("small · tiny · seed 1", cfg, ["ompp", "track", "small"])
     q = np.array([[0, 10.0, 10.0], [5, 50.0, 30.0]])
-    res = run_tracker(small_video.frames, q, cfg, d / "work", log=lambda m: None, recorder=rec)
+    truth = (small_video.points[:3].astype(np.float32), small_video.occluded[:3])
+    res = run_tracker(small_video.frames, q, cfg, d / "work", log=lambda m: None, recorder=rec,
+                      truth=truth, close_recorder=False)
+    rec.metrics({"AJ": 50.0, "OA": 90.0})
+    rec.close()
     return d / "run.rrd", res, cfg, q
 
 
@@ -35,10 +42,12 @@ def test_recording_holds_every_part_of_the_run(recorded):
     path, res, cfg, _ = recorded
     s = recording_summary(path)
     n_steps, n_frames = cfg.train.iterations, res.scene.n_frames
-    terms = [k for k in res.fit.history[0] if k not in ("step", "n_flow", "n_longterm")
-             and not k.startswith(("lr/", "grad/"))]
+    terms = list(res.fit.history[0].losses)
+    assert "total" in terms and "pixel_flow" in terms
     for k in terms:
         assert s[f"/{LOSS}/{k}"]["rows"] == n_steps, k
+        positive = sum(r.losses[k] > 0 for r in res.fit.history)   # log10 of those only
+        assert s.get(f"/{LOG_LOSS}/{k}", {}).get("rows", 0) == positive, k
     for e in ("fit/lr/deform", "fit/lr/depth", "fit/grad_norm/deform", "fit/grad_norm/depth",
               "fit/correspondences/flow", "fit/correspondences/longterm"):
         assert s[f"/{e}"]["rows"] == n_steps, e
@@ -50,7 +59,22 @@ def test_recording_holds_every_part_of_the_run(recorded):
     assert s[f"/{FINAL_TRACKS}"]["rows"] == n_frames
     assert "iteration" not in s[f"/{FINAL_TRACKS}"]["timelines"]
     assert s[f"/{FLOW}/cycle_mask"]["rows"] == s[f"/{FLOW}/colour"]["rows"] == n_frames - 1
-    assert any(k.startswith("/prep/matches/") for k in s)
+    assert s[f"/{MATCHES}/frames"]["rows"] == 1
+    assert any(k.startswith(f"/{MATCHES}/") and k.endswith("/kept") for k in s)
+    assert s[f"/{TRUTH}"]["rows"] == n_frames and "iteration" not in s[f"/{TRUTH}"]["timelines"]
+    for e in (CONFIG, COMMAND, METRICS):
+        assert s[f"/{e}"]["static"], e
+
+
+def test_a_recording_says_what_it_is(recorded):
+    import rerun.chunk as chunk
+    props = {}
+    for c in chunk.RrdReader(str(recorded[0])).store().stream():
+        if str(c.entity_path).startswith("/__properties"):
+            props[str(c.entity_path)] = str(c.to_record_batch().to_pydict())
+    assert "small · tiny · seed 1" in props["/__properties"]      # the recording's name
+    assert "ompp track small" in props["/__properties/run"] and "tiny" in props["/__properties/run"]
+    assert "50.0" in props["/__properties/metrics"]
 
 
 def test_recording_verifies(recorded):
@@ -65,13 +89,22 @@ def test_logging_does_not_change_the_fit(recorded, small_video, tmp_path):
     _, res, cfg, q = recorded
     plain = run_tracker(small_video.frames, q, cfg, tmp_path, log=lambda m: None)
     assert np.array_equal(plain.tracks, res.tracks)
-    assert [r["total"] for r in plain.fit.history] == [r["total"] for r in res.fit.history]
+    assert [r.total for r in plain.fit.history] == [r.total for r in res.fit.history]
 
 
-def test_null_recorder_takes_any_call():
+def test_null_recorder_has_the_recorders_methods_and_no_others():
+    import inspect
+    public = lambda cls: {n: f for n, f in vars(cls).items()   # noqa: E731
+                          if callable(f) and not n.startswith("_") and n[0].islower()}
+    ours, null = public(Recorder), public(NullRecorder)
+    assert set(ours) - {"to_file", "to_file_and_viewer"} == set(null)
+    for n, f in null.items():
+        assert list(inspect.signature(f).parameters) == list(
+            inspect.signature(ours[n]).parameters), n
     r = NullRecorder()
-    assert not r.enabled
-    assert r.fit_step(0, {"total": 1.0}) is None and r.snapshot(1, None, None) is None
+    assert not r.enabled and r.snapshot_due(100, last=True) is False
+    with pytest.raises(AttributeError):
+        r.fit_stepp(None)    # a misspelt call fails with logging off too
 
 
 def test_recording_path_must_be_rrd(tmp_path):
@@ -113,7 +146,8 @@ def test_notebook_recorder_sends_everything_to_the_file_and_the_viewer(tmp_path,
     monkeypatch.delenv("RERUN_NOTEBOOK_ASSET", raising=False)
     rec = Recorder.to_file_and_viewer(tmp_path / "nb.rrd")
     for i in range(30):
-        rec.fit_step(i, {"total": float(i), "pixel_flow": 1.0, "n_flow": 3, "n_longterm": 2})
+        rec.fit_step(StepRecord(i, {"total": float(i), "pixel_flow": 1.0}, n_flow=3,
+                                n_longterm=2))
     rec.frames(np.zeros((3, 40, 60, 3), np.uint8))
     rec.close()
     import os
@@ -145,10 +179,18 @@ def test_feature_map_matches_are_logged_after_each_filter(small_video, small_cfg
     s = recording_summary(tmp_path / "m.rrd")
     i, j = (int(v) for v in scene.matches().pairs[0])
     base = f"/prep/matches/{i:03d}_{j:03d}"
-    stages = ["0_mutual_max", "1_background_local_noise", "2_sparsity", "3_validity",
-              "4_density", "kept"]
-    for stage in stages:
-        assert f"{base}/{stage}/frame_{i}" in s and f"{base}/{stage}/frame_{j}" in s, stage
+    # each filter after the first (mutual max) draws the matches it removed
+    for stage in ["removed/1_background_local_noise", "removed/2_sparsity",
+                  "removed/3_validity", "removed/4_density", "kept"]:
+        assert f"{base}/{stage}" in s and f"{base}/{stage}/ends" in s, stage
+    assert s["/prep/matches/frames"]["rows"] == 1     # the pairs' frames, side by side
+
+
+def test_removed_matches_are_the_rows_a_filter_dropped():
+    from ompp.rerun_log import _rows_not_in
+    before = np.array([[0, 0, 1, 1], [2, 2, 3, 3], [4, 4, 5, 5]], float)
+    gone = _rows_not_in(before, before[[0, 2]])
+    assert gone.tolist() == [[2, 2, 3, 3]] and _rows_not_in(before, before).shape == (0, 4)
 
 
 def test_named_pairs_log_their_filter_stages_even_when_unmatched(small_video, small_cfg,
@@ -163,5 +205,5 @@ def test_named_pairs_log_their_filter_stages_even_when_unmatched(small_video, sm
     rec.close()
     s = recording_summary(tmp_path / "m.rrd")
     base = f"/prep/matches/{pair[0]:03d}_{pair[1]:03d}"
-    assert f"{base}/0_mutual_max/frame_0" in s and f"{base}/kept/frame_0" not in s
+    assert f"{base}/removed/1_background_local_noise" in s and f"{base}/kept" not in s
     assert match_stages(scene, dataclasses.replace(prep, matches="sift"), *pair) is None

@@ -303,7 +303,7 @@ def test_non_finite_steps_are_skipped_and_rolled_back(small_scene, small_cfg, mo
     logs = []
     res = fit(small_scene, short(small_cfg, 30, rollback_every=5), None, log=logs.append)
     assert len(res.history) == 24   # 30 steps, 6 skipped
-    assert all(np.isfinite(h["total"]) for h in res.history)
+    assert all(np.isfinite(h.total) for h in res.history)
     assert any("back to the last good state" in m for m in logs)
     assert any("6 step(s) skipped" in m and "1 rollback" in m for m in logs), logs
 
@@ -347,10 +347,11 @@ def test_a_killed_recording_is_readable_up_to_its_last_flush(tmp_path):
     code = f"""
 import os, numpy as np
 from ompp.config import LogConfig
+from ompp.records import StepRecord
 from ompp.rerun_log import Recorder
 rec = Recorder.to_file({str(tmp_path / 'run.rrd')!r}, LogConfig(flush_seconds=0.05))
 for step in range(50):
-    rec.fit_step(step, {{"total": float(step), "step": step}})
+    rec.fit_step(StepRecord(step, {{"total": float(step)}}))
 rec.stream.flush()
 os._exit(9)   # killed: no close, no footer
 """

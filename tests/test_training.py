@@ -23,7 +23,7 @@ def zero_motion(q, n_frames):
 def test_short_fit_learns_and_beats_zero_motion(small_scene, small_video, small_cfg, tmp_path):
     cfg = short(small_cfg, 200)
     res = fit(small_scene, cfg, tmp_path, log=lambda m: None)
-    loss = [h["pixel_flow"] for h in res.history]
+    loss = [h.losses["pixel_flow"] for h in res.history]
     assert np.mean(loss[-20:]) < 0.5 * np.mean(loss[:20])
     q, gt, gt_occ = strided_queries(small_video.points, small_video.occluded)
     tracks, occ = track(res.model, q, cfg.inference)
@@ -79,9 +79,9 @@ def test_ablations_run(small_scene, small_cfg, ablation):
     res = fit(small_scene, cfg, None, log=lambda m: None)
     assert len(res.history) == 5
     if ablation == "no-depth":
-        assert not res.model.depth.maps.requires_grad and "depth" not in res.history[0]
+        assert not res.model.depth.maps.requires_grad and "depth" not in res.history[0].losses
     if ablation == "no-longterm":
-        assert all(h["n_longterm"] == 0 for h in res.history)
+        assert all(h.n_longterm == 0 for h in res.history)
 
 
 def test_deformation_gradients_are_clipped_when_asked(small_scene, small_cfg):
@@ -92,7 +92,7 @@ def test_deformation_gradients_are_clipped_when_asked(small_scene, small_cfg):
 
     def check(step, row, model):
         grads = [p.grad for p in model.deform.parameters() if p.grad is not None]
-        seen.append((row["grad/deform"], float(torch.linalg.vector_norm(
+        seen.append((row.grad_norms["deform"], float(torch.linalg.vector_norm(
             torch.stack([torch.linalg.vector_norm(g) for g in grads])))))
 
     fit(small_scene, cfg, None, log=lambda m: None, on_step=check)
