@@ -130,6 +130,7 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
           dense_frame: int | None = None, dense_stride: int = 1, preset: str = "cpu",
           config=None, work: str | Path | None = None, device: str = "auto",
           seed: int | None = None, progress: bool = True, rrd: str | Path | None = None,
+          supervise: "Tracks | str | Path | None" = None,
           log: Callable[[str], None] | None = None) -> Tracks:
     """Fit the tracker to ``video`` and track points through every frame.
 
@@ -144,6 +145,8 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     device: "auto", "cpu" or "cuda[:k]". seed: overrides the config's.
     progress: log each stage and the fit's progress (to ``log``, default print).
     rrd: also write a Rerun recording there.
+    supervise: tracks of this video from another tracker (a ``Tracks`` or the ``.npz`` of
+        one), fitted as extra correspondences (the paper's appendix C).
     """
     from data_prep.video import probe_video
     from ompp.config import TrackerConfig
@@ -157,6 +160,8 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
         raise OmppInputError(f"config: expected an ompp.config.TrackerConfig, found "
                              f"{type(cfg).__name__}")
     cfg = with_seed(cfg, seed)
+    if supervise is not None and not isinstance(supervise, Tracks):
+        supervise = Tracks.load(supervise)
     source = as_video(video)
     q = _queries(queries, grid_size, grid_frame, dense_frame, dense_stride,
                  lambda: probe_video(source))
@@ -174,7 +179,7 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
         folder = Path(work) if work is not None else Path(
             stack.enter_context(tempfile.TemporaryDirectory(prefix="ompp-")))
         res = run_tracker(source, q, cfg, folder / "run" if work is None else folder,
-                          device=dev, log=say, recorder=recorder)
+                          device=dev, log=say, recorder=recorder, supervise=supervise)
     gs = None
     if isinstance(q, DenseQueries):
         gs = q.grid_shape(*res.scene.input_size)

@@ -131,13 +131,15 @@ def cmd_demo(args) -> int:
 
 def track_to_files(source, queries, cfg, out: Path, work: Path, device,
                    log=print, recorder=None, overlay: Path | None = None,
-                   overlay_tracks: int | None = None, fps: float | None = None) -> dict:
+                   overlay_tracks: int | None = None, fps: float | None = None,
+                   supervise=None) -> dict:
     """Track ``queries`` ((Q, 3) rows t, x, y or ``DenseQueries``) through ``source`` and
     write ``out`` (.npz) and, when asked, an overlay video; returns the run's timings. One
     video of ``track`` and ``track-many``."""
     from ompp.api import Tracks
     from ompp.pipeline import DenseQueries, run_tracker
-    res = run_tracker(source, queries, cfg, work, device=device, log=log, recorder=recorder)
+    res = run_tracker(source, queries, cfg, work, device=device, log=log, recorder=recorder,
+                      supervise=supervise)
     gs = queries.grid_shape(*res.scene.input_size) if isinstance(queries, DenseQueries) else None
     Tracks(res.tracks, res.occluded, res.queries, gs).save(out)
     log(f"[track] wrote {out}")
@@ -165,6 +167,8 @@ def cmd_track(args) -> int:
     out = Path(args.out)
     work = Path(args.work) if args.work else out.with_name(out.stem + "_work")
     check_outputs(out, args.overlay, args.rrd, work)
+    from ompp.api import Tracks
+    supervise = Tracks.load(args.supervise) if args.supervise else None
     if args.queries:
         queries = load_queries(args.queries)
         what = f"{len(queries)} queries"
@@ -180,7 +184,7 @@ def cmd_track(args) -> int:
     track_to_files(args.input, queries, cfg, out, work, resolve_device(args.device), log,
                    recorder=open_recorder(args.rrd, cfg, args.input),
                    overlay=Path(args.overlay) if args.overlay else None,
-                   overlay_tracks=args.overlay_tracks, fps=args.fps)
+                   overlay_tracks=args.overlay_tracks, fps=args.fps, supervise=supervise)
     report_recording(args.rrd)
     return 0
 
@@ -463,6 +467,10 @@ def parser() -> argparse.ArgumentParser:
                    help="also write an H.264 mp4 of the tracks (occluded points hollow)")
     overlay_options(t)
     t.add_argument("--rrd", default=None, metavar="PATH", help="also write a Rerun recording")
+    t.add_argument("--supervise", default=None, metavar="TRACKS.npz",
+                   help="tracks of this video from another tracker, in ompp's output format "
+                   "(tracks, occluded, queries), fitted as extra correspondences (weight: "
+                   "--set loss.w_supervise=W)")
     common(t)
     e = add("eval", "score on a TAP-Vid-style or BADJA-style dataset folder")
     e.add_argument("dataset", help="folder of annotated clips")

@@ -296,6 +296,9 @@ class LossConfig:
     """|z| below which a prediction is masked (release 1e-2), camera depth units."""
     mask_padding_px: float = 0.0
     """Pixels past the frame edge a prediction may land and still count (release 0)."""
+    w_supervise: float = 1.0
+    """Weight of the pixel term of tracks from another tracker given as supervision, a part
+    of its own beside the flow and long-term parts (appendix C of the paper)."""
     w_outlier: float = 1.0
     """Weight of the outlier term: for masked predictions, the L1 distance in camera space
     between the predicted point and the target lifted with its (detached) optimised depth,
@@ -352,6 +355,11 @@ class TrainConfig:
     """StepLR period in steps."""
     lr_gamma: float = 0.33
     """StepLR factor."""
+    supervise_pairs: int = 32
+    """With tracks from another tracker as supervision (``ompp track --supervise``): frame
+    pairs per step drawn from them, beside the flow and long-term pairs."""
+    supervise_points: int = 256
+    """... and points per such pair (tracks visible in both frames)."""
     depth_grad_clip: float = 10.0
     """Gradient-norm clipping of the depth maps (release 10)."""
     deform_grad_clip: float = 0.0

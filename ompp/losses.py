@@ -84,18 +84,27 @@ def project_for_loss(points: Tensor, cam: Pinhole, cfg: LossConfig
 
 
 def split_mean(values: Tensor, weights: Tensor, longterm: Tensor, w_long: float,
-               separate: bool) -> Tensor:
+               separate: bool, supervised: Tensor | None = None, w_sup: float = 0.0
+               ) -> Tensor:
     """The weighted mean of the flow correspondences plus ``w_long`` x that of the long-term
     ones (``separate``, the release: each part has a fixed share whatever its count), or
     one weighted mean over both with long-term weights scaled by ``w_long``. (N,) values,
-    (N,) weights, (N,) bool longterm -> scalar."""
+    (N,) weights, (N,) bool longterm -> scalar. ``supervised`` (N,) bool marks pairs of
+    external tracks, a third part of weight ``w_sup`` treated the same way."""
+    if supervised is None or not bool(supervised.any()):
+        if not separate:
+            return weighted_mean(values, weights * torch.where(longterm, w_long, 1.0))
+        long = longterm.to(values.dtype)
+        out = weighted_mean(values, weights * (1.0 - long))
+        if bool(longterm.any()):
+            out = out + w_long * weighted_mean(values, weights * long)
+        return out
     if not separate:
-        return weighted_mean(values, weights * torch.where(longterm, w_long, 1.0))
-    long = longterm.to(values.dtype)
-    out = weighted_mean(values, weights * (1.0 - long))
-    if bool(longterm.any()):
-        out = out + w_long * weighted_mean(values, weights * long)
-    return out
+        scale = torch.where(supervised, w_sup, torch.where(longterm, w_long, 1.0))
+        return weighted_mean(values, weights * scale)
+    sup = supervised.to(values.dtype)
+    rest = split_mean(values, weights * (1.0 - sup), longterm & ~supervised, w_long, True)
+    return rest + w_sup * weighted_mean(values, weights * sup)
 
 
 def outlier_l1(points: Tensor, xy_target: Tensor, depth_target: Tensor, cam: Pinhole) -> Tensor:

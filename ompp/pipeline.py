@@ -19,6 +19,7 @@ from ompp.errors import OmppInputError
 from ompp.inference import track, validate_queries
 from ompp.queries import dense_queries
 from ompp.rerun_log import NullRecorder
+from ompp.supervision import supervision_from_tracks
 from ompp.training import FitResult, fit
 from ompp.workdir import work_folder
 
@@ -79,24 +80,29 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
                 device: torch.device | str = "cpu", log: Callable[[str], None] = print,
                 on_step=None, recorder=None, scene_dir: str | Path | None = None,
                 truth: tuple[np.ndarray, np.ndarray] | None = None,
-                close_recorder: bool = True) -> TrackResult:
+                close_recorder: bool = True, supervise=None) -> TrackResult:
     """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
     (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and checkpoints live in ``work_dir`` (the prepared
     inputs in ``scene_dir`` when given, so runs that differ only in fitting share them). A
     ``recorder`` (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks,
     and ``truth`` ((Q, T, 2) input-pixel tracks and (Q, T) occlusion) where known; it is
-    closed at the end unless ``close_recorder`` is False (to log metrics after scoring)."""
-    if not isinstance(queries, DenseQueries):
-        # bad queries fail now, not after minutes of preparation
+    closed at the end unless ``close_recorder`` is False (to log metrics after scoring).
+    ``supervise``: tracks of this video from another tracker (anything with ``tracks`` and
+    ``occluded`` in input pixels, such as ``ompp.Tracks``), fitted as extra correspondences."""
+    if not isinstance(queries, DenseQueries) or supervise is not None:
+        # bad queries or supervision fail now, not after minutes of preparation
         n, wi, hi = probe_video(source)
-        validate_queries(queries, n, wi, hi)
+        if not isinstance(queries, DenseQueries):
+            validate_queries(queries, n, wi, hi)
+        if supervise is not None:
+            supervision_from_tracks(supervise.tracks, supervise.occluded, n, (wi, hi), (1, 1))
     with work_folder(work_dir, log):
         return _run_in_folder(source, queries, cfg, Path(work_dir), device, log, on_step,
-                              recorder, scene_dir, truth, close_recorder)
+                              recorder, scene_dir, truth, close_recorder, supervise)
 
 
 def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log, on_step,
-                   recorder, scene_dir, truth, close_recorder) -> TrackResult:
+                   recorder, scene_dir, truth, close_recorder, supervise) -> TrackResult:
     cfg, note = occlusion_fallback(cfg)
     if note:
         log(note)
@@ -115,8 +121,14 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log,
     validate_queries(queries, scene.n_frames, wi, hi)
     recorder = recorder or NullRecorder()
     recorder.prepared(scene, cfg.depth.map_scale, cfg.prep)
+    sup = None
+    if supervise is not None:
+        sup = supervision_from_tracks(supervise.tracks, supervise.occluded, scene.n_frames,
+                                      scene.input_size, scene.to_input_scale)
+        log(f"[fit] supervision: {len(sup.xy)} tracks of another tracker, "
+            f"{cfg.train.supervise_pairs} pairs per step at weight {cfg.loss.w_supervise:g}")
     result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step,
-                 recorder=recorder)
+                 recorder=recorder, supervision=sup)
     t2 = time.perf_counter()
     tracks, occ, working = track_input(result.model, scene, queries, cfg.inference, log)
     t3 = time.perf_counter()

@@ -15,6 +15,7 @@ from torch import Tensor
 from data_prep.correspondences import FLOW_UNITS
 from data_prep.scene import Scene
 from ompp.config import TrainConfig
+from ompp.supervision import SupervisionTracks, draw_supervised
 
 
 @dataclass(frozen=True)
@@ -28,12 +29,19 @@ class Batch:
     weight: Tensor     # (N,) pair weight
     longterm: Tensor   # (N,) bool, True for long-term matches
     depth_ok: Tensor   # (N,) bool, False for "occluded but reliable" flow: position only
+    supervised: Tensor | None = None  # (N,) bool, True for pairs of external tracks
 
     def __len__(self) -> int:
         return len(self.t_src)
 
     def to(self, device) -> "Batch":
-        return Batch(*(getattr(self, f).to(device) for f in self.__dataclass_fields__))
+        return Batch(*(None if getattr(self, f) is None else getattr(self, f).to(device)
+                       for f in self.__dataclass_fields__))
+
+    @property
+    def flow(self) -> Tensor:
+        """(N,) bool: the optical-flow correspondences (neither long-term nor supervised)."""
+        return ~self.longterm if self.supervised is None else ~(self.longterm | self.supervised)
 
 
 def curriculum_window(step: int, n_frames: int, cfg: TrainConfig) -> tuple[int, int]:
@@ -68,8 +76,10 @@ from their memory maps at every draw."""
 class CorrespondenceSampler:
     """Draws batches from a prepared scene's correspondence pools and long-term matches."""
 
-    def __init__(self, scene: Scene, cfg: TrainConfig, seed: int):
+    def __init__(self, scene: Scene, cfg: TrainConfig, seed: int,
+                 supervision: SupervisionTracks | None = None):
         self.scene = scene
+        self.supervision = supervision
         self.cfg = cfg
         self.rng = np.random.default_rng(seed)
         self.n = scene.n_frames
@@ -165,6 +175,12 @@ class CorrespondenceSampler:
                               pts[2]))
         for k in self.rng.choice(long_idx, size=n_long) if n_long else []:
             parts.append(self._longterm_part(k, long_points))
+        if self.supervision is not None:
+            for _ in range(cfg.supervise_pairs):
+                got = draw_supervised(self.supervision, lo, hi, cfg.supervise_points, self.rng)
+                if got:
+                    i, a, j, b = got
+                    parts.append((i, a, j, b, 1.0, False, True, True))
         if not parts:
             raise RuntimeError(f"no correspondences in frames [{lo}, {hi}) at step {step}")
         return _collate(parts)
@@ -182,9 +198,14 @@ def weighted_sample(prob: np.ndarray, m: int, rng: np.random.Generator) -> np.nd
 
 
 def _collate(parts) -> Batch:
-    ts, xs, td, xd, w, lt, dok = [], [], [], [], [], [], []
-    for i, a, j, b, weight, long, depth_ok in parts:
+    """Parts (t_src, xy_src, t_dst, xy_dst, weight, longterm, depth_ok[, supervised]) -> one
+    Batch (``supervised`` None when no part has the eighth entry)."""
+    ts, xs, td, xd, w, lt, dok, sup = [], [], [], [], [], [], [], []
+    with_sup = any(len(p) > 7 for p in parts)
+    for part in parts:
+        i, a, j, b, weight, long, depth_ok = part[:7]
         n = len(a)
+        sup.append(np.full(n, len(part) > 7 and bool(part[7])))
         ts.append(np.full(n, i))
         td.append(np.full(n, j))
         xs.append(a)
@@ -196,4 +217,4 @@ def _collate(parts) -> Batch:
     return Batch(torch.from_numpy(cat(ts)).long(), torch.from_numpy(cat(xs)).float(),
                  torch.from_numpy(cat(td)).long(), torch.from_numpy(cat(xd)).float(),
                  torch.from_numpy(cat(w)), torch.from_numpy(cat(lt)),
-                 torch.from_numpy(cat(dok)))
+                 torch.from_numpy(cat(dok)), torch.from_numpy(cat(sup)) if with_sup else None)

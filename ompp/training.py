@@ -28,6 +28,7 @@ from ompp.progress import Progress
 from ompp.records import StepRecord
 from ompp.rerun_log import NullRecorder
 from ompp.sampler import Batch, CorrespondenceSampler
+from ompp.supervision import SupervisionTracks
 
 
 @dataclass
@@ -62,12 +63,16 @@ def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
     weights = batch.weight * keep.float() * hard_weights(err, lc.hard_weight_max, valid)
 
     def combine(values: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-        return split_mean(values, w, batch.longterm, w_long, lc.separate_means)
+        return split_mean(values, w, batch.longterm, w_long, lc.separate_means,
+                          batch.supervised, lc.w_supervise)
 
     terms = {"pixel": combine(err, weights)}
-    terms["pixel_flow"] = weighted_mean(err, weights * (~batch.longterm).float()).detach()
+    terms["pixel_flow"] = weighted_mean(err, weights * batch.flow.float()).detach()
     if bool(batch.longterm.any()):
         terms["pixel_longterm"] = weighted_mean(err, weights * batch.longterm.float()).detach()
+    if batch.supervised is not None and bool(batch.supervised.any()):
+        terms["pixel_supervised"] = weighted_mean(err, weights * batch.supervised.float()
+                                                  ).detach()
     total = lc.w_pixel * terms["pixel"]
     d_dst = None
     if depth is not None:
@@ -180,11 +185,13 @@ def _copy_state(model, opt) -> tuple[dict, dict]:
 
 def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         device: torch.device | str = "cpu", log: Callable[[str], None] = print,
-        on_step: Callable[[int, dict, TrackerModel], None] | None = None,
-        recorder=None) -> FitResult:
+        on_step: Callable[[int, StepRecord, TrackerModel], None] | None = None,
+        recorder=None, supervision: SupervisionTracks | None = None) -> FitResult:
     """Optimise a fresh model on ``scene``; resumes from ``work_dir/checkpoint.pt`` when it
     holds a checkpoint made with the same settings. ``recorder`` (``ompp.rerun_log``) gets
     every step's scalars and, every ``cfg.log.every`` steps, a snapshot of the model.
+    ``supervision``: tracks from another tracker, fitted as correspondences of their own
+    (``train.supervise_pairs``, ``loss.w_supervise``).
 
     Checkpoints are written every ``checkpoint_every`` steps or ``checkpoint_seconds``,
     and on Ctrl-C / SIGTERM before ``FitInterrupted`` is raised. A step whose loss or
@@ -198,11 +205,13 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     prior = torch.from_numpy(scene.depth())
     model = TrackerModel(prior, cfg).to(device)
     opt, sched = build_optimiser(model, cfg)
-    sampler = CorrespondenceSampler(scene, tc, seed=tc.seed)
+    sampler = CorrespondenceSampler(scene, tc, seed=tc.seed, supervision=supervision)
     ckpt_path = Path(work_dir) / "checkpoint.pt" if work_dir else None
     if ckpt_path is not None:
         ckpt_path.parent.mkdir(parents=True, exist_ok=True)
     fp = fit_fingerprint(cfg) + ":" + scene.fingerprint()
+    if supervision is not None:
+        fp += ":supervised-" + supervision.fingerprint()
     history: list[StepRecord] = []
     start = 0
     if ckpt_path is not None:
@@ -275,7 +284,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
             opt.step()
             sched.step()
             row = StepRecord(step, {k: float(v.detach()) for k, v in terms.items()}, lrs, grads,
-                             int((~batch.longterm).sum()), int(batch.longterm.sum()))
+                             int(batch.flow.sum()), int(batch.longterm.sum()))
             history.append(row)
             if tc.rollback_every and (step + 1) % tc.rollback_every == 0:
                 good = _copy_state(model, opt)

@@ -159,3 +159,19 @@ def test_cli_grid_and_overlay(clip, tmp_path, capsys):
     assert rc == 2 and "found --grid and --dense" in capsys.readouterr().err
     assert main(["track", "x", "--grid", "2", "--out", str(out), "--fps", "-1"]) == 2
     assert "--fps: expected a number above 0" in capsys.readouterr().err
+
+
+def test_cli_supervise_takes_ompps_own_output_and_explains_a_bad_file(clip, tmp_path, capsys):
+    clip.save(tmp_path / "clip")
+    frames = str(tmp_path / "clip" / "frames")
+    first = tmp_path / "a.npz"
+    assert main(["track", frames, "--grid", "3", "--out", str(first), "--preset", "tiny"]) == 0
+    capsys.readouterr()
+    rc = main(["track", frames, "--grid", "3", "--out", str(tmp_path / "b.npz"), "--preset",
+               "tiny", "--supervise", str(first)])
+    assert rc == 0 and "supervision: " in capsys.readouterr().out
+    (tmp_path / "bad.npz").write_text("nope")
+    rc = main(["track", frames, "--grid", "3", "--out", str(tmp_path / "c.npz"),
+               "--supervise", str(tmp_path / "bad.npz")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "bad.npz' could not be read as .npz" in err and len(err.splitlines()) == 1
