@@ -239,3 +239,11 @@ def feature_map_matches(feats: Mapping[int, np.ndarray], pairs: list[tuple[int, 
         per_pair.append(xy)
         scores.append(sc)
     return Matches.from_lists(pairs, per_pair, scores)
+
+
+def removed_matches(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """The rows of ``before`` (N, 4) that are not rows of ``after``: what a filter removed."""
+    kept = {tuple(r) for r in np.asarray(after).tolist()}
+    rows = [r for r in np.asarray(before).tolist() if tuple(r) not in kept]
+    return np.asarray(rows, np.float64).reshape(-1, 4)
+

@@ -137,20 +137,38 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
     write ``out`` (.npz) and, when asked, an overlay video; returns the run's timings. One
     video of ``track`` and ``track-many``."""
     from ompp.api import Tracks
+    from ompp.overlay import pick_tracks
     from ompp.pipeline import DenseQueries, run_tracker
-    res = run_tracker(source, queries, cfg, work, device=device, log=log, recorder=recorder,
-                      supervise=supervise)
-    gs = queries.grid_shape(*res.scene.input_size) if isinstance(queries, DenseQueries) else None
-    Tracks(res.tracks, res.occluded, res.queries, gs).save(out)
+    if isinstance(queries, DenseQueries):
+        # every pixel: the tracks stream to the file instead of being held in memory
+        from data_prep.video import probe_video
+        from ompp.outputs import TracksWriter
+        n_frames, wi, hi = probe_video(source)
+        rows, cols = queries.grid_shape(wi, hi)
+        drawn = pick_tracks(rows * cols, overlay_tracks) if overlay else ()
+        writer = TracksWriter(out, rows * cols, n_frames, keep=drawn)
+        try:
+            res = run_tracker(source, queries, cfg, work, device=device, log=log,
+                              recorder=recorder, supervise=supervise, sink=writer)
+            writer.close(res.queries, grid_shape=np.array([rows, cols]))
+        except BaseException:
+            writer.abort()
+            raise
+        tracks, occluded, n_all = writer.kept, writer.occluded[writer.keep], rows * cols
+    else:
+        res = run_tracker(source, queries, cfg, work, device=device, log=log,
+                          recorder=recorder, supervise=supervise)
+        Tracks(res.tracks, res.occluded, res.queries).save(out)
+        drawn = pick_tracks(len(res.tracks), overlay_tracks)
+        tracks, occluded, n_all = res.tracks[drawn], res.occluded[drawn], len(res.tracks)
     log(f"[track] wrote {out}")
     if overlay:
         from data_prep.video import read_video, video_fps
         from ompp.overlay import write_overlay
         rate = fps or video_fps(source)
-        n = write_overlay(Path(overlay), read_video(source), res.tracks, res.occluded, rate,
-                          overlay_tracks)
-        log(f"[track] wrote {overlay}: {n} of {len(res.tracks)} tracks at {rate:g} fps"
-            + ("" if n == len(res.tracks) else " (--overlay-tracks 0 draws every one)"))
+        n = write_overlay(Path(overlay), read_video(source), tracks, occluded, rate, 0)
+        log(f"[track] wrote {overlay}: {n} of {n_all} tracks at {rate:g} fps"
+            + ("" if n == n_all else " (--overlay-tracks 0 draws every one)"))
     return res.seconds
 
 
@@ -254,14 +272,16 @@ def report_recording(path) -> None:
 
 
 def cmd_view(args) -> int:
-    """Open a recording in the Rerun viewer (native, or the web viewer with --web)."""
+    """Open recordings in the Rerun viewer (native, or the web viewer with --web); several
+    open side by side in its recording list, to compare runs."""
     import subprocess
-    p = Path(args.path)
-    if p.suffix != ".rrd" or not p.is_file():
-        raise OmppInputError(f"{str(p)!r}: expected an existing .rrd recording")
+    paths = [Path(a) for a in args.paths]
+    for p in paths:
+        if p.suffix != ".rrd" or not p.is_file():
+            raise OmppInputError(f"{str(p)!r}: expected an existing .rrd recording")
     exe = rerun_executable()
     # the viewer's own default binds every interface (0.0.0.0): here only what is asked
-    cmd = [exe, str(p), "--bind", args.bind] + (["--serve-web"] if args.web else [])
+    cmd = [exe, *map(str, paths), "--bind", args.bind] + (["--serve-web"] if args.web else [])
     return subprocess.call(cmd)
 
 
@@ -502,8 +522,9 @@ def parser() -> argparse.ArgumentParser:
     overlay_options(m)
     many(m)
     common(m)
-    v = add("view", "open a .rrd recording in the Rerun viewer")
-    v.add_argument("path", help="the .rrd file")
+    v = add("view", "open .rrd recordings in the Rerun viewer (several: compare them in its "
+            "recording list)")
+    v.add_argument("paths", nargs="+", metavar="PATH", help="the .rrd files")
     v.add_argument("--web", action="store_true", help="serve the web viewer instead")
     v.add_argument("--bind", default="127.0.0.1",
                    help="address the viewer's server listens on (127.0.0.1: this machine "

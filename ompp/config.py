@@ -432,6 +432,9 @@ class InferenceConfig:
     none) before the threshold, so a one-frame miss does not flip a track to occluded."""
     batch_points: int = 65_536
     """Points mapped at once during inference."""
+    stream_queries: int = 16_384
+    """When tracks stream to a file (``ompp track --dense``): queries tracked, then written,
+    at a time, so that memory holds one such chunk of tracks, not all of them."""
 
 
 @dataclass(frozen=True)

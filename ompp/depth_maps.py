@@ -84,7 +84,25 @@ class DepthMaps(nn.Module):
         dy = f(t, xy + xy.new_tensor([0.0, sy])) - d
         return torch.stack([dx, dy], dim=1)
 
-    def full(self) -> Tensor:
-        """All optimised maps at storage resolution as depth, (T, h, w)."""
-        m = self.maps
+    def full(self, prior: bool = False) -> Tensor:
+        """All optimised maps (``prior``: the prior's) at storage resolution as depth,
+        (T, h, w)."""
+        m = self.prior_maps if prior else self.maps
         return m.exp() if self.values == "log" else m.clamp(min=MIN_LINEAR_DEPTH)
+
+
+def fit_depth(maps: DepthMaps, t: Tensor, xy: Tensor, target: Tensor, steps: int,
+              lr: float = 0.05) -> list[float]:
+    """Move ``maps`` towards depth ``target`` (N,) at frames ``t`` (N,) and pixels ``xy``
+    (N, 2) with ``steps`` Adam steps on the mean absolute log-depth error, as the fit's
+    depth terms do, and return the loss at each step: a few steps show which map nodes a
+    correspondence reaches (only those around its pixels, bilinearly)."""
+    opt = torch.optim.Adam([maps.maps], lr=lr)
+    losses = []
+    for _ in range(steps):
+        opt.zero_grad(set_to_none=True)
+        loss = (maps.sample(t, xy).log() - target.log()).abs().mean()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    return losses

@@ -204,8 +204,10 @@ def format_table(results: dict[str, dict[str, dict]]) -> str:
 
 
 def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, work: str,
-               baseline: bool, threads: int) -> dict[str, dict]:
-    """Fits of one video that share prepared inputs, one after another (a worker's task)."""
+               baseline: bool, threads: int, record_dir: str | None = None
+               ) -> dict[str, dict]:
+    """Fits of one video that share prepared inputs, one after another (a worker's task);
+    with ``record_dir`` each writes ``record_dir/<video>/<variant>.rrd``."""
     import torch
 
     from ompp.progress import progress_mode
@@ -216,27 +218,42 @@ def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, wo
         # one folder per fitting setup: a run fitted before (same settings, same inputs)
         # resumes from its final checkpoint instead of fitting again
         fit_key = fit_fingerprint(cfg)
+        rec = None
+        if record_dir is not None:
+            from ompp.rerun_log import Recorder
+            video = Path(folder).name
+            rec = Recorder.to_file(Path(record_dir) / video / f"{_slug(name)}.rrd", cfg.log)
+            rec.identify(f"{video} · {name} · {cfg.name} · seed {cfg.train.seed}", cfg)
         with progress_mode("off"):   # the table's lines are the progress
             rows = evaluate_video(folder, cfg, mode, Path(work) / f"fit-{fit_key}",
                                   log=lambda m: None, baseline=baseline and k == 0,
-                                  scene_dir=scene)
+                                  scene_dir=scene, recorder=rec)
         out[name] = rows["ompp"]
         if "chained-flow" in rows:
             out["chained-flow"] = rows["chained-flow"]
     return out
 
 
+def _slug(name: str) -> str:
+    """A variant's name as a file name: ``full seed 3`` -> ``full_seed_3``."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
 def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConfig],
                       work_root: str | Path, mode: str = "strided", workers: int = 1,
                       threads: int = 1, baseline: bool = True,
-                      log: Callable[[str], None] = print) -> dict[str, dict[str, dict]]:
+                      log: Callable[[str], None] = print,
+                      record_dir: str | Path | None = None) -> dict[str, dict[str, dict]]:
     """results[video][variant] = metrics for every named config on every annotated video
     (plus "chained-flow" with ``baseline``), as ``evaluate_video`` scores them.
 
     Variants with the same preparation settings share one prepared scene per video (seeds
     and block types are fits of the same inputs). Groups run in ``workers`` processes of
     ``threads`` torch threads each, largest first; one process per core with one thread
-    each is the fastest use of a CPU (two threads on a busy core ran ten times slower)."""
+    each is the fastest use of a CPU (two threads on a busy core ran ten times slower).
+    With ``record_dir``, every fit also writes a recording ``record_dir/<video>/<variant>.rrd``
+    (named, with its config, ground truth and metrics): open them together with ``ompp view``
+    to compare the variants in the viewer's recording list."""
     from concurrent.futures import ProcessPoolExecutor
     if workers < 1 or threads < 1:
         raise OmppInputError(f"workers and threads: expected at least 1, found {workers} "
@@ -250,7 +267,8 @@ def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConf
         name = names[str(folder)]
         for g, (fp, runs) in enumerate(groups.items()):
             tasks.append((name, (str(folder), runs, mode, str(Path(work_root) / name / fp),
-                                 baseline and g == 0, threads)))
+                                 baseline and g == 0, threads,
+                                 None if record_dir is None else str(record_dir))))
     tasks.sort(key=lambda t: -len(t[1][1]))
     results: dict[str, dict[str, dict]] = {name: {} for name in names.values()}
 

@@ -80,3 +80,24 @@ class SpatialGrids(nn.Module):
     def forward(self, uv: Tensor) -> Tensor:
         """uv: (N, 2) in [-1, 1]. Returns (N, out_dim)."""
         return torch.cat([lookup_2d(g, uv) for g in self.grids], dim=1)
+
+
+def fit_grid_1d(s: Tensor, values: Tensor, resolution: int) -> Tensor:
+    """The 1-D grid (1, resolution) whose ``lookup_1d`` at ``s`` (N,) in [0, 1] is closest,
+    in least squares, to ``values`` (N,): what a fit converges to when a grid alone explains
+    a signal. The lookup is linear in the nodes, so this is one linear solve."""
+    if resolution < 2:
+        raise ValueError(f"a 1-D grid needs at least 2 nodes, got {resolution}")
+    basis = lookup_1d(torch.eye(resolution, dtype=values.dtype), s)        # (N, R)
+    return torch.linalg.lstsq(basis, values.unsqueeze(1)).solution.t()
+
+
+def fit_grid_2d(uv: Tensor, values: Tensor, side: int) -> Tensor:
+    """The 2-D grid (1, side, side) whose ``lookup_2d`` at ``uv`` (N, 2) in [-1, 1] is
+    closest, in least squares, to ``values`` (N,). One linear solve over side**2 nodes (meant
+    for the sides of a notebook figure, up to about 64)."""
+    if side < 2:
+        raise ValueError(f"a 2-D grid needs at least 2 nodes per side, got {side}")
+    eye = torch.eye(side * side, dtype=values.dtype).view(side * side, side, side)
+    basis = lookup_2d(eye, uv)                                              # (N, side**2)
+    return torch.linalg.lstsq(basis, values.unsqueeze(1)).solution.view(1, side, side)

@@ -92,3 +92,67 @@ def write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` whole or not at all."""
     with atomic_output(path) as tmp:
         tmp.write_text(text)
+
+
+class TracksWriter:
+    """``ompp track``'s ``.npz`` (tracks, occluded, queries) written while tracking: the
+    tracks go to the file chunk by chunk, so that dense tracking of every pixel never holds
+    them all in memory (the occlusion, a byte per point and frame, an eighth of the tracks'
+    size, is kept until ``close``). Written to a temporary file beside ``path`` and renamed
+    over it on ``close``; ``abort`` removes it. ``np.load`` reads the result as usual."""
+
+    def __init__(self, path: str | Path, n_queries: int, n_frames: int, keep=()):
+        """``keep``: indices of queries whose tracks stay in memory as well (``kept``), for
+        an overlay video of a sample of them."""
+        import zipfile
+
+        import numpy as np
+        self.keep = np.asarray(keep, int)
+        self.kept = np.zeros((len(self.keep), n_frames, 2), np.float32)
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = temporary_beside(self.path)
+        self.shape = (n_queries, n_frames, 2)
+        self.occluded = np.zeros((n_queries, n_frames), bool)
+        self.done = 0
+        self.zip = zipfile.ZipFile(self.tmp, "w", zipfile.ZIP_STORED, allowZip64=True)
+        self.member = self.zip.open("tracks.npy", "w", force_zip64=True)
+        np.lib.format.write_array_header_1_0(self.member, dict(
+            descr=np.lib.format.dtype_to_descr(np.dtype(np.float32)), fortran_order=False,
+            shape=self.shape))
+
+    def add(self, tracks, occluded) -> None:
+        """The next (q, T, 2) tracks and (q, T) occlusion, in query order."""
+        import numpy as np
+        q = len(tracks)
+        if tuple(np.shape(tracks))[1:] != self.shape[1:] or self.done + q > self.shape[0]:
+            raise ValueError(f"tracks chunk of shape {np.shape(tracks)} does not fit "
+                             f"{self.shape} after {self.done} queries")
+        self.member.write(np.ascontiguousarray(tracks, np.float32).tobytes())
+        self.occluded[self.done:self.done + q] = occluded
+        mine = (self.keep >= self.done) & (self.keep < self.done + q)
+        self.kept[mine] = np.asarray(tracks)[self.keep[mine] - self.done]
+        self.done += q
+
+    def close(self, queries, **extra) -> Path:
+        """Write the remaining arrays and rename the file over ``path``."""
+        import numpy as np
+        if self.done != self.shape[0]:
+            self.abort()
+            raise ValueError(f"{self.done} of {self.shape[0]} queries' tracks were written")
+        self.member.close()
+        for name, value in dict(occluded=self.occluded, queries=np.asarray(queries),
+                                **extra).items():
+            with self.zip.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+        self.zip.close()
+        os.replace(self.tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        with contextlib.suppress(Exception):
+            self.member.close()
+        with contextlib.suppress(Exception):
+            self.zip.close()
+        with contextlib.suppress(FileNotFoundError):
+            self.tmp.unlink()

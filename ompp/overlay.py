@@ -12,6 +12,18 @@ OVERLAY_MAX_TRACKS = 1000
 the queries (drawing dense tracking's every pixel would hide the video and take minutes)."""
 
 
+REMOVED_COLOURS = ((255, 127, 14), (214, 39, 40), (31, 119, 180), (148, 103, 189),
+                   (140, 86, 75), (227, 119, 194))
+"""RGB of the matches each filter removed, filter k > 0 taking entry k - 1 (none is green:
+green is for the matches kept)."""
+KEPT_COLOUR = (40, 220, 90)
+
+
+def removed_colour(k: int) -> tuple[int, int, int]:
+    """The colour of the matches removed by filter k (k >= 1) of a chain."""
+    return REMOVED_COLOURS[(k - 1) % len(REMOVED_COLOURS)]
+
+
 def track_colours(n: int) -> np.ndarray:
     """(n, 3) uint8 RGB, spread over a cyclic colour map."""
     from matplotlib import colormaps
@@ -20,15 +32,19 @@ def track_colours(n: int) -> np.ndarray:
 
 
 def draw_tracks(frames: np.ndarray, tracks: np.ndarray, occluded: np.ndarray,
-                trail: int = 6, radius: int | None = None) -> np.ndarray:
+                trail: int = 6, radius: int | None = None, hide_occluded: bool = False
+                ) -> np.ndarray:
     """frames (T, H, W, 3) uint8 RGB, tracks (Q, T, 2) (x, y) in their pixels, occluded (Q, T).
-    Returns new frames with each point drawn (filled where visible, hollow where occluded)
+    Returns new frames with each point drawn (filled where visible, hollow where occluded,
+    or not at all with ``hide_occluded``: annotations give occluded points no position)
     and the last ``trail`` steps of its visible path; ``radius`` defaults to 1/120 of the
     frame's shorter side (4 px at 480 rows), so points stay visible on large frames."""
     import cv2
     out = np.array(frames, copy=True)
     if radius is None:
         radius = max(2, round(min(out.shape[1:3]) / 120))
+    ring = max(1, radius // 3)      # a hollow point's outline: visible at any size
+    line = max(1, radius // 4)
     cols = track_colours(len(tracks))
     for t in range(len(out)):
         img = out[t]
@@ -38,9 +54,11 @@ def draw_tracks(frames: np.ndarray, tracks: np.ndarray, occluded: np.ndarray,
                 if not occluded[q, s] and not occluded[q, s + 1]:
                     p0 = tuple(int(round(v)) for v in tracks[q, s])
                     p1 = tuple(int(round(v)) for v in tracks[q, s + 1])
-                    cv2.line(img, p0, p1, c, 1, cv2.LINE_AA)
+                    cv2.line(img, p0, p1, c, line, cv2.LINE_AA)
+            if hide_occluded and occluded[q, t]:
+                continue
             p = tuple(int(round(v)) for v in tracks[q, t])
-            cv2.circle(img, p, radius, c, 1 if occluded[q, t] else -1, cv2.LINE_AA)
+            cv2.circle(img, p, radius, c, ring if occluded[q, t] else -1, cv2.LINE_AA)
     return out
 
 

@@ -80,7 +80,7 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
                 device: torch.device | str = "cpu", log: Callable[[str], None] = print,
                 on_step=None, recorder=None, scene_dir: str | Path | None = None,
                 truth: tuple[np.ndarray, np.ndarray] | None = None,
-                close_recorder: bool = True, supervise=None) -> TrackResult:
+                close_recorder: bool = True, supervise=None, sink=None) -> TrackResult:
     """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
     (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and checkpoints live in ``work_dir`` (the prepared
     inputs in ``scene_dir`` when given, so runs that differ only in fitting share them). A
@@ -88,7 +88,10 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
     and ``truth`` ((Q, T, 2) input-pixel tracks and (Q, T) occlusion) where known; it is
     closed at the end unless ``close_recorder`` is False (to log metrics after scoring).
     ``supervise``: tracks of this video from another tracker (anything with ``tracks`` and
-    ``occluded`` in input pixels, such as ``ompp.Tracks``), fitted as extra correspondences."""
+    ``occluded`` in input pixels, such as ``ompp.Tracks``), fitted as extra correspondences.
+    ``sink``: an object with ``add(tracks, occluded)`` (``ompp.outputs.TracksWriter``) that
+    gets the tracks ``inference.stream_queries`` queries at a time, in query order; the
+    result then holds no tracks (``tracks`` and ``occluded`` are None)."""
     if not isinstance(queries, DenseQueries) or supervise is not None:
         # bad queries or supervision fail now, not after minutes of preparation
         n, wi, hi = probe_video(source)
@@ -98,11 +101,12 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
             supervision_from_tracks(supervise.tracks, supervise.occluded, n, (wi, hi), (1, 1))
     with work_folder(work_dir, log):
         return _run_in_folder(source, queries, cfg, Path(work_dir), device, log, on_step,
-                              recorder, scene_dir, truth, close_recorder, supervise)
+                              recorder, scene_dir, truth, close_recorder, supervise, sink)
 
 
 def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log, on_step,
-                   recorder, scene_dir, truth, close_recorder, supervise) -> TrackResult:
+                   recorder, scene_dir, truth, close_recorder, supervise, sink
+                   ) -> TrackResult:
     cfg, note = occlusion_fallback(cfg)
     if note:
         log(note)
@@ -130,9 +134,13 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log,
     result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step,
                  recorder=recorder, supervision=sup)
     t2 = time.perf_counter()
-    tracks, occ, working = track_input(result.model, scene, queries, cfg.inference, log)
+    if sink is None:
+        tracks, occ, working = track_input(result.model, scene, queries, cfg.inference, log)
+        recorder.tracks(working, occ, scene.size, final=True)
+    else:
+        tracks = occ = None
+        _stream_tracks(result.model, scene, queries, cfg.inference, sink, recorder, log)
     t3 = time.perf_counter()
-    recorder.tracks(working, occ, scene.size, final=True)
     if truth is not None:
         sx, sy = scene.to_input_scale
         recorder.truth(np.asarray(truth[0], np.float32) / np.array([sx, sy], np.float32),
@@ -143,6 +151,27 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log,
     log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"
         f" fit {seconds['fit']:.0f} s, track {seconds['track']:.1f} s")
     return TrackResult(tracks, occ, scene, result, seconds, np.asarray(queries))
+
+
+def _stream_tracks(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig, sink,
+                   recorder, log) -> None:
+    """Track ``queries`` ``cfg.stream_queries`` at a time into ``sink``; the recorder gets an
+    even sample of them (as many as it draws of final tracks)."""
+    from ompp.progress import Progress
+    n, per = len(queries), max(1, cfg.stream_queries)
+    limit = getattr(getattr(recorder, "cfg", None), "final_tracks", 0)
+    shown = np.linspace(0, n - 1, min(limit, n)).round().astype(int) if limit else np.zeros(0, int)
+    drawn_t, drawn_o = [], []
+    with Progress(n, "track", log, "queries") as bar:
+        for a in range(0, n, per):
+            tracks, occ, working = track_input(model, scene, queries[a:a + per], cfg)
+            sink.add(tracks, occ)
+            pick = shown[(shown >= a) & (shown < a + per)] - a
+            drawn_t.append(working[pick])
+            drawn_o.append(occ[pick])
+            bar.update(len(tracks))
+    if len(shown):
+        recorder.tracks(np.concatenate(drawn_t), np.concatenate(drawn_o), scene.size, final=True)
 
 
 def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str | None = None,

@@ -60,3 +60,35 @@ def loss_curves(history: list[StepRecord], terms: tuple[str, ...] | None = None)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     return fig
+
+
+def match_filter_figure(frame_i: np.ndarray, frame_j: np.ndarray, stages, max_lines: int = 400):
+    """Frames i and j side by side with a line per long-term match between its two ends:
+    green the matches every filter kept, and in a colour per filter those it removed.
+    ``stages`` is ``data_prep.scene.match_stages``' list of (name, (N, 4) x_i, y_i, x_j, y_j,
+    cosines), each stage's survivors; at most ``max_lines`` lines per colour."""
+    import matplotlib.pyplot as plt
+
+    from data_prep.match_filters import removed_matches
+    from ompp.overlay import KEPT_COLOUR, removed_colour
+    w = frame_i.shape[1]
+    fig, ax = plt.subplots(figsize=(12, 3.8))
+    ax.imshow(np.concatenate([frame_i, frame_j], 1))
+
+    def draw(xy, colour, label):
+        pick = xy[:: max(1, len(xy) // max_lines)]
+        for k, (x0, y0, x1, y1) in enumerate(pick):
+            ax.plot([x0, x1 + w], [y0, y1], lw=0.7, color=colour,
+                    label=label if k == 0 else None)
+        if not len(pick):
+            ax.plot([], [], lw=0.7, color=colour, label=label)
+
+    for n in range(1, len(stages)):
+        gone = removed_matches(stages[n - 1][1], stages[n][1])
+        draw(gone, np.array(removed_colour(n)) / 255, f"removed by {stages[n][0]}: {len(gone)}")
+    draw(stages[-1][1], np.array(KEPT_COLOUR) / 255, f"kept: {len(stages[-1][1])}")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.axis("off")
+    fig.tight_layout()
+    return fig
+

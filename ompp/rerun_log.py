@@ -46,6 +46,7 @@ DEPTH_PRIOR = "depth/prior"       # the prior they started from (mm)
 OCCLUSION = "occlusion/predicted"  # predicted occlusion of a grid of points, per frame
 MATCHES = "prep/matches"          # long-term matches of sample pairs
 FLOW = "prep/flow"                # flow of consecutive frames and its cycle mask
+QUERIES = "video/rgb/queries"     # query points, each on its own frame
 TRUTH = "video/rgb/truth"         # ground-truth tracks where known (frame timeline only)
 CONFIG = "run/config"             # the full configuration (text, static)
 COMMAND = "run/command"           # the command line (text, static)
@@ -55,6 +56,7 @@ NOTEBOOK = "notebook"             # notebook/<name>/...: what a step-by-step not
 VISIBLE_RGB = (40, 220, 90)
 OCCLUDED_RGB = (230, 40, 40)
 TRUTH_RGB = (60, 200, 255)
+QUERY_RGB = (255, 220, 0)
 
 
 class NullRecorder:
@@ -79,6 +81,7 @@ class NullRecorder:
         return False
     def snapshot(self, step, snap, size) -> None: ...
     def tracks(self, tracks, occluded, size, iteration=None, final=False) -> None: ...
+    def queries(self, queries, size) -> None: ...
     def truth(self, tracks, occluded, size) -> None: ...
     def matches(self, scene, prep=None, max_pairs=4, pairs=None) -> None: ...
     def flows(self, scene) -> None: ...
@@ -372,6 +375,16 @@ class Recorder:
                 self.stream.log(trails, rr.LineStrips2D(tracks[:, lo:t + 1] * s, colors=cols,
                                                         radii=0.7))
 
+    def queries(self, queries: np.ndarray, size: tuple[int, int]) -> None:
+        """(Q, 3) queries (t, x, y) in pixels of ``size`` (w, h) frames, each drawn on its own
+        frame of the frame timeline (yellow), over the frames as ``frames`` logs them."""
+        q = np.asarray(queries, np.float64)
+        s = _scale(size, self.cfg.max_side)
+        for t in np.unique(q[:, 0].astype(int)):
+            self._at(None, int(t))
+            self.stream.log(QUERIES, self.rr.Points2D(q[q[:, 0] == t, 1:] * s,
+                                                     colors=QUERY_RGB, radii=3.0))
+
     def truth(self, tracks: np.ndarray, occluded: np.ndarray, size: tuple[int, int]) -> None:
         """Ground-truth (Q, T, 2) working-pixel tracks beside the final ones (cyan, where
         visible), on the frame timeline."""
@@ -395,8 +408,9 @@ class Recorder:
         chain removed, in that filter's colour (``<pair>/removed/<k>_<filter>``)."""
         import cv2
 
+        from data_prep.match_filters import removed_matches
         from data_prep.scene import match_stages
-        from ompp.overlay import track_colours
+        from ompp.overlay import removed_colour
         m = scene.matches()
         if len(m.pairs) == 0 and pairs is None:
             return
@@ -417,11 +431,11 @@ class Recorder:
             h, w2 = rows[k].shape[:2]
             shift = (w2 // 2, k * h)
             stages = match_stages(scene, prep, i, j) if prep is not None else None
-            colours = track_colours(max(1, len(stages or [])))
             for n in range(1, len(stages or [])):
                 name = stages[n][0].replace(" + ", "_").replace(" ", "_")
-                gone = _rows_not_in(stages[n - 1][1], stages[n][1])
-                self._match_lines(f"{base}/removed/{n}_{name}", gone * s, shift, colours[n])
+                gone = removed_matches(stages[n - 1][1], stages[n][1])
+                self._match_lines(f"{base}/removed/{n}_{name}", gone * s, shift,
+                                  removed_colour(n))
             if (i, j) in index:
                 self._match_lines(f"{base}/kept", m.of_pair(index[(i, j)]) * s, shift,
                                   VISIBLE_RGB)
@@ -457,13 +471,6 @@ class Recorder:
             self.stream.log(f"{FLOW}/colour", rr.Image(flow_colours(f, top)).compress(
                 jpeg_quality=self.cfg.jpeg_quality))
             self.stream.log(f"{FLOW}/cycle_mask", rr.SegmentationImage(mask))
-
-
-def _rows_not_in(before: np.ndarray, after: np.ndarray) -> np.ndarray:
-    """The rows of ``before`` (N, 4) that are not rows of ``after``: what a filter removed."""
-    kept = {tuple(r) for r in np.asarray(after).tolist()}
-    rows = [r for r in np.asarray(before).tolist() if tuple(r) not in kept]
-    return np.asarray(rows, np.float64).reshape(-1, 4)
 
 
 class Tee:

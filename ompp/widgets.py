@@ -1,9 +1,13 @@
-"""ipywidgets controls for the main hyperparameters of a fit (the fitting notebook).
+"""ipywidgets controls: the fitting notebook's hyperparameters, and sliders that redraw a
+figure in the step-by-step notebooks.
 
-``FitControls(base, run)`` shows a slider or text box per field of ``CONTROLS`` and a
-button; the button (or ``controls.run()``, which is what a notebook run without a browser
-calls) builds the config with ``ompp.config.with_fields`` and calls ``run(config)``.
-ipywidgets is imported when controls are built, so the library imports without it.
+``FitControls(base, run)`` shows a slider or text box per field of ``CONTROLS`` (with a
+readable label, the field in its tooltip) and a button; the button (or ``controls.run()``,
+which is what a notebook run without a browser calls) builds the config with
+``ompp.config.with_fields`` and calls ``run(config)``. ``Sliders(update, ...)`` calls
+``update(**values)`` once and again whenever a slider moves, its output (a figure) shown
+under the sliders. ipywidgets is imported when controls are built, so the library imports
+without it.
 """
 
 from __future__ import annotations
@@ -12,6 +16,22 @@ from typing import Callable
 
 from ompp.config import TrackerConfig, with_fields, with_iterations
 from ompp.errors import OmppInputError
+
+LABELS = {
+    "train.iterations": "fitting steps",
+    "train.lr_deform": "learning rate, deformation",
+    "train.lr_depth": "learning rate, depth maps",
+    "train.longterm_pairs": "long-term pairs per step",
+    "loss.w_pixel": "weight: pixel error",
+    "loss.w_depth": "weight: depth consistency",
+    "loss.w_depth_prior": "weight: depth prior",
+    "loss.w_depth_grad": "weight: depth smoothness",
+    "grids.temporal_divisor": "temporal grid: frames per node",
+    "grids.temporal_multipliers": "temporal grid: resolutions (x)",
+    "grids.spatial_resolutions": "spatial grids: resolutions",
+    "deform.n_blocks": "coupling blocks",
+}
+"""What a control shows beside it (its config field is in the tooltip)."""
 
 # (config field, widget kind, widget options); "log" sliders take base-10 exponents
 CONTROLS: tuple[tuple[str, str, dict], ...] = (
@@ -42,9 +62,10 @@ def parse_ints(text: str, name: str) -> tuple[int, ...]:
     return values
 
 
-def _widget(kind: str, value, label: str, options: dict):
+def _widget(kind: str, value, label: str, options: dict, tooltip: str | None = None):
     import ipywidgets as w
-    style = dict(description=label, style={"description_width": "180px"},
+    style = dict(description=label, style={"description_width": "220px"},
+                 description_allow_html=False, tooltip=tooltip or label,
                  layout=w.Layout(width="520px"), continuous_update=False)
     if kind == "int":
         return w.IntSlider(value=value, **options, **style)
@@ -72,7 +93,7 @@ class FitControls:
         for name, kind, options in controls:
             section, key = name.split(".")
             value = getattr(getattr(base, section), key)
-            self.widgets[name] = _widget(kind, value, name, options)
+            self.widgets[name] = _widget(kind, value, LABELS.get(name, name), options, name)
         self.button = w.Button(description="fit with these settings", button_style="primary",
                                layout=w.Layout(width="520px"))
         self.output = w.Output()
@@ -111,3 +132,50 @@ class FitControls:
     def _ipython_display_(self):
         from IPython.display import display
         display(self.panel())
+
+
+class Sliders:
+    """A slider per keyword, ``name=(label, low, high, step, start)`` (integers when all
+    four numbers are integers), and ``update(**values)`` called when shown and whenever one
+    moves,
+    with what it prints or plots shown under the sliders: a figure a reader can play with.
+    ``values`` is the current setting; ``result`` what the last ``update`` returned."""
+
+    def __init__(self, update: Callable[..., object], **specs: tuple):
+        import ipywidgets as w
+        self._update = update
+        self.widgets = {}
+        for name, spec in specs.items():
+            if len(spec) != 5:
+                raise OmppInputError(f"slider {name!r}: expected (label, low, high, step, "
+                                     f"start), found {spec!r}")
+            label, low, high, step, start = spec
+            whole = all(isinstance(v, int) and not isinstance(v, bool)
+                        for v in (low, high, step, start))
+            kind = "int" if whole else "float"
+            self.widgets[name] = _widget(kind, start, label, dict(min=low, max=high, step=step),
+                                         name)
+        self.output = w.Output()
+        for widget in self.widgets.values():
+            widget.observe(lambda _: self.refresh(), names="value")
+        self.result = None
+
+    @property
+    def values(self) -> dict[str, float]:
+        return {k: v.value for k, v in self.widgets.items()}
+
+    def refresh(self):
+        """Call ``update`` with the sliders' values; the figure it draws replaces the last."""
+        import matplotlib.pyplot as plt
+        self.output.clear_output(wait=True)
+        with self.output:
+            self.result = self._update(**self.values)
+            plt.show()
+        return self.result
+
+    def _ipython_display_(self):
+        import ipywidgets as w
+        from IPython.display import display
+        self.refresh()
+        display(w.VBox([*self.widgets.values(), self.output]))
+

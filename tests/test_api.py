@@ -175,3 +175,36 @@ def test_cli_supervise_takes_ompps_own_output_and_explains_a_bad_file(clip, tmp_
                "--supervise", str(tmp_path / "bad.npz")])
     err = capsys.readouterr().err
     assert rc == 2 and "bad.npz' could not be read as .npz" in err and len(err.splitlines()) == 1
+
+
+def test_dense_tracks_stream_to_the_file_in_chunks_and_match_the_in_memory_result(
+        clip, tmp_path, capsys):
+    clip.save(tmp_path / "clip")
+    frames = str(tmp_path / "clip" / "frames")
+    work = tmp_path / "w"
+    rc = main(["track", frames, "--dense", "1", "--dense-stride", "4", "--out",
+               str(tmp_path / "d.npz"), "--work", str(work), "--preset", "tiny",
+               "--set", "inference.stream_queries=37", "--overlay", str(tmp_path / "d.mp4"),
+               "--overlay-tracks", "20"])
+    assert rc == 0, capsys.readouterr().err
+    z = np.load(tmp_path / "d.npz")
+    rows, cols = z["grid_shape"]
+    assert (rows, cols) == (12, 16) and z["tracks"].shape == (192, 5, 2)
+    assert "20 of 192 tracks" in capsys.readouterr().out
+    mem = ompp.track(frames, dense_frame=1, dense_stride=4, preset="tiny", work=work,
+                     progress=False)
+    assert mem.grid_shape == (12, 16)
+    # the same fit; chunks of other sizes round differently in the last bits (2e-6 px here)
+    assert np.allclose(mem.tracks, z["tracks"], atol=1e-4)
+    assert np.array_equal(mem.occluded, z["occluded"])
+
+
+def test_tracks_writer_refuses_chunks_that_do_not_fit(tmp_path):
+    from ompp.outputs import TracksWriter
+    w = TracksWriter(tmp_path / "t.npz", 4, 3)
+    w.add(np.zeros((3, 3, 2)), np.zeros((3, 3), bool))
+    with pytest.raises(ValueError, match="does not fit"):
+        w.add(np.zeros((2, 3, 2)), np.zeros((2, 3), bool))
+    with pytest.raises(ValueError, match="3 of 4 queries"):
+        w.close(np.zeros((4, 3)))
+    assert not list(tmp_path.iterdir())      # nothing half-written is left behind

@@ -92,3 +92,29 @@ def test_linear_nearest_depth_maps_as_released():
     assert torch.allclose(log_maps.maps.exp(), prior) and torch.allclose(log_maps.full(), prior)
     with pytest.raises(ValueError, match="linear"):
         DepthMaps(prior, 1.0, values="inverse")
+
+
+def test_a_grid_fitted_to_its_own_lookups_is_recovered():
+    from ompp.grids import fit_grid_1d, fit_grid_2d, lookup_1d, lookup_2d
+    g = torch.randn(1, 7)
+    s = torch.rand(300)
+    assert torch.allclose(fit_grid_1d(s, lookup_1d(g, s)[:, 0], 7), g, atol=1e-4)
+    g2 = torch.randn(1, 5, 5)
+    uv = torch.rand(800, 2) * 2 - 1
+    assert torch.allclose(fit_grid_2d(uv, lookup_2d(g2, uv)[:, 0], 5), g2, atol=1e-4)
+    # a finer grid fits a wiggly signal better
+    y = torch.sin(20 * s)
+    err = [float((lookup_1d(fit_grid_1d(s, y, r), s)[:, 0] - y).abs().mean()) for r in (4, 16)]
+    assert err[1] < 0.5 * err[0]
+
+
+def test_fit_depth_moves_only_the_nodes_near_its_pixels():
+    from ompp.depth_maps import fit_depth
+    prior = torch.ones(2, 40, 60) * 2.0
+    dm = DepthMaps(prior, 0.5)
+    xy = torch.tensor([[30.0, 20.0]] * 4)
+    t = torch.zeros(4, dtype=torch.long)
+    losses = fit_depth(dm, t, xy, torch.full((4,), 1.0), steps=30, lr=0.05)
+    assert losses[-1] < 0.2 * losses[0]
+    moved = (dm.maps.detach() - dm.prior_maps).abs() > 1e-6
+    assert moved[0].sum() <= 4 and not moved[1].any()

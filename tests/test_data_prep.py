@@ -142,7 +142,7 @@ def test_scene_resumes_flows(small_video, small_cfg, tmp_path):
     frames = small_video.frames[:5]
 
     def die_after_two_frames(msg):
-        if msg.startswith("[prep] flow: 2/"):
+        if msg.startswith("[prep] frames of flow 2/"):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):

@@ -1,6 +1,8 @@
-"""CI executes every notebook in its smoke setting; a failing cell fails the test."""
+"""CI executes every notebook in its smoke setting; a failing cell fails the test, and each
+executed copy must show what its text says (``CLAIMS``)."""
 
 import json
+import re
 
 import pytest
 
@@ -23,9 +25,80 @@ def test_there_are_seven_notebooks_committed_without_outputs():
         assert "SMOKE" in "".join(code[0]["source"]), f"{path.name}: parameters cell first"
 
 
+def outputs(book: dict) -> tuple[str, int]:
+    """All printed text of an executed notebook, and how many figures it shows."""
+    text, figures = [], 0
+    for cell in book["cells"]:
+        for o in cell.get("outputs", []):
+            if o.get("output_type") == "stream":
+                text.append("".join(o["text"]))
+            data = o.get("data", {})
+            figures += "image/png" in data
+            if "text/plain" in data:
+                text.append("".join(data["text/plain"]))
+    return "\n".join(text), figures
+
+
+def numbers(pattern: str, text: str) -> list[float]:
+    return [float(v) for v in re.findall(pattern, text)]
+
+
+def claim_01(text):
+    # the default clip has occlusions, and the synthetic figure draws occluded (hollow) points
+    assert max(numbers(r"(\d+)% of points occluded", text)) > 0
+    (n,) = numbers(r"occluded points drawn \(hollow\) in frame \d+: (\d+)", text)
+    assert n > 0
+
+
+def claim_02(text):
+    # finer grids follow the known signals more closely
+    e1 = numbers(r"1-D grid of\s+\d+ nodes: rms error ([\d.]+)", text)
+    e2 = numbers(r"2-D grid of\s+\d+x\d+\s+nodes: rms error ([\d.]+)", text)
+    assert len(e1) >= 3 and all(a > b for a, b in zip(e1, e1[1:])), e1
+    assert len(e2) >= 3 and all(a > b for a, b in zip(e2, e2[1:])), e2
+
+
+def claim_03(text):
+    # the coupling steps visibly bend the grid, and map back exactly
+    found = re.search(r"largest displacement ([\d.]+) .*largest error ([\d.e+-]+)", text)
+    moved, error = (float(v) for v in found.groups())
+    assert moved > 0.2 and error < 1e-4, (moved, error)
+    assert all(e < 1e-4 for e in numbers(r"max \|inverse\(f\(z\)\) - z\| = ([\d.e+-]+)", text))
+
+
+def claim_04(text):
+    # a few steps of the depth fit lower its loss and move only the patch's neighbourhood
+    a, b = (float(v) for v in re.search(r"loss ([\d.]+) -> ([\d.]+) in \d+ steps", text).groups())
+    (share,) = numbers(r"([\d.]+)% of frame \d+'s pixels moved", text)
+    assert b < 0.5 * a and 0 < share < 40, (a, b, share)
+    widths = numbers(r"deg: ([\d.]+)", text.split("width of the lifted frame")[1])
+    assert widths == sorted(widths) and widths[0] < widths[-1], widths
+
+
+def claim_05(text):
+    # each filter removes matches (validity only with a learned depth prior's masks)
+    line = re.search(r"matches left after each stage: ([\d >-]+)", text).group(1)
+    n = [int(v) for v in line.split("->")]
+    assert len(n) == 5 and n[1] < n[0] and n[2] < n[1] and n[3] <= n[2] and n[4] < n[3], n
+
+
+def claim_06(text):
+    assert re.search(r"06_fit_0\.rrd: AJ [\d.]+", text) and "ompp view " in text
+
+
+def claim_07(text):
+    assert "MEAN" in text and "std" in text
+
+
+CLAIMS = {f"0{k}": globals()[f"claim_0{k}"] for k in range(1, 8)}
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_runs_in_its_smoke_setting(path, tmp_path):
+def test_notebook_runs_in_its_smoke_setting_and_shows_what_it_says(path, tmp_path):
     if "tapvid_davis_32f" in path.read_text() and not DAVIS.is_dir():
         pytest.skip(f"needs the TAP-Vid-DAVIS clips at {DAVIS} (set OMPP_DATA)")
-    run_notebook(path, tmp_path, smoke=True)
+    run_notebook(path, tmp_path, smoke=True, keep_outputs=True)
     assert list(tmp_path.glob("*.rrd")), "every notebook writes a recording"
+    text, figures = outputs(json.loads((tmp_path / path.name).read_text()))
+    assert figures >= 1, "every notebook shows a figure"
+    CLAIMS[path.stem[:2]](text)

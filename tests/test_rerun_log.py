@@ -187,10 +187,10 @@ def test_feature_map_matches_are_logged_after_each_filter(small_video, small_cfg
 
 
 def test_removed_matches_are_the_rows_a_filter_dropped():
-    from ompp.rerun_log import _rows_not_in
+    from data_prep.match_filters import removed_matches
     before = np.array([[0, 0, 1, 1], [2, 2, 3, 3], [4, 4, 5, 5]], float)
-    gone = _rows_not_in(before, before[[0, 2]])
-    assert gone.tolist() == [[2, 2, 3, 3]] and _rows_not_in(before, before).shape == (0, 4)
+    gone = removed_matches(before, before[[0, 2]])
+    assert gone.tolist() == [[2, 2, 3, 3]] and removed_matches(before, before).shape == (0, 4)
 
 
 def test_named_pairs_log_their_filter_stages_even_when_unmatched(small_video, small_cfg,

@@ -37,3 +37,27 @@ def test_bad_text_is_reported_and_nothing_runs():
     assert controls.run() is None and seen == []
     with pytest.raises(OmppInputError, match="expected positive integers"):
         parse_ints("0, 3", "grids.spatial_resolutions")
+
+
+def test_controls_show_readable_labels_and_keep_the_field_in_the_tooltip():
+    from ompp.widgets import CONTROLS, LABELS, FitControls
+    controls = FitControls(preset("tiny"), lambda cfg: None)
+    for name, _, _ in CONTROLS:
+        w = controls.widgets[name]
+        assert w.description == LABELS[name] and "." not in w.description
+        assert w.tooltip == name
+
+
+def test_sliders_call_the_figure_again_when_one_moves():
+    from ompp.widgets import Sliders
+    seen = []
+    s = Sliders(lambda n, x: seen.append((n, x)) or n * x,
+                n=("count", 1, 10, 1, 3), x=("scale", 0.0, 1.0, 0.1, 0.5))
+    assert seen == []                 # drawn when shown (or refreshed), not when built
+    assert s.refresh() == 1.5 and seen[-1] == (3, 0.5)
+    s.widgets["n"].value = 4
+    assert seen[-1] == (4, 0.5) and s.result == 2.0
+    assert type(s.widgets["n"]).__name__ == "IntSlider"
+    assert type(s.widgets["x"]).__name__ == "FloatSlider"
+    with pytest.raises(OmppInputError, match=r"expected \(label, low, high, step, start\)"):
+        Sliders(lambda a: None, a=("a", 0, 1))
