@@ -28,12 +28,17 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", default="ompp-seed-work")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--variants", default="prior,no-prior",
+                    help="which of prior (the preset's depth prior) and no-prior to fit")
     args = ap.parse_args()
     base = preset("cpu")
     if args.iterations:
         base = with_iterations(base, args.iterations)
     variants = {}
+    chosen = args.variants.split(",")
     for prior, cfg in (("prior", base), ("no-prior", with_ablation(base, "no-depth"))):
+        if prior not in chosen:
+            continue
         for s in range(args.seeds):
             variants[f"{prior}/seed{s}"] = with_seed(cfg, 1000 + s)
     folders = [data_root() / "tapvid_davis_32f" / c for c in args.clips.split(",")]
@@ -41,7 +46,7 @@ def main() -> None:
     table = {}
     print(f"{'clip':<14}{'prior':<10}{'metric':<10}{'min':>8}{'max':>8}{'mean':>8}{'std':>8}")
     for clip, rows in res.items():
-        for prior in ("prior", "no-prior"):
+        for prior in chosen:
             for metric in ("delta_avg", "AJ"):
                 vals = [rows[k][metric] for k in rows if k.startswith(prior + "/")]
                 s = table.setdefault(clip, {}).setdefault(prior, {})[metric] = spread(vals)
