@@ -207,7 +207,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     direct = DirectPairs(frames, cfg, feature, device)
 
     # 1. consecutive flows, kept dense
-    with Progress(n - 1, "prep", log, "flow pairs") as bar:
+    with Progress(n - 1, "prep", log, "flow pairs", tenths=False) as bar:
         for i in range(n - 1):
             if not (root / "flows" / f"{pair_name(i + 1, i)}.mask.npy").exists():
                 save_consecutive(root, i, i + 1, direct.get(i, i + 1))

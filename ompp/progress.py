@@ -44,7 +44,8 @@ def progress_mode(mode: str) -> Iterator[None]:
 
 class Progress:
     """``total`` steps of the task ``tag`` (as in ``[fit]``); ``update`` after each one with
-    the figures to show beside the count (``loss=1.2``)."""
+    the figures to show beside the count (``loss=1.2``). In lines mode a line comes every
+    tenth of the task, or with ``tenths=False`` once, when it ends."""
 
     def __init__(self, total: int, tag: str, log: Callable[[str], None], unit: str = "it",
                  start: int = 0, tenths: bool = True):
@@ -70,9 +71,9 @@ class Progress:
             if figures:
                 self.bar.set_postfix_str(text, refresh=False)
             return
-        if self.mode != "lines" or not self.tenths:
+        if self.mode != "lines":
             return
-        step = max(1, self.total // 10)
+        step = max(1, self.total // 10) if self.tenths else self.total
         if self.done // step > before // step or self.done == self.total:
             self.log(self.line(text))
 

@@ -45,3 +45,12 @@ def test_unknown_modes_are_refused(monkeypatch):
     monkeypatch.setenv("OMPP_PROGRESS", "loud")
     with pytest.raises(ValueError, match="OMPP_PROGRESS"):
         Progress(3, "fit", print)
+
+
+def test_a_stage_without_tenths_writes_one_line_when_it_ends():
+    lines = []
+    with progress_mode("lines"), Progress(30, "prep", lines.append, "flow pairs",
+                                          tenths=False) as bar:
+        for _ in range(30):
+            bar.update(1)
+    assert len(lines) == 1 and lines[0].startswith("[prep] flow pairs 30/30")
