@@ -68,7 +68,7 @@ class NullRecorder:
     def identify(self, name, config=None, command=None) -> None: ...
     def metrics(self, values, title="metrics") -> None: ...
     def close(self) -> None: ...
-    def image(self, path, img, frame=None, iteration=None) -> None: ...
+    def image(self, path, img, frame=None, iteration=None, timeline=None) -> None: ...
     def points(self, path, xy, colors=None, radii=1.5, frame=None, iteration=None) -> None: ...
     def lines(self, path, strips, colors=None, radii=0.5, frame=None, iteration=None) -> None: ...
     def series(self, path, values, timeline=None, start=0) -> None: ...
@@ -148,12 +148,17 @@ class Recorder:
                 [(k, names[k], colours[k]) for k in (0, 1)]), static=True)
 
     @staticmethod
-    def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint: bool = True
-                ) -> "Recorder":
-        """A recorder writing the ``.rrd`` at ``path`` (``partial_path(path)`` until closed)."""
+    def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint: bool = True,
+                close_at_exit: bool = False) -> "Recorder":
+        """A recorder writing the ``.rrd`` at ``path`` (``partial_path(path)`` until closed).
+        ``close_at_exit``: also close it when the interpreter exits (a notebook's kernel
+        shutting down), for a recording that stays open while a reader plays with sliders."""
         rec = Recorder(_file_stream(path, cfg, default_blueprint() if blueprint else None),
                        cfg)
         rec.path = Path(path)
+        if close_at_exit:
+            import atexit
+            atexit.register(rec.close)
         return rec
 
     @staticmethod
@@ -220,29 +225,34 @@ class Recorder:
 
     def close(self) -> None:
         """Flush and close the sinks: a file gets its footer (chunk index) only when closed,
-        and then takes its final name."""
+        and then takes its final name. Closing again does nothing."""
+        if getattr(self, "_closed", False):
+            return
+        self._closed = True
         self.stream.flush()
         self.stream.disconnect()
         if self.path is not None and partial_path(self.path).exists():
             os.replace(partial_path(self.path), self.path)
 
     # ---- time ------------------------------------------------------------------------
-    def _at(self, iteration: int | None = None, frame: int | None = None) -> None:
+    def _at(self, iteration: int | None = None, frame: int | None = None,
+            timeline: str = ITERATION) -> None:
         s = self.stream
         s.reset_time()
         if iteration is not None:
-            s.set_time(ITERATION, sequence=int(iteration))
+            s.set_time(timeline, sequence=int(iteration))
         if frame is not None:
             s.set_time(FRAME, sequence=int(frame))
 
     # ---- anything (the notebooks' own views) -----------------------------------------
     def image(self, path: str, img: np.ndarray, frame: int | None = None,
-              iteration: int | None = None) -> None:
+              iteration: int | None = None, timeline: str = ITERATION) -> None:
         """(H, W, 3) uint8 RGB as JPEG, (H, W) bool/integer as a segmentation (classes),
-        (H, W) float as a depth image in millimetres of its units."""
+        (H, W) float as a depth image in millimetres of its units; ``iteration`` counts on
+        ``timeline`` (a notebook's sliders use a ``setting`` timeline of their own)."""
         rr = self.rr
         img = np.asarray(img)
-        self._at(iteration, frame)
+        self._at(iteration, frame, timeline)
         if img.ndim == 3:
             self.stream.log(path, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality))
         elif img.dtype == bool or np.issubdtype(img.dtype, np.integer):

@@ -137,13 +137,18 @@ class FitControls:
 class Sliders:
     """A slider per keyword, ``name=(label, low, high, step, start)`` (integers when all
     four numbers are integers), and ``update(**values)`` called when shown and whenever one
-    moves,
-    with what it prints or plots shown under the sliders: a figure a reader can play with.
-    ``values`` is the current setting; ``result`` what the last ``update`` returned."""
+    moves, with what it prints or plots shown under the sliders: a figure a reader can play
+    with. ``values`` is the current setting; ``result`` what the last ``update`` returned.
 
-    def __init__(self, update: Callable[..., object], **specs: tuple):
+    With a ``recorder`` (``ompp.rerun_log.Recorder``) every redraw is also logged: the figure
+    as an image at ``path`` and each slider's value at ``path/values/<name>``, on a
+    ``setting`` timeline counting the redraws, so the recording follows the sliders."""
+
+    def __init__(self, update: Callable[..., object], recorder=None,
+                 path: str = "notebook/sliders", **specs: tuple):
         import ipywidgets as w
         self._update = update
+        self.recorder, self.path, self.redraws = recorder, path, 0
         self.widgets = {}
         for name, spec in specs.items():
             if len(spec) != 5:
@@ -164,18 +169,37 @@ class Sliders:
     def values(self) -> dict[str, float]:
         return {k: v.value for k, v in self.widgets.items()}
 
-    def refresh(self):
-        """Call ``update`` with the sliders' values; the figure it draws replaces the last."""
+    def draw(self):
+        """Call ``update`` with the sliders' values and show (and record) what it draws,
+        where output goes now."""
         import matplotlib.pyplot as plt
-        self.output.clear_output(wait=True)
-        with self.output:
-            self.result = self._update(**self.values)
-            plt.show()
+        self.result = self._update(**self.values)
+        if self.recorder is not None and plt.get_fignums():
+            self._record(plt.gcf())
+        plt.show()
         return self.result
 
+    def refresh(self):
+        """Redraw into the sliders' output area, replacing the figure shown there."""
+        self.output.clear_output()
+        with self.output:
+            return self.draw()
+
+    def _record(self, fig) -> None:
+        import numpy as np
+        fig.canvas.draw()
+        img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        self.recorder.image(self.path, img, iteration=self.redraws, timeline="setting")
+        for name, value in self.values.items():
+            self.recorder.series(f"{self.path}/values/{name}", [float(value)],
+                                 timeline="setting", start=self.redraws)
+        self.redraws += 1
+
     def _ipython_display_(self):
+        # the first figure is an ordinary output of the cell (a headless run, as in CI,
+        # keeps it); moving a slider redraws into the output area under the sliders
         import ipywidgets as w
         from IPython.display import display
-        self.refresh()
         display(w.VBox([*self.widgets.values(), self.output]))
+        self.draw()
 

@@ -61,3 +61,27 @@ def test_sliders_call_the_figure_again_when_one_moves():
     assert type(s.widgets["x"]).__name__ == "FloatSlider"
     with pytest.raises(OmppInputError, match=r"expected \(label, low, high, step, start\)"):
         Sliders(lambda a: None, a=("a", 0, 1))
+
+
+def test_sliders_log_each_redraw_to_a_recording(tmp_path):
+    pytest.importorskip("rerun")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ompp.rerun_log import Recorder, recording_summary
+    from ompp.widgets import Sliders
+    rec = Recorder.to_file(tmp_path / "s.rrd", blueprint=False)
+
+    def draw(k):
+        plt.figure(figsize=(2, 2))
+        plt.plot([0, k])
+
+    s = Sliders(draw, recorder=rec, k=("k", 1, 5, 1, 2))
+    s.draw()
+    s.widgets["k"].value = 3
+    rec.close()
+    got = recording_summary(tmp_path / "s.rrd")
+    assert got["/notebook/sliders"]["rows"] == 2 and "setting" in got["/notebook/sliders"]["timelines"]
+    assert got["/notebook/sliders/values/k"]["rows"] == 2
+    rec.close()    # a second close (as at exit) does nothing
