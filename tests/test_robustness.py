@@ -341,6 +341,12 @@ def test_view_finds_its_own_rerun_and_binds_locally(tmp_path, monkeypatch):
     assert os.path.dirname(exe) == os.path.dirname(sys.executable), exe
     assert calls[0][-2:] == ["--bind", "127.0.0.1"]
     assert cli.rerun_executable() == exe
+    # several recordings open together, to compare them in the viewer's recording list
+    other = tmp_path / "s.rrd"
+    other.write_bytes(b"x")
+    assert main(["view", str(rrd), str(other)]) == 0
+    assert calls[1][1:3] == [str(rrd), str(other)]
+    assert main(["view", str(rrd), str(tmp_path / "gone.rrd")]) == 2 and len(calls) == 2
 
 
 def test_a_killed_recording_is_readable_up_to_its_last_flush(tmp_path):
