@@ -50,14 +50,14 @@ def loss_curves(history: list[StepRecord], terms: tuple[str, ...] | None = None)
     import matplotlib.pyplot as plt
     terms = terms or tuple(history[0].losses)
     steps = [r.step for r in history]
-    fig, ax = plt.subplots(figsize=(6, 3))
+    fig, ax = plt.subplots(figsize=(7.5, 3))
     for k in terms:
         v = np.array([r.losses.get(k, np.nan) for r in history], np.float64)
         if np.nanmax(np.abs(v), initial=0) > 0:
             ax.plot(steps, np.abs(v), label=k, lw=1)
     ax.set_yscale("log")
     ax.set_xlabel("iteration")
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the curves
     fig.tight_layout()
     return fig
 
