@@ -42,7 +42,6 @@ from pathlib import Path
 # the compiled kernels' second thread wants it (set before torch loads OpenMP)
 os.environ.setdefault("GOMP_SPINCOUNT", "30000")
 
-import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -103,8 +102,9 @@ def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[
                 row[impl] = dict(ms_per_step=1e3 * dt, corr_per_s=n / dt)
             kernels.available = compiled
             row["speedup"] = row["fast"]["corr_per_s"] / row["reference"]["corr_per_s"]
-            print(f"[step] {device} threads {th} batch {n:6d}: fast {row['fast']['corr_per_s']:9.0f}"
-                  f" corr/s, reference {row['reference']['corr_per_s']:9.0f} corr/s, "
+            print(f"[step] {device} threads {th} batch {n:6d}: "
+                  f"fast {row['fast']['corr_per_s']:9.0f} corr/s, "
+                  f"reference {row['reference']['corr_per_s']:9.0f} corr/s, "
                   f"x{row['speedup']:.2f}" + (
                       f"; fast without numba {row['fast_torch']['corr_per_s']:.0f} corr/s"
                       if "fast_torch" in row else ""), flush=True)

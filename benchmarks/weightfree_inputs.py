@@ -16,7 +16,6 @@ pair and seconds.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import cv2

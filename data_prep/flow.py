@@ -113,7 +113,8 @@ def chain_step(pos: np.ndarray, ok: np.ndarray, flow: np.ndarray, mask: np.ndarr
     h, w = flow.shape[:2]
     link_ok = warp_sample(mask.astype(np.float32), pos) > 0.5
     nxt = pos + warp_sample(flow, pos)
-    inside_ = (nxt[..., 0] >= 0) & (nxt[..., 0] <= w - 1) & (nxt[..., 1] >= 0) & (nxt[..., 1] <= h - 1)
+    inside_ = ((nxt[..., 0] >= 0) & (nxt[..., 0] <= w - 1)
+               & (nxt[..., 1] >= 0) & (nxt[..., 1] <= h - 1))
     return nxt, ok & link_ok & inside_
 
 

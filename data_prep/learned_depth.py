@@ -30,7 +30,8 @@ class DepthModel:
 
     def __init__(self, kind: str, path: str | Path | None, device: str | torch.device = "cpu"):
         if kind not in DEPTH_MODELS:
-            raise OmppInputError(f"depth model: expected one of {sorted(DEPTH_MODELS)}, got {kind!r}")
+            raise OmppInputError(f"depth model: expected one of {sorted(DEPTH_MODELS)}, "
+                                 f"got {kind!r}")
         folder = pretrained_folder(path, f"{kind} depth", FLAG, MODEL_TYPES[kind])
         tf = transformers_offline()
         if not (folder / "preprocessor_config.json").is_file():
@@ -57,7 +58,8 @@ class DepthModel:
         post = getattr(self.processor, "post_process_depth_estimation", None)
         if post is not None:
             # removes the padding ZoeDepth's processor adds, and resizes to the frame
-            kw = {"source_sizes": [(h, w)]} if "source_sizes" in inspect.signature(post).parameters else {}
+            takes_sizes = "source_sizes" in inspect.signature(post).parameters
+            kw = {"source_sizes": [(h, w)]} if takes_sizes else {}
             depth = post(out, target_sizes=[(h, w)], **kw)[0]["predicted_depth"]
         else:
             depth = F.interpolate(out.predicted_depth[:, None], size=(h, w), mode="bilinear",

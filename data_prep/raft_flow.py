@@ -40,7 +40,8 @@ def load_raft(path: str | Path | None, variant: str = "auto", device: str | torc
         raise OmppInputError(f"RAFT flow: expected a torch state-dict file at {FLAG} {p}, "
                              f"could not read it ({type(e).__name__}: {e})") from e
     if not isinstance(state, dict):
-        raise OmppInputError(f"RAFT flow: expected a state dict in {p}, found {type(state).__name__}")
+        raise OmppInputError(f"RAFT flow: expected a state dict in {p}, found "
+                             f"{type(state).__name__}")
     tried = []
     for v in (RAFT_VARIANTS if variant == "auto" else (variant,)):
         model = getattr(of, f"raft_{v}")(weights=None, progress=False)

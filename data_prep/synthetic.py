@@ -89,7 +89,8 @@ class Layer:
     def to_frame(self, q: np.ndarray, t) -> np.ndarray:
         cx, cy, a = self.pose(np.asarray(t, np.float64))
         c, s = np.cos(a), np.sin(a)
-        return np.stack([c * q[..., 0] - s * q[..., 1] + cx, s * q[..., 0] + c * q[..., 1] + cy], -1)
+        return np.stack([c * q[..., 0] - s * q[..., 1] + cx,
+                         s * q[..., 0] + c * q[..., 1] + cy], -1)
 
     def covers(self, q: np.ndarray) -> np.ndarray:
         if self.radius is None:
@@ -111,8 +112,8 @@ def make_layers(spec: SyntheticSpec, rng: np.random.Generator) -> list[Layer]:
     v = spec.object_speed
     r = 0.17 * h
     span = v * (n - 1)
-    layers = [Layer(texture(rng, bg_size), (w / 2, h / 2), (-spec.background_speed, -0.3 * spec.background_speed),
-                    (0.0, 0.0), 0.0, None)]
+    bg_velocity = (-spec.background_speed, -0.3 * spec.background_speed)
+    layers = [Layer(texture(rng, bg_size), (w / 2, h / 2), bg_velocity, (0.0, 0.0), 0.0, None)]
     # two objects that cross: the lower goes right, the upper (added later) goes left
     layers.append(Layer(tinted(rng, int(3 * r)), (w / 2 - span / 2, 0.45 * h), (v, 0.0),
                         (0.06 * h, 0.25), 0.02, r))
@@ -167,7 +168,8 @@ def make_video(spec: SyntheticSpec = SyntheticSpec()) -> SyntheticVideo:
         q = lay.to_layer(p0[k], t0[k])
         traj = np.stack([lay.to_frame(q, t) for t in ts])
         tops = np.array([top_layer(layers, traj[t], t) for t in range(n)])
-        inside = (traj[:, 0] >= 0) & (traj[:, 0] <= w - 1) & (traj[:, 1] >= 0) & (traj[:, 1] <= h - 1)
+        inside = ((traj[:, 0] >= 0) & (traj[:, 0] <= w - 1)
+                  & (traj[:, 1] >= 0) & (traj[:, 1] <= h - 1))
         points[row] = traj
         occluded[row] = ~(inside & (tops == owner[k]))
     return SyntheticVideo(frames, points, occluded)

@@ -151,9 +151,10 @@ class PrepConfig:
     """Motion prior: Gaussian smoothing of the moving-layer mask (at ``reference_height``)."""
     matches: Literal["sift", "orb", "dense-sift", "dinov2", "none"] = "sift"
     """Long-term matches: ``sift`` (keypoints, mutual nearest neighbours and the ratio
-    test), ``orb`` (the same with ORB keypoints and Hamming distance), ``dense-sift`` (a dense SIFT feature map through the paper's DINOv2 filter chain,
-    ``match_filters``), ``dinov2`` (DINOv2 patch tokens from ``dino_weights`` through that
-    chain, the paper's), or ``none``. The dense feature maps also feed the flow appearance
+    test), ``orb`` (the same with ORB keypoints and Hamming distance), ``dense-sift`` (a
+    dense SIFT feature map through the paper's DINOv2 filter chain, ``match_filters``),
+    ``dinov2`` (DINOv2 patch tokens from ``dino_weights`` through that chain, the
+    paper's), or ``none``. The dense feature maps also feed the flow appearance
     checks."""
     dino_weights: str | None = None
     """DINOv2: a local folder saved by transformers' ``save_pretrained`` (``Dinov2Model``)."""
@@ -504,8 +505,9 @@ def paper() -> TrackerConfig:
     """The authors' release values (22k steps of 96 pairs x 1,024 points, flows up to 16
     frames apart plus chaining, occluded-but-reliable flow for gaps under 3, the depth
     test, every trusted pixel of every pair kept: 22k steps draw hundreds of thousands of
-    points per pair). GPU-sized. With ``flow_weights``, ``depth_weights`` and ``dino_weights`` (RAFT,
-    ZoeDepth, DINOv2) it is the release's pipeline; without them its weight-free inputs."""
+    points per pair). GPU-sized. With ``flow_weights``, ``depth_weights`` and
+    ``dino_weights`` (RAFT, ZoeDepth, DINOv2) it is the release's pipeline; without them
+    its weight-free inputs."""
     return TrackerConfig(name="paper", prep=PrepConfig(flow_max_gap=16, chain_max_gap=16,
                                                        reliable_max_gap=2, pool_points=None))
 
@@ -515,10 +517,11 @@ def cpu() -> TrackerConfig:
     notes): frames at most 854 px wide, direct DIS flows (on frames upscaled to at least 480
     rows) up to 8 frames apart chained up to 12, the weight-free three-layer motion depth
     prior, 2,400 steps of 32 pairs x 512 points, half of them long-term (larger batches
-    cost less per point on a CPU; with the fast path 2,400 steps take the time 1,200 took before, and AJ still rose
-    from 1,200 to 2,400 on the curve of docs/fit_speed_aj_vs_time.png), the release's
-    step-based schedules scaled to the shorter run, and occlusion where both the relative
-    depth test and the cycle test agree."""
+    cost less per point on a CPU; with the fast path 2,400 steps take the time 1,200 took
+    before, and AJ still rose from 1,200 to 2,400 on the curve of
+    docs/fit_speed_aj_vs_time.png), the release's step-based schedules scaled to the
+    shorter run, and occlusion where both the relative depth test and the cycle test
+    agree."""
     return TrackerConfig(
         name="cpu",
         # ours, not the release's, for items 1, 2, 3, 5 and 7 of issue 11: together the

@@ -41,7 +41,8 @@ def validate_queries(queries: np.ndarray, n_frames: int, width: int, height: int
         k = int(np.flatnonzero(bad_t)[0])
         raise OmppInputError(f"query {k} has frame t={q[k, 0]:g}: expected an integer in "
                              f"[0, {n_frames - 1}]")
-    bad_xy = (q[:, 1] < -0.5) | (q[:, 1] > width - 0.5) | (q[:, 2] < -0.5) | (q[:, 2] > height - 0.5)
+    bad_xy = ((q[:, 1] < -0.5) | (q[:, 1] > width - 0.5)
+              | (q[:, 2] < -0.5) | (q[:, 2] > height - 0.5))
     if bad_xy.any():
         k = int(np.flatnonzero(bad_xy)[0])
         raise OmppInputError(f"query {k} at (x={q[k, 1]:g}, y={q[k, 2]:g}) is outside the "

@@ -82,10 +82,11 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
                 truth: tuple[np.ndarray, np.ndarray] | None = None,
                 close_recorder: bool = True, supervise=None, sink=None) -> TrackResult:
     """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
-    (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and checkpoints live in ``work_dir`` (the prepared
-    inputs in ``scene_dir`` when given, so runs that differ only in fitting share them). A
-    ``recorder`` (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks,
-    and ``truth`` ((Q, T, 2) input-pixel tracks and (Q, T) occlusion) where known; it is
+    (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and
+    checkpoints live in ``work_dir`` (the prepared inputs in ``scene_dir`` when given, so
+    runs that differ only in fitting share them). A ``recorder``
+    (``ompp.rerun_log.Recorder``) gets the inputs, the fit and the final tracks, and
+    ``truth`` ((Q, T, 2) input-pixel tracks and (Q, T) occlusion) where known; it is
     closed at the end unless ``close_recorder`` is False (to log metrics after scoring).
     ``supervise``: tracks of this video from another tracker (anything with ``tracks`` and
     ``occluded`` in input pixels, such as ``ompp.Tracks``), fitted as extra correspondences.

@@ -36,7 +36,8 @@ def load_queries(path: str | Path) -> np.ndarray:
             q = np.load(p)
         elif p.suffix in (".txt", ".csv"):
             text = p.read_text().replace(",", " ")
-            rows = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+            rows = [ln for ln in text.splitlines()
+                    if ln.strip() and not ln.lstrip().startswith("#")]
             if rows and _header(rows[0]):
                 rows = rows[1:]  # a header such as "t, x, y"
             q = np.array([[float(v) for v in ln.split()] for ln in rows])
@@ -87,8 +88,11 @@ def square_grid(grid_size: int, width: int, height: int, t: int = 0) -> np.ndarr
         raise OmppInputError(f"grid size: expected a whole number of at least 1, found "
                              f"{grid_size!r}")
     mx, my = GRID_MARGIN * width, GRID_MARGIN * height
-    xs = np.linspace(mx, width - 1 - mx, grid_size) if grid_size > 1 else np.array([(width - 1) / 2])
-    ys = np.linspace(my, height - 1 - my, grid_size) if grid_size > 1 else np.array([(height - 1) / 2])
+    if grid_size > 1:
+        xs = np.linspace(mx, width - 1 - mx, grid_size)
+        ys = np.linspace(my, height - 1 - my, grid_size)
+    else:
+        xs, ys = np.array([(width - 1) / 2]), np.array([(height - 1) / 2])
     gy, gx = np.meshgrid(ys, xs, indexing="ij")
     return np.stack([np.full(gx.size, float(t)), gx.ravel(), gy.ravel()], 1)
 

@@ -16,19 +16,23 @@ def test_presets_are_frozen_and_named():
 
 def test_paper_preset_holds_the_release_values():
     cfg = preset("paper")
-    assert (cfg.train.iterations, cfg.train.pairs_per_batch, cfg.train.points_per_pair) == (22000, 96, 1024)
+    t = cfg.train
+    assert (t.iterations, t.pairs_per_batch, t.points_per_pair) == (22000, 96, 1024)
     assert (cfg.train.lr_deform, cfg.train.lr_depth, cfg.train.lr_step) == (3e-3, 5e-3, 5000)
-    assert cfg.grids.temporal_multipliers == (1, 5, 13) and cfg.grids.spatial_resolutions == (12, 96)
+    assert cfg.grids.temporal_multipliers == (1, 5, 13)
+    assert cfg.grids.spatial_resolutions == (12, 96)
     assert cfg.deform.n_blocks == 6 and cfg.deform.hidden == (56, 28) and cfg.deform.n_control == 4
     assert cfg.camera.fov_deg == 40 and cfg.depth.map_scale == 0.3 and cfg.inference.eps_d == 0.02
     p = cfg.prep
-    assert (p.flow_max_gap, p.chain_max_gap, p.reliable_max_gap, p.raft_iterations) == (16, 16, 2, 20)
+    assert (p.flow_max_gap, p.chain_max_gap, p.reliable_max_gap, p.raft_iterations) == (
+        16, 16, 2, 20)
     assert (p.appearance_min_gap, p.appearance_min_cos, p.chain_min_cos) == (3, 0.0, 0.5)
     assert (p.reliable_single_px, p.reliable_double_px, p.cycle_threshold_px) == (4.5, 3.0, 3.0)
     assert (p.depth_valid_neighbours, p.depth_valid_std) == (20, 2.0)
     f = p.dino_filters
     assert (f.mutual_min_cos, f.background_theta, f.background_max_similar) == (0.75, 0.55, 100)
-    assert (f.local_radius, f.local_low, f.local_high, f.density_radius_px) == (5, 30.0, 100.0, 32.0)
+    assert (f.local_radius, f.local_low, f.local_high, f.density_radius_px) == (
+        5, 30.0, 100.0, 32.0)
     assert f.local_window == "release" and f.sparsity_radius == 4.0
     assert (f.sparsity_neighbours, f.sparsity_radius, f.sparsity_rounds) == (2, 4.0, 2)
 

@@ -6,7 +6,7 @@ import pytest
 
 from data_prep.flow import cycle_error, cycle_mask, dis_flow, scaled_threshold, to_gray
 from data_prep.matches import Matches, long_range_pairs, mutual_ratio_matches, thin_by_spacing
-from data_prep.scene import Scene, prepare_scene, source_fingerprint
+from data_prep.scene import prepare_scene, source_fingerprint
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import read_video, working_size
 from ompp.errors import OmppInputError
@@ -234,6 +234,7 @@ def test_chains_restart_from_the_direct_flow(small_video, small_cfg, tmp_path):
     far = [k for k in valid[True] if abs(int(k[:5]) - int(k[6:])) > 2]
     assert far and set(valid[False]) <= set(valid[True])
     direct = [k for k in valid[True] if abs(int(k[:5]) - int(k[6:])) <= 2]
-    assert all(valid[True][k] == valid[False][k] for k in direct if abs(int(k[:5]) - int(k[6:])) == 1)
+    assert all(valid[True][k] == valid[False][k] for k in direct
+               if abs(int(k[:5]) - int(k[6:])) == 1)
     assert all(valid[True][k] >= valid[False].get(k, 0) for k in far)
     assert sum(valid[True][k] for k in far) > sum(valid[False].get(k, 0) for k in far)

@@ -2,7 +2,6 @@ import numpy as np
 import pytest
 
 from data_prep.descriptors import dense_sift, grid_shape
-from data_prep.flow import to_gray
 from data_prep.match_filters import filtered_matches
 from ompp.config import MatchFilterConfig
 from ompp.errors import OmppInputError

@@ -1,6 +1,5 @@
 """Evaluating named config variants (the evaluation notebook's ablations and seeds)."""
 
-import dataclasses
 
 import numpy as np
 import pytest

@@ -1,7 +1,6 @@
 """The fast deformation path computes the reference's function and gradients, with the
 compiled kernels and with the torch operations that stand in for them."""
 
-import dataclasses
 
 import pytest
 import torch

@@ -33,7 +33,8 @@ def test_leaving_the_image_is_occluded(identity_model, monkeypatch):
         return from_canonical(u, t) + (t > 0).float()[:, None] * torch.tensor([10.0, 0, 0])
 
     monkeypatch.setattr(identity_model.deform, "from_canonical", shifted)
-    tracks, occ = track(identity_model, np.array([[0, 20.0, 15.0]]), InferenceConfig(occlusion="none"))
+    tracks, occ = track(identity_model, np.array([[0, 20.0, 15.0]]),
+                        InferenceConfig(occlusion="none"))
     assert occ.tolist() == [[False, True, True, True]]
 
 
@@ -106,8 +107,10 @@ def test_occlusion_combinations_and_relative_depth():
     behind = torch.tensor([False, True, False, True, False])
     miss = torch.tensor([0.0, 0.0, 20.0, 20.0, 0.0])   # working pixels
     cfg = InferenceConfig(cycle_threshold_px=8.0, reference_height=480)
-    either = decide_occlusion(off, behind, miss, dataclasses.replace(cfg, occlusion="depth+cycle"), 480)
-    both = decide_occlusion(off, behind, miss, dataclasses.replace(cfg, occlusion="depth&cycle"), 480)
+    def with_test(test):
+        return dataclasses.replace(cfg, occlusion=test)
+    either = decide_occlusion(off, behind, miss, with_test("depth+cycle"), 480)
+    both = decide_occlusion(off, behind, miss, with_test("depth&cycle"), 480)
     assert either.tolist() == [False, True, True, True, True]
     assert both.tolist() == [False, False, False, True, True]
     # a frame half the reference height halves the threshold: 5 px then misses

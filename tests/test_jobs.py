@@ -77,9 +77,9 @@ def test_track_many_writes_each_video_and_reports_a_failure(two_videos, tmp_path
     q = tmp_path / "q.csv"
     q.write_text("t, x, y\n0, 10, 12\n3, 30, 20\n")
     out = tmp_path / "out"
-    rc = main(["track-many", str(two_videos / "clip0" / "frames"), str(two_videos / "clip1" / "frames"),
-               str(tmp_path / "missing.mp4"), "--queries", str(q), "--out", str(out),
-               "--preset", "tiny", "--jobs", "2"])
+    rc = main(["track-many", str(two_videos / "clip0" / "frames"),
+               str(two_videos / "clip1" / "frames"), str(tmp_path / "missing.mp4"),
+               "--queries", str(q), "--out", str(out), "--preset", "tiny", "--jobs", "2"])
     text = capfd.readouterr().out
     assert rc == 1   # one video failed ...
     assert "missing: FAILED" in text and "2 of 3 videos tracked" in text

@@ -25,13 +25,17 @@ def test_inverse_of_forward_inside_and_far_outside():
         back = piecewise_linear_inverse(y, *params)
         assert (back - z).abs().max() < 1e-5
         # and the other way round
-        assert (piecewise_linear(piecewise_linear_inverse(z, *params), *params) - z).abs().max() < 1e-5
+        there = piecewise_linear_inverse(z, *params)
+        assert (piecewise_linear(there, *params) - z).abs().max() < 1e-5
 
 
 def test_inverse_float32():
     params = [p.float() for p in random_map(2000)]
-    z = torch.empty(2000).uniform_(-5, 5)
-    assert (piecewise_linear_inverse(piecewise_linear(z, *params), *params) - z).abs().max() < 1e-5
+    z = torch.empty(2000).uniform_(-5, 5, generator=torch.Generator().manual_seed(0))
+    # float32 rounding, amplified by slopes far from 1: over 300 draws the largest error was
+    # 3.1e-5 (about 65 units in the last place at |z| = 5); the unseeded 1e-5 bound was flaky
+    err = (piecewise_linear_inverse(piecewise_linear(z, *params), *params) - z).abs().max()
+    assert err < 1e-4
 
 
 def test_monotonic_and_continuous():

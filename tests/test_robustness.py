@@ -367,7 +367,8 @@ os._exit(9)   # killed: no close, no footer
     part = partial_path(tmp_path / "run.rrd")
     assert part.exists() and not (tmp_path / "run.rrd").exists()
     from ompp.rerun_log import LOSS, recording_summary
-    rows = {k: v["rows"] for k, v in recording_summary(part).items() if k.lstrip("/").startswith(LOSS)}
+    rows = {k: v["rows"] for k, v in recording_summary(part).items()
+            if k.lstrip("/").startswith(LOSS)}
     assert rows and max(rows.values()) == 50, rows
 
 

@@ -82,6 +82,7 @@ def test_sliders_log_each_redraw_to_a_recording(tmp_path):
     s.widgets["k"].value = 3
     rec.close()
     got = recording_summary(tmp_path / "s.rrd")
-    assert got["/notebook/sliders"]["rows"] == 2 and "setting" in got["/notebook/sliders"]["timelines"]
+    sliders = got["/notebook/sliders"]
+    assert sliders["rows"] == 2 and "setting" in sliders["timelines"]
     assert got["/notebook/sliders/values/k"]["rows"] == 2
     rec.close()    # a second close (as at exit) does nothing
