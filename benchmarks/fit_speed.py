@@ -48,7 +48,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from ompp.config import preset, with_fields, with_iterations  # noqa: E402
-from ompp.evaluate import DATA_ENV, data_root  # noqa: E402
+from ompp.datasets import DATA_ENV, data_root  # noqa: E402
 
 CLIPS = ("blackswan", "soapbox")
 """The two clips of the curve (and blackswan the clip of ``clip`` and ``dense``)."""
@@ -84,7 +84,7 @@ def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[
             for impl in variants:
                 kernels.available = compiled if impl != "fast_torch" else (lambda t: False)
                 cfg = with_fields(base, {"deform.impl": impl.split("_")[0]})
-                model = TrackerModel(prior, cfg).to(device)
+                model = TrackerModel(prior, cfg, seed=cfg.train.seed).to(device)
                 opt, _ = build_optimiser(model, cfg)
                 reps = max(3, int(4e5 // n)) if device == "cpu" else 20
                 for k in range(reps + 2):   # two warm-up steps
@@ -92,7 +92,7 @@ def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[
                         if device != "cpu":
                             torch.cuda.synchronize()
                         t0 = time.perf_counter()
-                    terms = loss_terms(model, batches[k % 2], cfg, 300)
+                    terms = loss_terms(model, batches[k % 2], cfg.loss, 300)
                     opt.zero_grad(set_to_none=True)
                     terms["total"].backward()
                     opt.step()
@@ -211,14 +211,14 @@ def dense_speed(work: Path, threads=(1, 2)) -> list[dict]:
     scene_dir = work / "clip" / "scene"
     if scene_dir.exists():
         scene = Scene(scene_dir)
-        model = TrackerModel(torch.from_numpy(scene.depth()), cfg)
+        model = TrackerModel(torch.from_numpy(scene.depth()), cfg, seed=cfg.train.seed)
         ckpt = work / "clip" / "fit" / "checkpoint.pt"
         if ckpt.exists():
             model.load_state_dict(torch.load(ckpt, weights_only=False)["model"])
         n, (w, h) = scene.n_frames, scene.size
     else:
         n, w, h = 32, 854, 480
-        model = TrackerModel(torch.ones(n, h, w), cfg)
+        model = TrackerModel(torch.ones(n, h, w), cfg, seed=cfg.train.seed)
     q = dense_queries(n // 2, w, h)
     out = []
     for th in threads:

@@ -38,7 +38,7 @@ def disk_mb(folder: Path) -> float:
 
 
 def main() -> None:
-    from ompp.evaluate import data_root
+    from ompp.datasets import data_root
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", default=None)
     ap.add_argument("--work", default="/tmp/ompp-memory-parkour")

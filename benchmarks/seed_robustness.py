@@ -15,9 +15,9 @@ import argparse
 import json
 from pathlib import Path
 
-from ompp.config import preset, with_ablation, with_iterations
-from ompp.evaluate import data_root, evaluate_variants, spread
-from ompp.pipeline import with_seed
+from ompp.config import preset, with_ablation, with_iterations, with_seed
+from ompp.datasets import data_root
+from ompp.evaluate import evaluate_variants, spread
 
 
 def main() -> None:

@@ -41,9 +41,9 @@ from typing import Callable
 import numpy as np
 
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
-                            feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid,
-                            scaled_threshold)
+                            feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
 from ompp.progress import Progress
+from ompp.units import scaled_threshold
 
 FLOW_UNITS = 16
 """Stored flows are int16 in 1/16 pixel: +-2047 px at a rounding error under 0.04 px."""
@@ -64,6 +64,11 @@ def dequantise_flow(q: np.ndarray) -> np.ndarray:
 
 def pair_name(i: int, j: int) -> str:
     return f"{i:05d}_{j:05d}"
+
+
+def frame_file(folder: Path, i: int, suffix: str) -> Path:
+    """The file of frame i in ``folder``: ``00012.json`` for i = 12 and suffix ``.json``."""
+    return folder / f"{i:05d}{suffix}"
 
 
 def save_atomic(path: Path, arr: np.ndarray) -> None:
@@ -223,7 +228,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     filled = 0
     bar = Progress(n, "prep", log, "frames of flow")
     for i in range(n):
-        if (root / "pools" / f"{i:05d}.json").exists():
+        if frame_file(root / "pools", i, ".json").exists():
             bar.update(1)
             continue
         src = np.asarray(frames[i])
@@ -274,8 +279,8 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
                 n_valid = int(consistent.sum() + (0 if reliable is None else reliable.sum()))
                 index[pair_name(i, j)] = [len(pool), pool.n_consistent, n_valid]
                 counts += consistent
-        save_atomic(root / "pools" / f"{i:05d}.counts.npy", counts)
-        (root / "pools" / f"{i:05d}.json").write_text(json.dumps(index))
+        save_atomic(frame_file(root / "pools", i, ".counts.npy"), counts)
+        frame_file(root / "pools", i, ".json").write_text(json.dumps(index))
         direct.drop_before(i + 1)
         bar.update(1)
     bar.close()
@@ -283,13 +288,13 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     # 3. assemble the per-frame results
     index, counts = {}, np.zeros((n, h, w), np.uint8)
     for i in range(n):
-        index.update(json.loads((root / "pools" / f"{i:05d}.json").read_text()))
-        counts[i] = np.load(root / "pools" / f"{i:05d}.counts.npy")
+        index.update(json.loads(frame_file(root / "pools", i, ".json").read_text()))
+        counts[i] = np.load(frame_file(root / "pools", i, ".counts.npy"))
     save_atomic(root / "counts.npy", counts)
     (root / "pools" / "index.json").write_text(json.dumps(index))
     for i in range(n):
-        (root / "pools" / f"{i:05d}.json").unlink()
-        (root / "pools" / f"{i:05d}.counts.npy").unlink()
+        frame_file(root / "pools", i, ".json").unlink()
+        frame_file(root / "pools", i, ".counts.npy").unlink()
     n_direct = sum(1 for k in index if abs(int(k[:5]) - int(k[6:])) <= cfg.flow_max_gap)
     log(f"[prep] flow: {len(index)} frame pairs ({n_direct} direct, {len(index) - n_direct} "
         f"chained only; {2 * direct.computed} {cfg.flow_method} flows computed, {filled} "

@@ -98,11 +98,6 @@ def cycle_mask(fwd: np.ndarray, bwd: np.ndarray, threshold_px: float) -> np.ndar
     return (cycle_error(fwd, bwd) < threshold_px) & inside(fwd)
 
 
-def scaled_threshold(threshold_px: float, reference_height: int, height: int) -> float:
-    """A pixel threshold given at ``reference_height``, scaled to a frame of ``height``."""
-    return threshold_px * height / reference_height
-
-
 def chain_step(pos: np.ndarray, ok: np.ndarray, flow: np.ndarray, mask: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
     """Advance chained positions (H, W, 2) by one consecutive flow (H, W, 2).

@@ -34,12 +34,13 @@ from typing import Callable
 
 import numpy as np
 
-from data_prep.correspondences import (Pool, compute_correspondences, load_consecutive,
-                                       pair_name, save_atomic)
+from data_prep.correspondences import (Pool, compute_correspondences, frame_file,
+                                       load_consecutive, pair_name, save_atomic)
 from data_prep.depth import motion_depth
 from data_prep.depth_validity import depth_validity, erode
 from data_prep.descriptors import dense_sift
-from data_prep.flow import scaled_threshold, to_gray
+from data_prep.flow import to_gray
+from ompp.units import scaled_threshold
 from data_prep.match_filters import feature_map_matches, filter_stages, sample_mask
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.video import existing_input, list_frames, read_video, resize_frames, working_size
@@ -152,7 +153,7 @@ class Scene:
 
     def features(self, t: int) -> np.ndarray | None:
         """(h, w, C) float16 feature map of frame t, or None when the scene has none."""
-        p = self.root / "features" / f"{t:05d}.npy"
+        p = frame_file(self.root / "features", t, ".npy")
         return np.load(p) if p.exists() else None
 
     def depth_valid(self) -> np.ndarray | None:
@@ -298,7 +299,7 @@ def _compute_features(root: Path, cfg: PrepConfig, log: Log, device) -> None:
         extract = lambda f: dense_sift(to_gray(np.asarray(f)), cfg.dense_stride)  # noqa: E731
     for t, f in enumerate(frames):
         feat = extract(np.asarray(f))
-        save_atomic(out / f"{t:05d}.npy", feat.astype(np.float16))
+        save_atomic(frame_file(out, t, ".npy"), feat.astype(np.float16))
     log(f"[prep] features: {cfg.matches} maps {feat.shape[1]}x{feat.shape[0]}x{feat.shape[2]} "
         f"for {len(frames)} frames")
 

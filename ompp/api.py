@@ -152,7 +152,8 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     from ompp.config import TrackerConfig
     from ompp.config import preset as named
     from ompp.device import resolve_device
-    from ompp.pipeline import DenseQueries, run_tracker, with_seed
+    from ompp.config import with_seed
+    from ompp.pipeline import DenseQueries, run_tracker
     from ompp.progress import progress_mode
     from ompp.rerun_log import Recorder
     cfg = config if config is not None else named(preset)

@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 from data_prep.flow import dis_flow, to_gray, warp_sample
+from ompp.units import REFERENCE_HEIGHT, scaled_threshold
 
 FB_THRESHOLD_PX = 5.0
-"""Forward-backward error that counts as a failed check, at ``FB_REFERENCE_HEIGHT``."""
-FB_REFERENCE_HEIGHT = 480
+"""Forward-backward error that counts as a failed check, at ``REFERENCE_HEIGHT`` rows."""
 
 
 def chain_flow(frames: np.ndarray, queries: np.ndarray, preset: str = "medium",
@@ -26,7 +26,7 @@ def chain_flow(frames: np.ndarray, queries: np.ndarray, preset: str = "medium",
     occluded (Q, T) bool.
     """
     n, h, w = frames.shape[:3]
-    thr = fb_threshold_px * h / FB_REFERENCE_HEIGHT
+    thr = scaled_threshold(fb_threshold_px, REFERENCE_HEIGHT, h)
     gray = [to_gray(np.asarray(f)) for f in frames]
     q = np.asarray(queries, np.float64)
     tracks = np.zeros((len(q), n, 2), np.float32)

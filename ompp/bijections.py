@@ -181,6 +181,8 @@ class Deformation(nn.Module):
         block = BLOCKS[cfg.block]
         self.blocks = nn.ModuleList(block(d, self.temporal.out_dim, grids, cfg)
                                     for d in coupling_masks(cfg.n_blocks, gen))
+        self.impl = cfg.impl
+        """"fast" or "reference": also how the loss gathers its depth lookups."""
         self.fused = cfg.impl == "fast" and block is CadexCoupling
         """Whether the fast path runs (it exists for the CaDeX++ block only)."""
 

@@ -11,7 +11,9 @@ import os
 
 import numpy as np
 
-from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields, with_iterations
+from ompp.config import (ABLATIONS, PRESETS, InferenceConfig, PrepConfig, choices, preset,
+                         with_ablation, with_fields, with_iterations)
+from ompp.datasets import QUERY_MODES
 from ompp.errors import FitError, FitInterrupted, OmppInputError
 from ompp.overlay import OVERLAY_MAX_TRACKS
 
@@ -35,7 +37,7 @@ def build_config(args):
     cfg = preset(args.preset)
     if getattr(args, "ablation", "full") != "full":
         cfg = with_ablation(cfg, args.ablation)
-    from ompp.pipeline import with_priors, with_seed
+    from ompp.config import with_priors, with_seed
     cfg = with_priors(cfg, flow=args.flow, flow_weights=args.flow_weights, depth=args.depth,
                       depth_weights=args.depth_weights, matches=args.matches,
                       dino_weights=args.dino_weights)
@@ -99,7 +101,8 @@ def cmd_demo(args) -> int:
     from data_prep.synthetic import SyntheticSpec, make_video
     from data_prep.video import DEFAULT_FPS
     from ompp.api import Tracks
-    from ompp.evaluate import load_annotated, score
+    from ompp.datasets import load_annotated
+    from ompp.evaluate import score
     from ompp.metrics import strided_queries
     from ompp.overlay import write_overlay
     from ompp.pipeline import run_tracker
@@ -301,7 +304,8 @@ def rerun_executable() -> str:
 
 
 def cmd_eval(args) -> int:
-    from ompp.evaluate import evaluate_video, format_table, list_videos
+    from ompp.datasets import list_videos
+    from ompp.evaluate import evaluate_video, format_table
     from ompp.jobs import PrefixLog, Task, run_tasks
     cfg = build_config(args)
     videos = list_videos(args.dataset, args.truth)
@@ -431,17 +435,15 @@ def parser() -> argparse.ArgumentParser:
                         "(learning-rate steps, long-term weights, curriculum)")
         g = sp.add_argument_group("learned priors (local weights only; default: the preset's "
                                   "weight-free inputs)")
-        g.add_argument("--flow", default=None, choices=["dis", "raft"],
+        g.add_argument("--flow", default=None, choices=choices(PrepConfig, "flow_method"),
                        help="optical flow: OpenCV DIS or RAFT")
         g.add_argument("--flow-weights", default=None, metavar="FILE",
                        help="torchvision RAFT state dict (raft_large or raft_small)")
-        g.add_argument("--depth", default=None,
-                       choices=["constant", "motion", "zoedepth", "depth-anything"],
+        g.add_argument("--depth", default=None, choices=choices(PrepConfig, "depth_prior"),
                        help="depth prior")
         g.add_argument("--depth-weights", default=None, metavar="DIR",
                        help="transformers folder of a ZoeDepth / Depth Anything model")
-        g.add_argument("--matches", default=None,
-                       choices=["sift", "orb", "dense-sift", "dinov2", "none"],
+        g.add_argument("--matches", default=None, choices=choices(PrepConfig, "matches"),
                        help="long-term matches")
         g.add_argument("--dino-weights", default=None, metavar="DIR",
                        help="transformers folder of a Dinov2Model")
@@ -494,7 +496,7 @@ def parser() -> argparse.ArgumentParser:
     common(t)
     e = add("eval", "score on a TAP-Vid-style or BADJA-style dataset folder")
     e.add_argument("dataset", help="folder of annotated clips")
-    e.add_argument("--mode", default="strided", choices=["strided", "first"],
+    e.add_argument("--mode", default="strided", choices=list(QUERY_MODES),
                    help="TAP-Vid query mode")
     e.add_argument("--work", default="ompp-eval-work", help="cache/checkpoint folder "
                    "(resumable)")
@@ -508,7 +510,7 @@ def parser() -> argparse.ArgumentParser:
                    help="score each video's first frames against the annotations of the "
                    "clip of the same name in DIR (e.g. davis_full against tapvid_davis_32f)")
     e.add_argument("--also-occlusion", nargs="*", default=[], metavar="TEST",
-                   choices=["depth", "cycle", "depth+cycle", "depth&cycle", "none"],
+                   choices=choices(InferenceConfig, "occlusion"),
                    help="also score these occlusion tests on the same fits")
     many(e)
     common(e)

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from ompp.errors import OmppInputError
+from ompp.units import REFERENCE_HEIGHT
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,7 @@ class PrepConfig:
     """Single-cycle error above which a pixel counts as occluded (at ``reference_height``)."""
     reliable_double_px: float = 3.0
     """Double-cycle error below which its flow is still reliable (at ``reference_height``)."""
-    reference_height: int = 480
+    reference_height: int = REFERENCE_HEIGHT
     """Frame height at which the pixel thresholds and spacings hold; they scale with height."""
     pool_points: int | None = 16_384
     """Correspondences kept per frame pair (a uniform sample of its trusted pixels; None:
@@ -426,7 +427,7 @@ class InferenceConfig:
     cycle_threshold_px: float = 8.0
     """Cycle test: occluded when the round trip misses the query by more than this, at
     ``reference_height``."""
-    reference_height: int = 480
+    reference_height: int = REFERENCE_HEIGHT
     """Frame height at which ``cycle_threshold_px`` holds."""
     cycle_median_frames: int = 1
     """Tracking: the round trip's miss is the running median over this many frames (odd; 1:
@@ -574,6 +575,17 @@ def preset(name: str) -> TrackerConfig:
     return PRESETS[name]()
 
 
+def choices(section: type, name: str) -> list[str]:
+    """The values a ``Literal`` field of a config dataclass admits (``choices(PrepConfig,
+    "flow_method")`` -> ["dis", "raft"]): the CLI's choices, written once, in the config."""
+    import typing
+    hint = typing.get_type_hints(section)[name]
+    values = typing.get_args(hint)
+    if typing.get_origin(hint) is not Literal or not values:
+        raise TypeError(f"{section.__name__}.{name} is not a Literal field")
+    return list(values)
+
+
 def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
     """The paper's ablations as configuration changes.
 
@@ -593,6 +605,37 @@ def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
     if ablation == "no-cadex":
         return r(cfg, deform=r(cfg.deform, block="affine"))
     return cfg
+
+
+def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str | None = None,
+                depth: str | None = None, depth_weights: str | None = None,
+                matches: str | None = None, dino_weights: str | None = None) -> TrackerConfig:
+    """The config with the named inputs (None: keep the preset's); a weights path implies its
+    model (``flow_weights`` alone means RAFT). Paths are checked here, before any work."""
+    from data_prep.weights import pretrained_folder, weights_file
+    p = cfg.prep
+    flow = flow or ("raft" if flow_weights else p.flow_method)
+    depth = depth or ("zoedepth" if depth_weights else p.depth_prior)
+    matches = matches or ("dinov2" if dino_weights else p.matches)
+    p = dataclasses.replace(p, flow_method=flow, flow_weights=flow_weights or p.flow_weights,
+                            depth_prior=depth, depth_weights=depth_weights or p.depth_weights,
+                            matches=matches, dino_weights=dino_weights or p.dino_weights)
+    if p.flow_method == "raft":
+        p = dataclasses.replace(p, flow_weights=str(weights_file(p.flow_weights, "RAFT flow",
+                                                                 "--flow-weights").resolve()))
+    if p.depth_prior in ("zoedepth", "depth-anything"):
+        p = dataclasses.replace(p, depth_weights=str(pretrained_folder(
+            p.depth_weights, f"{p.depth_prior} depth", "--depth-weights").resolve()))
+    if p.matches == "dinov2":
+        p = dataclasses.replace(p, dino_weights=str(pretrained_folder(
+            p.dino_weights, "DINOv2 matches", "--dino-weights").resolve()))
+    return dataclasses.replace(cfg, prep=p)
+
+
+def with_seed(cfg: TrackerConfig, seed: int | None) -> TrackerConfig:
+    if seed is None:
+        return cfg
+    return dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, seed=seed))
 
 
 def occlusion_fallback(cfg: TrackerConfig) -> tuple[TrackerConfig, str | None]:

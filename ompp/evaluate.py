@@ -11,9 +11,7 @@ same clips (``truth``, e.g. ``davis_full`` against ``tapvid_davis_32f``).
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -23,77 +21,11 @@ from data_prep.video import read_video
 from ompp.badja import is_joint_video, joint_queries, joint_scores, load_joint_video
 from ompp.baseline import chain_flow
 from ompp.config import TrackerConfig
+from ompp.datasets import Annotated, load_annotated, sample_queries
 from ompp.errors import OmppInputError
-from ompp.metrics import (first_queries, reappearance_mask, strided_queries, tapvid_metrics,
-                          temporal_coherence)
+from ompp.metrics import reappearance_mask, tapvid_metrics, temporal_coherence
 from ompp.pipeline import run_tracker, track_input
 from ompp.training import fit_fingerprint
-
-DATA_ENV = "OMPP_DATA"
-
-
-def data_root() -> Path:
-    """The shared data folder: $OMPP_DATA, else ../shared/data beside the repository."""
-    env = os.environ.get(DATA_ENV)
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "shared" / "data"
-
-
-@dataclass(frozen=True)
-class Annotated:
-    name: str
-    frames_dir: Path
-    points: np.ndarray
-    occluded: np.ndarray
-    width: int
-    height: int
-
-
-def load_annotated(folder: str | Path, truth: str | Path | None = None) -> Annotated:
-    """The video in ``folder`` with its ``annotations.npz``, or (``truth``) with the
-    annotations of the clip of the same name in the folder ``truth``: a longer video scored
-    on the annotated first frames (``../shared/data/davis_full`` against
-    ``tapvid_davis_32f``)."""
-    folder = Path(folder)
-    ann = (Path(truth) / folder.name if truth is not None else folder) / "annotations.npz"
-    if not ann.exists() or not (folder / "frames").is_dir():
-        raise OmppInputError(f"{str(folder)!r} is not an annotated video: expected frames/ and "
-                             f"{str(ann)!r}")
-    with np.load(ann) as z:
-        return Annotated(folder.name, folder / "frames", z["points"].astype(np.float64),
-                         z["occluded"].astype(bool), int(z["width"]), int(z["height"]))
-
-
-def list_videos(dataset: str | Path, truth: str | Path | None = None) -> list[Path]:
-    """The video folders of ``dataset``: those with ``annotations.npz`` or ``badja.npz``,
-    or (``truth``) those with frames whose name has annotations in ``truth``."""
-    d = Path(dataset)
-    if not d.is_dir():
-        raise OmppInputError(f"dataset folder {str(d)!r} does not exist")
-    if truth is not None and not Path(truth).is_dir():
-        raise OmppInputError(f"truth folder {str(truth)!r} does not exist")
-
-    def scored(p: Path) -> bool:
-        if truth is not None:
-            return (p / "frames").is_dir() and (Path(truth) / p.name / "annotations.npz").exists()
-        return (p / "annotations.npz").exists() or is_joint_video(p)
-
-    vids = sorted(p for p in d.iterdir() if scored(p))
-    if not vids:
-        raise OmppInputError(f"dataset folder {str(d)!r} holds no video folder with "
-                             + ("annotations in the truth folder" if truth is not None else
-                                "annotations.npz or badja.npz"))
-    return vids
-
-
-def sample_queries(video: Annotated, mode: str):
-    if mode == "strided":
-        return strided_queries(video.points, video.occluded)
-    if mode == "first":
-        return first_queries(video.points, video.occluded)
-    raise OmppInputError(f"unknown query mode {mode!r}: expected 'first' or 'strided'")
-
 
 def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> dict:
     """TAP-Vid metrics and TC of one video, plus ``AJ_reid``: AJ on the frames beyond a

@@ -21,11 +21,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from data_prep.flow import scaled_threshold
 from ompp.config import InferenceConfig
 from ompp.errors import OmppInputError
 from ompp.model import TrackerModel
 from ompp.progress import Progress
+from ompp.units import scaled_threshold
 from ompp.queries import dense_queries, grid_queries, occlusion_grid, occlusion_grid_shape
 
 

@@ -14,14 +14,17 @@ from ompp.depth_maps import DepthMaps
 class TrackerModel(nn.Module):
     """Depth maps + deformation for one video of ``n_frames`` frames of ``width`` x ``height``."""
 
-    def __init__(self, prior: Tensor, cfg: TrackerConfig, bound: SceneBound | None = None):
+    def __init__(self, prior: Tensor, cfg: TrackerConfig, seed: int,
+                 bound: SceneBound | None = None):
+        """``prior`` (T, H, W) depth; ``seed`` draws the deformation's initial parameters and
+        the coupling blocks' coordinate order."""
         super().__init__()
         n_frames, height, width = prior.shape
         self.cam = Pinhole(width, height, cfg.camera.fov_deg)
         self.depth = DepthMaps(prior, cfg.depth.map_scale, cfg.depth.optimise,
                                cfg.depth.values, cfg.depth.sampling)
         self.bound = bound or initial_bound(prior, self.cam, cfg.camera.scene_bound_fraction)
-        self.deform = Deformation(n_frames, cfg.grids, cfg.deform, seed=cfg.train.seed)
+        self.deform = Deformation(n_frames, cfg.grids, cfg.deform, seed=seed)
         self.n_frames = n_frames
 
     def lift(self, t: Tensor, xy: Tensor, depth: Tensor | None = None) -> Tensor:

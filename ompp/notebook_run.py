@@ -53,3 +53,16 @@ def run_notebook(path: str | Path, out_dir: str | Path, smoke: bool,
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def notebook_setup(threads: int = 1) -> tuple[bool, Path]:
+    """The first lines of every notebook: ``(SMOKE, OUT)``. ``SMOKE`` is True under
+    ``OMPP_NOTEBOOK_SMOKE=1`` (CI's small setting); ``OUT`` is ``OMPP_NOTEBOOK_OUT`` (default
+    ``runs``), made if missing, where recordings and work folders go. Sets torch to
+    ``threads`` threads: one per core (two threads on a busy core ran ten times slower)."""
+    import torch
+    smoke = os.environ.get("OMPP_NOTEBOOK_SMOKE") == "1"
+    out = Path(os.environ.get("OMPP_NOTEBOOK_OUT", "runs"))
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(threads)
+    return smoke, out

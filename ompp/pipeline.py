@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,7 +12,6 @@ import torch
 
 from data_prep.scene import Scene, prepare_scene
 from data_prep.video import probe_video
-from data_prep.weights import pretrained_folder, weights_file
 from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.errors import OmppInputError
 from ompp.inference import track, validate_queries
@@ -173,33 +171,3 @@ def _stream_tracks(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfi
             bar.update(len(tracks))
     if len(shown):
         recorder.tracks(np.concatenate(drawn_t), np.concatenate(drawn_o), scene.size, final=True)
-
-
-def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str | None = None,
-                depth: str | None = None, depth_weights: str | None = None,
-                matches: str | None = None, dino_weights: str | None = None) -> TrackerConfig:
-    """The config with the named inputs (None: keep the preset's); a weights path implies its
-    model (``flow_weights`` alone means RAFT). Paths are checked here, before any work."""
-    p = cfg.prep
-    flow = flow or ("raft" if flow_weights else p.flow_method)
-    depth = depth or ("zoedepth" if depth_weights else p.depth_prior)
-    matches = matches or ("dinov2" if dino_weights else p.matches)
-    p = dataclasses.replace(p, flow_method=flow, flow_weights=flow_weights or p.flow_weights,
-                            depth_prior=depth, depth_weights=depth_weights or p.depth_weights,
-                            matches=matches, dino_weights=dino_weights or p.dino_weights)
-    if p.flow_method == "raft":
-        p = dataclasses.replace(p, flow_weights=str(weights_file(p.flow_weights, "RAFT flow",
-                                                                 "--flow-weights").resolve()))
-    if p.depth_prior in ("zoedepth", "depth-anything"):
-        p = dataclasses.replace(p, depth_weights=str(pretrained_folder(
-            p.depth_weights, f"{p.depth_prior} depth", "--depth-weights").resolve()))
-    if p.matches == "dinov2":
-        p = dataclasses.replace(p, dino_weights=str(pretrained_folder(
-            p.dino_weights, "DINOv2 matches", "--dino-weights").resolve()))
-    return dataclasses.replace(cfg, prep=p)
-
-
-def with_seed(cfg: TrackerConfig, seed: int | None) -> TrackerConfig:
-    if seed is None:
-        return cfg
-    return dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, seed=seed))

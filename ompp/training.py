@@ -17,7 +17,7 @@ import torch
 
 from data_prep.scene import Scene
 from ompp.checkpoint import load_checkpoint, save_checkpoint
-from ompp.config import RUN_CONTROL_FIELDS, TrackerConfig, TrainConfig
+from ompp.config import RUN_CONTROL_FIELDS, LossConfig, TrackerConfig, TrainConfig
 from ompp.errors import FitError, FitInterrupted
 from ompp.inference import snapshot
 from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, hard_weights,
@@ -39,7 +39,7 @@ class FitResult:
     resumed_from: int = 0
 
 
-def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
+def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int
                ) -> dict[str, torch.Tensor]:
     """Every loss term of one batch plus ``total``; pure in the model's parameters.
 
@@ -47,9 +47,8 @@ def loss_terms(model: TrackerModel, batch: Batch, cfg: TrackerConfig, step: int
     (``LossConfig.separate_means``); predictions behind or at the camera plane or off the
     frame leave the pixel and depth terms for the bounded ``outlier`` term
     (``LossConfig.mask_invalid``)."""
-    lc = cfg.loss
     use_depth = bool(lc.w_depth or lc.w_depth_prior or lc.w_depth_grad)
-    if cfg.deform.impl == "fast":
+    if model.deform.impl == "fast":
         points, depth = _predict_batched(model, batch, use_depth)
     else:
         points = model.bound.denormalise(
@@ -203,7 +202,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     torch.manual_seed(tc.seed)
     device = torch.device(device)
     prior = torch.from_numpy(scene.depth())
-    model = TrackerModel(prior, cfg).to(device)
+    model = TrackerModel(prior, cfg, seed=tc.seed).to(device)
     opt, sched = build_optimiser(model, cfg)
     sampler = CorrespondenceSampler(scene, tc, seed=tc.seed, supervision=supervision)
     ckpt_path = Path(work_dir) / "checkpoint.pt" if work_dir else None
@@ -249,7 +248,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     with _stop_requests() as stop, Progress(tc.iterations, "fit", log, "step", start) as bar:
         for step in range(start, tc.iterations):
             batch = sampler.sample(step).to(device)
-            terms = loss_terms(model, batch, cfg, step)
+            terms = loss_terms(model, batch, cfg.loss, step)
             loss = terms["total"]
             opt.zero_grad(set_to_none=True)
             finite = bool(torch.isfinite(loss))

@@ -4,7 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from data_prep.flow import cycle_error, cycle_mask, dis_flow, scaled_threshold, to_gray
+from data_prep.flow import cycle_error, cycle_mask, dis_flow, to_gray
+from ompp.units import scaled_threshold
 from data_prep.matches import Matches, long_range_pairs, mutual_ratio_matches, thin_by_spacing
 from data_prep.scene import prepare_scene, source_fingerprint
 from data_prep.synthetic import SyntheticSpec, make_video

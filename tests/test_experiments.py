@@ -7,7 +7,7 @@ import pytest
 from ompp.config import with_ablation
 from ompp.errors import OmppInputError
 from ompp.evaluate import evaluate_variants, evaluate_video, spread
-from ompp.pipeline import with_seed
+from ompp.config import with_seed
 
 
 @pytest.fixture(scope="module")

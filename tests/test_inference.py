@@ -13,7 +13,7 @@ from ompp.model import TrackerModel
 @pytest.fixture
 def identity_model():
     cfg = tiny()
-    return TrackerModel(torch.full((4, 30, 40), 2.0), cfg)
+    return TrackerModel(torch.full((4, 30, 40), 2.0), cfg, seed=0)
 
 
 def test_fresh_model_keeps_points_and_sees_them(identity_model):
@@ -44,7 +44,7 @@ def test_tracks_equal_carrying_each_query_to_each_frame(occlusion):
     carry from the query frame to every frame."""
     from ompp.inference import map_and_test
     from tests.test_bijections import perturbed
-    model = TrackerModel(torch.full((5, 30, 40), 2.0) + torch.rand(5, 30, 40), tiny())
+    model = TrackerModel(torch.full((5, 30, 40), 2.0) + torch.rand(5, 30, 40), tiny(), seed=0)
     perturbed(model.deform, 0.2)
     q = np.array([[0, 5.0, 5.0], [3, 30.0, 20.0], [4, 12.5, 7.25]])
     cfg = InferenceConfig(occlusion=occlusion)
@@ -81,7 +81,7 @@ def test_depth_test_threshold_is_in_camera_depth_units(monkeypatch):
     """eps_d compares camera depths (the maps' units), whatever the scene bound's z scale."""
     import math
     from ompp.camera import SceneBound
-    model = TrackerModel(torch.full((2, 30, 40), 10.0), tiny(),
+    model = TrackerModel(torch.full((2, 30, 40), 10.0), tiny(), seed=0,
                          bound=SceneBound((0.0, 0.0, 10.0), (1.0, 1.0, 5.0)))
     monkeypatch.setattr(model.deform, "to_canonical", lambda u, t: u)
     monkeypatch.setattr(model.deform, "from_canonical", lambda u, t: u)
@@ -127,7 +127,7 @@ def test_relative_depth_test_ignores_the_depth_scale(monkeypatch):
     absolute = InferenceConfig(occlusion="depth", eps_d=0.02)
     seen = {}
     for scale in (0.1, 2.0):
-        model = TrackerModel(torch.full((4, 30, 40), scale), tiny())
+        model = TrackerModel(torch.full((4, 30, 40), scale), tiny(), seed=0)
         real = model.lower
 
         def farther(p, real=real):

@@ -119,7 +119,8 @@ def test_reappearance_mask_by_hand():
 
 
 def test_reidentification_aj_scores_only_points_back_from_an_occlusion():
-    from ompp.evaluate import Annotated, format_table, score
+    from ompp.datasets import Annotated
+    from ompp.evaluate import format_table, score
     gt = np.zeros((2, 6, 2))
     gt[..., 0] = np.arange(6) * 10.0
     occ = np.array([[0, 0, 1, 1, 0, 0], [0, 0, 0, 0, 0, 0]], bool)

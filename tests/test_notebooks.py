@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from ompp.evaluate import data_root
+from ompp.datasets import data_root
 from ompp.notebook_run import notebooks_dir, run_notebook
 
 pytest.importorskip("nbclient", reason="the notebooks extra: pip install -e '.[notebooks]'")

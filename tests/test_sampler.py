@@ -91,10 +91,10 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
         if abs(j - i) == 1:
             x, y = (int(v) for v in b.xy_src[k])
             assert scene.reliable(i, j)[y, x] and not scene.mask(i, j)[y, x]
-    model = TrackerModel(torch.from_numpy(scene.depth()), small_cfg)
+    model = TrackerModel(torch.from_numpy(scene.depth()), small_cfg, seed=small_cfg.train.seed)
     only_hidden = dataclasses.replace(b, depth_ok=torch.zeros_like(b.depth_ok))
-    assert loss_terms(model, only_hidden, small_cfg, 0)["depth"].item() == 0.0
-    assert loss_terms(model, b, small_cfg, 0)["depth"].item() > 0.0
+    assert loss_terms(model, only_hidden, small_cfg.loss, 0)["depth"].item() == 0.0
+    assert loss_terms(model, b, small_cfg.loss, 0)["depth"].item() > 0.0
 
 
 def test_weighted_sample_without_replacement_follows_the_weights():

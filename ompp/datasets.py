@@ -1,0 +1,95 @@
+"""The annotated data sets: where they are (``data_root``), one annotated video
+(``load_annotated``), the videos of a folder (``list_videos``) and TAP-Vid's query
+protocols (``sample_queries``).
+
+A dataset folder holds one folder per video with ``frames/`` and ``annotations.npz``
+(``points`` (N, T, 2) x, y in frame pixels; ``occluded`` (N, T); ``height``, ``width``), or
+``badja.npz`` (joint tracks of long videos, ``ompp.badja``).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ompp.badja import is_joint_video
+from ompp.errors import OmppInputError
+from ompp.metrics import first_queries, strided_queries
+
+DATA_ENV = "OMPP_DATA"
+
+
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+"""Where the data sets are looked for when ``$OMPP_DATA`` is not set: ``shared/data`` beside
+the repository's folder (``../shared/data`` from its root), the layout of the development
+machine and CI. Nothing is read from there unless a caller asks for ``data_root()``."""
+
+
+def data_root() -> Path:
+    """The folder holding the data sets (``tapvid_davis_32f``, ``badja_dev``, ...):
+    ``$OMPP_DATA`` when set, else ``DEFAULT_DATA``."""
+    env = os.environ.get(DATA_ENV)
+    return Path(env) if env else DEFAULT_DATA
+
+
+@dataclass(frozen=True)
+class Annotated:
+    name: str
+    frames_dir: Path
+    points: np.ndarray
+    occluded: np.ndarray
+    width: int
+    height: int
+
+
+def load_annotated(folder: str | Path, truth: str | Path | None = None) -> Annotated:
+    """The video in ``folder`` with its ``annotations.npz``, or (``truth``) with the
+    annotations of the clip of the same name in the folder ``truth``: a longer video scored
+    on the annotated first frames (``../shared/data/davis_full`` against
+    ``tapvid_davis_32f``)."""
+    folder = Path(folder)
+    ann = (Path(truth) / folder.name if truth is not None else folder) / "annotations.npz"
+    if not ann.exists() or not (folder / "frames").is_dir():
+        raise OmppInputError(f"{str(folder)!r} is not an annotated video: expected frames/ and "
+                             f"{str(ann)!r}")
+    with np.load(ann) as z:
+        return Annotated(folder.name, folder / "frames", z["points"].astype(np.float64),
+                         z["occluded"].astype(bool), int(z["width"]), int(z["height"]))
+
+
+def list_videos(dataset: str | Path, truth: str | Path | None = None) -> list[Path]:
+    """The video folders of ``dataset``: those with ``annotations.npz`` or ``badja.npz``,
+    or (``truth``) those with frames whose name has annotations in ``truth``."""
+    d = Path(dataset)
+    if not d.is_dir():
+        raise OmppInputError(f"dataset folder {str(d)!r} does not exist")
+    if truth is not None and not Path(truth).is_dir():
+        raise OmppInputError(f"truth folder {str(truth)!r} does not exist")
+
+    def scored(p: Path) -> bool:
+        if truth is not None:
+            return (p / "frames").is_dir() and (Path(truth) / p.name / "annotations.npz").exists()
+        return (p / "annotations.npz").exists() or is_joint_video(p)
+
+    vids = sorted(p for p in d.iterdir() if scored(p))
+    if not vids:
+        raise OmppInputError(f"dataset folder {str(d)!r} holds no video folder with "
+                             + ("annotations in the truth folder" if truth is not None else
+                                "annotations.npz or badja.npz"))
+    return vids
+
+
+QUERY_MODES = ("strided", "first")
+"""TAP-Vid's query protocols: every visible point every 5 frames, or each where it first
+appears."""
+
+
+def sample_queries(video: Annotated, mode: str):
+    if mode == "strided":
+        return strided_queries(video.points, video.occluded)
+    if mode == "first":
+        return first_queries(video.points, video.occluded)
+    raise OmppInputError(f"unknown query mode {mode!r}: expected 'first' or 'strided'")
