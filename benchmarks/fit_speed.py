@@ -240,7 +240,7 @@ import sys, time
 import torch
 torch.set_num_threads(1)
 from ompp.config import preset
-from data_prep.scene import prepare_scene
+from data_prep.prepare import prepare_scene
 t = time.perf_counter()
 prepare_scene(sys.argv[1], sys.argv[2], preset("cpu").prep, log=lambda m: None)
 print("RESULT", time.perf_counter() - t, peak_mb())

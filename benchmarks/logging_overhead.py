@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from data_prep.scene import prepare_scene
+from data_prep.prepare import prepare_scene
 from data_prep.synthetic import SyntheticSpec, make_video
 from ompp.config import preset
 from ompp.rerun_log import Recorder

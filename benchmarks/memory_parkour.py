@@ -21,7 +21,8 @@ STAGE = r"""
 import sys, torch
 torch.set_num_threads(1)
 from ompp.config import preset
-from data_prep.scene import prepare_scene, Scene
+from data_prep.prepare import prepare_scene
+from data_prep.scene import Scene
 cfg = preset(sys.argv[2])
 if sys.argv[1] == "prep":
     prepare_scene(sys.argv[3], sys.argv[4] + "/scene", cfg.prep)

@@ -10,7 +10,9 @@ from typing import Callable
 import numpy as np
 import torch
 
-from data_prep.scene import Scene, prepare_scene
+from data_prep.prepare import prepare_scene
+
+from data_prep.scene import Scene
 from data_prep.video import probe_video
 from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.errors import OmppInputError

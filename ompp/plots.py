@@ -65,7 +65,7 @@ def loss_curves(history: list[StepRecord], terms: tuple[str, ...] | None = None)
 def match_filter_figure(frame_i: np.ndarray, frame_j: np.ndarray, stages, max_lines: int = 400):
     """Frames i and j side by side with a line per long-term match between its two ends:
     green the matches every filter kept, and in a colour per filter those it removed.
-    ``stages`` is ``data_prep.scene.match_stages``' list of (name, (N, 4) x_i, y_i, x_j, y_j,
+    ``stages`` is ``data_prep.prepare.match_stages``' list of (name, (N, 4) x_i, y_i, x_j, y_j,
     cosines), each stage's survivors; at most ``max_lines`` lines per colour."""
     import matplotlib.pyplot as plt
 

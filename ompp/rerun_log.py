@@ -419,7 +419,7 @@ class Recorder:
         import cv2
 
         from data_prep.match_filters import removed_matches
-        from data_prep.scene import match_stages
+        from data_prep.prepare import match_stages
         from ompp.overlay import removed_colour
         m = scene.matches()
         if len(m.pairs) == 0 and pairs is None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from data_prep.scene import prepare_scene
+from data_prep.prepare import prepare_scene
 from data_prep.synthetic import SyntheticSpec, make_video
 from ompp.config import tiny
 

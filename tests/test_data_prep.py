@@ -7,7 +7,7 @@ import pytest
 from data_prep.flow import cycle_error, cycle_mask, dis_flow, to_gray
 from ompp.units import scaled_threshold
 from data_prep.matches import Matches, long_range_pairs, mutual_ratio_matches, thin_by_spacing
-from data_prep.scene import prepare_scene, source_fingerprint
+from data_prep.prepare import prepare_scene, source_fingerprint
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import read_video, working_size
 from ompp.errors import OmppInputError
@@ -223,7 +223,7 @@ def test_chains_restart_from_the_direct_flow(small_video, small_cfg, tmp_path):
     """With restarts a chain survives a failed link wherever the direct flow of that gap is
     valid, so the pairs beyond ``flow_max_gap`` (chain only) get more correspondences."""
     import json
-    from data_prep.scene import prepare_scene
+    from data_prep.prepare import prepare_scene
     valid = {}
     for restart in (True, False):
         prep = dataclasses.replace(small_cfg.prep, flow_max_gap=2, chain_max_gap=6,

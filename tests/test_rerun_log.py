@@ -170,7 +170,7 @@ def test_notebook_recorder_sends_everything_to_the_file_and_the_viewer(tmp_path,
 
 
 def test_feature_map_matches_are_logged_after_each_filter(small_video, small_cfg, tmp_path):
-    from data_prep.scene import prepare_scene
+    from data_prep.prepare import prepare_scene
     prep = dataclasses.replace(small_cfg.prep, matches="dense-sift", dense_stride=6)
     scene = prepare_scene(small_video.frames, tmp_path / "scene", prep, log=lambda m: None)
     rec = Recorder.to_file(tmp_path / "m.rrd")
@@ -195,7 +195,7 @@ def test_removed_matches_are_the_rows_a_filter_dropped():
 
 def test_named_pairs_log_their_filter_stages_even_when_unmatched(small_video, small_cfg,
                                                                  tmp_path):
-    from data_prep.scene import match_stages, prepare_scene
+    from data_prep.prepare import match_stages, prepare_scene
     prep = dataclasses.replace(small_cfg.prep, matches="dense-sift", dense_stride=6)
     scene = prepare_scene(small_video.frames, tmp_path / "scene", prep, log=lambda m: None)
     matched = {(int(a), int(b)) for a, b in scene.matches().pairs}

@@ -102,7 +102,7 @@ def test_ambiguous_frame_names_are_refused(tmp_path, names, expected):
 
 
 def test_outputs_inside_the_input_folder_keep_its_fingerprint(tiny_video):
-    from data_prep.scene import source_fingerprint
+    from data_prep.prepare import source_fingerprint
     before = source_fingerprint(tiny_video)
     (tiny_video / "tracks.npz").write_bytes(b"x")
     (tiny_video / "tracks_work").mkdir()
@@ -309,7 +309,7 @@ def test_non_finite_steps_are_skipped_and_rolled_back(small_scene, small_cfg, mo
 
 
 def test_a_new_prep_field_enters_its_stage_key(small_video, small_cfg, tmp_path, monkeypatch):
-    from data_prep import scene as sc
+    from data_prep import prepare as sc
     from ompp.config import PrepConfig
 
     @dataclasses.dataclass(frozen=True)

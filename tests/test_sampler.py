@@ -65,7 +65,7 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
 
     import torch
 
-    from data_prep.scene import prepare_scene
+    from data_prep.prepare import prepare_scene
     from ompp.model import TrackerModel
     from ompp.training import loss_terms
     prep = dataclasses.replace(small_cfg.prep, reliable_max_gap=2, matches="dense-sift")
