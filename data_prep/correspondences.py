@@ -42,6 +42,7 @@ import numpy as np
 
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
                             feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
+from ompp.config import PrepConfig
 from ompp.progress import Progress
 from ompp.units import scaled_threshold
 
@@ -223,62 +224,17 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
 
     # 2. per source frame: chains in both directions, direct flows, pools
     grid = pixel_grid(h, w)
-    chain_thr = cfg.chain_rgb_threshold
-    reach = max(cfg.flow_max_gap, cfg.chain_max_gap)
     filled = 0
     bar = Progress(n, "prep", log, "frames of flow")
     for i in range(n):
         if frame_file(root / "pools", i, ".json").exists():
             bar.update(1)
             continue
-        src = np.asarray(frames[i])
-        feat_i = feature(i) if feature is not None else None
         counts = np.zeros((h, w), np.uint8)
         index = {}
         for d in (-1, 1):   # backward first: it takes the flows held since earlier frames
-            pos, ok = grid.copy(), np.ones((h, w), bool)
-            for k in range(1, reach + 1):
-                j = i + d * k
-                if not 0 <= j < n:
-                    break
-                walking = k <= cfg.chain_max_gap and cfg.chain_max_gap > 1
-                chaining = walking and k > 1   # the chain of one link is the direct flow
-                if walking:
-                    link = consecutive(j - d, j)
-                    pos, ok = chain_step(pos, ok, link.flow, link.mask)
-                    ok &= colour_consistent(src, np.asarray(frames[j]), pos, chain_thr,
-                                            cfg.chain_rgb_metric)
-                    if feat_i is not None:
-                        ok &= feature_cosine(feat_i, feature(j), grid, pos, (w, h)) > \
-                            cfg.chain_min_cos
-                if k == 1:
-                    pair = consecutive(i, j)
-                elif k <= cfg.flow_max_gap:
-                    pair = direct.get(i, j)
-                else:
-                    pair = None
-                if pair is not None:
-                    consistent, flow = pair.mask, pair.flow
-                    if chaining:   # the direct flow wins where it is valid
-                        take = ok & ~pair.mask
-                        filled += int(take.sum())
-                        consistent = pair.mask | take
-                        flow = np.where(take[..., None], pos - grid, pair.flow)
-                    if walking and cfg.chain_restart and k > 1:
-                        # the chain goes on from the direct flow where that is valid
-                        pos = np.where(pair.mask[..., None], grid + pair.flow, pos)
-                        ok = ok | pair.mask
-                    reliable = None if pair.reliable is None else pair.reliable & ~consistent
-                elif chaining:
-                    consistent, flow, reliable = ok, pos - grid, None
-                else:
-                    continue
-                rng = np.random.default_rng([cfg.pool_seed, i, j])
-                pool = draw_pool(consistent, reliable, flow, cfg.pool_points, rng)
-                save_atomic(root / "pools" / f"{pair_name(i, j)}.npy", pool.rows)
-                n_valid = int(consistent.sum() + (0 if reliable is None else reliable.sum()))
-                index[pair_name(i, j)] = [len(pool), pool.n_consistent, n_valid]
-                counts += consistent
+            filled += _pools_in_direction(root, cfg, frames, i, d, consecutive, direct,
+                                          feature, grid, counts, index)
         save_atomic(frame_file(root / "pools", i, ".counts.npy"), counts)
         frame_file(root / "pools", i, ".json").write_text(json.dumps(index))
         direct.drop_before(i + 1)
@@ -301,3 +257,62 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
         f"direct pixels filled by chains), pools of "
         f"{'all' if cfg.pool_points is None else cfg.pool_points} correspondences")
 
+
+def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, consecutive,
+                        direct: "DirectPairs", feature, grid: np.ndarray, counts: np.ndarray,
+                        index: dict) -> int:
+    """The pools of frame i with the frames after it (d = 1) or before it (d = -1): the
+    direct flow up to ``flow_max_gap`` frames away, the chain of consecutive flows (checked
+    for colour and, with feature maps, appearance) up to ``chain_max_gap``, and where both
+    exist the direct flow with the chain filling its gaps. Each pool is saved, listed in
+    ``index`` and added to ``counts`` (partners per pixel). Returns the pixels chains filled."""
+    n, h, w = frames.shape[:3]
+    src = np.asarray(frames[i])
+    feat_i = feature(i) if feature is not None else None
+    chain_thr = cfg.chain_rgb_threshold
+    reach = max(cfg.flow_max_gap, cfg.chain_max_gap)
+    filled = 0
+    pos, ok = grid.copy(), np.ones((h, w), bool)
+    for k in range(1, reach + 1):
+        j = i + d * k
+        if not 0 <= j < n:
+            break
+        walking = k <= cfg.chain_max_gap and cfg.chain_max_gap > 1
+        chaining = walking and k > 1   # the chain of one link is the direct flow
+        if walking:
+            link = consecutive(j - d, j)
+            pos, ok = chain_step(pos, ok, link.flow, link.mask)
+            ok &= colour_consistent(src, np.asarray(frames[j]), pos, chain_thr,
+                                    cfg.chain_rgb_metric)
+            if feat_i is not None:
+                ok &= feature_cosine(feat_i, feature(j), grid, pos, (w, h)) > \
+                    cfg.chain_min_cos
+        if k == 1:
+            pair = consecutive(i, j)
+        elif k <= cfg.flow_max_gap:
+            pair = direct.get(i, j)
+        else:
+            pair = None
+        if pair is not None:
+            consistent, flow = pair.mask, pair.flow
+            if chaining:   # the direct flow wins where it is valid
+                take = ok & ~pair.mask
+                filled += int(take.sum())
+                consistent = pair.mask | take
+                flow = np.where(take[..., None], pos - grid, pair.flow)
+            if walking and cfg.chain_restart and k > 1:
+                # the chain goes on from the direct flow where that is valid
+                pos = np.where(pair.mask[..., None], grid + pair.flow, pos)
+                ok = ok | pair.mask
+            reliable = None if pair.reliable is None else pair.reliable & ~consistent
+        elif chaining:
+            consistent, flow, reliable = ok, pos - grid, None
+        else:
+            continue
+        rng = np.random.default_rng([cfg.pool_seed, i, j])
+        pool = draw_pool(consistent, reliable, flow, cfg.pool_points, rng)
+        save_atomic(root / "pools" / f"{pair_name(i, j)}.npy", pool.rows)
+        n_valid = int(consistent.sum() + (0 if reliable is None else reliable.sum()))
+        index[pair_name(i, j)] = [len(pool), pool.n_consistent, n_valid]
+        counts += consistent
+    return filled
