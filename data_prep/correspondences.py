@@ -67,6 +67,11 @@ def pair_name(i: int, j: int) -> str:
     return f"{i:05d}_{j:05d}"
 
 
+def pair_file(folder: Path, i: int, j: int, suffix: str) -> Path:
+    """The file of frame pair (i, j) in ``folder``: ``00003_00004.mask.npy`` for (3, 4)."""
+    return folder / f"{pair_name(i, j)}{suffix}"
+
+
 def frame_file(folder: Path, i: int, suffix: str) -> Path:
     """The file of frame i in ``folder``: ``00012.json`` for i = 12 and suffix ``.json``."""
     return folder / f"{i:05d}{suffix}"
@@ -177,18 +182,18 @@ def _unpack(packed: np.ndarray, width: int) -> np.ndarray:
 
 
 def save_consecutive(root: Path, i: int, j: int, d: DirectFlow) -> None:
-    name = pair_name(i, j)
-    save_atomic(root / "flows" / f"{name}.npy", quantise_flow(d.flow))
-    save_atomic(root / "flows" / f"{name}.mask.npy", np.packbits(d.mask, axis=1))
+    flows = root / "flows"
+    save_atomic(pair_file(flows, i, j, ".npy"), quantise_flow(d.flow))
+    save_atomic(pair_file(flows, i, j, ".mask.npy"), np.packbits(d.mask, axis=1))
     if d.reliable is not None:
-        save_atomic(root / "flows" / f"{name}.reliable.npy", np.packbits(d.reliable, axis=1))
+        save_atomic(pair_file(flows, i, j, ".reliable.npy"), np.packbits(d.reliable, axis=1))
 
 
 def load_consecutive(root: Path, i: int, j: int, width: int) -> DirectFlow:
-    name = pair_name(i, j)
-    rel = root / "flows" / f"{name}.reliable.npy"
-    return DirectFlow(dequantise_flow(np.load(root / "flows" / f"{name}.npy")),
-                      _unpack(np.load(root / "flows" / f"{name}.mask.npy"), width),
+    flows = root / "flows"
+    rel = pair_file(flows, i, j, ".reliable.npy")
+    return DirectFlow(dequantise_flow(np.load(pair_file(flows, i, j, ".npy"))),
+                      _unpack(np.load(pair_file(flows, i, j, ".mask.npy")), width),
                       _unpack(np.load(rel), width) if rel.exists() else None)
 
 
@@ -215,7 +220,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     # 1. consecutive flows, kept dense
     with Progress(n - 1, "prep", log, "flow pairs", tenths=False) as bar:
         for i in range(n - 1):
-            if not (root / "flows" / f"{pair_name(i + 1, i)}.mask.npy").exists():
+            if not pair_file(root / "flows", i + 1, i, ".mask.npy").exists():
                 save_consecutive(root, i, i + 1, direct.get(i, i + 1))
                 save_consecutive(root, i + 1, i, direct.get(i + 1, i))
             bar.update(1)
@@ -311,7 +316,7 @@ def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, con
             continue
         rng = np.random.default_rng([cfg.pool_seed, i, j])
         pool = draw_pool(consistent, reliable, flow, cfg.pool_points, rng)
-        save_atomic(root / "pools" / f"{pair_name(i, j)}.npy", pool.rows)
+        save_atomic(pair_file(root / "pools", i, j, ".npy"), pool.rows)
         n_valid = int(consistent.sum() + (0 if reliable is None else reliable.sum()))
         index[pair_name(i, j)] = [len(pool), pool.n_consistent, n_valid]
         counts += consistent

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from data_prep.correspondences import Pool, frame_file, load_consecutive, pair_name
+from data_prep.correspondences import Pool, frame_file, load_consecutive, pair_file, pair_name
 from data_prep.matches import Matches
 
 
@@ -90,7 +90,7 @@ class Scene:
         if name not in self._pool_index:
             raise KeyError(f"no correspondences for frames {i} -> {j}: the scene has pairs "
                            f"up to {self.meta.get('max_gap')} frames apart")
-        return Pool(np.load(self.root / "pools" / f"{name}.npy", mmap_mode="r"),
+        return Pool(np.load(pair_file(self.root / "pools", i, j, ".npy"), mmap_mode="r"),
                     self._pool_index[name][1])
 
     def valid_fraction(self, i: int, j: int) -> float:
