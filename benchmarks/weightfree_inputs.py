@@ -92,26 +92,27 @@ def match_precision(matches, ann, scale, radius_px):
 
 def bench_matches(videos, methods):
     prep = preset("cpu").prep
+    mc, ref = prep.matches, prep.video.reference_height
     rows = {m: [] for m in methods}
     for v in videos:
         ann = load_annotated(v)
         frames = read_video(ann.frames_dir)
         h, w = frames.shape[1:3]
         gray = np.stack([to_gray(f) for f in frames])
-        pairs = long_range_pairs(len(frames), prep.match_min_gap, prep.match_max_pairs)
-        radius = scaled_threshold(8.0, 480, h)
+        pairs = long_range_pairs(len(frames), mc.min_gap, mc.max_pairs)
+        radius = scaled_threshold(8.0, ref, h)
         scale = np.array([w / ann.width, h / ann.height]) if ann.width != w else 1.0
         for m in methods:
             t0 = time.perf_counter()
             if m in ("sift", "orb"):
-                spacing = scaled_threshold(prep.match_min_spacing_px, 480, h)
-                mt = sift_matches(gray, pairs, prep.sift_features, prep.match_ratio, spacing, m)
+                spacing = scaled_threshold(mc.min_spacing_px, ref, h)
+                mt = sift_matches(gray, pairs, mc.sift_features, mc.ratio, spacing, m)
             elif m == "dense-sift":
-                f = prep.dense_filters
-                feats = {t: dense_sift(gray[t], prep.dense_stride)
+                f = mc.dense_filters
+                feats = {t: dense_sift(gray[t], prep.features.stride)
                          for t in sorted({t for p in pairs for t in p})}
                 mt = feature_map_matches(feats, pairs, (w, h), f,
-                                         scaled_threshold(f.density_radius_px, 480, h))
+                                         scaled_threshold(f.density_radius_px, ref, h))
             else:
                 raise SystemExit(f"unknown matcher {m}")
             sec = time.perf_counter() - t0

@@ -40,9 +40,9 @@ from typing import Callable
 
 import numpy as np
 
+from data_prep.config import PrepConfig
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
                             feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
-from ompp.config import PrepConfig
 from ompp.progress import Progress
 from ompp.units import scaled_threshold
 
@@ -144,10 +144,10 @@ class DirectPairs:
     def __init__(self, frames, cfg, feature, device="cpu"):
         h = frames.shape[1]
         self.frames, self.cfg, self.feature = frames, cfg, feature
-        self.estimate = flow_estimator(cfg, device)
-        self.thr = scaled_threshold(cfg.cycle_threshold_px, cfg.reference_height, h)
-        self.single = scaled_threshold(cfg.reliable_single_px, cfg.reference_height, h)
-        self.double = scaled_threshold(cfg.reliable_double_px, cfg.reference_height, h)
+        self.estimate = flow_estimator(cfg.flow, device)
+        self.thr = scaled_threshold(cfg.flow.cycle_threshold_px, cfg.video.reference_height, h)
+        self.single = scaled_threshold(cfg.flow.reliable_single_px, cfg.video.reference_height, h)
+        self.double = scaled_threshold(cfg.flow.reliable_double_px, cfg.video.reference_height, h)
         self.pending: dict[tuple[int, int], DirectFlow] = {}
         self.computed = 0
 
@@ -164,10 +164,10 @@ class DirectPairs:
         cfg = self.cfg
         gap = abs(b - a)
         m = cycle_mask(fl, other, self.thr)
-        if self.feature is not None and gap >= cfg.appearance_min_gap:
-            m &= appearance_mask(fl, self.feature(a), self.feature(b), cfg.appearance_min_cos)
+        if self.feature is not None and gap >= cfg.flow.appearance_min_gap:
+            m &= appearance_mask(fl, self.feature(a), self.feature(b), cfg.flow.appearance_min_cos)
         rel = None
-        if gap <= cfg.reliable_max_gap:
+        if gap <= cfg.flow.reliable_max_gap:
             rel = occluded_reliable_mask(fl, other, self.single, self.double) & ~m
         return DirectFlow(fl.astype(np.float32), m, rel)
 
@@ -224,7 +224,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
                 save_consecutive(root, i, i + 1, direct.get(i, i + 1))
                 save_consecutive(root, i + 1, i, direct.get(i + 1, i))
             bar.update(1)
-    consecutive = functools.lru_cache(maxsize=4 * (cfg.chain_max_gap + 2))(
+    consecutive = functools.lru_cache(maxsize=4 * (cfg.chain.max_gap + 2))(
         lambda a, b: load_consecutive(root, a, b, w))
 
     # 2. per source frame: chains in both directions, direct flows, pools
@@ -256,11 +256,11 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     for i in range(n):
         frame_file(root / "pools", i, ".json").unlink()
         frame_file(root / "pools", i, ".counts.npy").unlink()
-    n_direct = sum(1 for k in index if abs(int(k[:5]) - int(k[6:])) <= cfg.flow_max_gap)
+    n_direct = sum(1 for k in index if abs(int(k[:5]) - int(k[6:])) <= cfg.flow.max_gap)
     log(f"[prep] flow: {len(index)} frame pairs ({n_direct} direct, {len(index) - n_direct} "
-        f"chained only; {2 * direct.computed} {cfg.flow_method} flows computed, {filled} "
+        f"chained only; {2 * direct.computed} {cfg.flow.method} flows computed, {filled} "
         f"direct pixels filled by chains), pools of "
-        f"{'all' if cfg.pool_points is None else cfg.pool_points} correspondences")
+        f"{'all' if cfg.flow.pool_points is None else cfg.flow.pool_points} correspondences")
 
 
 def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, consecutive,
@@ -274,27 +274,27 @@ def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, con
     n, h, w = frames.shape[:3]
     src = np.asarray(frames[i])
     feat_i = feature(i) if feature is not None else None
-    chain_thr = cfg.chain_rgb_threshold
-    reach = max(cfg.flow_max_gap, cfg.chain_max_gap)
+    chain_thr = cfg.chain.rgb_threshold
+    reach = max(cfg.flow.max_gap, cfg.chain.max_gap)
     filled = 0
     pos, ok = grid.copy(), np.ones((h, w), bool)
     for k in range(1, reach + 1):
         j = i + d * k
         if not 0 <= j < n:
             break
-        walking = k <= cfg.chain_max_gap and cfg.chain_max_gap > 1
+        walking = k <= cfg.chain.max_gap and cfg.chain.max_gap > 1
         chaining = walking and k > 1   # the chain of one link is the direct flow
         if walking:
             link = consecutive(j - d, j)
             pos, ok = chain_step(pos, ok, link.flow, link.mask)
             ok &= colour_consistent(src, np.asarray(frames[j]), pos, chain_thr,
-                                    cfg.chain_rgb_metric)
+                                    cfg.chain.rgb_metric)
             if feat_i is not None:
                 ok &= feature_cosine(feat_i, feature(j), grid, pos, (w, h)) > \
-                    cfg.chain_min_cos
+                    cfg.chain.min_cos
         if k == 1:
             pair = consecutive(i, j)
-        elif k <= cfg.flow_max_gap:
+        elif k <= cfg.flow.max_gap:
             pair = direct.get(i, j)
         else:
             pair = None
@@ -305,7 +305,7 @@ def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, con
                 filled += int(take.sum())
                 consistent = pair.mask | take
                 flow = np.where(take[..., None], pos - grid, pair.flow)
-            if walking and cfg.chain_restart and k > 1:
+            if walking and cfg.chain.restart and k > 1:
                 # the chain goes on from the direct flow where that is valid
                 pos = np.where(pair.mask[..., None], grid + pair.flow, pos)
                 ok = ok | pair.mask
@@ -314,8 +314,8 @@ def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, con
             consistent, flow, reliable = ok, pos - grid, None
         else:
             continue
-        rng = np.random.default_rng([cfg.pool_seed, i, j])
-        pool = draw_pool(consistent, reliable, flow, cfg.pool_points, rng)
+        rng = np.random.default_rng([cfg.flow.pool_seed, i, j])
+        pool = draw_pool(consistent, reliable, flow, cfg.flow.pool_points, rng)
         save_atomic(pair_file(root / "pools", i, j, ".npy"), pool.rows)
         n_valid = int(consistent.sum() + (0 if reliable is None else reliable.sum()))
         index[pair_name(i, j)] = [len(pool), pool.n_consistent, n_valid]

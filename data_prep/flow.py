@@ -12,6 +12,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
+from data_prep.config import FlowConfig
 from data_prep.match_filters import normalise
 from ompp.errors import OmppInputError
 
@@ -43,16 +44,17 @@ def dis_flow(gray_a: np.ndarray, gray_b: np.ndarray, preset: str = "medium",
     return (cv2.resize(flow, (w, h), interpolation=cv2.INTER_AREA) / s).astype(np.float32)
 
 
-def flow_estimator(cfg, device="cpu") -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """The flow of ``cfg.flow_method`` (a PrepConfig) as a function of two (H, W, 3) uint8
-    RGB frames returning (H, W, 2) float32; a RAFT model is loaded once, here."""
-    if cfg.flow_method == "dis":
-        return lambda a, b: dis_flow(to_gray(a), to_gray(b), cfg.dis_preset, cfg.flow_min_height)
-    if cfg.flow_method == "raft":
+def flow_estimator(cfg: FlowConfig, device="cpu"
+                   ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The flow of ``cfg.method`` as a function of two (H, W, 3) uint8 RGB frames returning
+    (H, W, 2) float32; a RAFT model is loaded once, here."""
+    if cfg.method == "dis":
+        return lambda a, b: dis_flow(to_gray(a), to_gray(b), cfg.dis_preset, cfg.min_height)
+    if cfg.method == "raft":
         from data_prep.raft_flow import load_raft, raft_flow
-        model = load_raft(cfg.flow_weights, cfg.raft_variant, device)
+        model = load_raft(cfg.weights, cfg.raft_variant, device)
         return lambda a, b: raft_flow(model, a, b, cfg.raft_iterations)
-    raise OmppInputError(f"flow method: expected dis or raft, got {cfg.flow_method!r}")
+    raise OmppInputError(f"flow method: expected dis or raft, got {cfg.method!r}")
 
 
 def warp_sample(field: np.ndarray, xy: np.ndarray) -> np.ndarray:

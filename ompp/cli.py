@@ -11,8 +11,9 @@ import os
 
 import numpy as np
 
-from ompp.config import (ABLATIONS, PRESETS, InferenceConfig, PrepConfig, choices, preset,
-                         with_ablation, with_fields, with_iterations)
+from data_prep.config import DepthPriorConfig, FlowConfig, MatchConfig
+from ompp.config import (ABLATIONS, PRESETS, InferenceConfig, choices, preset, with_ablation,
+                         with_fields, with_iterations)
 from ompp.datasets import QUERY_MODES
 from ompp.errors import FitError, FitInterrupted, OmppInputError
 from ompp.overlay import OVERLAY_MAX_TRACKS
@@ -435,15 +436,15 @@ def parser() -> argparse.ArgumentParser:
                         "(learning-rate steps, long-term weights, curriculum)")
         g = sp.add_argument_group("learned priors (local weights only; default: the preset's "
                                   "weight-free inputs)")
-        g.add_argument("--flow", default=None, choices=choices(PrepConfig, "flow_method"),
+        g.add_argument("--flow", default=None, choices=choices(FlowConfig, "method"),
                        help="optical flow: OpenCV DIS or RAFT")
         g.add_argument("--flow-weights", default=None, metavar="FILE",
                        help="torchvision RAFT state dict (raft_large or raft_small)")
-        g.add_argument("--depth", default=None, choices=choices(PrepConfig, "depth_prior"),
+        g.add_argument("--depth", default=None, choices=choices(DepthPriorConfig, "method"),
                        help="depth prior")
         g.add_argument("--depth-weights", default=None, metavar="DIR",
                        help="transformers folder of a ZoeDepth / Depth Anything model")
-        g.add_argument("--matches", default=None, choices=choices(PrepConfig, "matches"),
+        g.add_argument("--matches", default=None, choices=choices(MatchConfig, "method"),
                        help="long-term matches")
         g.add_argument("--dino-weights", default=None, metavar="DIR",
                        help="transformers folder of a Dinov2Model")

@@ -1,8 +1,9 @@
 """Configuration: frozen, documented dataclasses and the named presets.
 
-Every constant of the paper or the authors' release lives here as a named field; the code
-reads fields, never literals. The CLI and the notebooks build the same objects, usually via
-``preset(name)`` followed by ``dataclasses.replace`` or ``with_ablation``.
+Every constant of the paper or the authors' release lives here, or for the preparation in
+``data_prep/config.py``, as a named field; the code reads fields, never literals. The CLI
+and the notebooks build the same objects, usually via ``preset(name)`` followed by
+``with_fields`` (dotted names such as ``prep.flow.max_gap``) or ``with_ablation``.
 """
 
 from __future__ import annotations
@@ -13,177 +14,13 @@ import json
 from dataclasses import dataclass, field
 from typing import Literal
 
+# the preparation's configs live beside the code that reads them; re-exported so that a
+# whole TrackerConfig is built from one module
+from data_prep.config import (ChainConfig, DepthPriorConfig, FeatureConfig,  # noqa: F401
+                              FlowConfig, MatchConfig, MatchFilterConfig, PrepConfig,
+                              VideoConfig)
 from ompp.errors import OmppInputError
 from ompp.units import REFERENCE_HEIGHT
-
-
-@dataclass(frozen=True)
-class MatchFilterConfig:
-    """The paper's filters for long-term matches between dense feature maps (appendix B;
-    ``data_prep/match_filters.py``). Positions and radii are in feature-map patches."""
-
-    mutual_min_cos: float = 0.75
-    """theta_m: a mutual-maximum match needs a cosine above this."""
-    background_theta: float = 0.55
-    """theta_s: patches of the same frame above this cosine count as similar ..."""
-    background_max_similar: int = 100
-    """N_s: ... and a patch with this many similar ones or more is background."""
-    local_radius: int = 5
-    """The local noise filter sums cosines over a window of this radius (0 turns it off)..."""
-    local_window: Literal["release", "paper"] = "release"
-    """... "release": offsets -r .. r-1 (10 x 10 for r = 5, the release's slice with
-    exclusive ends); "paper": the centred (2 r + 1)^2 window (11 x 11)."""
-    local_low: float = 30.0
-    """theta_l: summed local similarity must exceed this (noise below) ..."""
-    local_high: float = 100.0
-    """... and stay below this (flat, featureless texture above)."""
-    sparsity_neighbours: int = 2
-    """A match is kept only if this many nearest other matches ..."""
-    sparsity_radius: float = 4.0
-    """... lie closer than this many patches (Euclidean) in both frames ..."""
-    sparsity_rounds: int = 2
-    """... applied this many times."""
-    density_radius_px: float = 32.0
-    """Last, the sparsity filter once more in pixels (at ``reference_height``): a match stays
-    when its ``sparsity_neighbours`` nearest matches lie within this distance in both frames
-    (release ``sparse_filter(mindist=32)``; it removes isolated matches, it does not thin)."""
-
-
-@dataclass(frozen=True)
-class PrepConfig:
-    """Turning a video into the inputs of the optimisation (``data_prep``)."""
-
-    max_side: int | None = None
-    """Resize frames so that their longer side is at most this (None: keep the input size).
-    Tracks are converted back to input pixels at the boundary."""
-    flow_method: Literal["dis", "raft"] = "dis"
-    """Optical flow estimator: ``dis`` (OpenCV's weight-free DIS flow) or ``raft``
-    (torchvision's RAFT from ``flow_weights``, the paper's)."""
-    flow_weights: str | None = None
-    """RAFT: a local state-dict file of torchvision's ``raft_large`` or ``raft_small``."""
-    raft_variant: Literal["auto", "large", "small"] = "auto"
-    """RAFT architecture; ``auto`` takes whichever one the weights file fits."""
-    raft_iterations: int = 20
-    """RAFT refinement iterations (release 20)."""
-    dis_preset: Literal["ultrafast", "fast", "medium"] = "medium"
-    """OpenCV DIS preset."""
-    flow_min_height: int = 0
-    """DIS runs on frames upscaled to at least this height (0: never); its patches have a
-    fixed size in pixels, so small frames get blurred motion boundaries."""
-    flow_max_gap: int = 12
-    """Flows are computed for every ordered pair of frames at most this far apart."""
-    chain_max_gap: int = 0
-    """Chain consecutive cycle-consistent flows up to this gap (0: off). Chained flows fill
-    the pixels where a direct flow failed its check and give the gaps beyond
-    ``flow_max_gap``; the direct flow wins where it is valid."""
-    chain_rgb_threshold: float = 0.3
-    """A chained correspondence is dropped where its colour differs from the source pixel's
-    by more than this (``chain_rgb_metric`` of the RGB difference, colours in [0, 1])."""
-    chain_rgb_metric: Literal["l2", "mean-abs"] = "l2"
-    """"l2" (release): the L2 norm of the RGB difference; "mean-abs": the mean absolute
-    channel difference (ompp before issue 11, three times looser for a grey shift)."""
-    chain_restart: bool = True
-    """True (release): at every gap the chain restarts from the direct flow wherever that is
-    valid, so it survives a failed link. False: a chain ends at its first failed link.
-    With the L2 colour check, on the 10 dev clips at 600 steps: 52.47 AJ against 53.21 for
-    the old chains, a difference carried by bmx-trees alone (+6.6, a clip that swings 11-26
-    AJ between settings at 600 steps): the release's way kept."""
-    cycle_threshold_px: float = 3.0
-    """Forward-backward error below which a flow vector is kept, at ``reference_height``."""
-    appearance_min_gap: int = 3
-    """Flows of at least this gap must also agree in appearance (needs feature maps: matches
-    ``dinov2`` or ``dense-sift``)..."""
-    appearance_min_cos: float = 0.0
-    """... feature cosine between a pixel and its flow target above this (release 0)."""
-    chain_min_cos: float = 0.5
-    """Chained flows stop where the feature cosine to the source pixel falls to this (release
-    0.5; with feature maps only)."""
-    reliable_max_gap: int = 0
-    """"Occluded but reliable" flow for gaps up to this (release 2; 0: off): a pixel whose
-    single cycle fails by more than ``reliable_single_px`` but whose double cycle (there,
-    back, there again) closes within ``reliable_double_px`` lands on the occluder in the
-    other frame; it supervises the pixel position only, not depth."""
-    reliable_single_px: float = 4.5
-    """Single-cycle error above which a pixel counts as occluded (at ``reference_height``)."""
-    reliable_double_px: float = 3.0
-    """Double-cycle error below which its flow is still reliable (at ``reference_height``)."""
-    reference_height: int = REFERENCE_HEIGHT
-    """Frame height at which the pixel thresholds and spacings hold; they scale with height."""
-    pool_points: int | None = 16_384
-    """Correspondences kept per frame pair (a uniform sample of its trusted pixels; None:
-    all). The scene folder keeps these pools instead of dense flow fields (which it keeps
-    for consecutive frames only); a fit should draw about as many points per pair as a pool
-    holds: the ``cpu`` preset draws about 16k per pair of a 32-frame clip."""
-    pool_seed: int = 0
-    """Seed of the pool samples (per pair, so pools do not depend on the order of work)."""
-    depth_prior: Literal["constant", "motion", "zoedepth", "depth-anything"] = "constant"
-    """Depth prior: weight-free ``constant`` or ``motion`` (pixels moving unlike the dominant
-    homography are placed nearer; see data_prep/depth.py), or metric depth from a learned
-    model in ``depth_weights``: ``zoedepth`` (the paper's) or ``depth-anything``."""
-    depth_weights: str | None = None
-    """Learned depth: a local folder saved by transformers' ``save_pretrained`` (model and
-    image processor)."""
-    depth_valid_neighbours: int = 20
-    """Depth validity (learned depth): statistical outlier removal on the back-projected
-    points, with this many nearest neighbours (release 20) ..."""
-    depth_valid_std: float = 2.0
-    """... dropping points whose mean neighbour distance exceeds the mean plus this many
-    standard deviations (release 2.0)."""
-    depth_valid_stride: int = 2
-    """Pixel stride of the point cloud for the outlier test (the mask is upsampled)."""
-    depth_valid_erode_px: float = 3.0
-    """Long-term matches must lie this far inside the depth-validity mask (at
-    ``reference_height``)."""
-    constant_depth: float = 1.0
-    """Depth of the constant prior, and of the dominant motion layer of the motion prior."""
-    motion_near_depth: float = 0.7
-    """Motion prior: depth given to pixels that move unlike the dominant motion."""
-    motion_residual_px: float = 3.0
-    """Motion prior: departure from the dominant homography (at ``reference_height``) that
-    marks a pixel as moving on its own; also the RANSAC threshold."""
-    motion_epipolar_px: float = 0.0
-    """Motion prior: flow that departs by more than this (at ``reference_height``) from the
-    dominant epipolar geometry as well as from the homography is moving on its own and goes
-    to ``motion_independent_depth``; parallax of static scenery does not (0: off)."""
-    motion_independent_depth: float = 0.5
-    """Motion prior: depth given to pixels that fit neither the homography nor the epipolar
-    geometry (used when ``motion_epipolar_px`` > 0)."""
-    motion_blur_px: float = 8.0
-    """Motion prior: Gaussian smoothing of the moving-layer mask (at ``reference_height``)."""
-    matches: Literal["sift", "orb", "dense-sift", "dinov2", "none"] = "sift"
-    """Long-term matches: ``sift`` (keypoints, mutual nearest neighbours and the ratio
-    test), ``orb`` (the same with ORB keypoints and Hamming distance), ``dense-sift`` (a
-    dense SIFT feature map through the paper's DINOv2 filter chain, ``match_filters``),
-    ``dinov2`` (DINOv2 patch tokens from ``dino_weights`` through that chain, the
-    paper's), or ``none``. The dense feature maps also feed the flow appearance
-    checks."""
-    dino_weights: str | None = None
-    """DINOv2: a local folder saved by transformers' ``save_pretrained`` (``Dinov2Model``)."""
-    dino_max_side: int | None = 854
-    """DINOv2 input: the frame scaled so its longer side is at most this, each side rounded
-    to whole patches (854x480 gives the release's 61x34 tokens)."""
-    dino_filters: MatchFilterConfig = field(default_factory=MatchFilterConfig)
-    """The paper's filters for DINOv2 tokens (the release's thresholds)."""
-    dense_stride: int = 14
-    """Grid step in pixels of the dense descriptor map (14, DINOv2's patch size)."""
-    match_min_gap: int = 10
-    """Long-term matches are searched between frames at least this far apart."""
-    match_max_pairs: int = 400
-    """At most this many long-term frame pairs (evenly subsampled) are matched."""
-    sift_features: int = 2000
-    """Keypoints per frame for SIFT (or ORB) matching."""
-    match_ratio: float = 0.8
-    """Lowe's ratio test threshold for SIFT matches."""
-    dense_filters: MatchFilterConfig = field(
-        default_factory=lambda: MatchFilterConfig(local_radius=0))
-    """The paper's filters (release thresholds) for the dense SIFT maps, without the local
-    noise filter: its thresholds suit DINOv2 tokens, which vary smoothly between patches,
-    while dense SIFT descriptors of neighbouring cells are nearly orthogonal (summed local
-    cosine about 1 on fine texture), so every match failed it."""
-    match_min_spacing_px: float = 4.0
-    """SIFT / ORB matches of one pair closer than this (in the first frame, at
-    ``reference_height``) are thinned to the best one (duplicates of one keypoint). Thinning
-    SIFT matches to 32 px cost blackswan 13 AJ points (53.2 -> 40.4)."""
 
 
 @dataclass(frozen=True)
@@ -485,13 +322,15 @@ class TrackerConfig:
     def as_text(self) -> str:
         """Every field as a line ``section.field = value`` (the form ``--set`` takes), the
         preset's name first: what a recording stores to say how it was made."""
-        lines = [f"# preset {self.name}"]
-        for f in dataclasses.fields(self):
-            sub = getattr(self, f.name)
-            if dataclasses.is_dataclass(sub):
-                lines += [f"{f.name}.{g.name} = {getattr(sub, g.name)!r}"
-                          for g in dataclasses.fields(sub)]
-        return "\n".join(lines) + "\n"
+        def lines(obj, prefix: str):
+            for f in dataclasses.fields(obj):
+                value = getattr(obj, f.name)
+                if dataclasses.is_dataclass(value):
+                    yield from lines(value, f"{prefix}{f.name}.")
+                elif prefix:
+                    yield f"{prefix}{f.name} = {value!r}"
+
+        return "\n".join([f"# preset {self.name}", *lines(self, "")]) + "\n"
 
     def fingerprint(self, *parts: str) -> str:
         """Short hash of the named sub-configs (all when none): keys the on-disk caches."""
@@ -509,8 +348,9 @@ def paper() -> TrackerConfig:
     points per pair). GPU-sized. With ``flow_weights``, ``depth_weights`` and
     ``dino_weights`` (RAFT, ZoeDepth, DINOv2) it is the release's pipeline; without them
     its weight-free inputs."""
-    return TrackerConfig(name="paper", prep=PrepConfig(flow_max_gap=16, chain_max_gap=16,
-                                                       reliable_max_gap=2, pool_points=None))
+    return TrackerConfig(name="paper", prep=PrepConfig(
+        flow=FlowConfig(max_gap=16, reliable_max_gap=2, pool_points=None),
+        chain=ChainConfig(max_gap=16)))
 
 
 def cpu() -> TrackerConfig:
@@ -527,9 +367,11 @@ def cpu() -> TrackerConfig:
         name="cpu",
         # ours, not the release's, for items 1, 2, 3, 5 and 7 of issue 11: together the
         # release's ways measured 56.31 AJ on the 10 dev clips at 2,400 steps, ours 59.18
-        prep=PrepConfig(max_side=854, flow_max_gap=8, chain_max_gap=12, match_max_pairs=200,
-                        sift_features=1500, depth_prior="motion", motion_epipolar_px=1.5,
-                        flow_min_height=480, chain_restart=False, chain_rgb_metric="mean-abs"),
+        prep=PrepConfig(video=VideoConfig(max_side=854),
+                        flow=FlowConfig(max_gap=8, min_height=480),
+                        chain=ChainConfig(max_gap=12, restart=False, rgb_metric="mean-abs"),
+                        depth=DepthPriorConfig(method="motion", motion_epipolar_px=1.5),
+                        matches=MatchConfig(max_pairs=200, sift_features=1500)),
         loss=LossConfig(longterm_schedule=((0, 1.0), (480, 0.1), (960, 0.01)),
                         longterm_outlier_step=960, mask_invalid=False, separate_means=False),
         train=TrainConfig(iterations=2400, pairs_per_batch=32, points_per_pair=512,
@@ -551,16 +393,12 @@ def cpu() -> TrackerConfig:
 
 def tiny() -> TrackerConfig:
     """Seconds-long settings for tests and smoke runs; not for accuracy."""
-    base = cpu()
-    return dataclasses.replace(
-        base, name="tiny",
-        prep=dataclasses.replace(base.prep, max_side=160, flow_max_gap=3, chain_max_gap=4,
-                                 sift_features=300, match_max_pairs=20, flow_min_height=0),
-        grids=dataclasses.replace(base.grids, spatial_resolutions=(8, 24)),
-        train=dataclasses.replace(base.train, iterations=60, pairs_per_batch=8,
-                                  points_per_pair=64, checkpoint_every=20, lr_step=1000,
-                                  curriculum_every=10),
-    )
+    return with_fields(dataclasses.replace(cpu(), name="tiny"), {
+        "prep.video.max_side": 160, "prep.flow.max_gap": 3, "prep.flow.min_height": 0,
+        "prep.chain.max_gap": 4, "prep.matches.sift_features": 300,
+        "prep.matches.max_pairs": 20, "grids.spatial_resolutions": (8, 24),
+        "train.iterations": 60, "train.pairs_per_batch": 8, "train.points_per_pair": 64,
+        "train.checkpoint_every": 20, "train.lr_step": 1000, "train.curriculum_every": 10})
 
 
 PRESETS = {"paper": paper, "cpu": cpu, "tiny": tiny}
@@ -576,8 +414,8 @@ def preset(name: str) -> TrackerConfig:
 
 
 def choices(section: type, name: str) -> list[str]:
-    """The values a ``Literal`` field of a config dataclass admits (``choices(PrepConfig,
-    "flow_method")`` -> ["dis", "raft"]): the CLI's choices, written once, in the config."""
+    """The values a ``Literal`` field of a config dataclass admits (``choices(FlowConfig,
+    "method")`` -> ["dis", "raft"]): the CLI's choices, written once, in the config."""
     import typing
     hint = typing.get_type_hints(section)[name]
     values = typing.get_args(hint)
@@ -596,12 +434,12 @@ def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
         raise OmppInputError(f"unknown ablation {ablation!r}: expected one of {ABLATIONS}")
     r = dataclasses.replace
     if ablation == "no-depth":
-        return r(cfg, prep=r(cfg.prep, depth_prior="constant"),
-                 depth=r(cfg.depth, optimise=False),
-                 loss=r(cfg.loss, w_depth=0.0, w_depth_prior=0.0, w_depth_grad=0.0))
+        return with_fields(cfg, {"prep.depth.method": "constant", "depth.optimise": False,
+                                 "loss.w_depth": 0.0, "loss.w_depth_prior": 0.0,
+                                 "loss.w_depth_grad": 0.0})
     if ablation == "no-longterm":
-        return r(cfg, prep=r(cfg.prep, matches="none"), train=r(cfg.train, longterm_fraction=0.0,
-                                                             longterm_pairs=0))
+        return with_fields(cfg, {"prep.matches.method": "none", "train.longterm_fraction": 0.0,
+                                 "train.longterm_pairs": 0})
     if ablation == "no-cadex":
         return r(cfg, deform=r(cfg.deform, block="affine"))
     return cfg
@@ -613,23 +451,23 @@ def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str |
     """The config with the named inputs (None: keep the preset's); a weights path implies its
     model (``flow_weights`` alone means RAFT). Paths are checked here, before any work."""
     from data_prep.weights import pretrained_folder, weights_file
+    r = dataclasses.replace
     p = cfg.prep
-    flow = flow or ("raft" if flow_weights else p.flow_method)
-    depth = depth or ("zoedepth" if depth_weights else p.depth_prior)
-    matches = matches or ("dinov2" if dino_weights else p.matches)
-    p = dataclasses.replace(p, flow_method=flow, flow_weights=flow_weights or p.flow_weights,
-                            depth_prior=depth, depth_weights=depth_weights or p.depth_weights,
-                            matches=matches, dino_weights=dino_weights or p.dino_weights)
-    if p.flow_method == "raft":
-        p = dataclasses.replace(p, flow_weights=str(weights_file(p.flow_weights, "RAFT flow",
-                                                                 "--flow-weights").resolve()))
-    if p.depth_prior in ("zoedepth", "depth-anything"):
-        p = dataclasses.replace(p, depth_weights=str(pretrained_folder(
-            p.depth_weights, f"{p.depth_prior} depth", "--depth-weights").resolve()))
-    if p.matches == "dinov2":
-        p = dataclasses.replace(p, dino_weights=str(pretrained_folder(
-            p.dino_weights, "DINOv2 matches", "--dino-weights").resolve()))
-    return dataclasses.replace(cfg, prep=p)
+    fl = r(p.flow, method=flow or ("raft" if flow_weights else p.flow.method),
+           weights=flow_weights or p.flow.weights)
+    de = r(p.depth, method=depth or ("zoedepth" if depth_weights else p.depth.method),
+           weights=depth_weights or p.depth.weights)
+    ma = r(p.matches, method=matches or ("dinov2" if dino_weights else p.matches.method))
+    fe = r(p.features, dino_weights=dino_weights or p.features.dino_weights)
+    if fl.method == "raft":
+        fl = r(fl, weights=str(weights_file(fl.weights, "RAFT flow", "--flow-weights").resolve()))
+    if de.method in ("zoedepth", "depth-anything"):
+        de = r(de, weights=str(pretrained_folder(de.weights, f"{de.method} depth",
+                                                 "--depth-weights").resolve()))
+    if ma.method == "dinov2":
+        fe = r(fe, dino_weights=str(pretrained_folder(fe.dino_weights, "DINOv2 matches",
+                                                      "--dino-weights").resolve()))
+    return r(cfg, prep=r(p, flow=fl, depth=de, matches=ma, features=fe))
 
 
 def with_seed(cfg: TrackerConfig, seed: int | None) -> TrackerConfig:
@@ -644,7 +482,7 @@ def occlusion_fallback(cfg: TrackerConfig) -> tuple[TrackerConfig, str | None]:
     visible. Such a config gets the cycle test instead; returns it and a one-line note (None
     when nothing changed)."""
     occ = cfg.inference.occlusion
-    if cfg.prep.depth_prior != "constant" or "depth" not in occ:
+    if cfg.prep.depth.method != "constant" or "depth" not in occ:
         return cfg, None
     new = dataclasses.replace(cfg, inference=dataclasses.replace(cfg.inference,
                                                                  occlusion="cycle"))
@@ -672,39 +510,71 @@ def with_iterations(cfg: TrackerConfig, iterations: int) -> TrackerConfig:
                     longterm_outlier_step=scaled(cfg.loss.longterm_outlier_step)))
 
 
-def with_fields(cfg: TrackerConfig, values: dict[str, object]) -> TrackerConfig:
-    """The config with fields named ``"section.field"`` replaced, e.g.
-    ``{"train.lr_deform": 1e-3, "grids.spatial_resolutions": (8, 64)}``; the notebooks'
-    controls and experiments build their configs this way. Names and value types are
-    checked: a typo is an error, not a silently ignored setting."""
-    sections: dict[str, dict[str, object]] = {}
+def field_value(cfg, name: str):
+    """The value at a dotted path (``field_value(cfg, "prep.flow.max_gap")``), the names
+    ``with_fields`` takes."""
+    value = cfg
+    for i, part in enumerate(name.split(".")):
+        if not dataclasses.is_dataclass(value) or not hasattr(value, part):
+            raise OmppInputError(f"config field {name!r}: no field "
+                                 f"{'.'.join(name.split('.')[:i + 1])!r}")
+        value = getattr(value, part)
+    return value
+
+
+def with_fields(cfg, values: dict[str, object]):
+    """The config with fields named by dotted paths replaced, e.g.
+    ``{"train.lr_deform": 1e-3, "prep.flow.max_gap": 6, "grids.spatial_resolutions": (8, 64)}``
+    (any depth: ``prep.matches.dino_filters.local_radius``); the notebooks' controls, the
+    CLI's ``--set`` and the experiments build their configs this way. Names and value types
+    are checked: a typo is an error, not a silently ignored setting."""
+    return _with_fields(cfg, values, "")
+
+
+def _with_fields(cfg, values: dict[str, object], prefix: str):
+    names = [f.name for f in dataclasses.fields(cfg)]
+    nested: dict[str, dict[str, object]] = {}
+    direct: dict[str, object] = {}
     for name, value in values.items():
-        section, _, key = name.partition(".")
-        sub = getattr(cfg, section, None) if key else None
-        if not dataclasses.is_dataclass(sub):
-            raise OmppInputError(f"config field {name!r}: expected 'section.field' with a "
-                                 f"section of {[f.name for f in dataclasses.fields(cfg)]}")
-        if key not in {f.name for f in dataclasses.fields(sub)}:
-            raise OmppInputError(f"config field {name!r}: {section} has no field {key!r}; "
-                                 f"expected one of {[f.name for f in dataclasses.fields(sub)]}")
-        old = getattr(sub, key)
-        optional = "None" in str(next(f.type for f in dataclasses.fields(sub) if f.name == key))
-        if value is None and optional:
-            sections.setdefault(section, {})[key] = None
-            continue
-        if isinstance(old, bool) != isinstance(value, bool) or (
-                isinstance(old, (int, float)) and not isinstance(old, bool)
-                and not isinstance(value, (int, float))) or (
-                isinstance(old, tuple) and not isinstance(value, (tuple, list))):
-            raise OmppInputError(f"config field {name!r}: expected a value like {old!r}, "
-                                 f"found {value!r}")
-        if isinstance(old, int) and not isinstance(old, bool) and isinstance(value, float):
-            if value != int(value):
-                raise OmppInputError(f"config field {name!r}: expected an integer, found "
-                                     f"{value!r}")
-            value = int(value)
-        if isinstance(value, list):
-            value = tuple(value)
-        sections.setdefault(section, {})[key] = value
-    return dataclasses.replace(cfg, **{s: dataclasses.replace(getattr(cfg, s), **kv)
-                                       for s, kv in sections.items()})
+        head, _, rest = name.partition(".")
+        full = prefix + name
+        if head not in names:
+            raise OmppInputError(f"config field {full!r}: {prefix.rstrip('.') or 'the config'} "
+                                 f"has no field {head!r}; expected one of {names}")
+        sub = getattr(cfg, head)
+        if dataclasses.is_dataclass(sub):
+            if not rest:
+                raise OmppInputError(
+                    f"config field {full!r} is a section: expected '{full}.field' with a "
+                    f"field of {[f.name for f in dataclasses.fields(sub)]}")
+            nested.setdefault(head, {})[rest] = value
+        elif rest:
+            raise OmppInputError(f"config field {full!r}: {prefix + head} is a value, not a "
+                                 "section")
+        else:
+            direct[head] = _checked(cfg, head, value, full)
+    for head, kv in nested.items():
+        direct[head] = _with_fields(getattr(cfg, head), kv, f"{prefix}{head}.")
+    return dataclasses.replace(cfg, **direct)
+
+
+def _checked(cfg, key: str, value, full: str):
+    """``value`` as the type of ``cfg.key``, or an error naming what was expected."""
+    old = getattr(cfg, key)
+    optional = "None" in str(next(f.type for f in dataclasses.fields(cfg) if f.name == key))
+    if value is None and optional:
+        return None
+    if isinstance(old, bool) != isinstance(value, bool) or (
+            isinstance(old, (int, float)) and not isinstance(old, bool)
+            and not isinstance(value, (int, float))) or (
+            isinstance(old, tuple) and not isinstance(value, (tuple, list))):
+        raise OmppInputError(f"config field {full!r}: expected a value like {old!r}, "
+                             f"found {value!r}")
+    if isinstance(old, int) and not isinstance(old, bool) and isinstance(value, float):
+        if value != int(value):
+            raise OmppInputError(f"config field {full!r}: expected an integer, found "
+                                 f"{value!r}")
+        value = int(value)
+    if isinstance(value, list):
+        value = tuple(value)
+    return value

@@ -1,4 +1,3 @@
-import dataclasses
 import os
 import tempfile
 
@@ -8,7 +7,7 @@ import torch
 
 from data_prep.prepare import prepare_scene
 from data_prep.synthetic import SyntheticSpec, make_video
-from ompp.config import tiny
+from ompp.config import tiny, with_fields
 
 # one thread: with two, torch slowed ten-fold whenever the other core was busy
 torch.set_num_threads(1)
@@ -24,8 +23,7 @@ def small_video():
 @pytest.fixture(scope="session")
 def small_cfg():
     cfg = tiny()
-    return dataclasses.replace(cfg, prep=dataclasses.replace(cfg.prep, max_side=None,
-                                                             match_min_gap=5))
+    return with_fields(cfg, {"prep.video.max_side": None, "prep.matches.min_gap": 5})
 
 
 @pytest.fixture(scope="session")

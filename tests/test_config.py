@@ -24,12 +24,14 @@ def test_paper_preset_holds_the_release_values():
     assert cfg.deform.n_blocks == 6 and cfg.deform.hidden == (56, 28) and cfg.deform.n_control == 4
     assert cfg.camera.fov_deg == 40 and cfg.depth.map_scale == 0.3 and cfg.inference.eps_d == 0.02
     p = cfg.prep
-    assert (p.flow_max_gap, p.chain_max_gap, p.reliable_max_gap, p.raft_iterations) == (
-        16, 16, 2, 20)
-    assert (p.appearance_min_gap, p.appearance_min_cos, p.chain_min_cos) == (3, 0.0, 0.5)
-    assert (p.reliable_single_px, p.reliable_double_px, p.cycle_threshold_px) == (4.5, 3.0, 3.0)
-    assert (p.depth_valid_neighbours, p.depth_valid_std) == (20, 2.0)
-    f = p.dino_filters
+    assert (p.flow.max_gap, p.chain.max_gap, p.flow.reliable_max_gap, p.flow.raft_iterations) \
+        == (16, 16, 2, 20)
+    assert (p.flow.appearance_min_gap, p.flow.appearance_min_cos, p.chain.min_cos) == (
+        3, 0.0, 0.5)
+    assert (p.flow.reliable_single_px, p.flow.reliable_double_px,
+            p.flow.cycle_threshold_px) == (4.5, 3.0, 3.0)
+    assert (p.depth.valid_neighbours, p.depth.valid_std) == (20, 2.0)
+    f = p.matches.dino_filters
     assert (f.mutual_min_cos, f.background_theta, f.background_max_similar) == (0.75, 0.55, 100)
     assert (f.local_radius, f.local_low, f.local_high, f.density_radius_px) == (
         5, 30.0, 100.0, 32.0)
@@ -64,16 +66,45 @@ def test_with_fields_replaces_named_fields_and_checks_them():
     assert cfg.train.lr_depth == base.train.lr_depth and cfg.loss == base.loss
     with pytest.raises(OmppInputError, match="has no field 'lr_deformm'"):
         with_fields(base, {"train.lr_deformm": 1e-3})
-    with pytest.raises(OmppInputError, match="expected 'section.field'"):
+    with pytest.raises(OmppInputError, match="the config has no field 'lr_deform'"):
         with_fields(base, {"lr_deform": 1e-3})
+    with pytest.raises(OmppInputError, match="'prep.flow' is a section"):
+        with_fields(base, {"prep.flow": 3})
+    with pytest.raises(OmppInputError, match="prep.flow has no field 'gap'"):
+        with_fields(base, {"prep.flow.gap": 3})
+    with pytest.raises(OmppInputError, match="train.iterations is a value"):
+        with_fields(base, {"train.iterations.x": 3})
     with pytest.raises(OmppInputError, match="expected a value like"):
         with_fields(base, {"train.lr_deform": "fast"})
     with pytest.raises(OmppInputError, match="expected an integer"):
         with_fields(base, {"train.iterations": 10.5})
     # None where the field allows it (int | None), not elsewhere
-    assert with_fields(base, {"prep.pool_points": None}).prep.pool_points is None
+    assert with_fields(base, {"prep.flow.pool_points": None}).prep.flow.pool_points is None
     with pytest.raises(OmppInputError, match="expected a value like"):
         with_fields(base, {"train.iterations": None})
+
+
+def test_with_fields_reaches_nested_stage_configs():
+    from ompp.config import with_fields
+    base = preset("cpu")
+    cfg = with_fields(base, {"prep.flow.max_gap": 5, "prep.matches.dino_filters.local_radius": 3,
+                             "train.iterations": 10})
+    assert cfg.prep.flow.max_gap == 5 and cfg.prep.matches.dino_filters.local_radius == 3
+    # everything else is untouched, the other filter config included
+    assert cfg.prep.chain == base.prep.chain and cfg.prep.matches.dense_filters == \
+        base.prep.matches.dense_filters and cfg.prep.flow.min_height == 480
+
+
+def test_as_text_reads_back_into_the_same_config():
+    import dataclasses
+    from ompp.cli import parse_settings
+    from ompp.config import TrackerConfig, with_fields
+    for name in ("cpu", "paper", "tiny"):
+        cfg = preset(name)
+        lines = [ln for ln in cfg.as_text().splitlines() if not ln.startswith("#")]
+        assert "prep.matches.dino_filters.local_window = 'release'" in lines
+        settings = parse_settings([ln.replace(" = ", "=", 1) for ln in lines])
+        assert with_fields(dataclasses.replace(TrackerConfig(), name=name), settings) == cfg
 
 
 def test_with_iterations_scales_every_step_schedule():
@@ -92,9 +123,9 @@ def test_with_iterations_scales_every_step_schedule():
 def test_cli_settings_are_parsed_as_literals():
     from ompp.cli import parse_settings
     assert parse_settings(["train.iterations=600", "grids.spatial_resolutions=(8, 64)",
-                           "deform.impl=reference", "prep.max_side=None"]) == {
+                           "deform.impl=reference", "prep.video.max_side=None"]) == {
         "train.iterations": 600, "grids.spatial_resolutions": (8, 64),
-        "deform.impl": "reference", "prep.max_side": None}
+        "deform.impl": "reference", "prep.video.max_side": None}
     with pytest.raises(OmppInputError, match="section.field=value"):
         parse_settings(["train.iterations"])
 
@@ -107,7 +138,7 @@ def test_constant_depth_falls_back_to_the_cycle_test():
     cpu_cfg = preset("cpu")
     assert occlusion_fallback(cpu_cfg) == (cpu_cfg, None)
     # the cpu preset's "depth&cycle" would see nothing at all under constant depth
-    flat, note = occlusion_fallback(with_fields(cpu_cfg, {"prep.depth_prior": "constant"}))
+    flat, note = occlusion_fallback(with_fields(cpu_cfg, {"prep.depth.method": "constant"}))
     assert flat.inference.occlusion == "cycle" and "'depth&cycle'" in note
-    metric = with_fields(paper(), {"prep.depth_prior": "zoedepth"})
+    metric = with_fields(paper(), {"prep.depth.method": "zoedepth"})
     assert occlusion_fallback(metric) == (metric, None)

@@ -1,4 +1,3 @@
-import dataclasses
 
 import cv2
 import numpy as np
@@ -10,6 +9,7 @@ from data_prep.matches import Matches, long_range_pairs, mutual_ratio_matches, t
 from data_prep.prepare import prepare_scene, source_fingerprint
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import read_video, working_size
+from ompp.config import with_fields
 from ompp.errors import OmppInputError
 
 
@@ -104,18 +104,18 @@ def test_scene_layout_caching_and_matches(small_scene, small_video, small_cfg, t
     s = small_scene
     n = small_video.frames.shape[0]
     assert s.n_frames == n and s.size == (96, 72)
-    gap = small_cfg.prep.flow_max_gap
+    gap = small_cfg.prep.flow.max_gap
     direct = {(i, j) for i in range(n) for j in range(n) if 0 < abs(i - j) <= gap}
     assert direct <= set(s.flow_pairs())
-    assert max(abs(i - j) for i, j in s.flow_pairs()) == small_cfg.prep.chain_max_gap
+    assert max(abs(i - j) for i, j in s.flow_pairs()) == small_cfg.prep.chain.max_gap
     f = s.flow(0, 1)
     assert f.dtype == np.float32 and f.shape == (72, 96, 2)
-    assert s.mask(0, 1).dtype == bool and s.counts().max() <= 2 * small_cfg.prep.chain_max_gap
+    assert s.mask(0, 1).dtype == bool and s.counts().max() <= 2 * small_cfg.prep.chain.max_gap
     with pytest.raises(ValueError, match="consecutive"):
         s.flow(0, 3)
     m = s.matches()
     assert isinstance(m, Matches) and len(m) > 0
-    assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= small_cfg.prep.match_min_gap).all()
+    assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= small_cfg.prep.matches.min_gap).all()
     # a second preparation reuses every stage
     logs = []
     prepare_scene(small_video.frames, s.root, small_cfg.prep, log=logs.append)
@@ -124,7 +124,7 @@ def test_scene_layout_caching_and_matches(small_scene, small_video, small_cfg, t
 
 def test_pools_sample_the_trusted_pixels(small_scene, small_cfg):
     s = small_scene
-    size = small_cfg.prep.pool_points
+    size = small_cfg.prep.flow.pool_points
     for i, j in s.flow_pairs():
         pool = s.pool(i, j)
         xy = pool.xy()
@@ -159,10 +159,11 @@ def test_scene_resumes_flows(small_video, small_cfg, tmp_path):
 
 def test_chained_flows_extend_the_gap(tmp_path):
     from data_prep.synthetic import texture
-    from ompp.config import PrepConfig
+    from ompp.config import ChainConfig, FlowConfig, MatchConfig, PrepConfig
     tex = texture(np.random.default_rng(0), 120)
     frames = np.stack([np.roll(tex, 2 * t, axis=1)[20:100, 20:100] for t in range(6)])
-    cfg = PrepConfig(flow_max_gap=1, chain_max_gap=3, matches="none", pool_points=None)
+    cfg = PrepConfig(flow=FlowConfig(max_gap=1, pool_points=None), chain=ChainConfig(max_gap=3),
+                     matches=MatchConfig(method="none"))
     s = prepare_scene(frames, tmp_path, cfg, log=lambda m: None)
     assert (0, 3) in s.flow_pairs() and (5, 2) in s.flow_pairs() and (0, 4) not in s.flow_pairs()
     pool = s.pool(0, 3)   # every trusted pixel (pool_points None)
@@ -193,17 +194,16 @@ def test_source_fingerprint_follows_content_not_place(small_video, tmp_path):
 
 
 def test_scene_with_dense_sift_matches(tmp_path):
-    import dataclasses
     from ompp.config import preset
     video = make_video(SyntheticSpec(n_frames=14, seed=0))  # 256 x 192
-    cfg = dataclasses.replace(preset("tiny").prep, max_side=None, matches="dense-sift",
-                              match_max_pairs=4)
+    cfg = with_fields(preset("tiny").prep, {"video.max_side": None, "matches.method": "dense-sift",
+                                            "matches.max_pairs": 4})
     scene = prepare_scene(video.frames, tmp_path, cfg, log=lambda m: None)
     m = scene.matches()
     assert len(m) > 0 and len(m.pairs) <= 4
-    assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= cfg.match_min_gap).all()
+    assert ((m.pairs[:, 1] - m.pairs[:, 0]) >= cfg.matches.min_gap).all()
     assert (m.xy[:, [0, 2]] >= 0).all() and (m.xy[:, [0, 2]] < 256).all()
-    assert np.isfinite(m.score).all() and (m.score > cfg.dense_filters.mutual_min_cos).all()
+    assert np.isfinite(m.score).all() and (m.score > cfg.matches.dense_filters.mutual_min_cos).all()
 
 
 @pytest.mark.parametrize("detector", ["sift", "orb"])
@@ -221,13 +221,13 @@ def test_keypoint_matches_recover_a_known_shift(detector):
 
 def test_chains_restart_from_the_direct_flow(small_video, small_cfg, tmp_path):
     """With restarts a chain survives a failed link wherever the direct flow of that gap is
-    valid, so the pairs beyond ``flow_max_gap`` (chain only) get more correspondences."""
+    valid, so the pairs beyond ``flow.max_gap`` (chain only) get more correspondences."""
     import json
     from data_prep.prepare import prepare_scene
     valid = {}
     for restart in (True, False):
-        prep = dataclasses.replace(small_cfg.prep, flow_max_gap=2, chain_max_gap=6,
-                                   chain_restart=restart)
+        prep = with_fields(small_cfg.prep, {"flow.max_gap": 2, "chain.max_gap": 6,
+                                            "chain.restart": restart})
         root = tmp_path / f"restart{restart}"
         prepare_scene(small_video.frames, root, prep, log=lambda m: None)
         index = json.loads((root / "pools" / "index.json").read_text())

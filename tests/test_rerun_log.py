@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ompp.config import LogConfig
+from ompp.config import LogConfig, with_fields
 from ompp.errors import OmppInputError
 from ompp.pipeline import run_tracker
 from ompp.records import StepRecord
@@ -171,7 +171,7 @@ def test_notebook_recorder_sends_everything_to_the_file_and_the_viewer(tmp_path,
 
 def test_feature_map_matches_are_logged_after_each_filter(small_video, small_cfg, tmp_path):
     from data_prep.prepare import prepare_scene
-    prep = dataclasses.replace(small_cfg.prep, matches="dense-sift", dense_stride=6)
+    prep = with_fields(small_cfg.prep, {"matches.method": "dense-sift", "features.stride": 6})
     scene = prepare_scene(small_video.frames, tmp_path / "scene", prep, log=lambda m: None)
     rec = Recorder.to_file(tmp_path / "m.rrd")
     rec.matches(scene, prep, max_pairs=2)
@@ -196,7 +196,7 @@ def test_removed_matches_are_the_rows_a_filter_dropped():
 def test_named_pairs_log_their_filter_stages_even_when_unmatched(small_video, small_cfg,
                                                                  tmp_path):
     from data_prep.prepare import match_stages, prepare_scene
-    prep = dataclasses.replace(small_cfg.prep, matches="dense-sift", dense_stride=6)
+    prep = with_fields(small_cfg.prep, {"matches.method": "dense-sift", "features.stride": 6})
     scene = prepare_scene(small_video.frames, tmp_path / "scene", prep, log=lambda m: None)
     matched = {(int(a), int(b)) for a, b in scene.matches().pairs}
     pair = next((0, j) for j in range(1, scene.n_frames) if (0, j) not in matched)
@@ -206,4 +206,4 @@ def test_named_pairs_log_their_filter_stages_even_when_unmatched(small_video, sm
     s = recording_summary(tmp_path / "m.rrd")
     base = f"/prep/matches/{pair[0]:03d}_{pair[1]:03d}"
     assert f"{base}/removed/1_background_local_noise" in s and f"{base}/kept" not in s
-    assert match_stages(scene, dataclasses.replace(prep, matches="sift"), *pair) is None
+    assert match_stages(scene, with_fields(prep, {"matches.method": "sift"}), *pair) is None

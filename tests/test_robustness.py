@@ -308,25 +308,37 @@ def test_non_finite_steps_are_skipped_and_rolled_back(small_scene, small_cfg, mo
     assert any("6 step(s) skipped" in m and "1 rollback" in m for m in logs), logs
 
 
-def test_a_new_prep_field_enters_its_stage_key(small_video, small_cfg, tmp_path, monkeypatch):
+def test_a_new_prep_field_enters_its_stage_key(small_video, small_cfg, tmp_path):
+    """A field added to a stage's config is in that stage's key (and its dependants'),
+    with no list of fields to update: changing it remakes that stage, and no other."""
     from data_prep import prepare as sc
-    from ompp.config import PrepConfig
+    from data_prep.config import MatchConfig, VideoConfig
 
     @dataclasses.dataclass(frozen=True)
-    class Extended(PrepConfig):
-        match_new_knob: int = 3
+    class NewMatchKnob(MatchConfig):
+        new_knob: int = 3
 
-    base = {f.name: getattr(small_cfg.prep, f.name) for f in dataclasses.fields(PrepConfig)}
-    with pytest.raises(RuntimeError, match=r"in no stage \['match_new_knob'\]"):
-        sc.prepare_scene(small_video.frames, tmp_path, Extended(**base), log=lambda m: None)
-    monkeypatch.setitem(sc.STAGE_FIELDS, "matches",
-                        sc.STAGE_FIELDS["matches"] + ("match_new_knob",))
-    sc.prepare_scene(small_video.frames, tmp_path, Extended(**base), log=lambda m: None)
-    logs = []
-    sc.prepare_scene(small_video.frames, tmp_path, Extended(**base, match_new_knob=4),
-                     log=logs.append)
-    cached = {m.split()[1].rstrip(":") for m in logs if m.endswith("cached")}
-    assert cached == {"frames", "flow", "depth"}, logs   # matches made again
+    @dataclasses.dataclass(frozen=True)
+    class NewVideoKnob(VideoConfig):
+        new_knob: int = 3
+
+    def prepare(**stages):
+        logs = []
+        prep = dataclasses.replace(small_cfg.prep, **stages)
+        sc.prepare_scene(small_video.frames, tmp_path, prep, log=logs.append)
+        return {m.split()[1].rstrip(":") for m in logs if m.endswith("cached")}
+
+    def shallow(c):
+        return {f.name: getattr(c, f.name) for f in dataclasses.fields(c)}
+
+    m, v = shallow(small_cfg.prep.matches), shallow(small_cfg.prep.video)
+    prepare(matches=NewMatchKnob(**m))
+    assert prepare(matches=NewMatchKnob(**m)) == {"frames", "flow", "depth", "matches"}
+    assert prepare(matches=NewMatchKnob(**m, new_knob=4)) == {"frames", "flow", "depth"}
+    # the frames stage is every other stage's input: a new video field remakes them all
+    prepare(matches=NewMatchKnob(**m, new_knob=4), video=NewVideoKnob(**v))
+    assert prepare(matches=NewMatchKnob(**m, new_knob=4),
+                   video=NewVideoKnob(**v, new_knob=4)) == set()
 
 
 def test_view_finds_its_own_rerun_and_binds_locally(tmp_path, monkeypatch):

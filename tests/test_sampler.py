@@ -3,7 +3,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ompp.config import TrainConfig
+from ompp.config import TrainConfig, with_fields
 from ompp.sampler import CorrespondenceSampler, curriculum_window, gap_probabilities, pair_weight
 
 
@@ -68,7 +68,8 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
     from data_prep.prepare import prepare_scene
     from ompp.model import TrackerModel
     from ompp.training import loss_terms
-    prep = dataclasses.replace(small_cfg.prep, reliable_max_gap=2, matches="dense-sift")
+    prep = with_fields(small_cfg.prep, {"flow.reliable_max_gap": 2,
+                                        "matches.method": "dense-sift"})
     scene = prepare_scene(small_video.frames, tmp_path, prep, log=lambda m: None)
     n_reliable = {(i, j): len(scene.pool(i, j)) - scene.pool(i, j).n_consistent
                   for i, j in scene.flow_pairs()}

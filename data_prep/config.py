@@ -1,0 +1,246 @@
+"""Preparation settings: one frozen dataclass per cached stage of ``data_prep/prepare.py``,
+composed into ``PrepConfig``.
+
+A stage's cache key is the fingerprint of its whole config plus its inputs' keys, so a
+field added to a stage's dataclass can never be left out of that stage's key. The stages
+and what each reads:
+
+- ``video`` (the frames stage): the working size, and the frame height at which every
+  pixel threshold below holds; every later stage depends on it.
+- ``features``: dense descriptor maps (dense SIFT or DINOv2), for the feature-map matchers
+  and the flow appearance checks; which descriptor is the matcher's choice
+  (``matches.method``).
+- ``flow`` and ``chain`` (together the flow stage): direct flows with their checks, and
+  flows chained through consecutive frames, kept as correspondence pools.
+- ``depth``: the depth prior and, for learned depth, its validity mask.
+- ``matches``: long-term matches and their filters.
+
+Learned models' settings (weights paths, variants, input sizes) sit beside the stage that
+runs the model. Pixel thresholds are given at ``video.reference_height`` rows and scale with
+the frame height (``ompp.units``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from ompp.units import REFERENCE_HEIGHT
+
+
+@dataclass(frozen=True)
+class MatchFilterConfig:
+    """The paper's filters for long-term matches between dense feature maps (appendix B;
+    ``data_prep/match_filters.py``). Positions and radii are in feature-map patches."""
+
+    mutual_min_cos: float = 0.75
+    """theta_m: a mutual-maximum match needs a cosine above this."""
+    background_theta: float = 0.55
+    """theta_s: patches of the same frame above this cosine count as similar ..."""
+    background_max_similar: int = 100
+    """N_s: ... and a patch with this many similar ones or more is background."""
+    local_radius: int = 5
+    """The local noise filter sums cosines over a window of this radius (0 turns it off)..."""
+    local_window: Literal["release", "paper"] = "release"
+    """... "release": offsets -r .. r-1 (10 x 10 for r = 5, the release's slice with
+    exclusive ends); "paper": the centred (2 r + 1)^2 window (11 x 11)."""
+    local_low: float = 30.0
+    """theta_l: summed local similarity must exceed this (noise below) ..."""
+    local_high: float = 100.0
+    """... and stay below this (flat, featureless texture above)."""
+    sparsity_neighbours: int = 2
+    """A match is kept only if this many nearest other matches ..."""
+    sparsity_radius: float = 4.0
+    """... lie closer than this many patches (Euclidean) in both frames ..."""
+    sparsity_rounds: int = 2
+    """... applied this many times."""
+    density_radius_px: float = 32.0
+    """Last, the sparsity filter once more in pixels (at ``reference_height``): a match stays
+    when its ``sparsity_neighbours`` nearest matches lie within this distance in both frames
+    (release ``sparse_filter(mindist=32)``; it removes isolated matches, it does not thin)."""
+
+
+@dataclass(frozen=True)
+class VideoConfig:
+    """The frames stage: the working frames every later stage reads."""
+
+    max_side: int | None = None
+    """Resize frames so that their longer side is at most this (None: keep the input size).
+    Tracks are converted back to input pixels at the boundary."""
+    reference_height: int = REFERENCE_HEIGHT
+    """Frame height at which the preparation's pixel thresholds and spacings hold; they
+    scale with height."""
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """The features stage: dense descriptor maps, made when ``matches.method`` is
+    ``dense-sift`` or ``dinov2``; they also feed the flow appearance checks."""
+
+    stride: int = 14
+    """Grid step in pixels of the dense SIFT map (14, DINOv2's patch size)."""
+    dino_weights: str | None = None
+    """DINOv2: a local folder saved by transformers' ``save_pretrained`` (``Dinov2Model``)."""
+    dino_max_side: int | None = 854
+    """DINOv2 input: the frame scaled so its longer side is at most this, each side rounded
+    to whole patches (854x480 gives the release's 61x34 tokens)."""
+
+
+@dataclass(frozen=True)
+class FlowConfig:
+    """The flow stage's direct flows: estimator, checks, and the pools kept per pair."""
+
+    method: Literal["dis", "raft"] = "dis"
+    """Optical flow estimator: ``dis`` (OpenCV's weight-free DIS flow) or ``raft``
+    (torchvision's RAFT from ``weights``, the paper's)."""
+    weights: str | None = None
+    """RAFT: a local state-dict file of torchvision's ``raft_large`` or ``raft_small``."""
+    raft_variant: Literal["auto", "large", "small"] = "auto"
+    """RAFT architecture; ``auto`` takes whichever one the weights file fits."""
+    raft_iterations: int = 20
+    """RAFT refinement iterations (release 20)."""
+    dis_preset: Literal["ultrafast", "fast", "medium"] = "medium"
+    """OpenCV DIS preset."""
+    min_height: int = 0
+    """DIS runs on frames upscaled to at least this height (0: never); its patches have a
+    fixed size in pixels, so small frames get blurred motion boundaries."""
+    max_gap: int = 12
+    """Flows are computed for every ordered pair of frames at most this far apart."""
+    cycle_threshold_px: float = 3.0
+    """Forward-backward error below which a flow vector is kept, at ``reference_height``."""
+    appearance_min_gap: int = 3
+    """Flows of at least this gap must also agree in appearance (needs feature maps: matches
+    ``dinov2`` or ``dense-sift``)..."""
+    appearance_min_cos: float = 0.0
+    """... feature cosine between a pixel and its flow target above this (release 0)."""
+    reliable_max_gap: int = 0
+    """"Occluded but reliable" flow for gaps up to this (release 2; 0: off): a pixel whose
+    single cycle fails by more than ``reliable_single_px`` but whose double cycle (there,
+    back, there again) closes within ``reliable_double_px`` lands on the occluder in the
+    other frame; it supervises the pixel position only, not depth."""
+    reliable_single_px: float = 4.5
+    """Single-cycle error above which a pixel counts as occluded (at ``reference_height``)."""
+    reliable_double_px: float = 3.0
+    """Double-cycle error below which its flow is still reliable (at ``reference_height``)."""
+    pool_points: int | None = 16_384
+    """Correspondences kept per frame pair (a uniform sample of its trusted pixels; None:
+    all). The scene folder keeps these pools instead of dense flow fields (which it keeps
+    for consecutive frames only); a fit should draw about as many points per pair as a pool
+    holds: the ``cpu`` preset draws about 16k per pair of a 32-frame clip."""
+    pool_seed: int = 0
+    """Seed of the pool samples (per pair, so pools do not depend on the order of work)."""
+
+
+@dataclass(frozen=True)
+class ChainConfig:
+    """The flow stage's chained flows: consecutive cycle-consistent flows composed."""
+
+    max_gap: int = 0
+    """Chain consecutive cycle-consistent flows up to this gap (0: off). Chained flows fill
+    the pixels where a direct flow failed its check and give the gaps beyond
+    ``flow.max_gap``; the direct flow wins where it is valid."""
+    rgb_threshold: float = 0.3
+    """A chained correspondence is dropped where its colour differs from the source pixel's
+    by more than this (``rgb_metric`` of the RGB difference, colours in [0, 1])."""
+    rgb_metric: Literal["l2", "mean-abs"] = "l2"
+    """"l2" (release): the L2 norm of the RGB difference; "mean-abs": the mean absolute
+    channel difference (ompp before issue 11, three times looser for a grey shift)."""
+    restart: bool = True
+    """True (release): at every gap the chain restarts from the direct flow wherever that is
+    valid, so it survives a failed link. False: a chain ends at its first failed link.
+    With the L2 colour check, on the 10 dev clips at 600 steps: 52.47 AJ against 53.21 for
+    the old chains, a difference carried by bmx-trees alone (+6.6, a clip that swings 11-26
+    AJ between settings at 600 steps): the release's way kept."""
+    min_cos: float = 0.5
+    """Chained flows stop where the feature cosine to the source pixel falls to this (release
+    0.5; with feature maps only)."""
+
+
+@dataclass(frozen=True)
+class DepthPriorConfig:
+    """The depth stage: the prior the depth maps start from and are pulled towards."""
+
+    method: Literal["constant", "motion", "zoedepth", "depth-anything"] = "constant"
+    """Depth prior: weight-free ``constant`` or ``motion`` (pixels moving unlike the dominant
+    homography are placed nearer; see data_prep/depth.py), or metric depth from a learned
+    model in ``weights``: ``zoedepth`` (the paper's) or ``depth-anything``."""
+    weights: str | None = None
+    """Learned depth: a local folder saved by transformers' ``save_pretrained`` (model and
+    image processor)."""
+    valid_neighbours: int = 20
+    """Depth validity (learned depth): statistical outlier removal on the back-projected
+    points, with this many nearest neighbours (release 20) ..."""
+    valid_std: float = 2.0
+    """... dropping points whose mean neighbour distance exceeds the mean plus this many
+    standard deviations (release 2.0)."""
+    valid_stride: int = 2
+    """Pixel stride of the point cloud for the outlier test (the mask is upsampled)."""
+    constant_depth: float = 1.0
+    """Depth of the constant prior, and of the dominant motion layer of the motion prior."""
+    motion_near_depth: float = 0.7
+    """Motion prior: depth given to pixels that move unlike the dominant motion."""
+    motion_residual_px: float = 3.0
+    """Motion prior: departure from the dominant homography (at ``reference_height``) that
+    marks a pixel as moving on its own; also the RANSAC threshold."""
+    motion_epipolar_px: float = 0.0
+    """Motion prior: flow that departs by more than this (at ``reference_height``) from the
+    dominant epipolar geometry as well as from the homography is moving on its own and goes
+    to ``motion_independent_depth``; parallax of static scenery does not (0: off)."""
+    motion_independent_depth: float = 0.5
+    """Motion prior: depth given to pixels that fit neither the homography nor the epipolar
+    geometry (used when ``motion_epipolar_px`` > 0)."""
+    motion_blur_px: float = 8.0
+    """Motion prior: Gaussian smoothing of the moving-layer mask (at ``reference_height``)."""
+
+
+@dataclass(frozen=True)
+class MatchConfig:
+    """The matches stage: long-term matches between frames far apart, and their filters."""
+
+    method: Literal["sift", "orb", "dense-sift", "dinov2", "none"] = "sift"
+    """Long-term matches: ``sift`` (keypoints, mutual nearest neighbours and the ratio
+    test), ``orb`` (the same with ORB keypoints and Hamming distance), ``dense-sift`` (a
+    dense SIFT feature map through the paper's DINOv2 filter chain, ``match_filters``),
+    ``dinov2`` (DINOv2 patch tokens from ``features.dino_weights`` through that chain, the
+    paper's), or ``none``. The dense feature maps also feed the flow appearance
+    checks."""
+    min_gap: int = 10
+    """Long-term matches are searched between frames at least this far apart."""
+    max_pairs: int = 400
+    """At most this many long-term frame pairs (evenly subsampled) are matched."""
+    sift_features: int = 2000
+    """Keypoints per frame for SIFT (or ORB) matching."""
+    ratio: float = 0.8
+    """Lowe's ratio test threshold for SIFT matches."""
+    min_spacing_px: float = 4.0
+    """SIFT / ORB matches of one pair closer than this (in the first frame, at
+    ``reference_height``) are thinned to the best one (duplicates of one keypoint). Thinning
+    SIFT matches to 32 px cost blackswan 13 AJ points (53.2 -> 40.4)."""
+    depth_valid_erode_px: float = 3.0
+    """Long-term matches must lie this far inside the depth-validity mask (at
+    ``reference_height``; learned depth only)."""
+    dino_filters: MatchFilterConfig = field(default_factory=MatchFilterConfig)
+    """The paper's filters for DINOv2 tokens (the release's thresholds)."""
+    dense_filters: MatchFilterConfig = field(
+        default_factory=lambda: MatchFilterConfig(local_radius=0))
+    """The paper's filters (release thresholds) for the dense SIFT maps, without the local
+    noise filter: its thresholds suit DINOv2 tokens, which vary smoothly between patches,
+    while dense SIFT descriptors of neighbouring cells are nearly orthogonal (summed local
+    cosine about 1 on fine texture), so every match failed it."""
+
+
+@dataclass(frozen=True)
+class PrepConfig:
+    """Turning a video into the inputs of the optimisation (``data_prep``): one config per
+    cached stage."""
+
+    video: VideoConfig = field(default_factory=VideoConfig)
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    flow: FlowConfig = field(default_factory=FlowConfig)
+    chain: ChainConfig = field(default_factory=ChainConfig)
+    depth: DepthPriorConfig = field(default_factory=DepthPriorConfig)
+    matches: MatchConfig = field(default_factory=MatchConfig)
+
+    def uses_features(self) -> bool:
+        """The matcher works on dense feature maps, which then also serve the flow checks."""
+        return self.matches.method in ("dense-sift", "dinov2")
