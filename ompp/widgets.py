@@ -1,9 +1,10 @@
 """ipywidgets controls: the fitting notebook's hyperparameters, and sliders that redraw a
 figure in the step-by-step notebooks.
 
-``FitControls(base, run)`` shows a slider or text box per field of ``CONTROLS`` (with a
-readable label, the field in its tooltip) and a button; the button (or ``controls.run()``,
-which is what a notebook run without a browser calls) builds the config with
+``FitControls(base, run)`` shows a slider or text box per field of ``CONTROLS`` (or of its
+``controls``: any dotted config name, ``prep.flow.max_gap`` too; with a readable label, the
+field in its tooltip) and a button; the button (or ``controls.run()``, which is what a
+notebook run without a browser calls) builds the config with
 ``ompp.config.with_fields`` and calls ``run(config)``. ``Sliders(update, ...)`` calls
 ``update(**values)`` once and again whenever a slider moves, its output (a figure) shown
 under the sliders. ipywidgets is imported when controls are built, so the library imports
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from ompp.config import TrackerConfig, with_fields, with_iterations
+from ompp.config import TrackerConfig, field_value, with_fields, with_iterations
 from ompp.errors import OmppInputError
 
 LABELS = {
@@ -91,13 +92,12 @@ class FitControls:
         self._kinds = {name: kind for name, kind, _ in controls}
         self.widgets = {}
         for name, kind, options in controls:
-            section, key = name.split(".")
-            value = getattr(getattr(base, section), key)
+            value = field_value(base, name)
             self.widgets[name] = _widget(kind, value, LABELS.get(name, name), options, name)
         self.button = w.Button(description="fit with these settings", button_style="primary",
                                layout=w.Layout(width="520px"))
         self.output = w.Output()
-        self.button.on_click(lambda _: self.run())
+        self.button.on_click(lambda _: self.run(in_output_area=True))
 
     def values(self) -> dict[str, object]:
         """{"section.field": value} as the widgets show them now."""
@@ -115,15 +115,23 @@ class FitControls:
         cfg = with_fields(self.base, values)
         return cfg if n == cfg.train.iterations else with_iterations(cfg, int(n))
 
-    def run(self):
-        """Run with the current settings; errors in the settings print under the controls."""
+    def run(self, in_output_area: bool = False):
+        """Run with the current settings; errors in the settings print as its output.
+        The button's runs print into the output area under the controls; a run called from
+        a cell prints as that cell's output (capturing into the widget while a cell runs
+        left nbclient waiting, now and then, until the cell's timeout, as with ``Sliders``)."""
+        if not in_output_area:
+            return self._run_now()
         with self.output:
-            try:
-                cfg = self.config()
-            except OmppInputError as e:
-                print(f"error: {e}")
-                return None
-            return self._run(cfg)
+            return self._run_now()
+
+    def _run_now(self):
+        try:
+            cfg = self.config()
+        except OmppInputError as e:
+            print(f"error: {e}")
+            return None
+        return self._run(cfg)
 
     def panel(self):
         import ipywidgets as w

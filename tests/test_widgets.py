@@ -29,6 +29,18 @@ def test_controls_start_at_the_base_config_and_run_with_the_widget_values():
     assert len(seen) == 2 and seen[-1] == cfg
 
 
+def test_controls_reach_nested_preparation_fields():
+    from ompp.widgets import FitControls
+    base = preset("tiny")
+    seen = []
+    controls = FitControls(base, seen.append,
+                           controls=(("prep.flow.max_gap", "int", dict(min=1, max=16)),))
+    assert controls.widgets["prep.flow.max_gap"].value == base.prep.flow.max_gap == 3
+    controls.widgets["prep.flow.max_gap"].value = 6
+    controls.run()
+    assert seen[-1].prep.flow.max_gap == 6 and seen[-1].prep.chain == base.prep.chain
+
+
 def test_bad_text_is_reported_and_nothing_runs():
     from ompp.widgets import FitControls, parse_ints
     seen = []
