@@ -14,9 +14,9 @@ prior, the recordings and the notebooks show them.
 Each source frame is processed in turn: its chains in both directions walk the consecutive
 flows (``chain_step``) while the direct flows of its pairs are computed on demand, a pair
 (both directions) at a time, the direction not yet needed held in memory until its source
-frame comes (at most about ``flow_max_gap``^2 / 2 fields). Where the direct flow is valid
-it wins, and the chain goes on from it (``chain_restart``); elsewhere a valid chain fills
-in; beyond ``flow_max_gap`` the chain alone gives the pair.
+frame comes (at most about ``flow.max_gap``^2 / 2 fields). Where the direct flow is valid
+it wins, and the chain goes on from it (``chain.restart``); elsewhere a valid chain fills
+in; beyond ``flow.max_gap`` the chain alone gives the pair.
 
 Files (in the scene folder)::
 
@@ -267,8 +267,8 @@ def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, con
                         direct: "DirectPairs", feature, grid: np.ndarray, counts: np.ndarray,
                         index: dict) -> int:
     """The pools of frame i with the frames after it (d = 1) or before it (d = -1): the
-    direct flow up to ``flow_max_gap`` frames away, the chain of consecutive flows (checked
-    for colour and, with feature maps, appearance) up to ``chain_max_gap``, and where both
+    direct flow up to ``flow.max_gap`` frames away, the chain of consecutive flows (checked
+    for colour and, with feature maps, appearance) up to ``chain.max_gap``, and where both
     exist the direct flow with the chain filling its gaps. Each pool is saved, listed in
     ``index`` and added to ``counts`` (partners per pixel). Returns the pixels chains filled."""
     n, h, w = frames.shape[:3]

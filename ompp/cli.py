@@ -426,8 +426,9 @@ def parser() -> argparse.ArgumentParser:
                         help="random seed (default: the preset's, 1234)")
         sp.add_argument("--device", default="auto", help="auto, cpu or cuda[:k]")
         sp.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
-                        help="override a config field, e.g. --set train.iterations=600 "
-                        "(repeatable; names and types are checked)")
+                        help="override a config field, e.g. --set train.iterations=600 or "
+                        "--set prep.flow.max_gap=6 (preparation fields are prep.STAGE.FIELD; "
+                        "repeatable; names and types are checked)")
         sp.add_argument("--threads", type=counted("--threads"), default=None,
                         help="torch CPU threads (default: torch's; with --jobs or --ray: per "
                         "video, 1)")

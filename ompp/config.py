@@ -345,9 +345,9 @@ def paper() -> TrackerConfig:
     """The authors' release values (22k steps of 96 pairs x 1,024 points, flows up to 16
     frames apart plus chaining, occluded-but-reliable flow for gaps under 3, the depth
     test, every trusted pixel of every pair kept: 22k steps draw hundreds of thousands of
-    points per pair). GPU-sized. With ``flow_weights``, ``depth_weights`` and
-    ``dino_weights`` (RAFT, ZoeDepth, DINOv2) it is the release's pipeline; without them
-    its weight-free inputs."""
+    points per pair). GPU-sized. With ``prep.flow.weights``, ``prep.depth.weights`` and
+    ``prep.features.dino_weights`` (RAFT, ZoeDepth, DINOv2) it is the release's pipeline;
+    without them its weight-free inputs."""
     return TrackerConfig(name="paper", prep=PrepConfig(
         flow=FlowConfig(max_gap=16, reliable_max_gap=2, pool_points=None),
         chain=ChainConfig(max_gap=16)))
