@@ -30,9 +30,12 @@ from data_prep.match_filters import feature_map_matches, filter_stages, sample_m
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.scene import Scene, settings_hash
 from data_prep.video import existing_input, list_frames, read_video, resize_frames, working_size
+from ompp.errors import OmppInputError
 from ompp.units import scaled_threshold
 
 Log = Callable[[str], None]
+
+LEARNED_DEPTH = ("zoedepth", "depth-anything")
 
 
 def source_fingerprint(source: str | Path | np.ndarray) -> str:
@@ -64,10 +67,15 @@ def _feature_reader(scene: "Scene", frames_in_play: int) -> Callable[[int], np.n
 
 
 def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepConfig,
-                  log: Log = print, device="cpu", fov_deg: float = 40.0) -> Scene:
+                  log: Log = print, device="cpu", fov_deg: float | None = None) -> Scene:
     """Build (or reuse) the scene folder for ``source``: a video path, a frame folder, or a
     (T, H, W, 3) uint8 RGB array. Learned models (RAFT, depth, DINOv2) run on ``device``;
-    ``fov_deg`` is the camera's (``CameraConfig.fov_deg``), for the depth validity test."""
+    ``fov_deg`` is the camera's horizontal field of view (``CameraConfig.fov_deg``), which
+    only a learned depth prior needs: its validity test back-projects the depth."""
+    learned = cfg.depth.method in LEARNED_DEPTH
+    if learned and fov_deg is None:
+        raise OmppInputError(f"depth prior {cfg.depth.method!r}: expected the camera's fov_deg "
+                             "for its validity test, found none")
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     stages_path = root / "stages.json"
@@ -124,7 +132,8 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         (root / "meta.json").write_text(json.dumps(meta))
 
     run("flow", flow_key, do_flow)
-    run("depth", key(cfg.depth, flow_key if cfg.depth.method == "motion" else frames_key, fov_deg),
+    run("depth", key(cfg.depth, flow_key if cfg.depth.method == "motion" else frames_key,
+                     fov_deg if learned else None),
         lambda fp: _compute_depth(root, cfg, log, device, fov_deg))
     match_key = key(cfg.matches, feat_key or frames_key, stages.get("depth"))
     run("matches", match_key, lambda fp: _compute_matches(root, cfg, log))
@@ -149,7 +158,8 @@ def _compute_features(root: Path, cfg: PrepConfig, log: Log, device) -> None:
         f"{feat.shape[1]}x{feat.shape[0]}x{feat.shape[2]} for {len(frames)} frames")
 
 
-def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float) -> None:
+def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float | None
+                   ) -> None:
     frames = np.load(root / "frames.npy", mmap_mode="r")
     dp, ref = cfg.depth, cfg.video.reference_height
     (root / "depth_valid.npy").unlink(missing_ok=True)
@@ -164,7 +174,7 @@ def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float
                              scaled_threshold(dp.motion_blur_px, ref, h),
                              epipolar_px=scaled_threshold(dp.motion_epipolar_px, ref, h),
                              independent=dp.motion_independent_depth, mask=scene.mask)
-    elif dp.method in ("zoedepth", "depth-anything"):
+    elif dp.method in LEARNED_DEPTH:
         from data_prep.learned_depth import DepthModel
         net = DepthModel(dp.method, dp.weights, device)
         depth = np.stack([net(np.asarray(f)) for f in frames])

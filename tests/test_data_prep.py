@@ -239,3 +239,10 @@ def test_chains_restart_from_the_direct_flow(small_video, small_cfg, tmp_path):
                if abs(int(k[:5]) - int(k[6:])) == 1)
     assert all(valid[True][k] >= valid[False].get(k, 0) for k in far)
     assert sum(valid[True][k] for k in far) > sum(valid[False].get(k, 0) for k in far)
+
+
+def test_a_learned_depth_prior_needs_the_cameras_field_of_view(small_video, small_cfg, tmp_path):
+    prep = with_fields(small_cfg.prep, {"depth.method": "zoedepth"})
+    with pytest.raises(OmppInputError, match="expected the camera's fov_deg"):
+        prepare_scene(small_video.frames, tmp_path, prep, log=lambda m: None)
+    assert not (tmp_path / "frames.npy").exists()   # refused before any work
