@@ -192,6 +192,10 @@ class DepthPriorConfig:
     motion_blur_px: float = 8.0
     """Motion prior: Gaussian smoothing of the moving-layer mask (at ``reference_height``)."""
 
+    def learned(self) -> bool:
+        """A learned model's metric depth (from ``weights``), not a weight-free prior."""
+        return self.method in ("zoedepth", "depth-anything")
+
 
 @dataclass(frozen=True)
 class MatchConfig:

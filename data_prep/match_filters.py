@@ -246,4 +246,3 @@ def removed_matches(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     kept = {tuple(r) for r in np.asarray(after).tolist()}
     rows = [r for r in np.asarray(before).tolist() if tuple(r) not in kept]
     return np.asarray(rows, np.float64).reshape(-1, 4)
-

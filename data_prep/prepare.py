@@ -35,8 +35,6 @@ from ompp.units import scaled_threshold
 
 Log = Callable[[str], None]
 
-LEARNED_DEPTH = ("zoedepth", "depth-anything")
-
 
 def source_fingerprint(source: str | Path | np.ndarray) -> str:
     """Identity of the input: a hash of its content (the array, or the names and bytes of
@@ -72,7 +70,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
     (T, H, W, 3) uint8 RGB array. Learned models (RAFT, depth, DINOv2) run on ``device``;
     ``fov_deg`` is the camera's horizontal field of view (``CameraConfig.fov_deg``), which
     only a learned depth prior needs: its validity test back-projects the depth."""
-    learned = cfg.depth.method in LEARNED_DEPTH
+    learned = cfg.depth.learned()
     if learned and fov_deg is None:
         raise OmppInputError(f"depth prior {cfg.depth.method!r}: expected the camera's fov_deg "
                              "for its validity test, found none")
@@ -174,7 +172,7 @@ def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float
                              scaled_threshold(dp.motion_blur_px, ref, h),
                              epipolar_px=scaled_threshold(dp.motion_epipolar_px, ref, h),
                              independent=dp.motion_independent_depth, mask=scene.mask)
-    elif dp.method in LEARNED_DEPTH:
+    elif dp.learned():
         from data_prep.learned_depth import DepthModel
         net = DepthModel(dp.method, dp.weights, device)
         depth = np.stack([net(np.asarray(f)) for f in frames])

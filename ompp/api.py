@@ -149,13 +149,12 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
         one), fitted as extra correspondences (the paper's appendix C).
     """
     from data_prep.video import probe_video
-    from ompp.config import TrackerConfig
+    from ompp.config import TrackerConfig, with_seed
     from ompp.config import preset as named
     from ompp.device import resolve_device
-    from ompp.config import with_seed
     from ompp.pipeline import DenseQueries, run_tracker
     from ompp.progress import progress_mode
-    from ompp.rerun_log import Recorder
+    from ompp.rerun_log import Recorder, recording_name
     cfg = config if config is not None else named(preset)
     if not isinstance(cfg, TrackerConfig):
         raise OmppInputError(f"config: expected an ompp.config.TrackerConfig, found "
@@ -170,10 +169,8 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     dev = resolve_device(device)
     recorder = None
     if rrd:
-        from ompp.rerun_log import recording_name
         recorder = Recorder.to_file(rrd, cfg.log)
-        recorder.identify(recording_name(source if isinstance(source, (str, Path)) else
-                                         "array", cfg), cfg)
+        recorder.identify(recording_name(source, cfg), cfg)
     with contextlib.ExitStack() as stack:
         if not progress:
             stack.enter_context(progress_mode("off"))

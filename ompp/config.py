@@ -432,7 +432,6 @@ def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
     """
     if ablation not in ABLATIONS:
         raise OmppInputError(f"unknown ablation {ablation!r}: expected one of {ABLATIONS}")
-    r = dataclasses.replace
     if ablation == "no-depth":
         return with_fields(cfg, {"prep.depth.method": "constant", "depth.optimise": False,
                                  "loss.w_depth": 0.0, "loss.w_depth_prior": 0.0,
@@ -441,7 +440,7 @@ def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
         return with_fields(cfg, {"prep.matches.method": "none", "train.longterm_fraction": 0.0,
                                  "train.longterm_pairs": 0})
     if ablation == "no-cadex":
-        return r(cfg, deform=r(cfg.deform, block="affine"))
+        return with_fields(cfg, {"deform.block": "affine"})
     return cfg
 
 
@@ -461,7 +460,7 @@ def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str |
     fe = r(p.features, dino_weights=dino_weights or p.features.dino_weights)
     if fl.method == "raft":
         fl = r(fl, weights=str(weights_file(fl.weights, "RAFT flow", "--flow-weights").resolve()))
-    if de.method in ("zoedepth", "depth-anything"):
+    if de.learned():
         de = r(de, weights=str(pretrained_folder(de.weights, f"{de.method} depth",
                                                  "--depth-weights").resolve()))
     if ma.method == "dinov2":

@@ -152,10 +152,10 @@ def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, wo
         fit_key = fit_fingerprint(cfg)
         rec = None
         if record_dir is not None:
-            from ompp.rerun_log import Recorder
+            from ompp.rerun_log import Recorder, recording_name
             video = Path(folder).name
             rec = Recorder.to_file(Path(record_dir) / video / f"{_slug(name)}.rrd", cfg.log)
-            rec.identify(f"{video} · {name} · {cfg.name} · seed {cfg.train.seed}", cfg)
+            rec.identify(recording_name(folder, cfg, name), cfg)
         with progress_mode("off"):   # the table's lines are the progress
             rows = evaluate_video(folder, cfg, mode, Path(work) / f"fit-{fit_key}",
                                   log=lambda m: None, baseline=baseline and k == 0,

@@ -76,15 +76,21 @@ def flow_colours(flow: np.ndarray, max_px: float | None = None) -> np.ndarray:
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
 
 
+def spread(n: int, k: int) -> np.ndarray:
+    """Indices of at most ``k`` of ``n`` items, evenly spread over them, first and last
+    included (all of them when ``n <= k``): the tracks an overlay or a recording draws."""
+    if n <= k:
+        return np.arange(n)
+    return np.linspace(0, n - 1, k).round().astype(int)
+
+
 def pick_tracks(n: int, max_tracks: int | None = None) -> np.ndarray:
     """Indices of the tracks to draw: all of ``n`` when ``max_tracks`` is 0, else at most
     ``max_tracks`` (default ``OVERLAY_MAX_TRACKS``) spread evenly over them."""
     limit = OVERLAY_MAX_TRACKS if max_tracks is None else max_tracks
     if limit < 0:
         raise ValueError(f"max_tracks: expected 0 (all) or more, found {max_tracks}")
-    if limit == 0 or n <= limit:
-        return np.arange(n)
-    return np.unique(np.linspace(0, n - 1, limit).round().astype(int))
+    return np.arange(n) if limit == 0 else spread(n, limit)
 
 
 def write_overlay(path: str | Path, frames: np.ndarray, tracks: np.ndarray,

@@ -11,12 +11,12 @@ import numpy as np
 import torch
 
 from data_prep.prepare import prepare_scene
-
 from data_prep.scene import Scene
 from data_prep.video import probe_video
 from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.errors import OmppInputError
 from ompp.inference import track, validate_queries
+from ompp.overlay import spread
 from ompp.queries import dense_queries
 from ompp.rerun_log import NullRecorder
 from ompp.supervision import supervision_from_tracks
@@ -161,7 +161,7 @@ def _stream_tracks(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfi
     from ompp.progress import Progress
     n, per = len(queries), max(1, cfg.stream_queries)
     limit = getattr(getattr(recorder, "cfg", None), "final_tracks", 0)
-    shown = np.linspace(0, n - 1, min(limit, n)).round().astype(int) if limit else np.zeros(0, int)
+    shown = spread(n, limit) if limit else np.zeros(0, int)
     drawn_t, drawn_o = [], []
     with Progress(n, "track", log, "queries") as bar:
         for a in range(0, n, per):

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 
 from ompp.config import LogConfig
 from ompp.errors import OmppInputError
+from ompp.overlay import spread
 from ompp.records import StepRecord
 
 if TYPE_CHECKING:
@@ -368,8 +369,8 @@ class Recorder:
         (green visible, red occluded) with trails of the last ``cfg.trail_frames`` frames;
         ``final`` ones go to ``FINAL_TRACKS`` on the frame timeline alone."""
         points, trails = (FINAL_TRACKS, FINAL_TRAILS) if final else (TRACKS, TRAILS)
-        if final and len(tracks) > self.cfg.final_tracks:
-            keep = np.linspace(0, len(tracks) - 1, self.cfg.final_tracks).round().astype(int)
+        if final:
+            keep = spread(len(tracks), self.cfg.final_tracks)
             tracks, occluded = tracks[keep], occluded[keep]
         rr = self.rr
         s = _scale(size, self.cfg.max_side)
@@ -398,9 +399,8 @@ class Recorder:
     def truth(self, tracks: np.ndarray, occluded: np.ndarray, size: tuple[int, int]) -> None:
         """Ground-truth (Q, T, 2) working-pixel tracks beside the final ones (cyan, where
         visible), on the frame timeline."""
-        if len(tracks) > self.cfg.final_tracks:
-            keep = np.linspace(0, len(tracks) - 1, self.cfg.final_tracks).round().astype(int)
-            tracks, occluded = tracks[keep], occluded[keep]
+        keep = spread(len(tracks), self.cfg.final_tracks)
+        tracks, occluded = tracks[keep], occluded[keep]
         s = _scale(size, self.cfg.max_side)
         for t in range(tracks.shape[1]):
             self._at(None, t)
@@ -586,15 +586,16 @@ def recording_summary(path: str | Path) -> dict[str, dict]:
     return out
 
 
-def recording_name(source, cfg) -> str:
-    """``clip · cpu · seed 1234``: what the viewer's recording list shows for a run."""
-    from pathlib import Path as _P
-    if source is None or not isinstance(source, (str, _P)):
+def recording_name(source, cfg, variant: str | None = None) -> str:
+    """``clip · cpu · seed 1234`` (``clip · <variant> · cpu · seed 1234`` for a variant of an
+    experiment): what the viewer's recording list shows for a run."""
+    if source is None or not isinstance(source, (str, Path)):
         what = "array" if source is not None else "run"
     else:
-        p = _P(source)
+        p = Path(source)
         what = p.parent.name if p.name == "frames" and p.parent.name else (p.stem or str(p))
-    return f"{what} · {cfg.name} · seed {cfg.train.seed}"
+    return " · ".join([what, *([variant] if variant else []), cfg.name,
+                       f"seed {cfg.train.seed}"])
 
 
 def _rerun():

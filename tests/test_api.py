@@ -1,6 +1,8 @@
 """The interfaces a tracker's users expect: ompp.track, grids of queries, H.264 overlays, the
 notebook player, --version and option help."""
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ from data_prep.video import read_video, video_fps, write_video
 from ompp.api import Tracks, as_video
 from ompp.cli import main, parser
 from ompp.errors import OmppInputError
-from ompp.overlay import OVERLAY_MAX_TRACKS, pick_tracks, write_overlay
+from ompp.overlay import OVERLAY_MAX_TRACKS, pick_tracks, spread, write_overlay
 from ompp.queries import GRID_MARGIN, square_grid
 
 
@@ -106,6 +108,25 @@ def test_videos_are_h264_at_the_asked_rate_and_odd_sizes_are_padded(tmp_path):
     assert back.shape == (6, 50, 64, 3)
     assert np.abs(back[:, :49, :63].astype(int) - frames).mean() < 3
     assert video_fps(tmp_path) == 24.0     # a folder carries no rate
+
+
+def test_spread_takes_distinct_evenly_spaced_indices_with_both_ends():
+    assert spread(5, 9).tolist() == [0, 1, 2, 3, 4]
+    assert spread(10, 4).tolist() == [0, 3, 6, 9]
+    for n, k in ((1001, 1000), (7, 1), (100, 3)):
+        idx = spread(n, k)
+        assert len(idx) == len(set(idx.tolist())) == k and idx[0] == 0
+        assert k == 1 or idx[-1] == n - 1
+
+
+def test_recordings_are_named_after_the_input_the_variant_and_the_seed():
+    from ompp.config import preset
+    from ompp.rerun_log import recording_name
+    cfg = preset("cpu")
+    assert recording_name("data/blackswan/frames", cfg) == "blackswan · cpu · seed 1234"
+    assert recording_name(Path("x/clip.mp4"), cfg, "no-depth") == \
+        "clip · no-depth · cpu · seed 1234"
+    assert recording_name(np.zeros((2, 4, 4, 3), np.uint8), cfg) == "array · cpu · seed 1234"
 
 
 def test_overlay_draws_every_track_up_to_the_limit_and_says_how_many(clip, tmp_path):
