@@ -199,6 +199,17 @@ class TrainConfig:
     pairs per step drawn from them, beside the flow and long-term pairs."""
     supervise_points: int = 256
     """... and points per such pair (tracks visible in both frames)."""
+    chain_supervision: bool = False
+    """Also fit the scene's own chained flow as supervision (``data_prep/chain_tracks.py``):
+    a grid of points chained through the consecutive flows from every ``chain_every``-th
+    frame, forwards and backwards, each cut at its first failed forward-backward check.
+    The pools hold flow pairs up to ``prep.chain.max_gap`` frames apart; these tracks carry
+    the chain's answer across the whole video, drawn through the ``supervise_pairs`` pairs
+    of each step like tracks given with ``--supervise``."""
+    chain_grid_px: float = 16.0
+    """Spacing of the chained grid, pixels at ``REFERENCE_HEIGHT`` rows."""
+    chain_every: int = 8
+    """A chained grid starts on every this many frames (and on the last)."""
     depth_grad_clip: float = 10.0
     """Gradient-norm clipping of the depth maps (release 10)."""
     deform_grad_clip: float = 0.0
@@ -235,6 +246,21 @@ class TrainConfig:
     good state (kept in memory every ``rollback_every`` steps)."""
     rollback_every: int = 100
     """Steps between in-memory copies of the last good state."""
+    diverge_window: int = 50
+    """Steps over which the flow residual is averaged to tell divergence (``ompp.divergence``).
+    """
+    diverge_factor: float = 3.0
+    """The fit has diverged when that average exceeds this times the lowest one at a kept
+    state (every ``rollback_every`` steps): it returns to that state and multiplies its
+    learning rates by ``diverge_lr_factor``. 0: no watch."""
+    diverge_floor_px: float = 8.0
+    """... and exceeds this many pixels (at ``REFERENCE_HEIGHT`` rows; fits that learn sit at
+    2-4 px): small residuals that rise are no divergence."""
+    diverge_lr_factor: float = 0.5
+    """Learning rates are multiplied by this at each return."""
+    diverge_max_returns: int = 6
+    """A divergence after this many returns stops the fit early at its best state, with a
+    warning."""
 
 
 RUN_CONTROL_FIELDS = ("checkpoint_every", "checkpoint_seconds", "max_bad_steps",
@@ -269,6 +295,14 @@ class InferenceConfig:
     cycle_median_frames: int = 1
     """Tracking: the round trip's miss is the running median over this many frames (odd; 1:
     none) before the threshold, so a one-frame miss does not flip a track to occluded."""
+    min_depth: float = 1e-2
+    """A point carried nearer the camera plane than this (camera depth units), behind the
+    camera included, or to a non-finite position, is occluded and keeps the position of
+    its nearest frame (towards the query) that had a usable one: its projection is
+    meaningless (z clamped near 0 sent one query to 1e7 px)."""
+    max_off_frame: float = 1.0
+    """Output positions are kept within this many frame widths (heights) of the image: a
+    point that leaves the frame is occluded there, at a bounded position."""
     batch_points: int = 65_536
     """Points mapped at once during inference."""
     stream_queries: int = 16_384

@@ -56,13 +56,37 @@ def outside(xy: Tensor, width: int, height: int) -> Tensor:
             | (xy[:, 1] > height - 0.5))
 
 
+def bound_positions(xy: Tensor, width: int, height: int, frames: float) -> Tensor:
+    """(N, 2) pixels (x, y) -> the same, non-finite ones at the frame's centre and all
+    within ``frames`` frame widths (heights) of the image."""
+    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
+    x = torch.nan_to_num(xy[:, 0], nan=cx).clamp(-frames * width, (1 + frames) * width - 1)
+    y = torch.nan_to_num(xy[:, 1], nan=cy).clamp(-frames * height, (1 + frames) * height - 1)
+    return torch.stack([x, y], 1)
+
+
+def hold_position(xy: Tensor, bad: Tensor, qt: Tensor) -> Tensor:
+    """Tracks (Q, T, 2) whose ``bad`` (Q, T) frames take the position of the nearest frame
+    towards the query frame ``qt`` (Q,) that is not bad (the query frame never is)."""
+    n = xy.shape[1]
+    t = torch.arange(n, device=xy.device).expand_as(bad)
+    good = ~bad | (t == qt[:, None])
+    before = torch.where(good, t, -1).cummax(1).values      # last good frame at or before t
+    after = torch.where(good, t, n).flip(1).cummin(1).values.flip(1)   # first at or after
+    src = torch.where(t >= qt[:, None], before, after)
+    return xy.gather(1, src[..., None].expand(-1, -1, 2))
+
+
 @torch.no_grad()
 def occlusion_evidence(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
                        cfg: InferenceConfig, canonical: Tensor | None = None
-                       ) -> tuple[Tensor, Tensor, Tensor | None, Tensor | None]:
+                       ) -> tuple[Tensor, Tensor, Tensor, Tensor | None, Tensor | None]:
     """Carry N points and measure what the occlusion tests read.
 
-    Returns xy (N, 2) in frames ``t_dst``, off (N,) bool (outside the image), behind (N,)
+    Returns xy (N, 2) in frames ``t_dst`` (finite and within ``cfg.max_off_frame`` frames
+    of the image), off (N,) bool (outside the image, behind the camera or not finite),
+    unusable (N,) bool (behind the camera or not finite: a position that says nothing),
+    behind (N,)
     bool (the depth test's verdict; None when ``cfg.occlusion`` has no depth test) and the
     round trip's miss (N,) in working pixels (None without the cycle test).
     ``canonical``: the points' (N, 3) canonical positions when already known (a query
@@ -72,9 +96,11 @@ def occlusion_evidence(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Te
         xy_dst, z = model.carry(t_src, xy, t_dst)
     else:
         xy_dst, z = model.lower(model.deform.from_canonical(canonical, t_dst))
-    off = outside(xy_dst, w, h)
+    unusable = ~(torch.isfinite(xy_dst).all(1) & torch.isfinite(z)) | (z < cfg.min_depth)
+    xy_dst = bound_positions(xy_dst, w, h, cfg.max_off_frame)
+    off = outside(xy_dst, w, h) | unusable
     if cfg.occlusion == "none":
-        return xy_dst, off, None, None
+        return xy_dst, off, unusable, None, None
     d_dst = model.depth.sample(t_dst, xy_dst)
     behind = miss = None
     if "depth" in cfg.occlusion:
@@ -83,7 +109,7 @@ def occlusion_evidence(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Te
     if "cycle" in cfg.occlusion:
         back, _ = model.lower(model.deform(model.lift(t_dst, xy_dst, d_dst), t_dst, t_src))
         miss = (back - xy).norm(dim=1)
-    return xy_dst, off, behind, miss
+    return xy_dst, off, unusable, behind, miss
 
 
 def decide_occlusion(off: Tensor, behind: Tensor | None, miss: Tensor | None,
@@ -119,7 +145,8 @@ def map_and_test(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
                  ) -> tuple[Tensor, Tensor]:
     """Carry N points and decide visibility point by point (no smoothing in time).
     Returns xy (N, 2) and occluded (N,) bool."""
-    xy_dst, off, behind, miss = occlusion_evidence(model, t_src, xy, t_dst, cfg, canonical)
+    xy_dst, off, _, behind, miss = occlusion_evidence(model, t_src, xy, t_dst, cfg,
+                                                      canonical)
     return xy_dst, decide_occlusion(off, behind, miss, cfg, model.cam.height)
 
 
@@ -133,8 +160,11 @@ def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig,
     """Track (Q, 3) queries (t, x, y) in working pixels through all frames.
 
     Returns tracks (Q, T, 2) float32 (x, y) and occluded (Q, T) bool. At its own query frame
-    a point is where it was asked for and visible. Each query is lifted and carried to the
-    canonical space once, then to every frame. ``log`` gets progress lines for many queries.
+    a point is where it was asked for and visible. Every position is finite and within
+    ``cfg.max_off_frame`` frames of the image; where the point is carried behind the camera
+    (or to no finite position) it is occluded and holds its nearest usable position towards
+    the query frame. Each query is lifted and carried to the canonical space once, then to
+    every frame. ``log`` gets progress lines for many queries.
     """
     n, w, h = model.n_frames, model.cam.width, model.cam.height
     q = validate_queries(queries, n, w, h)
@@ -156,13 +186,13 @@ def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig,
         xy = qxy[a:b].repeat_interleave(n, dim=0)
         t_dst = frames.repeat(k)
         u = model.deform.to_canonical(model.lift(qt[a:b], qxy[a:b]), qt[a:b])
-        xy_dst, off, behind, miss = occlusion_evidence(model, t_src, xy, t_dst, cfg,
-                                                       u.repeat_interleave(n, dim=0))
+        xy_dst, off, unusable, behind, miss = occlusion_evidence(
+            model, t_src, xy, t_dst, cfg, u.repeat_interleave(n, dim=0))
         if miss is not None:
             miss = median_in_time(miss.view(k, n), cfg.cycle_median_frames)
         occ[a:b] = decide_occlusion(off.view(k, n), None if behind is None else
                                     behind.view(k, n), miss, cfg, h)
-        tracks[a:b] = xy_dst.view(k, n, 2)
+        tracks[a:b] = hold_position(xy_dst.view(k, n, 2), unusable.view(k, n), qt[a:b])
         if bar is not None:
             bar.update(k)
     if bar is not None:

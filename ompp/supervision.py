@@ -14,7 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from data_prep.chain_tracks import chain_tracks
 from ompp.errors import OmppInputError
+from ompp.units import REFERENCE_HEIGHT, scaled_threshold
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,27 @@ def supervision_from_tracks(tracks: np.ndarray, occluded: np.ndarray, n_frames: 
     sx, sy = to_input_scale
     xy = np.where(inside[..., None], t, 0.0) / np.array([sx, sy])
     return SupervisionTracks(xy[useful].astype(np.float32), visible[useful])
+
+
+def chain_supervision(scene, grid_px: float, every: int) -> SupervisionTracks | None:
+    """The scene's chained flow (``data_prep.chain_tracks``) of a grid ``grid_px`` apart at
+    ``REFERENCE_HEIGHT`` rows, from every ``every``-th frame, as supervision; None when no
+    chain survives a single link."""
+    xy, visible = chain_tracks(scene, scaled_threshold(grid_px, REFERENCE_HEIGHT,
+                                                       scene.size[1]), every)
+    useful = visible.sum(1) >= 2
+    if not useful.any():
+        return None
+    return SupervisionTracks(xy[useful], visible[useful])
+
+
+def merge(*parts: SupervisionTracks | None) -> SupervisionTracks | None:
+    """One set of tracks from several (None where none is given)."""
+    parts = [p for p in parts if p is not None]
+    if len(parts) < 2:
+        return parts[0] if parts else None
+    return SupervisionTracks(np.concatenate([p.xy for p in parts]),
+                             np.concatenate([p.visible for p in parts]))
 
 
 def draw_supervised(sup: SupervisionTracks, lo: int, hi: int, m: int,

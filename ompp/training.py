@@ -18,6 +18,7 @@ import torch
 from data_prep.scene import Scene
 from ompp.checkpoint import load_checkpoint, save_checkpoint
 from ompp.config import RUN_CONTROL_FIELDS, LossConfig, TrackerConfig, TrainConfig
+from ompp.divergence import DivergenceWatch
 from ompp.errors import FitError, FitInterrupted
 from ompp.inference import snapshot
 from ompp.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, hard_weights,
@@ -28,7 +29,8 @@ from ompp.progress import Progress
 from ompp.records import StepRecord
 from ompp.rerun_log import NullRecorder
 from ompp.sampler import Batch, CorrespondenceSampler
-from ompp.supervision import SupervisionTracks
+from ompp.supervision import SupervisionTracks, chain_supervision, merge
+from ompp.units import REFERENCE_HEIGHT, scaled_threshold
 
 
 @dataclass
@@ -135,14 +137,20 @@ def grad_norm(params) -> float:
 
 def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
     tc = cfg.train
-    groups = [{"params": list(model.deform.parameters()), "lr": tc.lr_deform, "name": "deform"}]
+    rates = _base_rates(cfg)
+    groups = [{"params": list(model.deform.parameters()), "lr": rates[0], "name": "deform"}]
     if cfg.depth.optimise:
-        groups.append({"params": [model.depth.maps], "lr": tc.lr_depth, "name": "depth"})
+        groups.append({"params": [model.depth.maps], "lr": rates[1], "name": "depth"})
     # the fast path takes Adam's fused kernel (one pass per parameter instead of a dozen
     # elementwise operations); the reference keeps the default loop it was measured with
     opt = torch.optim.Adam(groups, fused=cfg.deform.impl == "fast" or None)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=tc.lr_step, gamma=tc.lr_gamma)
     return opt, sched
+
+
+def _base_rates(cfg: TrackerConfig) -> list[float]:
+    """The optimiser groups' initial learning rates, in ``build_optimiser``'s order."""
+    return [cfg.train.lr_deform] + ([cfg.train.lr_depth] if cfg.depth.optimise else [])
 
 
 def fit_fingerprint(cfg: TrackerConfig) -> str:
@@ -204,7 +212,14 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     prior = torch.from_numpy(scene.depth())
     model = TrackerModel(prior, cfg, seed=tc.seed).to(device)
     opt, sched = build_optimiser(model, cfg)
-    sampler = CorrespondenceSampler(scene, tc, seed=tc.seed, supervision=supervision)
+    if tc.chain_supervision:
+        chained = chain_supervision(scene, tc.chain_grid_px, tc.chain_every)
+        log(f"[fit] chained-flow supervision: {0 if chained is None else len(chained.xy)} "
+            "tracks")
+    else:
+        chained = None
+    sampler = CorrespondenceSampler(scene, tc, seed=tc.seed,
+                                    supervision=merge(supervision, chained))
     ckpt_path = Path(work_dir) / "checkpoint.pt" if work_dir else None
     if ckpt_path is not None:
         ckpt_path.parent.mkdir(parents=True, exist_ok=True)
@@ -242,8 +257,11 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
 
     t0 = time.perf_counter()
     last_save = time.monotonic()
-    bad = rollbacks = skipped = 0
+    bad = rollbacks = skipped = returns = 0
     good = _copy_state(model, opt)
+    best = (start, good)
+    watch = DivergenceWatch(tc.diverge_window, tc.diverge_factor, scaled_threshold(
+        tc.diverge_floor_px, REFERENCE_HEIGHT, scene.size[1])) if tc.diverge_factor else None
     depth_params = [model.depth.maps] if cfg.depth.optimise else []
     with _stop_requests() as stop, Progress(tc.iterations, "fit", log, "step", start) as bar:
         for step in range(start, tc.iterations):
@@ -285,8 +303,28 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
             row = StepRecord(step, {k: float(v.detach()) for k, v in terms.items()}, lrs, grads,
                              int(batch.flow.sum()), int(batch.longterm.sum()))
             history.append(row)
+            if watch is not None:
+                watch.observe(row.losses["pixel_flow"])
             if tc.rollback_every and (step + 1) % tc.rollback_every == 0:
                 good = _copy_state(model, opt)
+                if watch is not None and watch.improved():
+                    best = (step + 1, good)
+            if watch is not None and watch.diverged():
+                good = best[1]
+                model.load_state_dict(good[0])
+                opt.load_state_dict(copy.deepcopy(good[1]))
+                if returns >= tc.diverge_max_returns:
+                    log(f"[fit] warning: diverged again after {returns} returns: the fit "
+                        f"stops at step {step + 1} with the state of step {best[0]}")
+                    break
+                returns += 1
+                factor = tc.diverge_lr_factor ** returns
+                for g, base in zip(opt.param_groups, _base_rates(cfg)):
+                    g["lr"] = base * factor * tc.lr_gamma ** ((step + 1) // tc.lr_step)
+                log(f"[fit] warning: the flow residual rose to {watch.mean():.1f} px at step "
+                    f"{step + 1} from {watch.best:.1f} px: back to the state of step {best[0]}"
+                    f", learning rates x{factor:g}")
+                watch.restart()
             recorder.fit_step(row)
             if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
                 recorder.snapshot(step + 1, snapshot(model, cfg.inference,
