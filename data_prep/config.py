@@ -212,6 +212,10 @@ class MatchConfig:
     """Long-term matches are searched between frames at least this far apart."""
     max_pairs: int = 400
     """At most this many long-term frame pairs (evenly subsampled) are matched."""
+    max_pairs_frames: int = 0
+    """0: ``max_pairs`` whatever the video's length. N > 0: ``max_pairs`` per N frames of
+    a video longer than N, so that a long video keeps the pairs per frame of a short one
+    (a fixed 200 pairs spread over 80-100 frames left each frame a third of the matches)."""
     sift_features: int = 2000
     """Keypoints per frame for SIFT (or ORB) matching."""
     ratio: float = 0.8
@@ -244,6 +248,13 @@ class PrepConfig:
     chain: ChainConfig = field(default_factory=ChainConfig)
     depth: DepthPriorConfig = field(default_factory=DepthPriorConfig)
     matches: MatchConfig = field(default_factory=MatchConfig)
+
+    def match_pairs(self, n_frames: int) -> int:
+        """The most long-term frame pairs matched in a video of ``n_frames`` frames."""
+        m = self.matches
+        if m.max_pairs_frames <= 0 or n_frames <= m.max_pairs_frames:
+            return m.max_pairs
+        return round(m.max_pairs * n_frames / m.max_pairs_frames)
 
     def uses_features(self) -> bool:
         """The matcher works on dense feature maps, which then also serve the flow checks."""

@@ -233,7 +233,8 @@ def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
     if m_cfg.method == "none":
         m = Matches.empty()
     elif m_cfg.method in ("sift", "orb", "dense-sift", "dinov2"):
-        pairs = long_range_pairs(frames.shape[0], m_cfg.min_gap, m_cfg.max_pairs)
+        pairs = long_range_pairs(frames.shape[0], m_cfg.min_gap,
+                                 cfg.match_pairs(frames.shape[0]))
         used = sorted({f for p in pairs for f in p})
         masks = match_masks(scene, cfg, used)
         if m_cfg.method in ("sift", "orb"):

@@ -160,7 +160,11 @@ class TrainConfig:
     """Test-time optimisation."""
 
     iterations: int = 22_000
-    """Optimisation steps."""
+    """Optimisation steps (of a video of at most ``budget_frames`` frames)."""
+    budget_frames: int = 0
+    """0: ``iterations`` steps whatever the video's length. N > 0: ``iterations`` steps per
+    N frames of a longer video, every step schedule scaled alike (``for_frames``): the
+    budget per frame of a short clip, not one budget spread thinner over more frames."""
     pairs_per_batch: int = 96
     """Frame pairs per step."""
     points_per_pair: int = 1024
@@ -320,6 +324,12 @@ class LogConfig:
     """Query points (a grid on the first frame) whose tracks the snapshots show."""
     occlusion_grid: int = 32
     """Columns of the grid of middle-frame points whose predicted occlusion is logged."""
+    residual_points: int = 256
+    """Probe points per frame whose flow residual each snapshot logs (per frame as a bar
+    chart, and as points coloured by their miss over the frames): where the fit fails."""
+    residual_max_px: float = 16.0
+    """Miss (pixels at ``REFERENCE_HEIGHT`` rows) drawn in the residual points' reddest
+    colour; none is drawn green."""
     trail_frames: int = 8
     """Frames of track history drawn as a trail."""
     final_tracks: int = 200
@@ -541,6 +551,17 @@ def with_iterations(cfg: TrackerConfig, iterations: int) -> TrackerConfig:
              loss=r(cfg.loss, longterm_schedule=tuple((0 if s == 0 else scaled(s), w)
                                                       for s, w in cfg.loss.longterm_schedule),
                     longterm_outlier_step=scaled(cfg.loss.longterm_outlier_step)))
+
+
+def for_frames(cfg: TrackerConfig, n_frames: int) -> TrackerConfig:
+    """The config that fits a video of ``n_frames`` frames: with ``train.budget_frames``
+    set, ``iterations`` per that many frames (``with_iterations``, schedules scaled)."""
+    tc = cfg.train
+    if tc.budget_frames <= 0 or n_frames <= tc.budget_frames:
+        return cfg
+    scaled = with_iterations(cfg, round(tc.iterations * n_frames / tc.budget_frames))
+    # the scaled config holds its own budget: scaling it again changes nothing
+    return dataclasses.replace(scaled, train=dataclasses.replace(scaled.train, budget_frames=0))
 
 
 def field_value(cfg, name: str):

@@ -214,24 +214,58 @@ def track_dense(model: TrackerModel, t: int, cfg: InferenceConfig, stride: int =
 
 
 @dataclass(frozen=True)
+class Residuals:
+    """Where a model misses its flow: N probe points (``sampler.residual_probe``) with the
+    frame t (N,) and pixel xy (N, 2) they start from, and the miss px (N,) in working
+    pixels of their carried position against the flow's target."""
+
+    t: np.ndarray
+    xy: np.ndarray
+    px: np.ndarray
+
+    def by_frame(self, n_frames: int) -> np.ndarray:
+        """(T,) mean miss of each frame's probe points (NaN where a frame has none)."""
+        total = np.bincount(self.t, self.px, minlength=n_frames)
+        count = np.bincount(self.t, minlength=n_frames)
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+@torch.no_grad()
+def flow_residuals(model: TrackerModel, probe, batch_points: int) -> Residuals:
+    """The model's miss on each correspondence of ``probe`` (a ``sampler.Batch``)."""
+    device = model.depth.maps.device
+    miss = []
+    for a in range(0, len(probe), batch_points):
+        b = min(len(probe), a + batch_points)
+        xy, _ = model.carry(probe.t_src[a:b].to(device), probe.xy_src[a:b].to(device),
+                            probe.t_dst[a:b].to(device))
+        miss.append((xy - probe.xy_dst[a:b].to(device)).norm(dim=1).cpu())
+    px = torch.nan_to_num(torch.cat(miss), nan=float("inf")).numpy()
+    return Residuals(probe.t_src.numpy(), probe.xy_src.numpy(), px)
+
+
+@dataclass(frozen=True)
 class Snapshot:
     """The model's state as a recording shows it during the fit, in working pixels.
 
     depth (T, h, w) the current depth maps; occlusion (gh, gw, T) bool, the predicted
     occlusion in every frame of a grid of the middle frame's points; tracks (Q, T, 2) and
-    occluded (Q, T) of an even grid of frame 0's points."""
+    occluded (Q, T) of an even grid of frame 0's points; residuals: the flow misses of a
+    fixed probe of points per frame (None without a probe)."""
 
     depth: np.ndarray
     occlusion: np.ndarray
     tracks: np.ndarray
     occluded: np.ndarray
+    residuals: Residuals | None = None
 
 
 @torch.no_grad()
 def snapshot(model: TrackerModel, cfg: InferenceConfig, occlusion_cells: int,
-             track_points: int) -> Snapshot:
+             track_points: int, probe=None) -> Snapshot:
     """Track a ``occlusion_cells``-wide grid of the middle frame and about ``track_points``
-    points of frame 0 through every frame, with the current depth maps."""
+    points of frame 0 through every frame, with the current depth maps; measure the flow
+    residuals of ``probe`` (``sampler.residual_probe``) where given."""
     n = model.n_frames
     size = (model.cam.width, model.cam.height)
     grid = occlusion_grid(n, size, occlusion_cells)
@@ -240,4 +274,5 @@ def snapshot(model: TrackerModel, cfg: InferenceConfig, occlusion_cells: int,
     g = len(grid)
     gh, gw = occlusion_grid_shape(size, occlusion_cells)
     return Snapshot(model.depth.full().detach().cpu().numpy(), occ[:g].reshape(gh, gw, n),
-                    tracks[g:], occ[g:])
+                    tracks[g:], occ[g:], None if probe is None else
+                    flow_residuals(model, probe, cfg.batch_points))

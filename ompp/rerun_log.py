@@ -23,6 +23,7 @@ from ompp.config import LogConfig
 from ompp.errors import OmppInputError
 from ompp.overlay import spread
 from ompp.records import StepRecord
+from ompp.units import REFERENCE_HEIGHT, scaled_threshold
 
 if TYPE_CHECKING:
     from ompp.inference import Snapshot
@@ -49,6 +50,8 @@ MATCHES = "prep/matches"          # long-term matches of sample pairs
 FLOW = "prep/flow"                # flow of consecutive frames and its cycle mask
 QUERIES = "video/rgb/queries"     # query points, each on its own frame
 TRUTH = "video/rgb/truth"         # ground-truth tracks where known (frame timeline only)
+RESIDUALS = "video/rgb/residuals"  # flow probe points coloured by the fit's miss, per frame
+RESIDUAL_BY_FRAME = "fit/residual_by_frame"  # bar chart: each frame's mean flow miss (px)
 CONFIG = "run/config"             # the full configuration (text, static)
 COMMAND = "run/command"           # the command line (text, static)
 METRICS = "run/metrics"           # final scores where the truth is known (text, static)
@@ -81,6 +84,7 @@ class NullRecorder:
     def snapshot_due(self, step, last=False) -> bool:
         return False
     def snapshot(self, step, snap, size) -> None: ...
+    def residuals(self, step, res, size, n_frames) -> None: ...
     def tracks(self, tracks, occluded, size, iteration=None, final=False) -> None: ...
     def queries(self, queries, size) -> None: ...
     def truth(self, tracks, occluded, size) -> None: ...
@@ -362,6 +366,26 @@ class Recorder:
             self.stream.log(OCCLUSION, self.rr.SegmentationImage(
                 snap.occlusion[:, :, t].astype(np.uint8)))
         self.tracks(snap.tracks, snap.occluded, size, iteration=step)
+        if snap.residuals is not None:
+            self.residuals(step, snap.residuals, size, snap.depth.shape[0])
+
+    def residuals(self, step: int, res, size: tuple[int, int], n_frames: int) -> None:
+        """Flow residuals (``ompp.inference.Residuals``) at ``step``: each frame's mean miss
+        as a bar chart (``RESIDUAL_BY_FRAME``, bar t = frame t) and the probe points over
+        each frame coloured from green (no miss) to red (``cfg.residual_max_px`` or more)."""
+        rr = self.rr
+        self._at(iteration=step)
+        by_frame = res.by_frame(n_frames)
+        self.stream.log(RESIDUAL_BY_FRAME, rr.BarChart(np.nan_to_num(by_frame, nan=0.0)))
+        worst = scaled_threshold(self.cfg.residual_max_px, REFERENCE_HEIGHT, size[1])
+        a = np.clip(res.px / worst, 0, 1)[:, None]
+        cols = ((1 - a) * np.array(VISIBLE_RGB) + a * np.array(OCCLUDED_RGB)).astype(np.uint8)
+        s = _scale(size, self.cfg.max_side)
+        for t in range(n_frames):
+            self._at(step, t)
+            on = res.t == t
+            self.stream.log(RESIDUALS, rr.Points2D(res.xy[on] * s, colors=cols[on],
+                                                   radii=1.5))
 
     def tracks(self, tracks: np.ndarray, occluded: np.ndarray, size: tuple[int, int],
                iteration: int | None = None, final: bool = False) -> None:
@@ -500,7 +524,8 @@ class Tee:
 def default_blueprint():
     """Loss curves on a log10 scale (and, in tabs, the linear losses, learning rates,
     gradient norms, correspondence counts) beside the frames with tracks (and the ground
-    truth where known); below, in tabs: depth, prior and occlusion; the prepared flows with
+    truth where known); below, in tabs: depth, prior and occlusion; where the fit misses its
+    flow (probe points coloured by their miss, and each frame's mean miss); the prepared flows with
     their cycle masks; the long-term matches; the run's config, command and metrics. It opens
     on the ``iteration`` timeline: the views then show the last frame as the fit goes; on
     the ``frame`` timeline they replay the video at the latest snapshot, with the final
@@ -526,7 +551,8 @@ def default_blueprint():
                     ),
                     row_shares=[2, 1],
                 ),
-                rrb.Spatial2DView(origin=VIDEO, name="frames and tracks"),
+                rrb.Spatial2DView(origin=VIDEO, name="frames and tracks",
+                                  contents=[f"+ /{VIDEO}/**", f"- /{RESIDUALS}"]),
             ),
             rrb.Tabs(
                 rrb.Horizontal(
@@ -535,6 +561,13 @@ def default_blueprint():
                     rrb.Spatial2DView(origin=OCCLUSION,
                                       name="occlusion of the middle frame's grid"),
                     name="depth and occlusion",
+                ),
+                rrb.Horizontal(
+                    rrb.Spatial2DView(origin=VIDEO, name="flow residual per point",
+                                      contents=[f"+ /{RGB}", f"+ /{RESIDUALS}"]),
+                    rrb.BarChartView(origin=RESIDUAL_BY_FRAME,
+                                     name="mean flow residual by frame (px)"),
+                    name="where the fit misses",
                 ),
                 rrb.Horizontal(
                     rrb.Spatial2DView(origin=f"{FLOW}/colour", name="flow t -> t+1"),

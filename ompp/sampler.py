@@ -186,6 +186,30 @@ class CorrespondenceSampler:
         return _collate(parts)
 
 
+def residual_probe(scene: Scene, per_frame: int, seed: int) -> Batch:
+    """A fixed set of flow correspondences that tells how well a model fits each frame:
+    up to ``per_frame`` pixels of every frame t with a trusted flow to t + 1 (the last frame
+    to t - 1), drawn evenly from its pool. ``t_src`` is the frame they describe."""
+    rng = np.random.default_rng(seed)
+    pairs = set(scene.flow_pairs())
+    parts = []
+    for t in range(scene.n_frames):
+        j = t + 1 if (t, t + 1) in pairs else t - 1
+        if (t, j) not in pairs:
+            continue
+        pool = scene.pool(t, j)
+        if len(pool) == 0:
+            continue
+        pick = np.sort(rng.choice(len(pool), size=min(per_frame, len(pool)), replace=False))
+        rows = np.asarray(pool.rows[pick])
+        src = rows[:, :2].astype(np.float32)
+        parts.append((t, src, j, src + rows[:, 2:].astype(np.float32) / FLOW_UNITS, 1.0,
+                      False, True))
+    if not parts:
+        raise ValueError("the scene has no flow correspondences to probe")
+    return _collate(parts)
+
+
 def weighted_sample(prob: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
     """min(m, n) distinct indices of (n,) positive weights, each draw in proportion to the
     weights of those not yet drawn (Efraimidis-Spirakis: the m smallest of E / w, E

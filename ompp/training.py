@@ -17,7 +17,8 @@ import torch
 
 from data_prep.scene import Scene
 from ompp.checkpoint import load_checkpoint, save_checkpoint
-from ompp.config import RUN_CONTROL_FIELDS, LossConfig, TrackerConfig, TrainConfig
+from ompp.config import (RUN_CONTROL_FIELDS, LossConfig, TrackerConfig, TrainConfig,
+                         for_frames)
 from ompp.divergence import DivergenceWatch
 from ompp.errors import FitError, FitInterrupted
 from ompp.inference import snapshot
@@ -28,7 +29,7 @@ from ompp.model import TrackerModel
 from ompp.progress import Progress
 from ompp.records import StepRecord
 from ompp.rerun_log import NullRecorder
-from ompp.sampler import Batch, CorrespondenceSampler
+from ompp.sampler import Batch, CorrespondenceSampler, residual_probe
 from ompp.supervision import SupervisionTracks, chain_supervision, merge
 from ompp.units import REFERENCE_HEIGHT, scaled_threshold
 
@@ -205,6 +206,11 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     gradient is not finite is skipped; ``rollback_after`` in a row return the model to its
     last good state, ``max_bad_steps`` in a row end the fit with ``FitError``. A checkpoint
     that cannot be written (disk full) costs a warning, not the fit."""
+    scaled = for_frames(cfg, scene.n_frames)
+    if scaled is not cfg:
+        cfg = scaled
+        log(f"[fit] {scene.n_frames} frames: {cfg.train.iterations} steps (the budget of "
+            "the preset's steps per frame)")
     tc = cfg.train
     recorder = recorder or NullRecorder()
     torch.manual_seed(tc.seed)
@@ -263,6 +269,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     watch = DivergenceWatch(tc.diverge_window, tc.diverge_factor, scaled_threshold(
         tc.diverge_floor_px, REFERENCE_HEIGHT, scene.size[1])) if tc.diverge_factor else None
     depth_params = [model.depth.maps] if cfg.depth.optimise else []
+    probe = None   # the residual probe, drawn at the first snapshot
     with _stop_requests() as stop, Progress(tc.iterations, "fit", log, "step", start) as bar:
         for step in range(start, tc.iterations):
             batch = sampler.sample(step).to(device)
@@ -327,9 +334,11 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
                 watch.restart()
             recorder.fit_step(row)
             if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
+                if probe is None:
+                    probe = residual_probe(scene, recorder.cfg.residual_points, tc.seed)
                 recorder.snapshot(step + 1, snapshot(model, cfg.inference,
                                                      recorder.cfg.occlusion_grid,
-                                                     recorder.cfg.track_points),
+                                                     recorder.cfg.track_points, probe),
                                   (model.cam.width, model.cam.height))
             if on_step is not None:
                 on_step(step, row, model)

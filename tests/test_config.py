@@ -142,3 +142,19 @@ def test_constant_depth_falls_back_to_the_cycle_test():
     assert flat.inference.occlusion == "cycle" and "'depth&cycle'" in note
     metric = with_fields(paper(), {"prep.depth.method": "zoedepth"})
     assert occlusion_fallback(metric) == (metric, None)
+
+
+def test_a_long_video_gets_the_budget_per_frame():
+    from ompp.config import cpu, for_frames
+    cfg = with_fields(cpu(), {"train.budget_frames": 32, "prep.matches.max_pairs_frames": 32})
+    assert for_frames(cfg, 32) is cfg and for_frames(cfg, 20) is cfg
+    long = for_frames(cfg, 80)
+    assert long.train.iterations == round(cfg.train.iterations * 80 / 32)
+    assert long.train.lr_step == round(cfg.train.lr_step * 2.5)
+    assert long.loss.longterm_schedule[1][0] == round(cfg.loss.longterm_schedule[1][0] * 2.5)
+    assert for_frames(long, 80) is long                 # scaling is done once
+    assert cfg.prep.match_pairs(32) == cfg.prep.matches.max_pairs
+    assert cfg.prep.match_pairs(96) == 3 * cfg.prep.matches.max_pairs
+    fixed = with_fields(cpu(), {"train.budget_frames": 0})
+    assert for_frames(fixed, 100) is fixed and fixed.prep.match_pairs(96) == \
+        fixed.prep.matches.max_pairs

@@ -15,8 +15,8 @@ from ompp.errors import OmppInputError
 from ompp.pipeline import run_tracker
 from ompp.records import StepRecord
 from ompp.rerun_log import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOG_LOSS,
-                            LOSS, MATCHES, METRICS, OCCLUSION, RGB, TRACKS, TRUTH, NullRecorder,
-                            Recorder, recording_summary)
+                            LOSS, MATCHES, METRICS, OCCLUSION, RESIDUAL_BY_FRAME, RESIDUALS,
+                            RGB, TRACKS, TRUTH, NullRecorder, Recorder, recording_summary)
 from ompp.queries import grid_queries
 
 pytest.importorskip("rerun", reason="rerun-sdk is a dependency: pip install -e .")
@@ -53,9 +53,10 @@ def test_recording_holds_every_part_of_the_run(recorded):
         assert s[f"/{e}"]["rows"] == n_steps, e
     snapshots = n_steps // cfg.log.every
     assert s[f"/{RGB}"]["rows"] == n_frames and s[f"/{DEPTH_PRIOR}"]["rows"] == n_frames
-    for e in (DEPTH, OCCLUSION, TRACKS):
+    for e in (DEPTH, OCCLUSION, TRACKS, RESIDUALS):
         assert s[f"/{e}"]["rows"] == snapshots * n_frames, e
         assert {"iteration", "frame"} <= s[f"/{e}"]["timelines"]
+    assert s[f"/{RESIDUAL_BY_FRAME}"]["rows"] == snapshots
     assert s[f"/{FINAL_TRACKS}"]["rows"] == n_frames
     assert "iteration" not in s[f"/{FINAL_TRACKS}"]["timelines"]
     assert s[f"/{FLOW}/cycle_mask"]["rows"] == s[f"/{FLOW}/colour"]["rows"] == n_frames - 1
@@ -64,6 +65,28 @@ def test_recording_holds_every_part_of_the_run(recorded):
     assert s[f"/{TRUTH}"]["rows"] == n_frames and "iteration" not in s[f"/{TRUTH}"]["timelines"]
     for e in (CONFIG, COMMAND, METRICS):
         assert s[f"/{e}"]["static"], e
+
+
+def test_residuals_tell_where_a_fit_misses(recorded, small_cfg):
+    import torch
+
+    from ompp.inference import flow_residuals
+    from ompp.model import TrackerModel
+    from ompp.sampler import residual_probe
+    _, res, _, _ = recorded
+    scene = res.scene
+    probe = residual_probe(scene, 32, seed=0)
+    counts = np.bincount(probe.t_src.numpy(), minlength=scene.n_frames)
+    assert (counts > 0).all() and counts.max() <= 32
+    assert ((probe.t_dst - probe.t_src).abs() == 1).all()
+    fitted = flow_residuals(res.fit.model, probe, 4096)
+    fresh = flow_residuals(TrackerModel(torch.from_numpy(scene.depth()), small_cfg, seed=1),
+                           probe, 4096)
+    assert fitted.px.shape == (len(probe),) and np.isfinite(fitted.px).all()
+    assert fitted.px.mean() < 0.7 * fresh.px.mean()
+    by = fitted.by_frame(scene.n_frames)
+    t = probe.t_src.numpy()
+    assert np.isclose(by[3], fitted.px[t == 3].mean())
 
 
 def test_a_recording_says_what_it_is(recorded):
