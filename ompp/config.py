@@ -415,13 +415,14 @@ def cpu() -> TrackerConfig:
                         flow=FlowConfig(max_gap=8, min_height=480),
                         chain=ChainConfig(max_gap=12, restart=False, rgb_metric="mean-abs"),
                         depth=DepthPriorConfig(method="motion", motion_epipolar_px=1.5),
-                        matches=MatchConfig(max_pairs=200, sift_features=1500)),
+                        matches=MatchConfig(max_pairs=200, sift_features=1500,
+                                            max_pairs_frames=32)),
         loss=LossConfig(longterm_schedule=((0, 1.0), (480, 0.1), (960, 0.01)),
                         longterm_outlier_step=960, mask_invalid=False, separate_means=False),
         train=TrainConfig(iterations=2400, pairs_per_batch=32, points_per_pair=512,
                           batch_layout="split", sample_replace=True,
                           lr_step=1600, pair_max_gap=12, curriculum_every=24,
-                          checkpoint_every=200),
+                          checkpoint_every=200, budget_frames=32, chain_supervision=True),
         # occluded only where the point lies behind its pixel's surface (by 5% of that
         # surface's depth: the motion prior has no scale) and that surface maps elsewhere.
         # On the 10 dev clips at 2,400 steps (issue 11), OA 82.0 -> 88.5 against 87.7 for
