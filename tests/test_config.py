@@ -155,6 +155,6 @@ def test_a_long_video_gets_the_budget_per_frame():
     assert for_frames(long, 80) is long                 # scaling is done once
     assert cfg.prep.match_pairs(32) == cfg.prep.matches.max_pairs
     assert cfg.prep.match_pairs(96) == 3 * cfg.prep.matches.max_pairs
-    fixed = with_fields(cpu(), {"train.budget_frames": 0})
+    fixed = with_fields(cpu(), {"train.budget_frames": 0, "prep.matches.max_pairs_frames": 0})
     assert for_frames(fixed, 100) is fixed and fixed.prep.match_pairs(96) == \
         fixed.prep.matches.max_pairs

@@ -58,8 +58,10 @@ def _residuals(res) -> np.ndarray:
 
 def test_a_diverging_fit_returns_to_its_best_state(small_scene, small_cfg):
     # at this learning rate the tiny fit learns for some 50 steps, then its flow residual
-    # climbs from about 2 px to tens of thousands with every loss finite
-    cfg = with_fields(small_cfg, {"train.lr_deform": 0.04, "train.iterations": 300})
+    # climbs from about 2 px to tens of thousands with every loss finite (the chained-flow
+    # supervision holds it back: without it)
+    cfg = with_fields(small_cfg, {"train.lr_deform": 0.04, "train.iterations": 300,
+                                  "train.chain_supervision": False})
     unwatched = fit(small_scene, with_fields(cfg, {"train.diverge_factor": 0.0}),
                     log=lambda m: None)
     r = _residuals(unwatched)

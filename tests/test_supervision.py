@@ -62,7 +62,8 @@ def test_supervised_part_has_its_own_share():
 def short(cfg, steps):
     return dataclasses.replace(cfg, train=dataclasses.replace(
         cfg.train, iterations=steps, pairs_per_batch=8, points_per_pair=128,
-        curriculum_every=10, supervise_pairs=8, supervise_points=64))
+        curriculum_every=10, supervise_pairs=8, supervise_points=64,
+        chain_supervision=False))   # these tests measure the given tracks alone
 
 
 def test_true_tracks_as_supervision_improve_the_fit_and_noisy_ones_do_not_break_it(
