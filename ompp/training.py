@@ -191,6 +191,21 @@ def _copy_state(model, opt) -> tuple[dict, dict]:
             copy.deepcopy(opt.state_dict()))
 
 
+def _restore(model, opt, state: tuple[dict, dict]) -> None:
+    """Model and optimiser back to a state of ``_copy_state`` (which stays intact)."""
+    model.load_state_dict(state[0])
+    opt.load_state_dict(copy.deepcopy(state[1]))
+
+
+def _scale_rates(opt, cfg: TrackerConfig, factor: float, steps_done: int) -> float:
+    """Set each group's learning rate to ``factor`` x where the schedule has it after
+    ``steps_done`` steps (the StepLR steps so far applied to the base rate)."""
+    decay = cfg.train.lr_gamma ** (steps_done // cfg.train.lr_step)
+    for g, base in zip(opt.param_groups, _base_rates(cfg)):
+        g["lr"] = base * factor * decay
+    return factor
+
+
 def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         device: torch.device | str = "cpu", log: Callable[[str], None] = print,
         on_step: Callable[[int, StepRecord, TrackerModel], None] | None = None,
@@ -297,8 +312,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
                                    f"(last at step {step}): lower the learning rates or check "
                                    "the inputs")
                 if bad % tc.rollback_after == 0:
-                    model.load_state_dict(good[0])
-                    opt.load_state_dict(copy.deepcopy(good[1]))
+                    _restore(model, opt, good)
                     rollbacks += 1
                     log(f"[fit] warning: {bad} non-finite steps in a row at step {step}: "
                         "back to the last good state")
@@ -318,16 +332,13 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
                     best = (step + 1, good)
             if watch is not None and watch.diverged():
                 good = best[1]
-                model.load_state_dict(good[0])
-                opt.load_state_dict(copy.deepcopy(good[1]))
+                _restore(model, opt, good)
                 if returns >= tc.diverge_max_returns:
                     log(f"[fit] warning: diverged again after {returns} returns: the fit "
                         f"stops at step {step + 1} with the state of step {best[0]}")
                     break
                 returns += 1
-                factor = tc.diverge_lr_factor ** returns
-                for g, base in zip(opt.param_groups, _base_rates(cfg)):
-                    g["lr"] = base * factor * tc.lr_gamma ** ((step + 1) // tc.lr_step)
+                factor = _scale_rates(opt, cfg, tc.diverge_lr_factor ** returns, step + 1)
                 log(f"[fit] warning: the flow residual rose to {watch.mean():.1f} px at step "
                     f"{step + 1} from {watch.best:.1f} px: back to the state of step {best[0]}"
                     f", learning rates x{factor:g}")
