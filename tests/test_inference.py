@@ -152,3 +152,19 @@ def test_many_queries_print_progress(identity_model):
     assert tracks.shape == (100_000, 4, 2)
     assert 5 <= len(lines) <= 11 and all("queries" in m for m in lines), lines
     assert all("s left" in m for m in lines[:-1]) and "100000/100000" in lines[-1], lines
+
+
+def test_unusable_positions_hold_the_nearest_usable_one_towards_the_query():
+    from ompp.inference import bound_positions, hold_position
+    xy = torch.arange(12, dtype=torch.float32).view(1, 6, 2).repeat(2, 1, 1)
+    bad = torch.tensor([[False, True, False, False, True, True],
+                        [True, True, False, True, False, False]])
+    qt = torch.tensor([2, 3])
+    out = hold_position(xy, bad, qt)
+    # row 0, query at 2: frame 1 takes frame 2 (towards the query), 4 and 5 take 3
+    assert out[0, :, 0].tolist() == [0, 4, 4, 6, 6, 6]
+    # row 1, query at 3 (never bad): frames 0 and 1 take 2
+    assert out[1, :, 0].tolist() == [4, 4, 4, 6, 8, 10]
+    b = bound_positions(torch.tensor([[float("nan"), 5.0], [1e9, -1e9], [3.0, 4.0]]), 10, 8,
+                        1.0)
+    assert b.tolist() == [[4.5, 5.0], [19.0, -8.0], [3.0, 4.0]]
