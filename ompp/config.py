@@ -209,7 +209,10 @@ class TrainConfig:
     frame, forwards and backwards, each cut at its first failed forward-backward check.
     The pools hold flow pairs up to ``prep.chain.max_gap`` frames apart; these tracks carry
     the chain's answer across the whole video, drawn through the ``supervise_pairs`` pairs
-    of each step like tracks given with ``--supervise``."""
+    of each step like tracks given with ``--supervise``.
+    Off in ``cpu``: on the 10 dev clips it helped a short fit (600 steps: AJ 49.95 -> 52.04)
+    and hurt a full one (2,400 steps: 58.13 -> 56.15; parkour alone gained, 18.4 -> 20.1):
+    a fit that has settled is pulled towards the chain's drift."""
     chain_grid_px: float = 16.0
     """Spacing of the chained grid, pixels at ``REFERENCE_HEIGHT`` rows."""
     chain_every: int = 8
@@ -422,7 +425,7 @@ def cpu() -> TrackerConfig:
         train=TrainConfig(iterations=2400, pairs_per_batch=32, points_per_pair=512,
                           batch_layout="split", sample_replace=True,
                           lr_step=1600, pair_max_gap=12, curriculum_every=24,
-                          checkpoint_every=200, budget_frames=32, chain_supervision=True),
+                          checkpoint_every=200, budget_frames=32),
         # occluded only where the point lies behind its pixel's surface (by 5% of that
         # surface's depth: the motion prior has no scale) and that surface maps elsewhere.
         # On the 10 dev clips at 2,400 steps (issue 11), OA 82.0 -> 88.5 against 87.7 for
