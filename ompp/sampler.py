@@ -189,7 +189,8 @@ class CorrespondenceSampler:
 def residual_probe(scene: Scene, per_frame: int, seed: int) -> Batch:
     """A fixed set of flow correspondences that tells how well a model fits each frame:
     up to ``per_frame`` pixels of every frame t with a trusted flow to t + 1 (the last frame
-    to t - 1), drawn evenly from its pool. ``t_src`` is the frame they describe."""
+    to t - 1), drawn from its pool at random with ``seed``. ``t_src`` is the frame they
+    describe."""
     rng = np.random.default_rng(seed)
     pairs = set(scene.flow_pairs())
     parts = []
