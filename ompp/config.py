@@ -210,9 +210,10 @@ class TrainConfig:
     The pools hold flow pairs up to ``prep.chain.max_gap`` frames apart; these tracks carry
     the chain's answer across the whole video, drawn through the ``supervise_pairs`` pairs
     of each step like tracks given with ``--supervise``.
-    Off in ``cpu``: on the 10 dev clips it helped a short fit (600 steps: AJ 49.95 -> 52.04)
-    and hurt a full one (2,400 steps: 58.13 -> 56.15; parkour alone gained, 18.4 -> 20.1):
-    a fit that has settled is pulled towards the chain's drift."""
+    Off in ``cpu``: on the 10 dev clips it helped a short fit (600 steps: AJ 50.82 -> 52.04)
+    and hurt a full one (2,400 steps: 58.13 -> 56.15; parkour gained, 18.4 -> 20.1), and
+    on badja_dev at 600 steps per 32 frames it lowered delta_seg (44.50 -> 42.44): a fit
+    that has settled is pulled towards the chain's drift."""
     chain_grid_px: float = 16.0
     """Spacing of the chained grid, pixels at ``REFERENCE_HEIGHT`` rows."""
     chain_every: int = 8
