@@ -16,22 +16,35 @@ import argparse
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 
-from data_prep.flow import cycle_mask, flow_estimator, warp_sample
+from data_prep.flow import DIS_PRESETS, cycle_mask, flow_estimator, to_gray, warp_sample
 from data_prep.video import list_frames, read_frame
 from ompp.config import preset
 from ompp.datasets import list_videos, load_annotated
 
 
-def clip_errors(video, flow_cfg):
+def dis_variant(preset_name: str, params: dict[str, int]):
+    """DIS at ``preset_name`` with some of its parameters changed (OpenCV's setter names
+    without ``set``: PatchSize, PatchStride, FinestScale, GradientDescentIterations,
+    VariationalRefinementIterations)."""
+    def estimate(a, b):
+        dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset_name])
+        for name, value in params.items():
+            getattr(dis, "set" + name)(value)
+        return dis.calc(to_gray(a), to_gray(b), None)
+    return estimate
+
+
+def clip_errors(video, flow_cfg, flow=None):
     frames = np.stack([read_frame(p) for p in list_frames(video.frames_dir)])
     h, w = frames.shape[1:3]
     # the annotations are in their own (width, height); the flow in the frames' pixels
     sx, sy = w / video.width, h / video.height
     pts = video.points * np.array([sx, sy])
     vis = ~video.occluded
-    flow = flow_estimator(flow_cfg)
+    flow = flow or flow_estimator(flow_cfg)
     to480 = 480.0 / h
     err, motion, kept = [], [], []
     for t in range(frames.shape[0] - 1):
@@ -73,16 +86,23 @@ def main(argv=None):
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--bad-px", type=float, default=8.0,
                     help="an error above this many pixels (at 480 rows) counts as wrong")
+    ap.add_argument("--dis", nargs="*", default=[], metavar="NAME=INT",
+                    help="DIS parameters to change, e.g. PatchSize=12 PatchStride=4")
+    ap.add_argument("--clips", nargs="*", help="only these clips")
     ap.add_argument("--out")
     a = ap.parse_args(argv)
     flow_cfg = preset(a.preset).prep.flow
+    params = {k: int(v) for k, v in (item.split("=", 1) for item in a.dis)}
+    flow = dis_variant(flow_cfg.dis_preset, params) if params else None
     rows = {}
     for folder in list_videos(a.dataset):
+        if a.clips and folder.name not in a.clips:
+            continue
         video = load_annotated(folder)
-        rows[video.name] = summary(*clip_errors(video, flow_cfg), a.bad_px)
+        rows[video.name] = summary(*clip_errors(video, flow_cfg, flow), a.bad_px)
         print(video.name, rows[video.name], flush=True)
     text = json.dumps({"dataset": str(a.dataset), "preset": a.preset, "bad_px": a.bad_px,
-                       "flow": flow_cfg.method, "dis_preset": flow_cfg.dis_preset,
+                       "flow": flow_cfg.method, "dis_preset": flow_cfg.dis_preset, "dis_params": params,
                        "clips": rows}, indent=1)
     if a.out:
         Path(a.out).write_text(text + "\n")

@@ -27,13 +27,16 @@ def to_gray(frame: np.ndarray) -> np.ndarray:
 
 
 def dis_flow(gray_a: np.ndarray, gray_b: np.ndarray, preset: str = "medium",
-             min_height: int = 0) -> np.ndarray:
+             min_height: int = 0, finest_scale: int | None = None) -> np.ndarray:
     """DIS flow from a to b (uint8 grayscale), (H, W, 2) float32 in pixels of a.
 
     Frames lower than ``min_height`` are upscaled to it for the estimate and the flow is
     scaled back: DIS matches patches of a fixed size in pixels, so on small frames a patch
-    spans a large part of an object and blurs its motion boundary."""
+    spans a large part of an object and blurs its motion boundary. ``finest_scale``
+    overrides the preset's finest pyramid level (0: full resolution)."""
     dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
+    if finest_scale is not None:
+        dis.setFinestScale(int(finest_scale))
     h, w = gray_a.shape[:2]
     if not min_height or h >= min_height:
         return dis.calc(gray_a, gray_b, None)
@@ -49,7 +52,8 @@ def flow_estimator(cfg: FlowConfig, device="cpu"
     """The flow of ``cfg.method`` as a function of two (H, W, 3) uint8 RGB frames returning
     (H, W, 2) float32; a RAFT model is loaded once, here."""
     if cfg.method == "dis":
-        return lambda a, b: dis_flow(to_gray(a), to_gray(b), cfg.dis_preset, cfg.min_height)
+        return lambda a, b: dis_flow(to_gray(a), to_gray(b), cfg.dis_preset, cfg.min_height,
+                                     cfg.dis_finest_scale)
     if cfg.method == "raft":
         from data_prep.raft_flow import load_raft, raft_flow
         model = load_raft(cfg.weights, cfg.raft_variant, device)

@@ -15,6 +15,7 @@ from data_prep.config import DepthPriorConfig, FlowConfig, MatchConfig
 from ompp.config import (ABLATIONS, PRESETS, InferenceConfig, choices, preset, with_ablation,
                          with_fields, with_iterations)
 from ompp.datasets import QUERY_MODES
+from ompp.downloads import ARCHIVES
 from ompp.errors import FitError, FitInterrupted, OmppInputError
 from ompp.overlay import OVERLAY_MAX_TRACKS
 
@@ -304,18 +305,40 @@ def rerun_executable() -> str:
     return exe
 
 
+def cmd_data(args) -> int:
+    from ompp.downloads import download, download_root, from_file
+    root = Path(args.to) if args.to else download_root()
+    if args.from_file:
+        from_file(args.name, args.from_file, root, log=log)
+    else:
+        download(args.name, root, url=args.url, sha256=args.sha256, log=log)
+    return 0
+
+
 def cmd_eval(args) -> int:
     from ompp.datasets import list_videos
     from ompp.evaluate import evaluate_video, format_table
     from ompp.jobs import PrefixLog, Task, run_tasks
+    from ompp.downloads import locate
+    from ompp.tapvid_pickle import is_tapvid_pickle, unpack
     cfg = build_config(args)
-    videos = list_videos(args.dataset, args.truth)
+    work = Path(args.work)
+    dataset = args.dataset
+    if dataset in ARCHIVES and not Path(dataset).exists():
+        dataset = locate(dataset)
+    if is_tapvid_pickle(dataset):
+        check_outputs(work=work)
+        size = args.tapvid_size or None
+        dataset = unpack(dataset, work / "tapvid" / f"{Path(dataset).stem}_{size or 'stored'}",
+                         size)
+        log(f"[eval] {args.dataset}: TAP-Vid pickle, {len(list_videos(dataset))} videos "
+            f"at {f'{size}x{size}' if size else 'their stored size'} in {dataset}")
+    videos = list_videos(dataset, args.truth)
     if args.videos:
         names = set(args.videos.split(","))
         videos = [v for v in videos if v.name in names]
         if not videos:
             raise OmppInputError(f"--videos {args.videos!r} names no video of {args.dataset}")
-    work = Path(args.work)
     if args.out:
         from ompp.outputs import check_output
         check_output(args.out, "--out")
@@ -497,7 +520,12 @@ def parser() -> argparse.ArgumentParser:
                    "--set loss.w_supervise=W)")
     common(t)
     e = add("eval", "score on a TAP-Vid-style or BADJA-style dataset folder")
-    e.add_argument("dataset", help="folder of annotated clips")
+    e.add_argument("dataset", help="folder of annotated clips, an official TAP-Vid pickle "
+                   "(tapvid_davis.pkl, tapvid_rgb_stacking.pkl, a Kinetics part), or the name "
+                   f"of one fetched by `ompp data` ({', '.join(sorted(ARCHIVES))})")
+    e.add_argument("--tapvid-size", type=int, default=256, metavar="N",
+                   help="a TAP-Vid pickle's videos are resized to N x N, as the benchmark "
+                   "does (0: as stored)")
     e.add_argument("--mode", default="strided", choices=list(QUERY_MODES),
                    help="TAP-Vid query mode")
     e.add_argument("--work", default="ompp-eval-work", help="cache/checkpoint folder "
@@ -516,6 +544,16 @@ def parser() -> argparse.ArgumentParser:
                    help="also score these occlusion tests on the same fits")
     many(e)
     common(e)
+    dl = add("data", "fetch a public data set (TAP-Vid) into the data folder")
+    dl.add_argument("name", choices=sorted(ARCHIVES), help="the data set")
+    dl.add_argument("--to", default=None, metavar="DIR", help="where to unpack it (default: "
+                    "$OMPP_DATA, else the user cache folder ~/.cache/ompp/data)")
+    dl.add_argument("--url", default=None, help="fetch from this address instead of the "
+                    "published one (a mirror; file:// works)")
+    dl.add_argument("--sha256", default=None, help="refuse the download unless its SHA-256 "
+                    "is this")
+    dl.add_argument("--from", dest="from_file", default=None, metavar="FILE.zip",
+                    help="unpack an archive downloaded by hand")
     m = add("track-many", "track many videos, in parallel processes or on Ray")
     m.add_argument("inputs", nargs="+", help="video files or frame folders")
     m.add_argument("--queries", required=True,
@@ -547,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
         import torch
         torch.set_num_threads(args.threads)
     try:
-        return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval,
+        return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval, "data": cmd_data,
                 "track-many": cmd_track_many, "view": cmd_view}[args.command](args)
     except OmppInputError as e:
         print(f"ompp: error: {e}", file=sys.stderr)

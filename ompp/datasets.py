@@ -28,11 +28,21 @@ the repository's folder (``../shared/data`` from its root), the layout of the de
 machine and CI. Nothing is read from there unless a caller asks for ``data_root()``."""
 
 
+def user_data() -> Path:
+    """The user's cache folder for data sets (``ompp data`` puts them there when
+    ``$OMPP_DATA`` is not set): ``$XDG_CACHE_HOME/ompp/data``, else ``~/.cache/ompp/data``."""
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache) / "ompp" / "data"
+
+
 def data_root() -> Path:
-    """The folder holding the data sets (``tapvid_davis_32f``, ``badja_dev``, ...):
-    ``$OMPP_DATA`` when set, else ``DEFAULT_DATA``."""
+    """The folder holding the data sets (``tapvid_davis_32f``, ``badja_dev``,
+    ``tapvid_davis``, ...): ``$OMPP_DATA`` when set, else ``DEFAULT_DATA`` where it exists
+    (the development layout), else ``user_data()``."""
     env = os.environ.get(DATA_ENV)
-    return Path(env) if env else DEFAULT_DATA
+    if env:
+        return Path(env)
+    return DEFAULT_DATA if DEFAULT_DATA.is_dir() else user_data()
 
 
 @dataclass(frozen=True)
