@@ -102,7 +102,8 @@ def main(argv=None):
         rows[video.name] = summary(*clip_errors(video, flow_cfg, flow), a.bad_px)
         print(video.name, rows[video.name], flush=True)
     text = json.dumps({"dataset": str(a.dataset), "preset": a.preset, "bad_px": a.bad_px,
-                       "flow": flow_cfg.method, "dis_preset": flow_cfg.dis_preset, "dis_params": params,
+                       "flow": flow_cfg.method, "dis_preset": flow_cfg.dis_preset,
+                       "dis_params": params,
                        "clips": rows}, indent=1)
     if a.out:
         Path(a.out).write_text(text + "\n")
