@@ -28,6 +28,9 @@ class SyntheticSpec:
     """Background translation in pixels per frame."""
     object_speed: float = 4.0
     """Speed of the crossing objects in pixels per frame."""
+    fast_speed: float = 0.0
+    """Speed of a small extra object that darts diagonally across the frame above all the
+    others, in pixels per frame (0: none): fast motion that optical flow finds hard."""
 
 
 @dataclass(frozen=True)
@@ -121,6 +124,12 @@ def make_layers(spec: SyntheticSpec, rng: np.random.Generator) -> list[Layer]:
                         (0.05 * h, 0.3), -0.03, 0.9 * r, square=True))
     layers.append(Layer(tinted(rng, int(3 * r)), (0.2 * w, 0.2 * h), (0.3 * v, 0.25 * v),
                         (0.0, 0.0), 0.05, 0.6 * r))
+    if spec.fast_speed > 0:
+        f = spec.fast_speed
+        # drawn last, so on top; it crosses the frame corner to corner once
+        start = (w / 2 - 0.45 * f * (n - 1), h / 2 - 0.2 * f * (n - 1))
+        layers.append(Layer(tinted(rng, int(2 * r)), start, (0.9 * f, 0.4 * f), (0.0, 0.0),
+                            0.08, 0.45 * r, square=True))
     return layers
 
 

@@ -9,12 +9,16 @@ A dataset folder holds one folder per video with ``frames/`` and ``annotations.n
 
 from __future__ import annotations
 
+import dataclasses
 import os
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
+from data_prep.synthetic import SyntheticSpec, make_video
 from ompp.badja import is_joint_video
 from ompp.errors import OmppInputError
 from ompp.metrics import first_queries, strided_queries
@@ -103,3 +107,42 @@ def sample_queries(video: Annotated, mode: str):
     if mode == "first":
         return first_queries(video.points, video.occluded)
     raise OmppInputError(f"unknown query mode {mode!r}: expected 'first' or 'strided'")
+
+
+DEV_CLIPS = "tapvid_davis_32f"
+"""The development clips' folder under ``data_root()`` that the notebooks read."""
+
+EXAMPLE_SPEC = SyntheticSpec(width=320, height=240, n_frames=32, n_tracks=300, seed=0,
+                             fast_speed=9.0)
+"""The synthetic stand-in for a real clip: 32 frames with crossing objects (occlusion and
+depth order) and one fast object, every point's position and visibility known."""
+
+
+def example_clip(name: str, out: str | Path, log: Callable[[str], None] = print) -> Path:
+    """The folder of the annotated clip ``name`` (``data_root()/tapvid_davis_32f/name``), or,
+    where it is absent, of a synthetic video with exact ground truth written under ``out``
+    (``synthetic-<name>``, the same video for the same name), after one line saying where
+    real clips come from. Notebooks call it, so they run on a fresh clone."""
+    real = data_root() / DEV_CLIPS / name
+    if (real / "annotations.npz").is_file() and (real / "frames").is_dir():
+        return real
+    folder = Path(out) / f"synthetic-{name}"
+    log(f"no clip {name!r} in {data_root() / DEV_CLIPS} (set {DATA_ENV} to the folder that "
+        f"holds {DEV_CLIPS}/, or fetch the TAP-Vid benchmark with `ompp data tapvid-davis`): "
+        f"using a synthetic video with exact ground truth, {folder}")
+    if not (folder / "annotations.npz").is_file():
+        seed = zlib.crc32(name.encode()) % 10_000
+        make_video(dataclasses.replace(EXAMPLE_SPEC, seed=seed)).save(folder)
+    return folder
+
+
+def example_dataset(out: str | Path, names: tuple[str, ...] = ("blackswan", "dogs-jump"),
+                    log: Callable[[str], None] = print) -> Path:
+    """``data_root()/tapvid_davis_32f`` where it exists, else a folder under ``out`` holding
+    a synthetic video for each of ``names`` (``example_clip``)."""
+    real = data_root() / DEV_CLIPS
+    if real.is_dir():
+        return real
+    for name in names:
+        example_clip(name, out, log)
+    return Path(out)

@@ -79,7 +79,11 @@ def claim_05(text):
     # each filter removes matches (validity only with a learned depth prior's masks)
     line = re.search(r"matches left after each stage: ([\d >-]+)", text).group(1)
     n = [int(v) for v in line.split("->")]
-    assert len(n) == 5 and n[1] < n[0] and n[2] < n[1] and n[3] <= n[2] and n[4] < n[3], n
+    assert len(n) == 5 and all(b <= a for a, b in zip(n, n[1:])) and n[4] < n[0], n
+    if "using a synthetic video" not in text:
+        # on a real clip each filter finds matches to remove; the synthetic video's clean
+        # texture can leave a filter nothing to do
+        assert n[1] < n[0] and n[2] < n[1] and n[4] < n[3], n
 
 
 def claim_06(text):
@@ -93,12 +97,25 @@ def claim_07(text):
 CLAIMS = {f"0{k}": globals()[f"claim_0{k}"] for k in range(1, 8)}
 
 
+NEEDS_A_CLIP = {"01", "04", "05", "06", "07"}
+"""The notebooks that read a real clip where one is found, the synthetic video otherwise."""
+
+
+@pytest.mark.parametrize("data", ["with-data", "data-hidden"])
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_runs_in_its_smoke_setting_and_shows_what_it_says(path, tmp_path):
-    if "tapvid_davis_32f" in path.read_text() and not DAVIS.is_dir():
+def test_notebook_runs_in_its_smoke_setting_and_shows_what_it_says(path, data, tmp_path,
+                                                                    monkeypatch):
+    if data == "with-data" and not DAVIS.is_dir():
         pytest.skip(f"needs the TAP-Vid-DAVIS clips at {DAVIS} (set OMPP_DATA)")
-    run_notebook(path, tmp_path, smoke=True, keep_outputs=True)
-    assert list(tmp_path.glob("*.rrd")), "every notebook writes a recording"
-    text, figures = outputs(json.loads((tmp_path / path.name).read_text()))
+    if data == "data-hidden":
+        # a fresh clone: no data folder anywhere, not even the user cache
+        (tmp_path / "empty").mkdir()
+        monkeypatch.setenv("OMPP_DATA", str(tmp_path / "empty"))
+        monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    run_notebook(path, tmp_path / "run", smoke=True, keep_outputs=True)
+    assert list((tmp_path / "run").glob("*.rrd")), "every notebook writes a recording"
+    text, figures = outputs(json.loads((tmp_path / "run" / path.name).read_text()))
     assert figures >= 1, "every notebook shows a figure"
+    fallback = "using a synthetic video with exact ground truth" in text
+    assert fallback == (data == "data-hidden" and path.stem[:2] in NEEDS_A_CLIP), text[-2000:]
     CLAIMS[path.stem[:2]](text)
