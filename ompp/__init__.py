@@ -15,7 +15,7 @@ Conversions to other conventions (TAP-Vid's ``(t, y, x)`` at 256x256, ``grid_sam
 
 __version__ = "0.1.0"
 
-__all__ = ["track", "Tracks", "show"]
+__all__ = ["track", "Tracks", "show", "preset", "TrackerConfig", "__version__"]
 
 
 def __getattr__(name):
@@ -26,4 +26,11 @@ def __getattr__(name):
     if name == "show":
         from ompp.overlay import show
         return show
+    if name in ("preset", "TrackerConfig"):
+        from ompp import config
+        return getattr(config, name)
     raise AttributeError(f"module 'ompp' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(__all__) | set(globals()))

@@ -45,6 +45,26 @@ class Tracks:
         """(Q, T) bool, True where the point is visible."""
         return ~self.occluded
 
+    @property
+    def visibility(self) -> np.ndarray:
+        """``visible`` under CoTracker's name."""
+        return self.visible
+
+    def to_cotracker(self):
+        """CoTracker's output layout: ``(pred_tracks, pred_visibility)``, torch tensors of
+        shape (1, T, Q, 2) float32 (x, y in input pixels) and (1, T, Q) bool."""
+        import torch
+        tracks = torch.from_numpy(np.ascontiguousarray(self.tracks.transpose(1, 0, 2)))
+        vis = torch.from_numpy(np.ascontiguousarray(self.visible.T))
+        return tracks.float()[None], vis[None]
+
+    def __repr__(self) -> str:
+        q, t = self.occluded.shape
+        share = float(self.visible.mean()) if self.occluded.size else 0.0
+        grid = ("" if self.grid_shape is None
+                else f", grid {self.grid_shape[0]}x{self.grid_shape[1]}")
+        return f"Tracks({q} queries x {t} frames, {share:.0%} visible{grid})"
+
     def save(self, path: str | Path) -> Path:
         """Write the ``.npz`` of ``ompp track`` (whole or not at all)."""
         from ompp.outputs import atomic_output
@@ -117,12 +137,16 @@ def _queries(queries, grid_size, grid_frame, dense_frame, dense_stride, size_of)
     if grid_size is not None:
         _, w, h = size_of()
         return square_grid(grid_size, w, h, grid_frame)
+    if type(queries).__module__.startswith("torch"):
+        queries = queries.detach().cpu().numpy()
     q = np.asarray(queries, np.float64)
     if q.ndim == 1 and q.size == 3:
         q = q[None]
+    if q.ndim == 3 and q.shape[0] == 1:   # CoTracker's batch of one, (1, Q, 3)
+        q = q[0]
     if q.ndim != 2 or q.shape[1] != 3:
-        raise OmppInputError(f"queries: expected rows (t, x, y) of shape (Q, 3), found "
-                             f"{q.shape}")
+        raise OmppInputError(f"queries: expected rows (t, x, y) of shape (Q, 3) or (1, Q, 3), "
+                             f"found {q.shape}")
     return q
 
 

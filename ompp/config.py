@@ -617,12 +617,32 @@ def _with_fields(cfg, values: dict[str, object], prefix: str):
     return dataclasses.replace(cfg, **direct)
 
 
+BOOL_WORDS = {"true": True, "yes": True, "on": True, "1": True,
+              "false": False, "no": False, "off": False, "0": False}
+"""How configuration files and shells write booleans; any of them sets a bool field."""
+
+
+def _as_bool(value):
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int) and value in (0, 1):
+        return bool(value)
+    if isinstance(value, str) and value.strip().lower() in BOOL_WORDS:
+        return BOOL_WORDS[value.strip().lower()]
+    return value
+
+
 def _checked(cfg, key: str, value, full: str):
     """``value`` as the type of ``cfg.key``, or an error naming what was expected."""
     old = getattr(cfg, key)
     optional = "None" in str(next(f.type for f in dataclasses.fields(cfg) if f.name == key))
     if value is None and optional:
         return None
+    if isinstance(old, bool):
+        value = _as_bool(value)
+        if not isinstance(value, bool):
+            raise OmppInputError(f"config field {full!r}: expected true or false (or "
+                                 f"yes/no, on/off, 1/0), found {value!r}")
     if isinstance(old, bool) != isinstance(value, bool) or (
             isinstance(old, (int, float)) and not isinstance(old, bool)
             and not isinstance(value, (int, float))) or (

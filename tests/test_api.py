@@ -69,8 +69,9 @@ def test_python_api_tracks_a_grid_and_given_queries(clip, tmp_path):
     assert out.tracks.shape == (9, 5, 2) and out.occluded.shape == (9, 5)
     assert np.allclose(out.tracks[:, 0], out.queries[:, 1:])   # the query frame is exact
     assert any(m.startswith("[fit]") for m in logs)
-    again = ompp.track(clip.frames, [[2, 30.0, 20.0]], preset="tiny", progress=False,
-                       work=tmp_path / "w")
+    # CoTracker's batched (1, Q, 3) tensor of queries
+    again = ompp.track(clip.frames, torch.tensor([[[2, 30.0, 20.0]]]), preset="tiny",
+                       progress=False, work=tmp_path / "w")
     assert again.tracks.shape == (1, 5, 2) and np.allclose(again.tracks[0, 2], [30, 20])
     with pytest.raises(OmppInputError, match="exactly one of queries, grid_size or dense_frame"):
         ompp.track(clip.frames, [[0, 1, 1]], grid_size=3, preset="tiny")
@@ -80,6 +81,27 @@ def test_python_api_tracks_a_grid_and_given_queries(clip, tmp_path):
     path = out.save(tmp_path / "t.npz")
     back = Tracks.load(path)
     assert np.array_equal(back.tracks, out.tracks) and np.array_equal(back.occluded, out.occluded)
+
+
+def test_tracks_in_cotrackers_layout_and_a_one_line_repr():
+    rng = np.random.default_rng(0)
+    tr = rng.random((4, 6, 2)).astype(np.float32)
+    occ = np.zeros((4, 6), bool)
+    occ[0, 3:] = True
+    t = Tracks(tr, occ, np.zeros((4, 3)), grid_shape=(2, 2))
+    pred_tracks, pred_visibility = t.to_cotracker()
+    assert pred_tracks.shape == (1, 6, 4, 2) and pred_visibility.shape == (1, 6, 4)
+    assert pred_visibility.dtype == torch.bool
+    assert torch.equal(pred_tracks[0, 5, 1], torch.from_numpy(tr[1, 5]))
+    assert not pred_visibility[0, 4, 0] and pred_visibility[0, 2, 0]
+    assert np.array_equal(t.visibility, ~occ)
+    assert repr(t) == "Tracks(4 queries x 6 frames, 88% visible, grid 2x2)"
+
+
+def test_dir_of_the_package_lists_its_public_names():
+    names = dir(ompp)
+    assert {"track", "Tracks", "show", "preset", "TrackerConfig", "__version__"} <= set(names)
+    assert ompp.preset("tiny").name == "tiny"
 
 
 def test_tracks_are_checked():

@@ -158,3 +158,21 @@ def test_a_long_video_gets_the_budget_per_frame():
     fixed = with_fields(cpu(), {"train.budget_frames": 0, "prep.matches.max_pairs_frames": 0})
     assert for_frames(fixed, 100) is fixed and fixed.prep.match_pairs(96) == \
         fixed.prep.matches.max_pairs
+
+
+@pytest.mark.parametrize("text, expected", [("true", True), ("True", True), ("yes", True),
+                                            ("1", True), ("on", True), ("false", False),
+                                            ("No", False), ("0", False), ("off", False)])
+def test_booleans_are_read_as_files_and_shells_write_them(text, expected):
+    from ompp.cli import parse_settings
+    from ompp.config import with_fields
+    cfg = with_fields(preset("tiny"), parse_settings([f"loss.mask_invalid={text}"]))
+    assert cfg.loss.mask_invalid is expected
+
+
+def test_a_word_that_is_no_boolean_is_refused_for_a_bool_field():
+    from ompp.config import with_fields
+    with pytest.raises(OmppInputError, match="expected true or false .* found 'maybe'"):
+        with_fields(preset("tiny"), {"loss.mask_invalid": "maybe"})
+    with pytest.raises(OmppInputError, match="expected true or false"):
+        with_fields(preset("tiny"), {"loss.mask_invalid": 2})
