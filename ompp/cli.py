@@ -137,11 +137,14 @@ def cmd_demo(args) -> int:
 def track_to_files(source, queries, cfg, out: Path, work: Path, device,
                    log=print, recorder=None, overlay: Path | None = None,
                    overlay_tracks: int | None = None, fps: float | None = None,
-                   supervise=None) -> dict:
+                   supervise=None, rrd: Path | None = None) -> dict:
     """Track ``queries`` ((Q, 3) rows t, x, y or ``DenseQueries``) through ``source`` and
     write ``out`` (.npz) and, when asked, an overlay video; returns the run's timings. One
-    video of ``track`` and ``track-many``."""
+    video of ``track`` and ``track-many``; ``rrd`` opens a recording there (in the worker
+    process that runs it) when no ``recorder`` is given."""
     from ompp.api import Tracks
+    if rrd is not None and recorder is None:
+        recorder = open_recorder(rrd, cfg, source)
     from ompp.overlay import pick_tracks
     from ompp.pipeline import DenseQueries, run_tracker
     if isinstance(queries, DenseQueries):
@@ -177,32 +180,42 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
     return res.seconds
 
 
-def cmd_track(args) -> int:
-    from data_prep.video import probe_video
-    from ompp.pipeline import DenseQueries
-    from ompp.queries import load_queries, square_grid
+def check_query_flags(args) -> None:
     given = [o for o, v in (("--queries", args.queries), ("--grid", args.grid),
                             ("--dense", args.dense)) if v is not None]
     if len(given) != 1:
-        raise OmppInputError("track: expected one of --queries FILE, --grid N or --dense "
-                             f"FRAME, found {' and '.join(given) if given else 'none'}")
+        raise OmppInputError(f"{args.command}: expected one of --queries FILE, --grid N or "
+                             f"--dense FRAME, found {' and '.join(given) if given else 'none'}")
+
+
+def chosen_queries(args, source, queries_file=None):
+    """The queries of ``--queries`` (``queries_file`` for it where given), ``--grid`` or
+    ``--dense`` for the video ``source``, and a phrase saying which; exactly one of them."""
+    from data_prep.video import probe_video
+    from ompp.pipeline import DenseQueries
+    from ompp.queries import load_queries, square_grid
+    check_query_flags(args)
+    if args.queries:
+        queries = load_queries(queries_file or args.queries)
+        return queries, f"{len(queries)} queries"
+    if args.grid:
+        _, w, h = probe_video(source)
+        return (square_grid(args.grid, w, h, args.grid_frame),
+                f"a {args.grid} x {args.grid} grid on frame {args.grid_frame}")
+    return (DenseQueries(args.dense, args.dense_stride),
+            f"every {args.dense_stride}th pixel of frame {args.dense}"
+            if args.dense_stride > 1 else f"every pixel of frame {args.dense}")
+
+
+def cmd_track(args) -> int:
+    check_query_flags(args)
     cfg = build_config(args)
     out = Path(args.out)
     work = Path(args.work) if args.work else out.with_name(out.stem + "_work")
     check_outputs(out, args.overlay, args.rrd, work)
     from ompp.api import Tracks
     supervise = Tracks.load(args.supervise) if args.supervise else None
-    if args.queries:
-        queries = load_queries(args.queries)
-        what = f"{len(queries)} queries"
-    elif args.grid:
-        _, w, h = probe_video(args.input)
-        queries = square_grid(args.grid, w, h, args.grid_frame)
-        what = f"a {args.grid} x {args.grid} grid on frame {args.grid_frame}"
-    else:
-        queries = DenseQueries(args.dense, args.dense_stride)
-        what = (f"every {args.dense_stride}th pixel of frame {args.dense}"
-                if args.dense_stride > 1 else f"every pixel of frame {args.dense}")
+    queries, what = chosen_queries(args, args.input)
     log(f"[track] {what}, preset {cfg.name}, work folder {work}")
     track_to_files(args.input, queries, cfg, out, work, resolve_device(args.device), log,
                    recorder=open_recorder(args.rrd, cfg, args.input),
@@ -232,9 +245,13 @@ def queries_for(spec: Path, name: str) -> Path:
     raise OmppInputError(f"--queries folder {str(spec)!r} has no {name}.npy, .txt or .csv")
 
 
+def refuse(message: str):
+    """A task that fails with ``message`` (a video that could not be opened)."""
+    raise OmppInputError(message)
+
+
 def cmd_track_many(args) -> int:
     from ompp.jobs import PrefixLog, Task, run_tasks
-    from ompp.queries import load_queries
     cfg = build_config(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -243,11 +260,21 @@ def cmd_track_many(args) -> int:
     tasks = []
     for inp in args.inputs:
         name = video_name(Path(inp))
-        queries = load_queries(queries_for(Path(args.queries), name))  # bad input: before work
+        # bad input fails here, before any work
+        per_video = queries_for(Path(args.queries), name) if args.queries else None
+        try:
+            queries, _ = chosen_queries(args, inp, per_video)
+        except OmppInputError as e:
+            if not args.grid:      # a bad queries file: before any work
+                raise
+            # --grid reads each video's size: one that does not open fails alone
+            tasks.append(Task(name, refuse, (str(e),)))
+            continue
         tasks.append(Task(name, track_to_files, (inp, queries, cfg, out / f"{name}.npz",
                                                  out / f"{name}_work", device, PrefixLog(name)),
                           dict(overlay=out / f"{name}.mp4" if args.overlay else None,
-                               overlay_tracks=args.overlay_tracks, fps=args.fps)))
+                               overlay_tracks=args.overlay_tracks, fps=args.fps,
+                               rrd=out / f"{name}.rrd" if args.rrd else None)))
     log(f"[track-many] {len(tasks)} videos, preset {cfg.name}, "
         + (f"Ray at {args.ray}" if args.ray else f"{args.jobs} worker process(es)")
         + f", {args.threads or 1} thread(s) each, outputs in {out}")
@@ -480,6 +507,20 @@ def parser() -> argparse.ArgumentParser:
                         help="run each video as a task on the Ray cluster at ADDRESS ('auto', "
                         "'ray://host:10001'; 'local' starts one here); needs the ray extra")
 
+    def query_options(sp, queries_help):
+        sp.add_argument("--queries", default=None, help=f".npy, .txt or .csv of {queries_help}")
+        sp.add_argument("--grid", type=counted("--grid"), default=None, metavar="N",
+                        help="instead of --queries: an N x N grid of points on frame "
+                        "--grid-frame")
+        sp.add_argument("--grid-frame", type=counted("--grid-frame", least=0), default=0,
+                        metavar="FRAME", help="the frame of the --grid points")
+        sp.add_argument("--dense", type=counted("--dense", least=0), default=None,
+                        metavar="FRAME", help="instead of --queries: track every pixel of this "
+                        "frame (the output adds grid_shape: tracks[r * columns + c] is pixel "
+                        "row r, column c)")
+        sp.add_argument("--dense-stride", type=counted("--dense-stride"), default=1,
+                        metavar="S", help="with --dense: every S-th pixel per axis")
+
     def overlay_options(sp):
         sp.add_argument("--overlay-tracks", type=counted("--overlay-tracks", least=0),
                         default=None, metavar="N",
@@ -496,17 +537,7 @@ def parser() -> argparse.ArgumentParser:
     common(d)
     t = add("track", "track queries through a video file or frame folder")
     t.add_argument("input", help="video file or folder of frames")
-    t.add_argument("--queries", default=None,
-                   help=".npy, .txt or .csv of rows t, x, y (zero-based frame, input pixels)")
-    t.add_argument("--grid", type=counted("--grid"), default=None, metavar="N",
-                   help="instead of --queries: an N x N grid of points on frame --grid-frame")
-    t.add_argument("--grid-frame", type=counted("--grid-frame", least=0), default=0,
-                   metavar="FRAME", help="the frame of the --grid points")
-    t.add_argument("--dense", type=counted("--dense", least=0), default=None, metavar="FRAME",
-                   help="instead of --queries: track every pixel of this frame (the output "
-                   "adds grid_shape: tracks[r * columns + c] is pixel row r, column c)")
-    t.add_argument("--dense-stride", type=counted("--dense-stride"), default=1, metavar="S",
-                   help="with --dense: every S-th pixel per axis")
+    query_options(t, "rows t, x, y (zero-based frame, input pixels)")
     t.add_argument("--out", required=True, help="output .npz (tracks, occluded, queries)")
     t.add_argument("--work", default=None,
                    help="cache/checkpoint folder, resumable (default: OUT's name + _work)")
@@ -556,11 +587,11 @@ def parser() -> argparse.ArgumentParser:
                     help="unpack an archive downloaded by hand")
     m = add("track-many", "track many videos, in parallel processes or on Ray")
     m.add_argument("inputs", nargs="+", help="video files or frame folders")
-    m.add_argument("--queries", required=True,
-                   help="one queries file for every video, or a folder of NAME.npy/.txt/.csv")
+    query_options(m, "rows t, x, y for every video, or a folder of NAME.npy/.txt/.csv")
     m.add_argument("--out", required=True,
                    help="output folder: NAME.npz per video and its work folder NAME_work")
     m.add_argument("--overlay", action="store_true", help="also write NAME.mp4 per video")
+    m.add_argument("--rrd", action="store_true", help="also write NAME.rrd per video")
     overlay_options(m)
     many(m)
     common(m)

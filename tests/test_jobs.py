@@ -129,3 +129,28 @@ run_tasks([Task("a", exec, (body,)), Task("b", exec, (body,))], jobs=2)
             raise AssertionError("the worker outlived its parent by 15 s")
     finally:
         parent.kill()
+
+
+def test_track_many_takes_a_grid_and_writes_a_recording_per_video(two_videos, tmp_path, capfd):
+    out = tmp_path / "out"
+    rc = main(["track-many", str(two_videos / "clip0" / "frames"),
+               str(two_videos / "clip1" / "frames"), str(tmp_path / "missing.mp4"),
+               "--grid", "3", "--grid-frame", "2", "--rrd", "--out", str(out),
+               "--preset", "tiny", "--iterations", "10"])
+    text = capfd.readouterr().out
+    assert rc == 1 and "missing: FAILED" in text and "2 of 3 videos tracked" in text
+    for name in ("clip0", "clip1"):
+        z = np.load(out / f"{name}.npz")
+        assert z["tracks"].shape == (9, 6, 2) and (z["queries"][:, 0] == 2).all()
+        assert (out / f"{name}.rrd").stat().st_size > 0
+
+
+def test_track_many_takes_dense_queries(two_videos, tmp_path, capfd):
+    out = tmp_path / "out"
+    rc = main(["track-many", str(two_videos / "clip0" / "frames"), "--dense", "0",
+               "--dense-stride", "8", "--out", str(out), "--preset", "tiny",
+               "--iterations", "10"])
+    assert rc == 0, capfd.readouterr().err
+    z = np.load(out / "clip0.npz")
+    rows, cols = z["grid_shape"]
+    assert z["tracks"].shape[0] == rows * cols > 1
