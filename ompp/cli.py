@@ -306,15 +306,74 @@ def report_recording(path) -> None:
 def cmd_view(args) -> int:
     """Open recordings in the Rerun viewer (native, or the web viewer with --web); several
     open side by side in its recording list, to compare runs."""
-    import subprocess
     paths = [Path(a) for a in args.paths]
     for p in paths:
         if p.suffix != ".rrd" or not p.is_file():
             raise OmppInputError(f"{str(p)!r}: expected an existing .rrd recording")
+    if not args.web and sys.platform.startswith("linux") and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise OmppInputError("no display here (DISPLAY and WAYLAND_DISPLAY are unset): use "
+                             f"`ompp view --web {' '.join(map(str, paths))}` and open the "
+                             "address it prints in a browser")
     exe = rerun_executable()
     # the viewer's own default binds every interface (0.0.0.0): here only what is asked
     cmd = [exe, *map(str, paths), "--bind", args.bind] + (["--serve-web"] if args.web else [])
-    return subprocess.call(cmd)
+    return run_viewer(cmd, viewer_env())
+
+
+def viewer_env() -> dict[str, str]:
+    """The viewer's environment: Rerun's usage analytics (and the banner that announces
+    them) stay off unless the user has made a choice of their own in Rerun's config
+    (``rerun analytics enable``); that choice is kept."""
+    import json
+    env = dict(os.environ)
+    config = Path(env.get("XDG_CONFIG_HOME") or Path.home() / ".config")
+    if (config / "rerun" / "analytics.json").is_file():
+        return env
+    from ompp.datasets import user_data
+    ours = user_data().parent / "rerun-config"
+    (ours / "rerun").mkdir(parents=True, exist_ok=True)
+    (ours / "rerun" / "analytics.json").write_text(json.dumps({
+        "analytics_enabled": False, "analytics_id": "ompp-off", "metadata": {},
+        "config_file_path": str(ours / "rerun" / "analytics.json"),
+        "data_dir_path": str(ours / "analytics")}))
+    env["XDG_CONFIG_HOME"] = str(ours)
+    return env
+
+
+def run_viewer(cmd: list[str], env: dict[str, str]) -> int:
+    """Run the viewer until it exits, or until this process is stopped (Ctrl-C, SIGTERM):
+    then the viewer and the server it started are stopped too, not left listening."""
+    import contextlib
+    import signal
+    import subprocess
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+    def signal_all(sig):
+        # ``rerun`` on PATH is a Python wrapper that starts the real viewer as its own
+        # child: the whole group must go, or the server keeps listening
+        if os.name == "posix":
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(child.pid, sig)
+        else:
+            child.send_signal(sig)
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    child = subprocess.Popen(cmd, env=env, start_new_session=os.name == "posix")
+    try:
+        return child.wait()
+    except KeyboardInterrupt:
+        signal_all(signal.SIGTERM)
+        try:
+            child.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            signal_all(signal.SIGKILL)
+            child.wait()
+        log("[view] viewer stopped")
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def rerun_executable() -> str:
