@@ -97,7 +97,7 @@ def _fetch(url: str, dest: Path, log: Callable[[str], None]) -> str:
         announced = response.headers.get("Content-Length")
         total = int(announced) if announced and announced.isdigit() else 0
         got = 0
-        with open(dest, "wb") as f, Progress(max(1, total // CHUNK), "data", log,
+        with open(dest, "wb") as f, Progress(max(1, -(-total // CHUNK)), "data", log,
                                              unit="MiB") as bar:
             while True:
                 block = response.read(CHUNK)

@@ -42,6 +42,17 @@ def progress_mode(mode: str) -> Iterator[None]:
         _mode.reset(token)
 
 
+FALLBACK_COLUMNS, FALLBACK_ROWS = 80, 24
+"""Bar width and screen height assumed on a terminal that reports no size."""
+
+
+def _terminal_width() -> int:
+    try:
+        return os.get_terminal_size(sys.stderr.fileno()).columns
+    except (OSError, ValueError, AttributeError):
+        return int(os.environ.get("COLUMNS", "0") or 0)
+
+
 class Progress:
     """``total`` steps of the task ``tag`` (as in ``[fit]``); ``update`` after each one with
     the figures to show beside the count (``loss=1.2``). In lines mode a line comes every
@@ -58,8 +69,13 @@ class Progress:
         self.bar = None
         if self.mode == "bar":
             from tqdm.auto import tqdm
+            # a terminal that reports no size (a new pseudo-terminal, some CI runners and
+            # serial consoles) gets 0 x 0, and tqdm hides a bar outside the screen's rows:
+            # give it a fixed size instead
+            known = _terminal_width() > 0
             self.bar = tqdm(total=total, initial=start, desc=tag, unit=unit, leave=True,
-                            dynamic_ncols=True, file=sys.stderr)
+                            dynamic_ncols=known, ncols=None if known else FALLBACK_COLUMNS,
+                            nrows=None if known else FALLBACK_ROWS, file=sys.stderr)
 
     def update(self, n: int = 1, **figures) -> None:
         before = self.done
@@ -73,8 +89,10 @@ class Progress:
             return
         if self.mode != "lines":
             return
-        step = max(1, self.total // 10) if self.tenths else self.total
-        if self.done // step > before // step or self.done == self.total:
+        ended = before < self.total <= self.done
+        tenth = (self.tenths and 0 < self.done < self.total
+                 and 10 * self.done // self.total > 10 * before // self.total)
+        if ended or tenth:
             self.log(self.line(text))
 
     def line(self, figures: str = "") -> str:

@@ -259,7 +259,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
             history = [StepRecord.from_row(r) for r in state["history"]]
             start = state["step"]
             log(f"[fit] resumed from step {start}")
-            if history:
+            if history and not isinstance(recorder, NullRecorder):
                 recorder.replay_history(history)
                 log(f"[fit] {len(history)} logged steps of the earlier run replayed into "
                     "the recording")

@@ -54,3 +54,42 @@ def test_a_stage_without_tenths_writes_one_line_when_it_ends():
         for _ in range(30):
             bar.update(1)
     assert len(lines) == 1 and lines[0].startswith("[prep] flow pairs 30/30")
+
+
+@pytest.mark.parametrize("total", [7, 24, 32, 123])
+def test_a_log_gets_at_most_ten_lines_whatever_the_count(total):
+    lines = []
+    with progress_mode("lines"), Progress(total, "prep", lines.append, "frames") as bar:
+        for _ in range(total):
+            bar.update(1)
+    assert len(lines) == min(10, total), lines
+    assert lines[-1].startswith(f"[prep] frames {total}/{total}")
+
+
+def test_a_bar_stays_visible_on_a_terminal_that_reports_no_width(tmp_path):
+    import os
+    import pty
+    import subprocess
+    import sys
+    master, slave = pty.openpty()      # a new pseudo-terminal reports 0 columns
+    assert os.get_terminal_size(slave).columns == 0
+    code = ("from ompp.progress import Progress\n"
+            "with Progress(20, 'fit', print, 'step') as bar:\n"
+            "    for _ in range(20): bar.update(1)\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "OMPP_PROGRESS")}
+    p = subprocess.Popen([sys.executable, "-c", code], stderr=slave, stdout=subprocess.DEVNULL,
+                         env=env)
+    os.close(slave)
+    out = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        out += chunk
+    p.wait()
+    text = out.decode(errors="replace")
+    last = text.replace("\r", "\n").strip().splitlines()[-1]
+    assert "20/20" in last and "█" in last and len(last) >= 60, repr(text[-300:])

@@ -392,6 +392,9 @@ def test_rerun_with_rrd_on_a_finished_fit_replays_its_history(tiny_video, tmp_pa
     args = ["track", str(tiny_video), "--queries", str(q), "--out", str(tmp_path / "t.npz"),
             "--preset", "tiny"]
     assert main(args) == 0
+    assert main(args) == 0        # no recording: nothing is said to be replayed
+    out = capsys.readouterr().out
+    assert "resumed from step 60" in out and "replayed" not in out
     assert main(args + ["--rrd", str(tmp_path / "r.rrd")]) == 0
     out = capsys.readouterr().out
     assert "resumed from step 60" in out and "replayed into the recording" in out
