@@ -17,7 +17,7 @@ from ompp.config import (ABLATIONS, PRESETS, InferenceConfig, choices, preset, w
 from ompp.datasets import QUERY_MODES
 from ompp.downloads import ARCHIVES
 from ompp.errors import FitError, FitInterrupted, OmppInputError
-from ompp.overlay import OVERLAY_MAX_TRACKS
+from ompp.overlay import COLOUR_BY, OVERLAY_MAX_TRACKS, POSITION_COLOURS_FROM, TRAIL
 
 OMP_SPIN_COUNT = "30000"
 """GOMP_SPINCOUNT for runs of the CLI that do not set it: torch's idle OpenMP threads spin
@@ -137,7 +137,8 @@ def cmd_demo(args) -> int:
 def track_to_files(source, queries, cfg, out: Path, work: Path, device,
                    log=print, recorder=None, overlay: Path | None = None,
                    overlay_tracks: int | None = None, fps: float | None = None,
-                   supervise=None, rrd: Path | None = None) -> dict:
+                   supervise=None, rrd: Path | None = None, trail: int = TRAIL,
+                   colour_by: str = "auto") -> dict:
     """Track ``queries`` ((Q, 3) rows t, x, y or ``DenseQueries``) through ``source`` and
     write ``out`` (.npz) and, when asked, an overlay video; returns the run's timings. One
     video of ``track`` and ``track-many``; ``rrd`` opens a recording there (in the worker
@@ -174,7 +175,8 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
         from data_prep.video import read_video, video_fps
         from ompp.overlay import write_overlay
         rate = fps or video_fps(source)
-        n = write_overlay(Path(overlay), read_video(source), tracks, occluded, rate, 0)
+        n = write_overlay(Path(overlay), read_video(source), tracks, occluded, rate, 0,
+                          trail=trail, colour_by=colour_by)
         log(f"[track] wrote {overlay}: {n} of {n_all} tracks at {rate:g} fps"
             + ("" if n == n_all else " (--overlay-tracks 0 draws every one)"))
     return res.seconds
@@ -220,7 +222,8 @@ def cmd_track(args) -> int:
     track_to_files(args.input, queries, cfg, out, work, resolve_device(args.device), log,
                    recorder=open_recorder(args.rrd, cfg, args.input),
                    overlay=Path(args.overlay) if args.overlay else None,
-                   overlay_tracks=args.overlay_tracks, fps=args.fps, supervise=supervise)
+                   overlay_tracks=args.overlay_tracks, fps=args.fps, supervise=supervise,
+                   trail=args.trail, colour_by=args.colour_by)
     report_recording(args.rrd)
     return 0
 
@@ -274,6 +277,7 @@ def cmd_track_many(args) -> int:
                                                  out / f"{name}_work", device, PrefixLog(name)),
                           dict(overlay=out / f"{name}.mp4" if args.overlay else None,
                                overlay_tracks=args.overlay_tracks, fps=args.fps,
+                               trail=args.trail, colour_by=args.colour_by,
                                rrd=out / f"{name}.rrd" if args.rrd else None)))
     log(f"[track-many] {len(tasks)} videos, preset {cfg.name}, "
         + (f"Ray at {args.ray}" if args.ray else f"{args.jobs} worker process(es)")
@@ -586,6 +590,12 @@ def parser() -> argparse.ArgumentParser:
                         help="tracks drawn in the overlay: all of them up to "
                         f"{OVERLAY_MAX_TRACKS}, else that many spread over the queries "
                         "(default); N: at most N; 0: every one")
+        sp.add_argument("--trail", type=counted("--trail", least=0), default=TRAIL,
+                        metavar="N", help="draw each point's path over its last N frames")
+        sp.add_argument("--colour-by", default="auto", choices=list(COLOUR_BY),
+                        help="overlay colours: one hue per track (index), by where a track "
+                        f"starts as TAP-Vid draws dense tracks (position), or position from "
+                        f"{POSITION_COLOURS_FROM} tracks on (auto)")
         sp.add_argument("--fps", type=positive("--fps"), default=None,
                         help="overlay frame rate (default: the input video's; 24 for a "
                         "frame folder)")

@@ -31,21 +31,61 @@ def track_colours(n: int) -> np.ndarray:
     return (np.array([cmap(k / max(n, 1))[:3] for k in range(n)]) * 255).astype(np.uint8)
 
 
+def position_colours(xy: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(n, 2) positions (x, y) in a width x height frame -> (n, 3) uint8 RGB, hue from x and
+    brightness from y, as TAP-Vid's visualisations colour dense tracks: neighbours share a
+    colour, so a field of tracks reads as the surface it follows."""
+    import cv2
+    x = np.clip(np.nan_to_num(xy[:, 0]) / max(width - 1, 1), 0, 1)
+    y = np.clip(np.nan_to_num(xy[:, 1]) / max(height - 1, 1), 0, 1)
+    hsv = np.stack([x * 150, np.full_like(x, 230), 255 - y * 110], -1)
+    return cv2.cvtColor(hsv.astype(np.uint8)[None], cv2.COLOR_HSV2RGB)[0]
+
+
+COLOUR_BY = ("auto", "index", "position")
+"""How an overlay colours its tracks: ``index`` gives each its own hue, ``position`` colours
+by where it starts (``position_colours``), ``auto`` picks ``position`` beyond
+``POSITION_COLOURS_FROM`` tracks."""
+POSITION_COLOURS_FROM = 64
+
+
+def overlay_colours(tracks: np.ndarray, occluded: np.ndarray, width: int, height: int,
+                    colour_by: str = "auto") -> np.ndarray:
+    """(Q, 3) uint8 RGB of the tracks (Q, T, 2) (``COLOUR_BY``); a track's position is taken
+    at its first visible frame."""
+    if colour_by not in COLOUR_BY:
+        raise ValueError(f"colour_by: expected one of {COLOUR_BY}, found {colour_by!r}")
+    if colour_by == "index" or (colour_by == "auto" and len(tracks) < POSITION_COLOURS_FROM):
+        return track_colours(len(tracks))
+    first = np.argmax(~occluded, axis=1) if occluded.size else np.zeros(len(tracks), int)
+    return position_colours(tracks[np.arange(len(tracks)), first], width, height)
+
+
+TRAIL = 6
+"""Frames of each track's past drawn behind its point by default."""
+
+
+def marker_radius(height: int, width: int) -> int:
+    """A point's radius in pixels: 1/120 of the frame's shorter side (4 px at 480 rows,
+    18 at 4K), at least 3 so that a hollow ring is still a ring at 320x180."""
+    return max(3, round(min(height, width) / 120))
+
+
 def draw_tracks(frames: np.ndarray, tracks: np.ndarray, occluded: np.ndarray,
-                trail: int = 6, radius: int | None = None, hide_occluded: bool = False
-                ) -> np.ndarray:
+                trail: int = TRAIL, radius: int | None = None, hide_occluded: bool = False,
+                colours: np.ndarray | None = None) -> np.ndarray:
     """frames (T, H, W, 3) uint8 RGB, tracks (Q, T, 2) (x, y) in their pixels, occluded (Q, T).
     Returns new frames with each point drawn (filled where visible, hollow where occluded,
     or not at all with ``hide_occluded``: annotations give occluded points no position)
-    and the last ``trail`` steps of its visible path; ``radius`` defaults to 1/120 of the
-    frame's shorter side (4 px at 480 rows), so points stay visible on large frames."""
+    and the last ``trail`` steps of its visible path; ``radius`` defaults to
+    ``marker_radius``; ``colours`` (Q, 3) RGB to ``track_colours``."""
     import cv2
     out = np.array(frames, copy=True)
     if radius is None:
-        radius = max(2, round(min(out.shape[1:3]) / 120))
+        radius = marker_radius(*out.shape[1:3])
     ring = max(1, radius // 3)      # a hollow point's outline: visible at any size
     line = max(1, radius // 4)
-    cols = track_colours(len(tracks))
+    cols = track_colours(len(tracks)) if colours is None else np.asarray(colours)
     for t in range(len(out)):
         img = out[t]
         for q in range(len(tracks)):
@@ -94,14 +134,19 @@ def pick_tracks(n: int, max_tracks: int | None = None) -> np.ndarray:
 
 
 def write_overlay(path: str | Path, frames: np.ndarray, tracks: np.ndarray,
-                  occluded: np.ndarray, fps: float, max_tracks: int | None = None) -> int:
+                  occluded: np.ndarray, fps: float, max_tracks: int | None = None,
+                  trail: int = TRAIL, colour_by: str = "auto") -> int:
     """Draw tracks (Q, T, 2) over frames (T, H, W, 3) and write them to ``path`` (H.264 mp4 at
-    ``fps``), whole or not at all. Returns how many tracks were drawn."""
+    ``fps``), whole or not at all: each point with the last ``trail`` frames of its path,
+    coloured as ``colour_by`` says (``COLOUR_BY``). Returns how many tracks were drawn."""
     from data_prep.video import write_video
     from ompp.outputs import atomic_output
     keep = pick_tracks(len(tracks), max_tracks)
+    h, w = frames.shape[1:3]
+    cols = overlay_colours(tracks[keep], occluded[keep], w, h, colour_by)
     with atomic_output(path) as tmp:
-        write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep]), fps)
+        write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep], trail,
+                                     colours=cols), fps)
     return len(keep)
 
 

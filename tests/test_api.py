@@ -190,7 +190,7 @@ def test_cli_grid_and_overlay(clip, tmp_path, capsys):
     out = tmp_path / "g.npz"
     rc = main(["track", str(tmp_path / "clip" / "frames"), "--grid", "2", "--grid-frame", "1",
                "--out", str(out), "--preset", "tiny", "--overlay", str(tmp_path / "o.mp4"),
-               "--fps", "5", "--overlay-tracks", "3"])
+               "--fps", "5", "--overlay-tracks", "3", "--trail", "2", "--colour-by", "position"])
     stdout = capsys.readouterr().out
     assert rc == 0
     z = np.load(out)
