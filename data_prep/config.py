@@ -28,6 +28,16 @@ from typing import Literal
 from ompp.units import REFERENCE_HEIGHT
 
 
+DINO_MODEL = "facebook/dinov2-small"
+"""The Hugging Face model DINOv2 matches load when ``features.dino_weights`` is None:
+ViT-S/14, the release's DINOv2."""
+DEPTH_MODEL_IDS = {"zoedepth": "Intel/zoedepth-kitti",
+                   "depth-anything": "depth-anything/Depth-Anything-V2-Metric-Outdoor-Small-hf"}
+"""The Hugging Face models a learned depth prior loads when ``depth.weights`` is None:
+ZoeDepth's KITTI model (the release's ``ZoeD_K``) and the small outdoor metric Depth
+Anything V2."""
+
+
 @dataclass(frozen=True)
 class MatchFilterConfig:
     """The paper's filters for long-term matches between dense feature maps (appendix B;
@@ -80,7 +90,8 @@ class FeatureConfig:
     stride: int = 14
     """Grid step in pixels of the dense SIFT map (14, DINOv2's patch size)."""
     dino_weights: str | None = None
-    """DINOv2: a local folder saved by transformers' ``save_pretrained`` (``Dinov2Model``)."""
+    """DINOv2: a local folder saved by transformers' ``save_pretrained`` (``Dinov2Model``)
+    or a Hugging Face model id (through its cache); None: ``DINO_MODEL``."""
     dino_max_side: int | None = 854
     """DINOv2 input: the frame scaled so its longer side is at most this, each side rounded
     to whole patches (854x480 gives the release's 61x34 tokens)."""
@@ -94,7 +105,9 @@ class FlowConfig:
     """Optical flow estimator: ``dis`` (OpenCV's weight-free DIS flow) or ``raft``
     (torchvision's RAFT from ``weights``, the paper's)."""
     weights: str | None = None
-    """RAFT: a local state-dict file of torchvision's ``raft_large`` or ``raft_small``."""
+    """RAFT: a local state-dict file of torchvision's ``raft_large`` or ``raft_small``; None:
+    torchvision's released weights through the torch hub cache
+    (``data_prep.raft_flow.released_weights``)."""
     raft_variant: Literal["auto", "large", "small"] = "auto"
     """RAFT architecture; ``auto`` takes whichever one the weights file fits."""
     raft_iterations: int = 20
@@ -171,7 +184,8 @@ class DepthPriorConfig:
     model in ``weights``: ``zoedepth`` (the paper's) or ``depth-anything``."""
     weights: str | None = None
     """Learned depth: a local folder saved by transformers' ``save_pretrained`` (model and
-    image processor)."""
+    image processor) or a Hugging Face model id (through its cache); None:
+    ``DEPTH_MODEL_IDS[method]``."""
     valid_neighbours: int = 20
     """Depth validity (learned depth): statistical outlier removal on the back-projected
     points, with this many nearest neighbours (release 20) ..."""

@@ -1,5 +1,6 @@
-"""DINOv2 patch tokens (transformers ``Dinov2Model`` from a local folder) as dense feature
-maps for the long-term match filters, at any frame size.
+"""DINOv2 patch tokens (transformers ``Dinov2Model``, from a local folder or a hub model id
+through the Hugging Face cache) as dense feature maps for the long-term match filters, at
+any frame size.
 
 The release feeds 480x854 frames, hard-coded. Here a frame is resized so that both sides are
 multiples of the patch size, as near as possible to the working size scaled to
@@ -15,7 +16,8 @@ import cv2
 import numpy as np
 import torch
 
-from data_prep.weights import pretrained_folder, transformers_offline
+from data_prep.config import DINO_MODEL
+from data_prep.weights import from_pretrained, model_reference, transformers_module
 from ompp.errors import OmppInputError
 
 FLAG = "--dino-weights"
@@ -35,14 +37,10 @@ class DinoFeatures:
 
     def __init__(self, path: str | Path | None, max_side: int | None = 854,
                  device: str | torch.device = "cpu"):
-        folder = pretrained_folder(path, "DINOv2 matches", FLAG, "dinov2")
-        tf = transformers_offline()
-        try:
-            self.model = tf.Dinov2Model.from_pretrained(folder, local_files_only=True)
-        except (OSError, ValueError) as e:  # e.g. a config without weights
-            raise OmppInputError(f"DINOv2 matches: {folder} does not hold a Dinov2Model "
-                                 f"({type(e).__name__}: {e})") from e
-        self.model = self.model.eval().to(device)
+        ref = model_reference(path or DINO_MODEL, "DINOv2 matches", FLAG, "dinov2")
+        tf = transformers_module()
+        self.model = from_pretrained(tf.Dinov2Model, ref, "DINOv2 matches", FLAG,
+                                     "--matches sift", "dinov2").eval().to(device)
         self.patch = int(self.model.config.patch_size)
         self.max_side = max_side
         self.device = torch.device(device)

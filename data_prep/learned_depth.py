@@ -1,10 +1,11 @@
-"""Metric depth priors from Hugging Face transformers models in a local folder:
-ZoeDepth (``ZoeDepthForDepthEstimation``, the release's prior) and Depth Anything
+"""Metric depth priors from Hugging Face transformers models: ZoeDepth
+(``ZoeDepthForDepthEstimation``, the release's prior) and Depth Anything
 (``DepthAnythingForDepthEstimation``, metric checkpoints).
 
-The folder is what ``save_pretrained`` writes for the model and its image processor
-(``config.json``, weights, ``preprocessor_config.json``), so preprocessing is the one the
-checkpoint was trained with. Nothing is fetched from the hub.
+A model is a local folder (what ``save_pretrained`` writes for the model and its image
+processor: ``config.json``, weights, ``preprocessor_config.json``) or a hub model id loaded
+through the Hugging Face cache (``data_prep.weights``), so preprocessing is the one the
+checkpoint was trained with.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from data_prep.weights import pretrained_folder, transformers_offline
+from data_prep.config import DEPTH_MODEL_IDS
+from data_prep.weights import from_pretrained, is_model_id, model_reference, transformers_module
 from ompp.errors import OmppInputError
 
 DEPTH_MODELS = {"zoedepth": "ZoeDepthForDepthEstimation",
@@ -32,18 +34,16 @@ class DepthModel:
         if kind not in DEPTH_MODELS:
             raise OmppInputError(f"depth model: expected one of {sorted(DEPTH_MODELS)}, "
                                  f"got {kind!r}")
-        folder = pretrained_folder(path, f"{kind} depth", FLAG, MODEL_TYPES[kind])
-        tf = transformers_offline()
-        if not (folder / "preprocessor_config.json").is_file():
-            raise OmppInputError(f"{kind} depth: expected preprocessor_config.json in {folder} "
+        what = f"{kind} depth"
+        ref = model_reference(path or DEPTH_MODEL_IDS[kind], what, FLAG, MODEL_TYPES[kind])
+        tf = transformers_module()
+        if not is_model_id(ref) and not (Path(ref) / "preprocessor_config.json").is_file():
+            raise OmppInputError(f"{kind} depth: expected preprocessor_config.json in {ref} "
                                  "(save the image processor beside the model)")
-        try:
-            self.model = getattr(tf, DEPTH_MODELS[kind]).from_pretrained(
-                folder, local_files_only=True).eval().to(device)
-            self.processor = tf.AutoImageProcessor.from_pretrained(folder, local_files_only=True)
-        except (OSError, ValueError) as e:
-            raise OmppInputError(f"{kind} depth: {folder} does not hold a "
-                                 f"{DEPTH_MODELS[kind]} ({type(e).__name__}: {e})") from e
+        self.model = from_pretrained(getattr(tf, DEPTH_MODELS[kind]), ref, what, FLAG,
+                                     "--depth motion", MODEL_TYPES[kind]).eval().to(device)
+        self.processor = from_pretrained(tf.AutoImageProcessor, ref, what, FLAG,
+                                         "--depth motion")
         self.kind = kind
         self.device = torch.device(device)
 

@@ -1,4 +1,5 @@
-"""RAFT optical flow (torchvision's ``raft_large`` / ``raft_small``) from a local state dict.
+"""RAFT optical flow (torchvision's ``raft_large`` / ``raft_small``) from a local state dict,
+or, without one, torchvision's released weights through the torch hub cache.
 
 torchvision is an optional dependency (``pip install -e '.[learned]'``, see environment.md);
 this module imports it only when a RAFT model is loaded.
@@ -13,7 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from data_prep.weights import optional_module, weights_file
+from data_prep.weights import OFFLINE_ENV, offline, optional_module, weights_file
 from ompp.errors import OmppInputError
 
 RAFT_VARIANTS = ("large", "small")
@@ -23,17 +24,48 @@ RAFT_MIN_SIDE = 128
 at stride 8); smaller frames are upscaled for the estimate."""
 
 
+RELEASED = {"large": "Raft_Large_Weights", "small": "Raft_Small_Weights"}
+RELEASED_WEIGHTS = "C_T_V2"
+"""torchvision's weights trained on FlyingChairs and FlyingThings, the release's "things"
+RAFT, loaded when no weights file is given."""
+
+
+def released_weights(variant: str, of) -> Path:
+    """The torch hub cache's copy of torchvision's released RAFT ``variant`` (``large`` for
+    ``auto``), fetched there (with torchvision's checksum) when it is missing and the
+    network is allowed; else one line saying what to download and where."""
+    variant = "large" if variant == "auto" else variant
+    url = getattr(getattr(of, RELEASED[variant]), RELEASED_WEIGHTS).url
+    path = Path(torch.hub.get_dir()) / "checkpoints" / Path(url).name
+    if path.is_file():
+        return path
+    why = f"the network is switched off ({' / '.join(OFFLINE_ENV)})" if offline() else None
+    if why is None:
+        try:
+            torch.hub.load_state_dict_from_url(url, map_location="cpu", check_hash=True,
+                                               progress=False)
+        except Exception as e:  # URLError, a refused or cut download, a wrong checksum
+            why = f"it could not be fetched ({type(e).__name__}: {str(e)[:120]})"
+    if why is not None or not path.is_file():
+        raise OmppInputError(f"RAFT flow: torchvision's released raft_{variant} weights are not "
+                             f"in the torch hub cache ({path}) and {why}: download {url} to "
+                             f"that path, or give {FLAG} FILE; --flow dis works without "
+                             "weights now")
+    return path
+
+
 def load_raft(path: str | Path | None, variant: str = "auto", device: str | torch.device = "cpu"):
-    """A torchvision RAFT in eval mode with the weights of the state-dict file ``path``.
+    """A torchvision RAFT in eval mode with the weights of the state-dict file ``path``, or
+    (None) torchvision's released weights from the torch hub cache (``released_weights``).
 
     ``variant`` is ``large``, ``small`` or ``auto`` (whichever architecture the file fits).
     The file holds ``model.state_dict()``, as ``torch.save`` writes it (torchvision's own
     ``Raft_Large_Weights`` files are of this kind)."""
-    p = weights_file(path, "RAFT flow", FLAG)
     if variant not in RAFT_VARIANTS + ("auto",):
         raise OmppInputError(f"RAFT variant: expected one of large, small, auto, got {variant!r}")
     of = optional_module("torchvision.models.optical_flow", "RAFT flow",
                          "install torchvision with pip install -e '.[learned]' (environment.md)")
+    p = weights_file(path, "RAFT flow", FLAG) if path else released_weights(variant, of)
     try:
         state = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as e:

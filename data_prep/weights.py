@@ -1,8 +1,12 @@
-"""Learned models come from local weights only: checking the path a user gives, and keeping
-Hugging Face loaders off the network.
+"""Where learned models come from: a local path the user gives (checked at once), or the
+released weights through their library's own cache, as every tracker users know loads them
+(torchvision's RAFT through the torch hub cache, ``$TORCH_HOME``; DINOv2 and the depth
+models through the Hugging Face cache, ``$HF_HOME``, by model id).
 
-Nothing here downloads. A missing or wrong path is an ``OmppInputError`` that says what
-was expected, so a bad flag fails in the first second rather than after a stalled fetch.
+The cache is read first and nothing is fetched when it holds the model; only a model that
+is not cached is downloaded, and not at all with ``HF_HUB_OFFLINE=1`` or ``OMPP_OFFLINE=1``.
+A model that cannot be had is one ``OmppInputError`` line naming the file or model id, where
+to put it, and the weight-free input that works without it.
 """
 
 from __future__ import annotations
@@ -62,10 +66,68 @@ def optional_module(name: str, what: str, install: str):
                              f"import here ({type(e).__name__}: {e}); {install}") from e
 
 
-def transformers_offline():
-    """Import transformers with the hub switched off (``HF_HUB_OFFLINE``), so that a mistake
-    fails at once instead of stalling on a network that is not there."""
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+OFFLINE_ENV = ("OMPP_OFFLINE", "HF_HUB_OFFLINE", "TRANSFORMERS_OFFLINE")
+"""Any of these set to 1 (true, yes, on) keeps every loader to its cache."""
+
+
+def offline() -> bool:
+    return any(os.environ.get(k, "").strip().lower() in ("1", "true", "yes", "on")
+               for k in OFFLINE_ENV)
+
+
+def transformers_module():
     return optional_module("transformers", "this learned model",
                            "install it with pip install -e '.[learned]' (see environment.md)")
+
+
+def is_model_id(ref: str) -> bool:
+    """``org/name`` as the Hugging Face hub names models (not a path that exists)."""
+    parts = str(ref).split("/")
+    return (len(parts) == 2 and all(parts) and not str(ref).startswith((".", "~"))
+            and not Path(str(ref)).exists())
+
+
+def model_reference(ref: str | Path, what: str, flag: str, model_type: str | None = None
+                    ) -> str:
+    """A local model folder (checked as ``pretrained_folder``; returned absolute) or a hub
+    model id (returned as it is, loaded later through the cache)."""
+    if is_model_id(str(ref)):
+        return str(ref)
+    return str(pretrained_folder(ref, what, flag, model_type).resolve())
+
+
+def _hub_cache() -> str:
+    try:
+        from huggingface_hub import constants
+        return str(constants.HF_HUB_CACHE)
+    except Exception:
+        return "the Hugging Face cache"
+
+
+def from_pretrained(loader, ref: str, what: str, flag: str, fallback: str,
+                    model_type: str | None = None):
+    """``loader.from_pretrained(ref)``: a folder, or a model id from the Hugging Face cache,
+    fetched only when it is not cached and the hub is not switched off."""
+    local = not is_model_id(ref)
+    try:
+        model = loader.from_pretrained(ref, local_files_only=True)
+    except (OSError, ValueError) as e:
+        if local:
+            raise OmppInputError(f"{what}: {ref} does not hold a {loader.__name__} "
+                                 f"({type(e).__name__}: {str(e).splitlines()[0]})") from e
+        why = "the hub is switched off (HF_HUB_OFFLINE / OMPP_OFFLINE)" if offline() else None
+        if why is None:
+            try:
+                model = loader.from_pretrained(ref)
+            except (OSError, ValueError) as e2:
+                why = f"it could not be fetched ({str(e2).splitlines()[0][:160]})"
+        if why is not None:
+            raise OmppInputError(
+                f"{what}: model {ref} is not in {_hub_cache()} and {why}: run once with a "
+                f"network, or `huggingface-cli download {ref}`, or give {flag} FOLDER (a "
+                f"save_pretrained folder); {fallback} works without weights now") from e
+    found = getattr(getattr(model, "config", None), "model_type", model_type)
+    if model_type is not None and found != model_type:
+        raise OmppInputError(f"{what}: expected a {model_type!r} model at {ref}, its config "
+                             f"says {found!r}")
+    return model

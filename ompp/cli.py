@@ -11,7 +11,8 @@ import os
 
 import numpy as np
 
-from data_prep.config import DepthPriorConfig, FlowConfig, MatchConfig
+from data_prep.config import (DEPTH_MODEL_IDS, DINO_MODEL, DepthPriorConfig, FlowConfig,
+                              MatchConfig)
 from ompp.config import (ABLATIONS, PRESETS, InferenceConfig, choices, preset, with_ablation,
                          with_fields, with_iterations)
 from ompp.datasets import QUERY_MODES
@@ -553,15 +554,20 @@ def parser() -> argparse.ArgumentParser:
         g.add_argument("--flow", default=None, choices=choices(FlowConfig, "method"),
                        help="optical flow: OpenCV DIS or RAFT")
         g.add_argument("--flow-weights", default=None, metavar="FILE",
-                       help="torchvision RAFT state dict (raft_large or raft_small)")
+                       help="torchvision RAFT state dict (raft_large or raft_small); without "
+                       "it --flow raft loads torchvision's released weights through the torch "
+                       "hub cache")
         g.add_argument("--depth", default=None, choices=choices(DepthPriorConfig, "method"),
                        help="depth prior")
-        g.add_argument("--depth-weights", default=None, metavar="DIR",
-                       help="transformers folder of a ZoeDepth / Depth Anything model")
+        g.add_argument("--depth-weights", default=None, metavar="DIR|ID",
+                       help="a ZoeDepth / Depth Anything model: a save_pretrained folder or a "
+                       "Hugging Face model id (through its cache; default "
+                       f"{DEPTH_MODEL_IDS['zoedepth']} for zoedepth)")
         g.add_argument("--matches", default=None, choices=choices(MatchConfig, "method"),
                        help="long-term matches")
-        g.add_argument("--dino-weights", default=None, metavar="DIR",
-                       help="transformers folder of a Dinov2Model")
+        g.add_argument("--dino-weights", default=None, metavar="DIR|ID",
+                       help="a Dinov2Model: a save_pretrained folder or a Hugging Face model "
+                       f"id (through its cache; default {DINO_MODEL})")
 
     def many(sp):
         sp.add_argument("--jobs", type=counted("--jobs"), default=1,

@@ -497,8 +497,10 @@ def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str |
                 depth: str | None = None, depth_weights: str | None = None,
                 matches: str | None = None, dino_weights: str | None = None) -> TrackerConfig:
     """The config with the named inputs (None: keep the preset's); a weights path implies its
-    model (``flow_weights`` alone means RAFT). Paths are checked here, before any work."""
-    from data_prep.weights import pretrained_folder, weights_file
+    model (``flow_weights`` alone means RAFT). Paths are checked here, before any work; a
+    learned model without weights loads its released ones through its library's cache, and
+    ``depth_weights`` / ``dino_weights`` may also be Hugging Face model ids."""
+    from data_prep.weights import model_reference, weights_file
     r = dataclasses.replace
     p = cfg.prep
     fl = r(p.flow, method=flow or ("raft" if flow_weights else p.flow.method),
@@ -507,14 +509,13 @@ def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str |
            weights=depth_weights or p.depth.weights)
     ma = r(p.matches, method=matches or ("dinov2" if dino_weights else p.matches.method))
     fe = r(p.features, dino_weights=dino_weights or p.features.dino_weights)
-    if fl.method == "raft":
+    if fl.method == "raft" and fl.weights:
         fl = r(fl, weights=str(weights_file(fl.weights, "RAFT flow", "--flow-weights").resolve()))
-    if de.learned():
-        de = r(de, weights=str(pretrained_folder(de.weights, f"{de.method} depth",
-                                                 "--depth-weights").resolve()))
-    if ma.method == "dinov2":
-        fe = r(fe, dino_weights=str(pretrained_folder(fe.dino_weights, "DINOv2 matches",
-                                                      "--dino-weights").resolve()))
+    if de.learned() and de.weights:
+        de = r(de, weights=model_reference(de.weights, f"{de.method} depth", "--depth-weights"))
+    if ma.method == "dinov2" and fe.dino_weights:
+        fe = r(fe, dino_weights=model_reference(fe.dino_weights, "DINOv2 matches",
+                                                "--dino-weights"))
     return r(cfg, prep=r(p, flow=fl, depth=de, matches=ma, features=fe))
 
 

@@ -52,8 +52,29 @@ def test_raft_refuses_wrong_files(raft_file, tmp_path):
         load_raft(bad)
     with pytest.raises(OmppInputError, match="fits no torchvision RAFT"):
         load_raft(raft_file, variant="large")
-    with pytest.raises(OmppInputError, match="needs local weights"):
-        load_raft(None)
+
+
+
+def test_raft_without_a_file_reads_torchvisions_weights_from_the_torch_hub_cache(
+        raft_file, tmp_path, monkeypatch):
+    import shutil
+
+    import torch
+    from torchvision.models.optical_flow import Raft_Small_Weights
+    monkeypatch.setenv("OMPP_OFFLINE", "1")
+    monkeypatch.setattr(torch.hub, "_hub_dir", str(tmp_path / "hub"))
+    # offline with an empty cache: one line with the file, the place and the fallback
+    with pytest.raises(OmppInputError) as e:
+        load_raft(None, variant="small")
+    url = Raft_Small_Weights.C_T_V2.url
+    cached = tmp_path / "hub" / "checkpoints" / url.rsplit("/", 1)[1]
+    assert url in str(e.value) and str(cached) in str(e.value)
+    assert "--flow dis works without weights" in str(e.value)
+    # the cache holding (here: a tiny stand-in for) the released file: loaded, no network
+    cached.parent.mkdir(parents=True)
+    shutil.copy(raft_file, cached)
+    model = load_raft(None, variant="small")
+    assert raft_flow(model, *frames(64, 96)).shape == (64, 96, 2)
 
 
 @pytest.mark.parametrize("kind", ["zoedepth", "depth-anything"])
@@ -127,10 +148,7 @@ def test_all_three_learned_priors_end_to_end_through_the_cli(tmp_path, capsys):
 
 @pytest.mark.parametrize("flags, expected", [
     (["--dino-weights", "{tmp}/nowhere"], "expected a model folder at --dino-weights"),
-    (["--matches", "dinov2"], "DINOv2 matches needs local weights: give --dino-weights"),
-    (["--flow", "raft"], "RAFT flow needs local weights: give --flow-weights"),
     (["--flow-weights", "{tmp}"], "expected a weights file at --flow-weights"),
-    (["--depth", "zoedepth"], "zoedepth depth needs local weights: give --depth-weights"),
     (["--depth-weights", "{tmp}/q.csv"], "expected a model folder at --depth-weights"),
 ])
 def test_cli_names_a_missing_or_wrong_weights_path(tmp_path, capsys, flags, expected):
@@ -141,3 +159,55 @@ def test_cli_names_a_missing_or_wrong_weights_path(tmp_path, capsys, flags, expe
                str(tmp_path / "t.npz")] + [f.format(tmp=tmp_path) for f in flags])
     err = capsys.readouterr().err
     assert rc == 2 and expected in err, err
+
+
+HUB_CACHE_CHECK = """
+import sys
+from data_prep.dino import DinoFeatures
+from data_prep.learned_depth import DepthModel
+from ompp.errors import OmppInputError
+import numpy as np
+f = DinoFeatures("ompp-test/tiny-dinov2", max_side=None)
+print("dino", f(np.zeros((28, 42, 3), np.uint8)).shape)
+d = DepthModel("zoedepth", "ompp-test/tiny-zoedepth")
+print("depth", d(np.zeros((40, 66, 3), np.uint8)).shape)
+for call in (lambda: DinoFeatures("ompp-test/absent"), lambda: DinoFeatures(None)):
+    try:
+        call()
+    except OmppInputError as e:
+        print("error:", e)
+"""
+
+
+def hub_snapshot(cache, model_id, save):
+    """The Hugging Face cache's layout for ``model_id``: refs/main naming a snapshot that
+    holds what ``save(folder)`` writes (as ``huggingface-cli download`` leaves it)."""
+    commit = "0123456789abcdef0123456789abcdef01234567"
+    repo = cache / ("models--" + model_id.replace("/", "--"))
+    save(repo / "snapshots" / commit)
+    (repo / "refs").mkdir(parents=True)
+    (repo / "refs" / "main").write_text(commit)
+
+
+def test_model_ids_load_from_the_hugging_face_cache_offline_and_say_what_is_missing(tmp_path):
+    """In a fresh process (the hub's settings are read at import), with HF_HOME at a cache
+    holding two tiny models under model ids and the hub switched off."""
+    import os
+    import subprocess
+    import sys
+    cache = tmp_path / "hf" / "hub"
+    hub_snapshot(cache, "ompp-test/tiny-dinov2", save_dinov2)
+    hub_snapshot(cache, "ompp-test/tiny-zoedepth", lambda f: save_depth_model("zoedepth", f))
+    env = dict(os.environ, HF_HOME=str(tmp_path / "hf"), HF_HUB_OFFLINE="1")
+    env.pop("HF_HUB_CACHE", None)
+    r = subprocess.run([sys.executable, "-c", HUB_CACHE_CHECK], env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = r.stdout.splitlines()
+    assert "dino (2, 3, 32)" in lines and "depth (40, 66)" in lines, r.stdout
+    errors = [ln for ln in lines if ln.startswith("error:")]
+    assert len(errors) == 2, r.stdout
+    assert "model ompp-test/absent is not in" in errors[0] and str(cache) in errors[0]
+    assert "HF_HUB_OFFLINE" in errors[0] and "--matches sift works without weights" in errors[0]
+    # no weights given: the release's DINOv2 by its model id, from the same cache
+    assert "model facebook/dinov2-small is not in" in errors[1]
