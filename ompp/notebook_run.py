@@ -41,7 +41,10 @@ def run_notebook(path: str | Path, out_dir: str | Path, smoke: bool,
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
         t0 = time.perf_counter()
+        # coalesced streams: a saved progress bar reads as its last state, as JupyterLab
+        # shows it, not as one output per update
         NotebookClient(book, timeout=cell_timeout_s, kernel_name="python3",
+                       coalesce_streams=True,
                        resources={"metadata": {"path": str(out_dir)}}).execute()
         seconds = time.perf_counter() - t0
         if keep_outputs:

@@ -61,6 +61,21 @@ def overlay_colours(tracks: np.ndarray, occluded: np.ndarray, width: int, height
     return position_colours(tracks[np.arange(len(tracks)), first], width, height)
 
 
+def last_seen(tracks: np.ndarray, occluded: np.ndarray) -> np.ndarray:
+    """(Q, T, 2) positions with each occluded entry replaced by the point's last visible
+    position before it (its first visible one where it has none yet; unchanged where it is
+    never visible): where to draw an annotated point that TAP-Vid gives no position while
+    hidden."""
+    out = np.array(tracks, dtype=np.float64, copy=True)
+    vis = ~np.asarray(occluded, bool)
+    q, t = vis.shape
+    idx = np.where(vis, np.arange(t)[None], -1)
+    prev = np.maximum.accumulate(idx, axis=1)
+    nxt = np.flip(np.minimum.accumulate(np.flip(np.where(vis, np.arange(t)[None], t), 1), 1), 1)
+    src = np.where(prev >= 0, prev, np.where(nxt < t, nxt, np.arange(t)[None]))
+    return out[np.arange(q)[:, None], src]
+
+
 TRAIL = 6
 """Frames of each track's past drawn behind its point by default."""
 

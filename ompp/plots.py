@@ -75,20 +75,45 @@ def match_filter_figure(frame_i: np.ndarray, frame_j: np.ndarray, stages, max_li
     fig, ax = plt.subplots(figsize=(12, 3.8))
     ax.imshow(np.concatenate([frame_i, frame_j], 1))
 
-    def draw(xy, colour, label):
+    def draw(xy, colour, label, kept):
         pick = xy[:: max(1, len(xy) // max_lines)]
+        # kept matches thin and faint underneath; removed ones thick, on top, with a cross
+        # at each end, so that the few a filter takes out stand out from the many it keeps
+        style = (dict(lw=0.6, alpha=0.45, zorder=2) if kept else
+                 dict(lw=1.6, alpha=0.95, zorder=3, marker="x", ms=5, mew=1.5))
         for k, (x0, y0, x1, y1) in enumerate(pick):
-            ax.plot([x0, x1 + w], [y0, y1], lw=0.7, color=colour,
-                    label=label if k == 0 else None)
+            ax.plot([x0, x1 + w], [y0, y1], color=colour, label=label if k == 0 else None,
+                    **style)
         if not len(pick):
-            ax.plot([], [], lw=0.7, color=colour, label=label)
+            ax.plot([], [], color=colour, label=label, **style)
 
+    draw(stages[-1][1], np.array(KEPT_COLOUR) / 255, f"kept: {len(stages[-1][1])}", True)
     for n in range(1, len(stages)):
         gone = removed_matches(stages[n - 1][1], stages[n][1])
-        draw(gone, np.array(removed_colour(n)) / 255, f"removed by {stages[n][0]}: {len(gone)}")
-    draw(stages[-1][1], np.array(KEPT_COLOUR) / 255, f"kept: {len(stages[-1][1])}")
+        draw(gone, np.array(removed_colour(n)) / 255, f"removed by {stages[n][0]}: {len(gone)}",
+             False)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax.axis("off")
     fig.tight_layout()
     return fig
 
+
+
+def match_stage_bars(stages):
+    """Matches left after each filter of ``data_prep.prepare.match_stages``' list, as
+    horizontal bars (names read without overlap), each labelled with its count and how many
+    that filter removed."""
+    import matplotlib.pyplot as plt
+    names = [s[0] for s in stages]
+    counts = [len(s[1]) for s in stages]
+    fig, ax = plt.subplots(figsize=(7, 0.45 * len(stages) + 1.0))
+    ax.barh(range(len(stages)), counts, color="tab:green")
+    ax.set_yticks(range(len(stages)), labels=names)
+    ax.invert_yaxis()
+    for k, n in enumerate(counts):
+        text = f"{n}" if k == 0 else f"{n}  (-{counts[k - 1] - n})"
+        ax.text(n, k, " " + text, va="center", fontsize=9)
+    ax.set_xlim(0, 1.25 * max(counts + [1]))
+    ax.set_xlabel("matches left after the stage")
+    fig.tight_layout()
+    return fig

@@ -68,7 +68,9 @@ class Progress:
         self.mode = _chosen()
         self.bar = None
         if self.mode == "bar":
-            from tqdm.auto import tqdm
+            # text bars everywhere: in a notebook tqdm's widget bar is saved as its first
+            # state ("prep: 0%"), a text bar as its last
+            from tqdm.std import tqdm
             # a terminal that reports no size (a new pseudo-terminal, some CI runners and
             # serial consoles) gets 0 x 0, and tqdm hides a bar outside the screen's rows:
             # give it a fixed size instead

@@ -51,3 +51,13 @@ def test_dense_tracks_are_coloured_by_where_they_start():
     assert len({tuple(v) for v in few.tolist()}) == 10      # one hue per track
     with pytest.raises(ValueError, match="colour_by"):
         overlay_colours(many, occ, 100, 100, "rainbow")
+
+
+def test_an_occluded_point_is_drawn_where_it_was_last_seen():
+    from ompp.overlay import last_seen
+    tr = np.array([[[1, 1], [2, 2], [0, 0], [0, 0], [5, 5]],
+                   [[0, 0], [0, 0], [3, 3], [4, 4], [0, 0]],
+                   [[7, 7], [0, 0], [0, 0], [0, 0], [0, 0]]], float)
+    occ = np.array([[0, 0, 1, 1, 0], [1, 1, 0, 0, 1], [1, 1, 1, 1, 1]], bool)
+    got = last_seen(tr, occ)[..., 0]
+    assert got.tolist() == [[1, 2, 2, 2, 5], [3, 3, 3, 4, 4], [7, 0, 0, 0, 0]]
