@@ -118,6 +118,10 @@ EXAMPLE_SPEC = SyntheticSpec(width=320, height=240, n_frames=32, n_tracks=300, s
 depth order) and one fast object, every point's position and visibility known."""
 
 
+_ANNOUNCED: set[Path] = set()
+"""Synthetic stand-ins already announced in this process: the line is said once per clip."""
+
+
 def example_clip(name: str, out: str | Path, log: Callable[[str], None] = print) -> Path:
     """The folder of the annotated clip ``name`` (``data_root()/tapvid_davis_32f/name``), or,
     where it is absent, of a synthetic video with exact ground truth written under ``out``
@@ -127,9 +131,11 @@ def example_clip(name: str, out: str | Path, log: Callable[[str], None] = print)
     if (real / "annotations.npz").is_file() and (real / "frames").is_dir():
         return real
     folder = Path(out) / f"synthetic-{name}"
-    log(f"no clip {name!r} in {data_root() / DEV_CLIPS} (set {DATA_ENV} to the folder that "
-        f"holds {DEV_CLIPS}/, or fetch the TAP-Vid benchmark with `ompp data tapvid-davis`): "
-        f"using a synthetic video with exact ground truth, {folder}")
+    if folder not in _ANNOUNCED:
+        _ANNOUNCED.add(folder)
+        log(f"no clip {name!r} in {data_root() / DEV_CLIPS} (set {DATA_ENV} to the folder "
+            f"that holds {DEV_CLIPS}/, or fetch the TAP-Vid benchmark with `ompp data "
+            f"tapvid-davis`): using a synthetic video with exact ground truth, {folder}")
     if not (folder / "annotations.npz").is_file():
         seed = zlib.crc32(name.encode()) % 10_000
         make_video(dataclasses.replace(EXAMPLE_SPEC, seed=seed)).save(folder)

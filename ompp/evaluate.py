@@ -119,11 +119,14 @@ def format_table(results: dict[str, dict[str, dict]]) -> str:
     def cell(v) -> str:
         return f"{v:>10.2f}" if v is not None and np.isfinite(v) else f"{'-':>10}"
 
-    lines = [f"{'video':<16}{'method':<14}" + "".join(f"{c:>10}" for c in cols)]
+    # columns as wide as the longest name, so a long video or method name stays apart
+    nv = max([16] + [len(v) + 2 for v in results])
+    nm = max([14] + [len(m) + 2 for m in methods])
+    lines = [f"{'video':<{nv}}{'method':<{nm}}" + "".join(f"{c:>10}" for c in cols)]
     for v, r in results.items():
         for m in methods:
             if m in r:
-                lines.append(f"{v:<16}{m:<14}" + "".join(cell(r[m].get(c)) for c in cols))
+                lines.append(f"{v:<{nv}}{m:<{nm}}" + "".join(cell(r[m].get(c)) for c in cols))
     for m in methods:
         vals = [r[m] for r in results.values() if m in r]
 
@@ -131,7 +134,7 @@ def format_table(results: dict[str, dict[str, dict]]) -> str:
             xs = [x[c] for x in vals if c in x and np.isfinite(x[c])]
             return float(np.mean(xs)) if xs else None
 
-        lines.append(f"{'MEAN':<16}{m:<14}" + "".join(cell(mean(c)) for c in cols))
+        lines.append(f"{'MEAN':<{nv}}{m:<{nm}}" + "".join(cell(mean(c)) for c in cols))
     return "\n".join(lines)
 
 

@@ -104,3 +104,22 @@ def test_eval_scores_an_official_pickle_in_both_query_modes(davis_pickle, tmp_pa
     assert f"mode {mode}" in saved["settings"]
     # the chain follows the synthetic motion: its scores are real, not an empty table
     assert saved["results"]["dogs"]["chained-flow"]["delta_avg"] > 30
+
+
+def test_without_data_a_notebook_clip_is_a_synthetic_video_announced_once(tmp_path,
+                                                                           monkeypatch):
+    from ompp.datasets import example_clip, example_dataset
+    monkeypatch.setenv("OMPP_DATA", str(tmp_path / "empty"))
+    said = []
+    folder = example_clip("blackswan", tmp_path / "out", said.append)
+    assert example_clip("blackswan", tmp_path / "out", said.append) == folder
+    assert len(said) == 1 and "ompp data tapvid-davis" in said[0] and "OMPP_DATA" in said[0]
+    a = load_annotated(folder)
+    assert a.points.shape[1] == 32 and a.occluded.any() and not a.occluded.all()
+    assert example_dataset(tmp_path / "out", ("blackswan",), said.append) == tmp_path / "out"
+    assert len(said) == 1
+    # with the clips there, the real one
+    real = tmp_path / "data" / "tapvid_davis_32f" / "blackswan"
+    make_video(SyntheticSpec(width=32, height=24, n_frames=3, n_tracks=5)).save(real)
+    monkeypatch.setenv("OMPP_DATA", str(tmp_path / "data"))
+    assert example_clip("blackswan", tmp_path / "out", said.append) == real
