@@ -100,6 +100,11 @@ def check_outputs(out=None, overlay=None, rrd=None, work=None) -> None:
         check_work_folder(work)
 
 
+DEMO_FRAMES = 16
+"""Frames of the demo's synthetic video (256x192): with the ``demo`` preset it fits within
+about 3 minutes on one core."""
+
+
 def cmd_demo(args) -> int:
     from data_prep.synthetic import SyntheticSpec, make_video
     from data_prep.video import DEFAULT_FPS
@@ -112,7 +117,7 @@ def cmd_demo(args) -> int:
     cfg = build_config(args)
     out = Path(args.out)
     t0 = time.perf_counter()
-    video = make_video(SyntheticSpec(seed=args.seed or 0))
+    video = make_video(SyntheticSpec(n_frames=DEMO_FRAMES, seed=args.seed or 0))
     folder = video.save(out / "video")
     log(f"[demo] synthetic video: {video.frames.shape[0]} frames "
         f"{video.frames.shape[2]}x{video.frames.shape[1]}, {len(video.points)} tracks -> {folder}")
@@ -155,7 +160,7 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
         from ompp.outputs import TracksWriter
         n_frames, wi, hi = probe_video(source)
         rows, cols = queries.grid_shape(wi, hi)
-        drawn = pick_tracks(rows * cols, overlay_tracks) if overlay else ()
+        drawn = pick_tracks(rows * cols, overlay_tracks, (hi, wi)) if overlay else ()
         writer = TracksWriter(out, rows * cols, n_frames, keep=drawn)
         try:
             res = run_tracker(source, queries, cfg, work, device=device, log=log,
@@ -169,7 +174,7 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
         res = run_tracker(source, queries, cfg, work, device=device, log=log,
                           recorder=recorder, supervise=supervise)
         Tracks(res.tracks, res.occluded, res.queries).save(out)
-        drawn = pick_tracks(len(res.tracks), overlay_tracks)
+        drawn = pick_tracks(len(res.tracks), overlay_tracks, res.scene.input_size[::-1])
         tracks, occluded, n_all = res.tracks[drawn], res.occluded[drawn], len(res.tracks)
     log(f"[track] wrote {out}")
     if overlay:
@@ -535,7 +540,8 @@ def parser() -> argparse.ArgumentParser:
     def common(sp):
         sp.add_argument("--preset", default="cpu", choices=sorted(PRESETS),
                         help="named configuration: cpu (about 10 min per 32-frame clip on "
-                        "one core), paper (the release's values, GPU-sized), tiny (seconds)")
+                        "one core), paper (the release's values, GPU-sized), demo (600 steps, "
+                        "the demo's default), tiny (seconds)")
         sp.add_argument("--seed", type=seed_value, default=None,
                         help="random seed (default: the preset's, 1234)")
         sp.add_argument("--device", default="auto", help="auto, cpu or cuda[:k]")
@@ -594,8 +600,9 @@ def parser() -> argparse.ArgumentParser:
         sp.add_argument("--overlay-tracks", type=counted("--overlay-tracks", least=0),
                         default=None, metavar="N",
                         help="tracks drawn in the overlay: all of them up to "
-                        f"{OVERLAY_MAX_TRACKS}, else that many spread over the queries "
-                        "(default); N: at most N; 0: every one")
+                        f"{OVERLAY_MAX_TRACKS} (fewer on a small frame, so that they stay "
+                        "apart), else that many spread over the queries (default); N: at most "
+                        "N; 0: every one")
         sp.add_argument("--trail", type=counted("--trail", least=0), default=TRAIL,
                         metavar="N", help="draw each point's path over its last N frames")
         sp.add_argument("--colour-by", default="auto", choices=list(COLOUR_BY),
@@ -610,6 +617,7 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="ompp-demo", help="output folder")
     d.add_argument("--rrd", default=None, metavar="PATH", help="also write a Rerun recording")
     common(d)
+    d.set_defaults(preset="demo")
     t = add("track", "track queries through a video file or frame folder")
     t.add_argument("input", help="video file or folder of frames")
     query_options(t, "rows t, x, y (zero-based frame, input pixels)")

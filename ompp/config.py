@@ -440,6 +440,15 @@ def cpu() -> TrackerConfig:
     )
 
 
+def demo() -> TrackerConfig:
+    """``ompp demo``'s settings: ``cpu`` at 600 steps (its schedules scaled) with DIS at full
+    resolution (``prep.flow.dis_finest_scale=0``), so that the demo's 16-frame synthetic
+    video shows its result within about 3 minutes on one core (figures:
+    benchmarks/results/issue21.md)."""
+    cfg = with_iterations(dataclasses.replace(cpu(), name="demo"), 600)
+    return with_fields(cfg, {"prep.flow.dis_finest_scale": 0})
+
+
 def tiny() -> TrackerConfig:
     """Seconds-long settings for tests and smoke runs; not for accuracy."""
     return with_fields(dataclasses.replace(cpu(), name="tiny"), {
@@ -450,13 +459,13 @@ def tiny() -> TrackerConfig:
         "train.checkpoint_every": 20, "train.lr_step": 1000, "train.curriculum_every": 10})
 
 
-PRESETS = {"paper": paper, "cpu": cpu, "tiny": tiny}
+PRESETS = {"paper": paper, "cpu": cpu, "demo": demo, "tiny": tiny}
 
 ABLATIONS = ("full", "no-depth", "no-longterm", "no-cadex")
 
 
 def preset(name: str) -> TrackerConfig:
-    """The named preset (``paper``, ``cpu`` or ``tiny``)."""
+    """The named preset (``paper``, ``cpu``, ``demo`` or ``tiny``)."""
     if name not in PRESETS:
         raise OmppInputError(f"unknown preset {name!r}: expected one of {sorted(PRESETS)}")
     return PRESETS[name]()

@@ -139,10 +139,27 @@ def spread(n: int, k: int) -> np.ndarray:
     return np.linspace(0, n - 1, k).round().astype(int)
 
 
-def pick_tracks(n: int, max_tracks: int | None = None) -> np.ndarray:
+TRACK_SPACING = 6
+"""A default overlay keeps about this many marker radii between drawn tracks, so that a
+dense field stays readable on a small frame."""
+
+
+def overlay_limit(height: int | None = None, width: int | None = None) -> int:
+    """Tracks an overlay draws by default: ``OVERLAY_MAX_TRACKS``, fewer on a frame too small
+    to show that many apart (one per ``TRACK_SPACING`` radii squared: about 150 at
+    256x192, 700 at 854x480)."""
+    if not height or not width:
+        return OVERLAY_MAX_TRACKS
+    cell = (TRACK_SPACING * marker_radius(height, width)) ** 2
+    return int(min(OVERLAY_MAX_TRACKS, max(50, height * width // cell)))
+
+
+def pick_tracks(n: int, max_tracks: int | None = None,
+                frame_size: tuple[int, int] | None = None) -> np.ndarray:
     """Indices of the tracks to draw: all of ``n`` when ``max_tracks`` is 0, else at most
-    ``max_tracks`` (default ``OVERLAY_MAX_TRACKS``) spread evenly over them."""
-    limit = OVERLAY_MAX_TRACKS if max_tracks is None else max_tracks
+    ``max_tracks`` (default ``overlay_limit`` of ``frame_size`` (height, width)) spread
+    evenly over them."""
+    limit = overlay_limit(*(frame_size or (None, None))) if max_tracks is None else max_tracks
     if limit < 0:
         raise ValueError(f"max_tracks: expected 0 (all) or more, found {max_tracks}")
     return np.arange(n) if limit == 0 else spread(n, limit)
@@ -156,8 +173,8 @@ def write_overlay(path: str | Path, frames: np.ndarray, tracks: np.ndarray,
     coloured as ``colour_by`` says (``COLOUR_BY``). Returns how many tracks were drawn."""
     from data_prep.video import write_video
     from ompp.outputs import atomic_output
-    keep = pick_tracks(len(tracks), max_tracks)
     h, w = frames.shape[1:3]
+    keep = pick_tracks(len(tracks), max_tracks, (h, w))
     cols = overlay_colours(tracks[keep], occluded[keep], w, h, colour_by)
     with atomic_output(path) as tmp:
         write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep], trail,

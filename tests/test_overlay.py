@@ -61,3 +61,11 @@ def test_an_occluded_point_is_drawn_where_it_was_last_seen():
     occ = np.array([[0, 0, 1, 1, 0], [1, 1, 0, 0, 1], [1, 1, 1, 1, 1]], bool)
     got = last_seen(tr, occ)[..., 0]
     assert got.tolist() == [[1, 2, 2, 2, 5], [3, 3, 3, 4, 4], [7, 0, 0, 0, 0]]
+
+
+def test_a_default_overlay_draws_fewer_tracks_on_a_small_frame():
+    from ompp.overlay import OVERLAY_MAX_TRACKS, overlay_limit, pick_tracks
+    assert overlay_limit(192, 256) < overlay_limit(480, 854) <= OVERLAY_MAX_TRACKS
+    assert overlay_limit() == OVERLAY_MAX_TRACKS
+    assert len(pick_tracks(1083, None, (192, 256))) == overlay_limit(192, 256)
+    assert len(pick_tracks(1083, 0, (192, 256))) == 1083      # 0 still draws every one
