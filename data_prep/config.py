@@ -25,6 +25,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from data_prep.ranges import (COUNT_MAX, PIXELS_MAX, WEIGHT_MAX, Range, above, at_least,
+                              check_fields)
+from ompp.errors import OmppInputError
 from ompp.units import REFERENCE_HEIGHT
 
 
@@ -42,6 +45,21 @@ Anything V2."""
 class MatchFilterConfig:
     """The paper's filters for long-term matches between dense feature maps (appendix B;
     ``data_prep/match_filters.py``). Positions and radii are in feature-map patches."""
+
+    SECTION = "prep.matches.*_filters"
+    RANGES = dict(
+        mutual_min_cos=at_least(-1.0, 1.0), background_theta=at_least(-1.0, 1.0),
+        background_max_similar=at_least(1, COUNT_MAX), local_radius=at_least(0, 1000),
+        local_low=Range(), local_high=Range(),   # sums of cosines: any finite number
+        sparsity_neighbours=at_least(0, 1000), sparsity_radius=at_least(0.0, PIXELS_MAX),
+        sparsity_rounds=at_least(0, 100), density_radius_px=at_least(0.0, PIXELS_MAX))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
+        if self.local_low > self.local_high:
+            raise OmppInputError(f"config field '{self.SECTION}.local_low' ({self.local_low}) "
+                                 f"must not exceed local_high ({self.local_high})")
 
     mutual_min_cos: float = 0.75
     """theta_m: a mutual-maximum match needs a cosine above this."""
@@ -74,6 +92,14 @@ class MatchFilterConfig:
 class VideoConfig:
     """The frames stage: the working frames every later stage reads."""
 
+    SECTION = "prep.video"
+    RANGES = dict(max_side=at_least(16, PIXELS_MAX),
+                  reference_height=at_least(1, PIXELS_MAX))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
+
     max_side: int | None = None
     """Resize frames so that their longer side is at most this (None: keep the input size).
     Tracks are converted back to input pixels at the boundary."""
@@ -86,6 +112,14 @@ class VideoConfig:
 class FeatureConfig:
     """The features stage: dense descriptor maps, made when ``matches.method`` is
     ``dense-sift`` or ``dinov2``; they also feed the flow appearance checks."""
+
+    SECTION = "prep.features"
+    RANGES = dict(stride=at_least(1, 1000),
+                  dino_max_side=at_least(14, PIXELS_MAX))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
 
     stride: int = 14
     """Grid step in pixels of the dense SIFT map (14, DINOv2's patch size)."""
@@ -100,6 +134,19 @@ class FeatureConfig:
 @dataclass(frozen=True)
 class FlowConfig:
     """The flow stage's direct flows: estimator, checks, and the pools kept per pair."""
+
+    SECTION = "prep.flow"
+    RANGES = dict(
+        raft_iterations=at_least(1, 1000), dis_finest_scale=at_least(0, 10),
+        min_height=at_least(0, PIXELS_MAX), max_gap=at_least(1, 10_000),
+        cycle_threshold_px=above(0.0, PIXELS_MAX), appearance_min_gap=at_least(1, 10_000),
+        appearance_min_cos=at_least(-1.0, 1.0), reliable_max_gap=at_least(0, 10_000),
+        reliable_single_px=above(0.0, PIXELS_MAX), reliable_double_px=above(0.0, PIXELS_MAX),
+        pool_points=at_least(1, COUNT_MAX), pool_seed=at_least(0, 2**32 - 1))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
 
     method: Literal["dis", "raft"] = "dis"
     """Optical flow estimator: ``dis`` (OpenCV's weight-free DIS flow) or ``raft``
@@ -153,6 +200,14 @@ class FlowConfig:
 class ChainConfig:
     """The flow stage's chained flows: consecutive cycle-consistent flows composed."""
 
+    SECTION = "prep.chain"
+    RANGES = dict(max_gap=at_least(0, 10_000),
+                  rgb_threshold=at_least(0.0, 10.0), min_cos=at_least(-1.0, 1.0))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
+
     max_gap: int = 0
     """Chain consecutive cycle-consistent flows up to this gap (0: off). Chained flows fill
     the pixels where a direct flow failed its check and give the gaps beyond
@@ -177,6 +232,19 @@ class ChainConfig:
 @dataclass(frozen=True)
 class DepthPriorConfig:
     """The depth stage: the prior the depth maps start from and are pulled towards."""
+
+    SECTION = "prep.depth"
+    RANGES = dict(
+        valid_neighbours=at_least(1, 10_000), valid_std=above(0.0, WEIGHT_MAX),
+        valid_stride=at_least(1, 1000), constant_depth=above(0.0, WEIGHT_MAX),
+        motion_near_depth=above(0.0, WEIGHT_MAX), motion_residual_px=above(0.0, PIXELS_MAX),
+        motion_epipolar_px=at_least(0.0, PIXELS_MAX),
+        motion_independent_depth=above(0.0, WEIGHT_MAX),
+        motion_blur_px=at_least(0.0, PIXELS_MAX))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
 
     method: Literal["constant", "motion", "zoedepth", "depth-anything"] = "constant"
     """Depth prior: weight-free ``constant`` or ``motion`` (pixels moving unlike the dominant
@@ -220,6 +288,17 @@ class DepthPriorConfig:
 class MatchConfig:
     """The matches stage: long-term matches between frames far apart, and their filters."""
 
+    SECTION = "prep.matches"
+    RANGES = dict(
+        min_gap=at_least(1, 10_000), max_pairs=at_least(0, COUNT_MAX),
+        max_pairs_frames=at_least(0, 10_000), sift_features=at_least(1, COUNT_MAX),
+        ratio=above(0.0, 1.0), min_spacing_px=at_least(0.0, PIXELS_MAX),
+        depth_valid_erode_px=at_least(0.0, PIXELS_MAX))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
+
     method: Literal["sift", "orb", "dense-sift", "dinov2", "none"] = "sift"
     """Long-term matches: ``sift`` (keypoints, mutual nearest neighbours and the ratio
     test), ``orb`` (the same with ORB keypoints and Hamming distance), ``dense-sift`` (a
@@ -260,6 +339,13 @@ class MatchConfig:
 class PrepConfig:
     """Turning a video into the inputs of the optimisation (``data_prep``): one config per
     cached stage."""
+
+    SECTION = "prep"
+    RANGES = dict()
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
 
     video: VideoConfig = field(default_factory=VideoConfig)
     features: FeatureConfig = field(default_factory=FeatureConfig)

@@ -43,6 +43,7 @@ import numpy as np
 from data_prep.config import PrepConfig
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
                             feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
+from ompp.errors import failed_write
 from ompp.progress import Progress
 from ompp.units import scaled_threshold
 
@@ -78,10 +79,30 @@ def frame_file(folder: Path, i: int, suffix: str) -> Path:
 
 
 def save_atomic(path: Path, arr: np.ndarray) -> None:
-    """np.save through a temporary file, so a crash never leaves a half-written array."""
+    """np.save through a temporary file, so a crash never leaves a half-written array (and
+    a failed write, a full disk, leaves no temporary file)."""
     tmp = path.with_name(path.name + ".tmp.npy")
-    np.save(tmp, arr)
-    tmp.replace(path)
+    try:
+        np.save(tmp, arr)
+        tmp.replace(path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise failed_write(e, path) from e
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def save_json_atomic(path: Path, obj) -> None:
+    """``obj`` as JSON through a temporary file: a kill mid-write leaves the old file or
+    the new one, never half of one."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        tmp.write_text(json.dumps(obj, indent=1))
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 @dataclass(frozen=True)
@@ -241,7 +262,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
             filled += _pools_in_direction(root, cfg, frames, i, d, consecutive, direct,
                                           feature, grid, counts, index)
         save_atomic(frame_file(root / "pools", i, ".counts.npy"), counts)
-        frame_file(root / "pools", i, ".json").write_text(json.dumps(index))
+        save_json_atomic(frame_file(root / "pools", i, ".json"), index)
         direct.drop_before(i + 1)
         bar.update(1)
     bar.close()
@@ -252,7 +273,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
         index.update(json.loads(frame_file(root / "pools", i, ".json").read_text()))
         counts[i] = np.load(frame_file(root / "pools", i, ".counts.npy"))
     save_atomic(root / "counts.npy", counts)
-    (root / "pools" / "index.json").write_text(json.dumps(index))
+    save_json_atomic(root / "pools" / "index.json", index)
     for i in range(n):
         frame_file(root / "pools", i, ".json").unlink()
         frame_file(root / "pools", i, ".counts.npy").unlink()

@@ -26,6 +26,18 @@ def to_gray(frame: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
 
 
+DIS_MIN_SIDE = 12
+"""OpenCV's DIS flow refuses frames with a side under this many pixels."""
+
+
+def flow_size(width: int, height: int, min_height: int) -> tuple[int, int]:
+    """(width, height) at which DIS estimates the flow of frames of that working size."""
+    if not min_height or height >= min_height:
+        return width, height
+    s = min_height / height
+    return int(round(width * s)), int(min_height)
+
+
 def dis_flow(gray_a: np.ndarray, gray_b: np.ndarray, preset: str = "medium",
              min_height: int = 0, finest_scale: int | None = None) -> np.ndarray:
     """DIS flow from a to b (uint8 grayscale), (H, W, 2) float32 in pixels of a.
@@ -38,10 +50,10 @@ def dis_flow(gray_a: np.ndarray, gray_b: np.ndarray, preset: str = "medium",
     if finest_scale is not None:
         dis.setFinestScale(int(finest_scale))
     h, w = gray_a.shape[:2]
-    if not min_height or h >= min_height:
+    size = flow_size(w, h, min_height)
+    if size == (w, h):
         return dis.calc(gray_a, gray_b, None)
     s = min_height / h
-    size = (int(round(w * s)), int(min_height))
     up = [cv2.resize(g, size, interpolation=cv2.INTER_CUBIC) for g in (gray_a, gray_b)]
     flow = dis.calc(up[0], up[1], None)
     return (cv2.resize(flow, (w, h), interpolation=cv2.INTER_AREA) / s).astype(np.float32)

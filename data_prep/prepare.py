@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
 import shutil
 from dataclasses import asdict
 from pathlib import Path
@@ -21,11 +22,12 @@ from typing import Callable
 import numpy as np
 
 from data_prep.config import PrepConfig
-from data_prep.correspondences import compute_correspondences, frame_file, save_atomic
+from data_prep.correspondences import (compute_correspondences, frame_file, save_atomic,
+                                       save_json_atomic)
 from data_prep.depth import motion_depth
 from data_prep.depth_validity import depth_validity, erode
 from data_prep.descriptors import dense_sift
-from data_prep.flow import to_gray
+from data_prep.flow import DIS_MIN_SIDE, flow_size, to_gray
 from data_prep.match_filters import feature_map_matches, filter_stages, sample_mask
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.scene import Scene, settings_hash
@@ -64,6 +66,20 @@ def _feature_reader(scene: "Scene", frames_in_play: int) -> Callable[[int], np.n
         lambda t: scene.features(t).astype(np.float32))
 
 
+def check_working_size(width: int, height: int, cfg: PrepConfig, what: str) -> None:
+    """OmppInputError when frames of (width, height) input pixels are too small at their
+    working size for the flow (checked before any work, not as the estimator's traceback)."""
+    w, h = working_size(width, height, cfg.video.max_side)
+    if cfg.flow.method == "dis":
+        fw, fh = flow_size(w, h, cfg.flow.min_height)
+        if min(fw, fh) < DIS_MIN_SIDE:
+            raise OmppInputError(
+                f"{what}: frames of {width}x{height} are {w}x{h} at the working size "
+                f"(prep.video.max_side={cfg.video.max_side}); DIS flow needs at least "
+                f"{DIS_MIN_SIDE} px on each side: give larger frames, a larger "
+                "prep.video.max_side or prep.flow.min_height")
+
+
 def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepConfig,
                   log: Log = print, device="cpu", fov_deg: float | None = None) -> Scene:
     """Build (or reuse) the scene folder for ``source``: a video path, a frame folder, or a
@@ -75,37 +91,53 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         raise OmppInputError(f"depth prior {cfg.depth.method!r}: expected the camera's fov_deg "
                              "for its validity test, found none")
     root = Path(root)
+    # every later key holds frames_key, so new frames invalidate every stage
+    src_fp = source_fingerprint(source)
+    frames_key = {"stage": asdict(cfg.video), "inputs": [src_fp]}
+    _swap_scene(root, settings_hash(frames_key), log)
     root.mkdir(parents=True, exist_ok=True)
     stages_path = root / "stages.json"
-    stages = json.loads(stages_path.read_text()) if stages_path.exists() else {}
+    stages = {}
+    if stages_path.exists():
+        try:
+            stages = json.loads(stages_path.read_text())
+            if not isinstance(stages, dict):
+                raise ValueError(f"a {type(stages).__name__}, not an object")
+        except (ValueError, UnicodeDecodeError) as e:
+            log(f"[prep] warning: {stages_path} is damaged ({str(e)[:60]}): every stage is "
+                "made again")
+            stages = {}
 
     def run(name: str, key, fn) -> None:
         fp = settings_hash(key)
         if stages.get(name) == fp:
-            log(f"[prep] {name}: cached")
-            return
+            problem = stage_damage(root, name)
+            if problem is None:
+                log(f"[prep] {name}: cached")
+                return
+            log(f"[prep] warning: the {name} stage's {problem}: making it again")
+            if name == "frames":
+                stages.clear()   # meta.json, which the flow stage completes, is remade too
         fn(fp)
         stages[name] = fp
-        stages_path.write_text(json.dumps(stages, indent=1))
+        save_json_atomic(stages_path, stages)
 
     def key(settings, *upstream) -> dict:
         return {"stage": asdict(settings), "inputs": list(upstream)}
-
-    # every later key holds frames_key, so new frames invalidate every stage
-    src_fp = source_fingerprint(source)
-    frames_key = key(cfg.video, src_fp)
 
     def do_frames():
         video = source if isinstance(source, np.ndarray) else read_video(source)
         if video.ndim != 4 or video.shape[-1] != 3 or video.dtype != np.uint8:
             raise ValueError(f"expected (T, H, W, 3) uint8 frames, got {video.shape} {video.dtype}")
         hi, wi = video.shape[1:3]
+        check_working_size(wi, hi, cfg, "video" if isinstance(source, np.ndarray)
+                           else repr(str(source)))
         w, h = working_size(wi, hi, cfg.video.max_side)
         save_atomic(root / "frames.npy", resize_frames(video, (w, h)))
-        (root / "meta.json").write_text(json.dumps(dict(
+        save_json_atomic(root / "meta.json", dict(
             n_frames=int(video.shape[0]), width=w, height=h, input_width=int(wi),
             input_height=int(hi), source=str(source) if not isinstance(source, np.ndarray)
-            else "array")))
+            else "array"))
         log(f"[prep] frames: {video.shape[0]} frames, input {wi}x{hi}, working {w}x{h}")
 
     run("frames", frames_key, lambda fp: do_frames())
@@ -127,7 +159,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         index = json.loads((root / "pools" / "index.json").read_text())
         meta["flow_pairs"] = sorted([int(k[:5]), int(k[6:])] for k in index)
         meta["max_gap"] = max([abs(a - b) for a, b in meta["flow_pairs"]], default=0)
-        (root / "meta.json").write_text(json.dumps(meta))
+        save_json_atomic(root / "meta.json", meta)
 
     run("flow", flow_key, do_flow)
     run("depth", key(cfg.depth, flow_key if cfg.depth.method == "motion" else frames_key,
@@ -136,6 +168,101 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
     match_key = key(cfg.matches, feat_key or frames_key, stages.get("depth"))
     run("matches", match_key, lambda fp: _compute_matches(root, cfg, log))
     return Scene(root)
+
+
+KEPT_SCENES = "scenes-kept"
+"""Folder beside a scene folder where scenes of other videos (or other frame settings) are
+kept, one per frames-stage key."""
+KEEP_SCENES = 2
+"""Scenes kept besides the current one; the oldest beyond this are deleted."""
+
+
+def _frames_key_of(root: Path) -> str | None:
+    try:
+        return json.loads((root / "stages.json").read_text()).get("frames")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def _swap_scene(root: Path, frames_fp: str, log: Log) -> None:
+    """Before ``root`` is prepared for frames keyed ``frames_fp``: a scene there made from
+    other frames (another video given the same work folder) is moved to ``KEPT_SCENES``
+    rather than overwritten, and a scene kept there for these frames is brought back."""
+    kept = root.parent / KEPT_SCENES
+    theirs = _frames_key_of(root) if root.exists() else None
+    if theirs is not None and theirs != frames_fp:
+        meta = root / "meta.json"
+        try:
+            source = json.loads(meta.read_text()).get("source", "?")
+        except (OSError, ValueError, AttributeError):
+            source = "?"
+        kept.mkdir(exist_ok=True)
+        shutil.rmtree(kept / theirs, ignore_errors=True)
+        os.replace(root, kept / theirs)
+        log(f"[prep] {root} holds the scene of other frames ({source}): kept in "
+            f"{KEPT_SCENES}/{theirs}; this video gets its own")
+        old = sorted((d for d in kept.iterdir() if d.is_dir() and d.name != frames_fp),
+                     key=lambda d: d.stat().st_mtime)
+        for d in old[:-KEEP_SCENES]:
+            shutil.rmtree(d, ignore_errors=True)
+            log(f"[prep] deleted the oldest kept scene {KEPT_SCENES}/{d.name} (at most "
+                f"{KEEP_SCENES} kept)")
+    if (kept / frames_fp).is_dir() and (not root.exists() or _frames_key_of(root) is None):
+        shutil.rmtree(root, ignore_errors=True)   # at most a run's unfinished first stage
+        os.replace(kept / frames_fp, root)
+        log(f"[prep] the scene of these frames was kept in {KEPT_SCENES}/{frames_fp}: "
+            "using it")
+
+
+STAGE_FILES = {"frames": ("frames.npy", "meta.json"),
+               "features": ("features/*.npy",),
+               "flow": ("meta.json", "pools/index.json", "pools/*.npy", "flows/*.npy",
+                        "counts.npy"),
+               "depth": ("depth.npy", "depth_valid.npy?"),
+               "matches": ("matches.npz",)}
+"""What each stage leaves in the scene folder (``data_prep/scene.py``): a name, a glob, or a
+name ending in ``?`` for a file that only some settings make."""
+
+
+def _file_damage(p: Path) -> str | None:
+    try:
+        if p.stat().st_size == 0:
+            return "is empty"
+        if p.suffix == ".npy":
+            np.load(p, mmap_mode="r")   # reads the header, checks the size against it
+        elif p.suffix == ".json":
+            json.loads(p.read_text())
+        elif p.suffix == ".npz":
+            with np.load(p) as z:
+                for k in z.files:
+                    z[k]
+    except Exception as e:  # any damage: short files, bad headers, bad zips, bad JSON
+        return f"does not load ({type(e).__name__}: {str(e)[:60]})"
+    return None
+
+
+def stage_damage(root: Path, name: str) -> str | None:
+    """Why the files of the finished stage ``name`` in ``root`` cannot be used (a file
+    missing, empty, cut short or not what it claims to be), or None when they are whole.
+    Cheap: arrays are checked by their headers and sizes, not read."""
+    for pattern in STAGE_FILES[name]:
+        optional = pattern.endswith("?")
+        pattern = pattern.rstrip("?")
+        files = sorted(root.glob(pattern)) if "*" in pattern else [root / pattern]
+        for f in files:
+            if not f.exists():
+                if optional:
+                    continue
+                return f"file {f.name} is missing"
+            why = _file_damage(f)
+            if why:
+                return f"file {f.relative_to(root)} {why}"
+    if name == "flow":
+        index = json.loads((root / "pools" / "index.json").read_text())
+        missing = [k for k in index if not (root / "pools" / f"{k}.npy").exists()]
+        if missing:
+            return f"pool {missing[0]}.npy is missing ({len(missing)} in all)"
+    return None
 
 
 def _compute_features(root: Path, cfg: PrepConfig, log: Log, device) -> None:

@@ -126,6 +126,11 @@ def _read_folder(p: Path) -> list[np.ndarray]:
     return [read_frame(f) for f in list_frames(p)]
 
 
+FRAME_COUNT_SLACK = 2
+"""Frames a container's count may exceed the decoded ones by (or 1% of them) before the
+file counts as cut short: counts estimated from a stream's duration can be off by one."""
+
+
 def _read_file(p: Path) -> list[np.ndarray]:
     if p.suffix.lower() not in VIDEO_SUFFIXES:
         raise OmppInputError(f"input {str(p)!r} is not a video: expected a folder of frames or "
@@ -133,6 +138,7 @@ def _read_file(p: Path) -> list[np.ndarray]:
     cap = cv2.VideoCapture(str(p))
     out = []
     try:
+        stated = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
         while cap.isOpened():
             ok, img = cap.read()
             if not ok:
@@ -141,7 +147,13 @@ def _read_file(p: Path) -> list[np.ndarray]:
     finally:
         cap.release()
     if not out:
-        raise OmppInputError(f"video {str(p)!r} could not be read: no frame decoded")
+        raise OmppInputError(f"video {str(p)!r} could not be read: no frame decoded (a file "
+                             "cut short or damaged, or not a video)")
+    if len(out) < stated - max(FRAME_COUNT_SLACK, round(0.01 * stated)):
+        raise OmppInputError(
+            f"video {str(p)!r}: its container says {stated} frames, but only {len(out)} "
+            "decode (a file cut short or damaged): download or copy it again, or re-encode "
+            f"the frames that decode (ffmpeg -i {p.name} -c:v libx264 fixed.mp4)")
     return out
 
 

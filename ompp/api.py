@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import contextlib
 import tempfile
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -89,9 +91,13 @@ class Tracks:
                 gs = tuple(int(v) for v in z["grid_shape"]) if "grid_shape" in z.files else None
                 return cls(np.asarray(z["tracks"], np.float32), np.asarray(z["occluded"], bool),
                            np.asarray(z["queries"], np.float64), gs)
-        except (OSError, ValueError, EOFError) as e:
-            raise OmppInputError(f"tracks file {str(p)!r} could not be read as .npz: {e}") \
-                from None
+        except OmppInputError:
+            raise
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:
+            # a cut-off or damaged .npz raises any of these
+            raise OmppInputError(f"tracks file {str(p)!r} could not be read as .npz "
+                                 f"({type(e).__name__}: {str(e)[:80]}): expected arrays "
+                                 "tracks, occluded and queries") from None
 
 
 def as_video(video) -> str | Path | np.ndarray:

@@ -9,6 +9,7 @@ that is not annotated is not necessarily hidden.
 
 from __future__ import annotations
 
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,11 +48,16 @@ def load_joint_video(folder: str | Path) -> JointVideo:
                              f"frames/ and {BADJA_FILE}")
     frames = list_frames(folder / "frames")
     first = read_frame(frames[0])
-    with np.load(folder / BADJA_FILE) as z:
-        v = JointVideo(folder.name, folder / "frames", z["frame_idx"].astype(np.int64),
-                       z["joints_xy"].astype(np.float64), z["visible"].astype(bool),
-                       z["seg_area"].astype(np.float64), int(z["n_frames"]),
-                       first.shape[1], first.shape[0])
+    try:
+        with np.load(folder / BADJA_FILE) as z:
+            v = JointVideo(folder.name, folder / "frames", z["frame_idx"].astype(np.int64),
+                           z["joints_xy"].astype(np.float64), z["visible"].astype(bool),
+                           z["seg_area"].astype(np.float64), int(z["n_frames"]),
+                           first.shape[1], first.shape[0])
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        raise OmppInputError(f"{str(folder / BADJA_FILE)!r} does not load ({type(e).__name__}: "
+                             f"{str(e)[:80]}): expected an .npz with frame_idx, joints_xy, "
+                             "visible, seg_area and n_frames") from None
     f = len(v.frame_idx)
     if v.joints.shape[:1] != (f,) or v.joints.shape[2:] != (2,) or \
             v.visible.shape != v.joints.shape[:2] or v.seg_area.shape != (f,):

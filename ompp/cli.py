@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 import time
 from pathlib import Path
@@ -86,10 +87,11 @@ def write_results(path: Path, head: str, results: dict, failed: list[str]) -> No
     write_text(path, text)
 
 
-def check_outputs(out=None, overlay=None, rrd=None, work=None) -> None:
+def check_outputs(out=None, overlay=None, rrd=None, work=None, inputs=None) -> None:
     """Every path a run will write, checked before any work (a bad one would otherwise
-    fail only after the whole fit)."""
-    from ompp.outputs import check_output, check_work_folder
+    fail only after the whole fit); none may be one of ``inputs`` (``{"the input video":
+    path}``)."""
+    from ompp.outputs import check_output, check_work_folder, refuse_overwriting
     if out is not None:
         check_output(out, "--out", ".npz")
     if overlay is not None:
@@ -98,6 +100,7 @@ def check_outputs(out=None, overlay=None, rrd=None, work=None) -> None:
         check_output(rrd, "--rrd", ".rrd")
     if work is not None:
         check_work_folder(work)
+    refuse_overwriting({"--out": out, "--overlay": overlay, "--rrd": rrd}, inputs or {})
 
 
 DEMO_FRAMES = 16
@@ -220,7 +223,9 @@ def cmd_track(args) -> int:
     cfg = build_config(args)
     out = Path(args.out)
     work = Path(args.work) if args.work else out.with_name(out.stem + "_work")
-    check_outputs(out, args.overlay, args.rrd, work)
+    check_outputs(out, args.overlay, args.rrd, work, inputs={
+        "the input video": Path(args.input), "the queries file": args.queries,
+        "the --supervise tracks": args.supervise})
     from ompp.api import Tracks
     supervise = Tracks.load(args.supervise) if args.supervise else None
     queries, what = chosen_queries(args, args.input)
@@ -279,6 +284,10 @@ def cmd_track_many(args) -> int:
             # --grid reads each video's size: one that does not open fails alone
             tasks.append(Task(name, refuse, (str(e),)))
             continue
+        check_outputs(out / f"{name}.npz", out / f"{name}.mp4" if args.overlay else None,
+                      out / f"{name}.rrd" if args.rrd else None, out / f"{name}_work",
+                      inputs={f"the input video {inp}": Path(inp),
+                              "its queries file": per_video})
         tasks.append(Task(name, track_to_files, (inp, queries, cfg, out / f"{name}.npz",
                                                  out / f"{name}_work", device, PrefixLog(name)),
                           dict(overlay=out / f"{name}.mp4" if args.overlay else None,
@@ -401,6 +410,13 @@ def rerun_executable() -> str:
     return exe
 
 
+def cmd_settings(args) -> int:
+    """Print every field of the configuration a command with these options would run with,
+    and each field's valid values."""
+    print(build_config(args).as_text(ranges=True), end="")
+    return 0
+
+
 def cmd_data(args) -> int:
     from ompp.downloads import download, download_root, from_file
     root = Path(args.to) if args.to else download_root()
@@ -431,10 +447,21 @@ def cmd_eval(args) -> int:
             f"at {f'{size}x{size}' if size else 'their stored size'} in {dataset}")
     videos = list_videos(dataset, args.truth)
     if args.videos:
-        names = set(args.videos.split(","))
+        names = [n.strip() for n in args.videos.split(",") if n.strip()]
+        unknown = [n for n in names if n not in {v.name for v in videos}]
+        if unknown or not names:
+            raise OmppInputError(
+                f"--videos {args.videos!r}: {', '.join(map(repr, unknown)) or 'no name'} "
+                f"not in {args.dataset}; expected names among "
+                f"{', '.join(v.name for v in videos)}")
         videos = [v for v in videos if v.name in names]
-        if not videos:
-            raise OmppInputError(f"--videos {args.videos!r} names no video of {args.dataset}")
+    from ompp.badja import is_joint_video, load_joint_video
+    from ompp.datasets import load_annotated
+    for v in videos:   # damaged or inconsistent annotations: one line, before any work
+        if args.truth is None and is_joint_video(v):
+            load_joint_video(v)
+        else:
+            load_annotated(v, args.truth)
     if args.out:
         from ompp.outputs import check_output
         check_output(args.out, "--out")
@@ -658,6 +685,9 @@ def parser() -> argparse.ArgumentParser:
                    help="also score these occlusion tests on the same fits")
     many(e)
     common(e)
+    st = add("settings", "print every setting of a preset (with --set and the other "
+             "options applied) and its valid values")
+    common(st)
     dl = add("data", "fetch a public data set (TAP-Vid) into the data folder")
     dl.add_argument("name", choices=sorted(ARCHIVES), help="the data set")
     dl.add_argument("--to", default=None, metavar="DIR", help="where to unpack it (default: "
@@ -700,6 +730,7 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
     try:
         return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval, "data": cmd_data,
+                "settings": cmd_settings,
                 "track-many": cmd_track_many, "view": cmd_view}[args.command](args)
     except OmppInputError as e:
         print(f"ompp: error: {e}", file=sys.stderr)
@@ -716,10 +747,26 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except OSError as e:
         # disk full, a folder gone, permissions changed while running
-        where = f" ({e.filename})" if e.filename else ""
-        print(f"ompp: error: {e.strerror or e}{where}; finished stages and checkpoints are "
-              "kept: free the space and rerun to resume", file=sys.stderr)
+        print(f"ompp: error: {os_error_advice(e)}", file=sys.stderr)
         return 1
+
+
+def os_error_advice(e: OSError) -> str:
+    """One line for a failed read or write during a run: what failed, where, and the advice
+    that fits its cause (a full disk is not a file in the way)."""
+    where = f" ({e.filename})" if e.filename else ""
+    what = f"{e.strerror or e}{where}"
+    kept = "finished stages and checkpoints are kept"
+    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+        return f"{what}; {kept}: free the space and rerun to resume"
+    if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return f"{what}; {kept}: make the folder writable (or give another path) and rerun"
+    if e.errno in (errno.ENOTDIR, errno.EISDIR, errno.EEXIST):
+        return (f"{what}: a path ompp writes is taken by a file where a folder belongs, or "
+                f"the reverse; {kept}: move it and rerun")
+    if e.errno == errno.ENOENT:
+        return f"{what}: a file or folder went missing during the run; {kept}: rerun"
+    return f"{what}; {kept}: rerun to resume"
 
 
 if __name__ == "__main__":

@@ -19,6 +19,8 @@ from typing import Literal
 from data_prep.config import (ChainConfig, DepthPriorConfig, FeatureConfig,  # noqa: F401
                               FlowConfig, MatchConfig, MatchFilterConfig, PrepConfig,
                               VideoConfig)
+from data_prep.ranges import (COUNT_MAX, PIXELS_MAX, WEIGHT_MAX, above, at_least,
+                              check_fields, describe, fraction, odd)
 from ompp.errors import OmppInputError
 from ompp.units import REFERENCE_HEIGHT
 
@@ -26,6 +28,17 @@ from ompp.units import REFERENCE_HEIGHT
 @dataclass(frozen=True)
 class GridConfig:
     """Multi-resolution temporal (1-D) and spatial (2-D) latent feature grids."""
+
+    SECTION = "grids"
+    RANGES = dict(
+        temporal_divisor=at_least(1, 10_000), temporal_multipliers=at_least(1, 10_000),
+        temporal_channels=at_least(1, 4096), spatial_resolutions=at_least(1, 10_000),
+        spatial_channels=at_least(1, 4096), min_resolution=at_least(1, 10_000),
+        temporal_init_std=at_least(0.0, 10.0), spatial_init_std=at_least(0.0, 10.0))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
 
     temporal_divisor: int = 20
     """Temporal base resolution is ``T // temporal_divisor`` (at least 1)."""
@@ -48,6 +61,20 @@ class GridConfig:
 @dataclass(frozen=True)
 class DeformConfig:
     """The invertible deformation network between each frame and the canonical space."""
+
+    SECTION = "deform"
+    RANGES = dict(
+        n_blocks=at_least(1, 64), hidden=at_least(1, 4096), n_control=at_least(2, 256),
+        min_increment=above(0.0, 1.0), max_slope=above(1.0, 100.0),
+        leaky_slope=at_least(0.0, 1.0), init_output_scale=at_least(0.0, 10.0),
+        affine_hidden=at_least(1, 4096), affine_max_log_scale=above(0.0, 20.0))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
+        if self.n_control % 2:
+            raise OmppInputError(f"config field 'deform.n_control': expected an even "
+                                 f"number (half left, half right of 0), found {self.n_control}")
 
     block: Literal["cadex++", "affine"] = "cadex++"
     """``cadex++``: piecewise-linear coupling with local latent grids (the paper);
@@ -82,6 +109,14 @@ class DeformConfig:
 class CameraConfig:
     """Fixed pinhole camera and the scene-bound normalisation."""
 
+    SECTION = "camera"
+    RANGES = dict(fov_deg=above(0.0, 179.0),
+                  scene_bound_fraction=above(0.0, 10.0))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
+
     fov_deg: float = 40.0
     """Horizontal field of view: ``f = W / (2 tan(fov / 2))``."""
     scene_bound_fraction: float = 0.8
@@ -91,6 +126,13 @@ class CameraConfig:
 @dataclass(frozen=True)
 class DepthConfig:
     """Per-frame optimisable depth maps."""
+
+    SECTION = "depth"
+    RANGES = dict(map_scale=above(0.0, 1.0))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
 
     map_scale: float = 0.3
     """Maps are stored at this fraction of the working image resolution (release 0.3)."""
@@ -108,6 +150,27 @@ class DepthConfig:
 @dataclass(frozen=True)
 class LossConfig:
     """Weights of the loss terms."""
+
+    SECTION = "loss"
+    RANGES = dict(
+        w_pixel=at_least(0.0, WEIGHT_MAX), w_depth=at_least(0.0, WEIGHT_MAX),
+        w_depth_prior=at_least(0.0, WEIGHT_MAX), w_depth_grad=at_least(0.0, WEIGHT_MAX),
+        longterm_schedule=at_least(0.0, WEIGHT_MAX * COUNT_MAX),
+        longterm_outlier_step=at_least(0, COUNT_MAX),
+        longterm_outlier_factor=above(0.0, WEIGHT_MAX), min_depth=above(0.0, WEIGHT_MAX),
+        mask_padding_px=at_least(0.0, PIXELS_MAX), w_supervise=at_least(0.0, WEIGHT_MAX),
+        w_outlier=at_least(0.0, WEIGHT_MAX), hard_weight_max=at_least(0.0, WEIGHT_MAX))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
+        steps = [s for s, _ in self.longterm_schedule]
+        if any(not isinstance(s, int) for s in steps) or steps != sorted(steps) or (
+                steps and steps[0] != 0) or any(w > WEIGHT_MAX for _, w in self.longterm_schedule):
+            raise OmppInputError(
+                "config field 'loss.longterm_schedule': expected (step, weight) pairs with "
+                f"integer steps rising from 0 and weights in [0, {WEIGHT_MAX:g}], found "
+                f"{self.longterm_schedule!r}")
 
     w_pixel: float = 1.0
     """Weight of the L1 pixel position loss."""
@@ -158,6 +221,39 @@ class LossConfig:
 @dataclass(frozen=True)
 class TrainConfig:
     """Test-time optimisation."""
+
+    SECTION = "train"
+    RANGES = dict(
+        iterations=at_least(1, COUNT_MAX), budget_frames=at_least(0, 100_000),
+        pairs_per_batch=at_least(1, 1_000_000), points_per_pair=at_least(1, COUNT_MAX),
+        longterm_pairs=at_least(0, 1_000_000), longterm_min_points=at_least(1, COUNT_MAX),
+        longterm_max_points=at_least(1, COUNT_MAX), longterm_fraction=fraction(),
+        lr_deform=above(0.0, 1.0), lr_depth=above(0.0, 1.0), lr_step=at_least(1, COUNT_MAX),
+        lr_gamma=above(0.0, 1.0), supervise_pairs=at_least(0, 1_000_000),
+        supervise_points=at_least(1, COUNT_MAX), chain_grid_px=above(0.0, PIXELS_MAX),
+        chain_every=at_least(1, 100_000), depth_grad_clip=above(0.0, WEIGHT_MAX),
+        deform_grad_clip=at_least(0.0, WEIGHT_MAX), pair_sigma=above(0.0, 100_000),
+        pair_flat_gaps=at_least(0, 100_000), pair_max_gap=at_least(1, 100_000),
+        pair_weight_span=above(0.0, 100_000), curriculum_start=at_least(2, 100_000),
+        curriculum_grow=at_least(0, 100_000), curriculum_every=at_least(1, COUNT_MAX),
+        seed=at_least(0, 2**32 - 1), checkpoint_every=at_least(0, COUNT_MAX),
+        checkpoint_seconds=at_least(0.0, 1e7), max_bad_steps=at_least(1, COUNT_MAX),
+        rollback_after=at_least(1, COUNT_MAX), rollback_every=at_least(1, COUNT_MAX),
+        diverge_window=at_least(1, COUNT_MAX), diverge_factor=at_least(0.0, WEIGHT_MAX),
+        diverge_floor_px=at_least(0.0, PIXELS_MAX), diverge_lr_factor=above(0.0, 1.0),
+        diverge_max_returns=at_least(0, 1000))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
+        if self.longterm_min_points > self.longterm_max_points:
+            raise OmppInputError(
+                f"config field 'train.longterm_min_points' ({self.longterm_min_points}) must "
+                f"not exceed train.longterm_max_points ({self.longterm_max_points})")
+        if self.diverge_factor and self.diverge_factor <= 1:
+            raise OmppInputError(
+                "config field 'train.diverge_factor': expected 0 (no watch) or a factor "
+                f"above 1, found {self.diverge_factor}")
 
     iterations: int = 22_000
     """Optimisation steps (of a video of at most ``budget_frames`` frames)."""
@@ -247,11 +343,12 @@ class TrainConfig:
     """Also a checkpoint when this many seconds passed since the last one (0: by steps
     only), so a kill never loses more than a minute of fitting."""
     max_bad_steps: int = 20
-    """Consecutive skipped steps (non-finite loss or gradient) after which fitting stops
-    with an error."""
+    """Skipped steps (non-finite loss or gradient) after which fitting stops with an error,
+    counted until ``rollback_every`` good steps in a row: a fault that returns a few steps
+    after each rollback ends the fit too."""
     rollback_after: int = 5
-    """Consecutive skipped steps after which the model and optimiser return to the last
-    good state (kept in memory every ``rollback_every`` steps)."""
+    """Skipped steps (counted as for ``max_bad_steps``) after which the model and optimiser
+    return to the last good state (kept in memory every ``rollback_every`` steps)."""
     rollback_every: int = 100
     """Steps between in-memory copies of the last good state."""
     diverge_window: int = 50
@@ -280,6 +377,18 @@ are left out of the fit's fingerprint, so changing them keeps its checkpoints.""
 @dataclass(frozen=True)
 class InferenceConfig:
     """Tracking queries with a fitted model."""
+
+    SECTION = "inference"
+    RANGES = dict(
+        eps_d=at_least(0.0, WEIGHT_MAX), eps_rel=at_least(0.0, WEIGHT_MAX),
+        cycle_threshold_px=above(0.0, PIXELS_MAX), reference_height=at_least(1, PIXELS_MAX),
+        cycle_median_frames=odd(1, 1001), min_depth=above(0.0, WEIGHT_MAX),
+        max_off_frame=at_least(0.0, 1000.0), batch_points=at_least(1, COUNT_MAX),
+        stream_queries=at_least(1, COUNT_MAX))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
 
     occlusion: Literal["depth", "cycle", "depth+cycle", "depth&cycle", "none"] = "depth"
     """How visibility is decided besides leaving the image: the paper's depth test, the
@@ -321,6 +430,19 @@ class InferenceConfig:
 @dataclass(frozen=True)
 class LogConfig:
     """Rerun recordings (``ompp.rerun_log``); scalars are logged every step."""
+
+    SECTION = "log"
+    RANGES = dict(
+        every=at_least(0, COUNT_MAX), track_points=at_least(0, 1_000_000),
+        occlusion_grid=at_least(0, 10_000), residual_points=at_least(0, 1_000_000),
+        residual_max_px=above(0.0, PIXELS_MAX), trail_frames=at_least(0, 100_000),
+        final_tracks=at_least(0, COUNT_MAX), jpeg_quality=at_least(1, 100),
+        max_side=at_least(16, PIXELS_MAX), depth_max_side=at_least(4, PIXELS_MAX),
+        flush_seconds=at_least(0.0, 1e6))
+    """Valid values of the numeric fields (``data_prep/ranges.py``)."""
+
+    def __post_init__(self):
+        check_fields(self)
 
     every: int = 100
     """Steps between snapshots of depth maps, occlusion and tracks (0: none during fitting)."""
@@ -367,16 +489,19 @@ class TrackerConfig:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
-    def as_text(self) -> str:
+    def as_text(self, ranges: bool = False) -> str:
         """Every field as a line ``section.field = value`` (the form ``--set`` takes), the
-        preset's name first: what a recording stores to say how it was made."""
+        preset's name first: what a recording stores to say how it was made. ``ranges``:
+        each line ends with its valid values as a comment (``ompp settings``)."""
         def lines(obj, prefix: str):
             for f in dataclasses.fields(obj):
                 value = getattr(obj, f.name)
                 if dataclasses.is_dataclass(value):
                     yield from lines(value, f"{prefix}{f.name}.")
                 elif prefix:
-                    yield f"{prefix}{f.name} = {value!r}"
+                    valid = describe(type(obj), f.name) if ranges else ""
+                    line = f"{prefix}{f.name} = {value!r}"
+                    yield f"{line:<48}  # {valid}" if valid else line
 
         return "\n".join([f"# preset {self.name}", *lines(self, "")]) + "\n"
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from data_prep.synthetic import SyntheticSpec, make_video
+from data_prep.video import probe_video
 from ompp.badja import is_joint_video
 from ompp.errors import OmppInputError
 from ompp.metrics import first_queries, strided_queries
@@ -69,9 +71,29 @@ def load_annotated(folder: str | Path, truth: str | Path | None = None) -> Annot
     if not ann.exists() or not (folder / "frames").is_dir():
         raise OmppInputError(f"{str(folder)!r} is not an annotated video: expected frames/ and "
                              f"{str(ann)!r}")
-    with np.load(ann) as z:
-        return Annotated(folder.name, folder / "frames", z["points"].astype(np.float64),
-                         z["occluded"].astype(bool), int(z["width"]), int(z["height"]))
+    try:
+        with np.load(ann) as z:
+            video = Annotated(folder.name, folder / "frames", z["points"].astype(np.float64),
+                              z["occluded"].astype(bool), int(z["width"]), int(z["height"]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        raise OmppInputError(f"annotations {str(ann)!r} do not load ({type(e).__name__}: "
+                             f"{str(e)[:80]}): expected an .npz with points (N, T, 2), "
+                             "occluded (N, T), width and height") from None
+    n, t = video.occluded.shape if video.occluded.ndim == 2 else (-1, -1)
+    if video.points.shape != (n, t, 2):
+        raise OmppInputError(f"annotations {str(ann)!r}: expected points (N, T, 2) and "
+                             f"occluded (N, T), found {video.points.shape} and "
+                             f"{video.occluded.shape}")
+    frames, w, h = probe_video(video.frames_dir)
+    if (w, h) != (video.width, video.height):
+        # scoring thresholds are in pixels of (width, height): a wrong size scales them
+        raise OmppInputError(f"annotations {str(ann)!r} say the frames are "
+                             f"{video.width}x{video.height}, but the frames in "
+                             f"{str(video.frames_dir)!r} are {w}x{h}")
+    if frames < t:
+        raise OmppInputError(f"annotations {str(ann)!r} cover {t} frames, but "
+                             f"{str(video.frames_dir)!r} holds {frames}")
+    return video
 
 
 def list_videos(dataset: str | Path, truth: str | Path | None = None) -> list[Path]:

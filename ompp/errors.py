@@ -1,4 +1,11 @@
-"""The one exception type for bad input: the CLI prints its message on one line."""
+"""The one exception type for bad input: the CLI prints its message on one line; and what a
+failed write really was."""
+
+from __future__ import annotations
+
+import errno
+import shutil
+from pathlib import Path
 
 
 class OmppInputError(ValueError):
@@ -11,3 +18,26 @@ class FitError(RuntimeError):
 
 class FitInterrupted(KeyboardInterrupt):
     """Ctrl-C or SIGTERM during a fit, after its state was saved (or could not be)."""
+
+
+LOW_SPACE_BYTES = 1 << 20
+"""Free space below which a failed write is reported as a full disk."""
+
+
+def failed_write(e: BaseException, path: str | Path) -> OSError:
+    """The OSError behind a failed write of ``path``, with its errno and file name. Writers
+    report a full disk in their own ways: ``torch.save``'s zip writer as a RuntimeError
+    without errno, ``np.save`` as an OSError "6144 requested and 1984 written" without
+    errno; the free space left tells a full disk from other failures."""
+    if isinstance(e, OSError) and e.errno is not None:
+        return e
+    p = Path(path)
+    try:
+        free = shutil.disk_usage(p.parent).free
+    except OSError:
+        free = None
+    if free is not None and free < LOW_SPACE_BYTES:
+        return OSError(errno.ENOSPC, f"No space left on device ({free // 1024} KiB free)",
+                       str(p))
+    first = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
+    return OSError(errno.EIO, f"writing failed: {first[:160]}", str(p))

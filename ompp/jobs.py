@@ -15,13 +15,12 @@ this machine with ``jobs`` CPUs.
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.connection
 import os
 import signal
 import threading
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -130,16 +129,76 @@ def run_tasks(tasks: list[Task], jobs: int = 1, threads: int | None = 1,
         return _run_ray(tasks, jobs, threads, ray_address, report)
     if jobs == 1:
         return [report(_run_one(t, threads)) for t in tasks]
-    out: dict[str, Outcome] = {}
+    return _run_processes(tasks, jobs, threads, report)
+
+
+WORKER_EXIT_GRACE_S = 120.0
+"""After Ctrl-C, how long the parent waits for its workers to save their checkpoints."""
+
+
+def _child(task: Task, threads: int | None, parent: int, conn) -> None:
+    """A worker process: one task, its outcome sent back through ``conn``."""
+    _watch_parent(parent)
+    try:
+        outcome = _run_one(task, threads)
+    except KeyboardInterrupt:
+        outcome = Outcome(task.name, error="interrupted (checkpoint saved: rerun to resume)")
+    conn.send(outcome)
+    conn.close()
+
+
+def _run_processes(tasks: list[Task], jobs: int, threads: int | None, report
+                   ) -> list[Outcome]:
+    """Each task in a process of its own, at most ``jobs`` at a time: a worker that dies
+    (kill -9, out of memory) costs its own video only, where a shared pool would break and
+    fail every video still queued."""
     # spawn, not fork: a forked torch (its thread pools, an open recording) is not safe
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_watch_parent, initargs=(os.getpid(),)) as ex:
-        futures = [(t.name, ex.submit(_run_one, t, threads)) for t in tasks]
-        for name, f in futures:
-            try:
-                out[name] = report(f.result())
-            except BrokenProcessPool as e:
-                out[name] = report(Outcome(name, error=f"worker process died: {e}"))
+    ctx = multiprocessing.get_context("spawn")
+    out: dict[str, Outcome] = {}
+    queue = list(tasks)
+    running: dict[int, tuple[Task, Any, Any, float]] = {}   # sentinel -> task, process, pipe
+
+    def start(task: Task) -> None:
+        mine, theirs = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_child, args=(task, threads, os.getpid(), theirs),
+                           name=f"ompp-{task.name}")
+        proc.start()
+        theirs.close()
+        running[proc.sentinel] = (task, proc, mine, time.perf_counter())
+
+    def finish(sentinel: int) -> None:
+        task, proc, pipe, t0 = running.pop(sentinel)
+        outcome = None
+        try:
+            if pipe.poll():
+                outcome = pipe.recv()
+        except (EOFError, OSError):
+            outcome = None
+        proc.join()
+        pipe.close()
+        if outcome is None:
+            code = proc.exitcode
+            why = (f"killed by signal {-code}" if code is not None and code < 0
+                   else f"exit status {code}")
+            outcome = Outcome(task.name, error=f"worker process died ({why}); rerun to "
+                              "resume it from its work folder",
+                              seconds=time.perf_counter() - t0)
+        out[task.name] = report(outcome)
+
+    try:
+        while queue or running:
+            while queue and len(running) < jobs:
+                start(queue.pop(0))
+            for sentinel in multiprocessing.connection.wait(list(running)):
+                finish(sentinel)
+    except KeyboardInterrupt:
+        # the workers got the same Ctrl-C: let them save their fits before leaving
+        deadline = time.monotonic() + WORKER_EXIT_GRACE_S
+        for task, proc, pipe, _ in list(running.values()):
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                proc.terminate()
+        raise
     return [out[t.name] for t in tasks]
 
 

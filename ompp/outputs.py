@@ -10,6 +10,7 @@ same folder guarantees.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import tempfile
 from pathlib import Path
@@ -47,6 +48,7 @@ def check_output(path: str | Path, what: str, suffix: str | None = None) -> Path
     p = Path(path)
     if suffix is not None and p.suffix != suffix:
         raise OmppInputError(f"{what} {str(p)!r}: expected a file ending in {suffix}")
+    _check_name_lengths(p, what)   # first: asking about a too long name raises OSError
     if p.is_dir():
         raise OmppInputError(f"{what} {str(p)!r} is a folder: expected a file path")
     _check_writable_above(p.parent, p, what)
@@ -56,20 +58,70 @@ def check_output(path: str | Path, what: str, suffix: str | None = None) -> Path
     return p
 
 
+def _same(a: Path, b: Path) -> bool:
+    if a.exists() and b.exists():
+        return os.path.samefile(a, b)   # links and other spellings of one file
+    return a.resolve() == b.resolve()
+
+
+def refuse_overwriting(outputs: dict[str, Path | None], inputs: dict[str, Path | None]) -> None:
+    """OmppInputError when an output (by flag: ``{"--overlay": path}``) would replace one of
+    the ``inputs`` (``{"the input video": path}``) or another output: checked before any
+    work, since the run would destroy what it reads."""
+    outs = [(k, Path(v)) for k, v in outputs.items() if v is not None]
+    ins = [(k, Path(v)) for k, v in inputs.items() if v is not None]
+    for i, (flag, out) in enumerate(outs):
+        for what, src in ins:
+            if _same(out, src):
+                raise OmppInputError(f"{flag} {str(out)!r} is {what}: an output must not "
+                                     "replace an input; give another path")
+        for other, path in outs[i + 1:]:
+            if _same(out, path):
+                raise OmppInputError(f"{flag} and {other} both name {str(out)!r}: expected "
+                                     "one path per output")
+
+
 def check_work_folder(path: str | Path) -> Path:
     """A work folder must be (or become) a folder: OmppInputError when it is a file or
     lies under one, or cannot be written."""
     p = Path(path)
+    _check_name_lengths(p / "x", "work folder")
     if p.exists() and not p.is_dir():
         raise OmppInputError(f"work folder {str(p)!r} is a file: expected a folder")
     _check_writable_above(p, p, "work folder")
     return p
 
 
+TEMP_STEM_CHARS = 64
+"""Characters of an output's name kept in its temporary name; the rest is a hash, so a
+legal long name never gives an illegal temporary one."""
+
+
 def temporary_beside(path: Path) -> Path:
     """A hidden name in the same folder that keeps the suffix (writers such as ``np.savez``
-    and OpenCV's choose their format by it)."""
-    return path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    and OpenCV's choose their format by it), no longer than the name itself allows."""
+    stem = path.stem
+    if len(stem) > TEMP_STEM_CHARS:
+        stem = stem[:TEMP_STEM_CHARS] + "-" + hashlib.sha1(path.name.encode()).hexdigest()[:8]
+    return path.with_name(f".{stem}.{os.getpid()}.tmp{path.suffix}")
+
+
+def _check_name_lengths(p: Path, what: str) -> None:
+    """OmppInputError when ``p``'s name, or a folder to be made above it, is longer than
+    its file system allows (found now, not after the fit)."""
+    parent = p.parent
+    while not parent.exists():
+        parent = parent.parent
+    try:
+        limit = os.pathconf(parent, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    for part in (p.relative_to(parent).parts if p.is_absolute() == parent.is_absolute()
+                 else (p.name,)):
+        if len(os.fsencode(part)) > limit:
+            raise OmppInputError(f"{what} {str(p)!r}: the name {part[:40]!r}... is "
+                                 f"{len(os.fsencode(part))} bytes long; this file system "
+                                 f"allows {limit}")
 
 
 @contextlib.contextmanager

@@ -10,7 +10,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from data_prep.prepare import prepare_scene
+from data_prep.prepare import check_working_size, prepare_scene
 from data_prep.scene import Scene
 from data_prep.video import probe_video
 from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
@@ -96,6 +96,8 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
     if not isinstance(queries, DenseQueries) or supervise is not None:
         # bad queries or supervision fail now, not after minutes of preparation
         n, wi, hi = probe_video(source)
+        check_working_size(wi, hi, cfg.prep, "video" if isinstance(source, np.ndarray)
+                           else repr(str(source)))
         if not isinstance(queries, DenseQueries):
             validate_queries(queries, n, wi, hi)
         if supervise is not None:

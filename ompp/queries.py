@@ -1,4 +1,5 @@
-"""Queries (t, x, y): read from files (.npy (Q, 3) or .txt / .csv rows ``t, x, y``) or made
+"""Queries (t, x, y): read from files (.npy (Q, 3) or .txt / .csv rows ``t, x, y``, or the
+columns a header row names) or made
 on a grid of one frame (every pixel, an even grid of about n points, or CoTracker's
 ``grid_size`` x ``grid_size``)."""
 
@@ -26,6 +27,22 @@ def _header(line: str) -> bool:
     return not any(number(v) for v in line.split())
 
 
+HEADER_NAMES = {"t": "t", "frame": "t", "time": "t", "x": "x", "y": "y"}
+"""Column names a header row of a query file may use (any order, any case)."""
+
+
+def _header_order(path: Path, line: str) -> list[int]:
+    """The column of t, x and y named by a header row, or OmppInputError for names that
+    are not exactly one each of t (frame), x and y."""
+    names = [n.strip().lower() for n in line.split()]
+    roles = [HEADER_NAMES.get(n) for n in names]
+    if None in roles or sorted(roles) != ["t", "x", "y"]:
+        raise OmppInputError(
+            f"queries file {str(path)!r}: header {line.strip()!r}: expected the columns t "
+            "(or frame), x and y, once each, in any order")
+    return [roles.index(r) for r in ("t", "x", "y")]
+
+
 def load_queries(path: str | Path) -> np.ndarray:
     """(Q, 3) float64 rows (t, x, y); t zero-based frame index, x, y input pixels."""
     p = Path(path)
@@ -38,9 +55,13 @@ def load_queries(path: str | Path) -> np.ndarray:
             text = p.read_text().replace(",", " ")
             rows = [ln for ln in text.splitlines()
                     if ln.strip() and not ln.lstrip().startswith("#")]
+            order = [0, 1, 2]
             if rows and _header(rows[0]):
-                rows = rows[1:]  # a header such as "t, x, y"
+                order = _header_order(p, rows[0])   # "t, x, y", "x,y,frame", ...
+                rows = rows[1:]
             q = np.array([[float(v) for v in ln.split()] for ln in rows])
+            if q.ndim == 2 and q.shape[1] == 3:
+                q = q[:, order]
         else:
             raise OmppInputError(f"queries file {str(p)!r}: expected .npy, .txt or .csv")
     except (ValueError, EOFError, OSError, pickle.UnpicklingError) as e:

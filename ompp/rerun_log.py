@@ -10,6 +10,7 @@ logs never checks whether logging is on.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from pathlib import Path
@@ -112,7 +113,15 @@ def partial_path(path: str | Path) -> Path:
     beside it. A killed run leaves that file, readable up to its last flush, and the
     previous ``NAME.rrd`` untouched; closing renames it over ``path``."""
     p = Path(path)
-    return p.with_name(p.stem + ".partial.rrd")
+    stem = p.stem
+    if len(os.fsencode(stem)) > PARTIAL_STEM_BYTES:
+        # a legal long name must not give an illegal partial one
+        stem = stem[:PARTIAL_STEM_BYTES // 4] + "-" + hashlib.sha1(p.name.encode()).hexdigest()[:8]
+    return p.with_name(stem + ".partial.rrd")
+
+
+PARTIAL_STEM_BYTES = 200
+"""Longest stem kept whole in a partial recording's name (file names hold 255 bytes)."""
 
 
 def _file_stream(path: str | Path, cfg: LogConfig, blueprint):

@@ -218,8 +218,9 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
 
     Checkpoints are written every ``checkpoint_every`` steps or ``checkpoint_seconds``,
     and on Ctrl-C / SIGTERM before ``FitInterrupted`` is raised. A step whose loss or
-    gradient is not finite is skipped; ``rollback_after`` in a row return the model to its
-    last good state, ``max_bad_steps`` in a row end the fit with ``FitError``. A checkpoint
+    gradient is not finite is skipped; ``rollback_after`` of them return the model to its
+    last good state, ``max_bad_steps`` of them without ``rollback_every`` good steps between
+    them end the fit with ``FitError``. A checkpoint
     that cannot be written (disk full) costs a warning, not the fit."""
     scaled = for_frames(cfg, scene.n_frames)
     if scaled is not cfg:
@@ -278,7 +279,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
 
     t0 = time.perf_counter()
     last_save = time.monotonic()
-    bad = rollbacks = skipped = returns = 0
+    bad = clean = rollbacks = skipped = returns = 0
     good = _copy_state(model, opt)
     best = (start, good)
     watch = DivergenceWatch(tc.diverge_window, tc.diverge_factor, scaled_threshold(
@@ -305,19 +306,25 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
                 finite = all(np.isfinite(v) for v in grads.values())
             if not finite:
                 bad += 1
+                clean = 0
                 skipped += 1
                 opt.zero_grad(set_to_none=True)
                 if bad >= tc.max_bad_steps:
-                    raise FitError(f"loss or gradient was not finite for {bad} steps in a row "
-                                   f"(last at step {step}): lower the learning rates or check "
-                                   "the inputs")
+                    raise FitError(f"loss or gradient was not finite at {bad} steps with "
+                                   f"fewer than {tc.rollback_every} good steps between them "
+                                   f"(last at step {step}, {rollbacks} rollback(s)): lower the "
+                                   "learning rates or check the inputs")
                 if bad % tc.rollback_after == 0:
                     _restore(model, opt, good)
                     rollbacks += 1
                     log(f"[fit] warning: {bad} non-finite steps in a row at step {step}: "
                         "back to the last good state")
                 continue
-            bad = 0
+            clean += 1
+            if clean >= tc.rollback_every:
+                # a rollback that is followed by a few good steps and then the same fault
+                # must not reset the count: only a stretch of good steps does
+                bad = 0
             lrs = {g["name"]: g["lr"] for g in opt.param_groups}
             opt.step()
             sched.step()

@@ -154,3 +154,79 @@ def test_track_many_takes_dense_queries(two_videos, tmp_path, capfd):
     z = np.load(out / "clip0.npz")
     rows, cols = z["grid_shape"]
     assert z["tracks"].shape[0] == rows * cols > 1
+
+
+def test_a_worker_killed_with_kill_9_costs_only_its_video(tmp_path):
+    """track-many --jobs 2 over six videos: one worker is killed with kill -9 mid-fit and
+    one video's frames are damaged. The other four finish, each reported in one line; a
+    rerun finishes the killed one from its checkpoint; every output equals the serial
+    run's."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    videos = []
+    for k in range(6):
+        d = make_video(SyntheticSpec(width=64, height=48, n_frames=5, n_tracks=10,
+                                     seed=20 + k)).save(tmp_path / "in" / f"v{k}")
+        videos.append(d / "frames")
+    damaged = videos[4] / "00002.png"
+    damaged.write_bytes(damaged.read_bytes()[:50])
+    q = tmp_path / "q.txt"
+    q.write_text("0 10 10\n2 30 20\n")
+    common = ["--queries", str(q), "--preset", "tiny", "--seed", "3", "--set",
+              "train.iterations=120", "--set", "train.checkpoint_every=10"]
+    cmd = [sys.executable, "-c", "import sys; from ompp.cli import main; "
+           "sys.exit(main(sys.argv[1:]))"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    out = tmp_path / "out"
+    run = subprocess.Popen(cmd + ["track-many", *map(str, videos), "--out", str(out),
+                                  "--jobs", "2", *common], env=env, text=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    victim = out / "v1_work"
+    deadline = time.time() + 300
+    while time.time() < deadline and not list((victim / "fit").glob("checkpoint*.pt")):
+        time.sleep(0.1)
+    worker = int((victim / ".ompp.lock").read_text())   # the lock holds its run's pid
+    os.kill(worker, signal.SIGKILL)
+    text, _ = run.communicate(timeout=600)
+    assert run.returncode == 1 and "Traceback" not in text, text
+    assert "v1: FAILED: worker process died (killed by signal 9)" in text, text
+    assert "v4: FAILED: OmppInputError: frame" in text and "truncated" in text, text
+    assert "4 of 6 videos tracked" in text, text
+    damaged.unlink()   # the user fixes the damaged video (drops the cut frame)
+    again = subprocess.run(cmd + ["track-many", *map(str, videos), "--out", str(out),
+                                  "--jobs", "2", *common], env=env, text=True,
+                           capture_output=True, timeout=600)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "[v1] [fit] resumed from step" in again.stdout, again.stdout
+    for k in (0, 1):
+        serial = tmp_path / "serial" / f"v{k}.npz"
+        assert subprocess.run(cmd + ["track", str(videos[k]), "--out", str(serial), *common],
+                              env=env, capture_output=True).returncode == 0
+        assert np.array_equal(np.load(serial)["tracks"], np.load(out / f"v{k}.npz")["tracks"])
+
+
+def test_ten_runs_at_once_on_ten_work_folders(tmp_path):
+    import os
+    import subprocess
+    import sys
+    v = make_video(SyntheticSpec(width=64, height=48, n_frames=5, n_tracks=10, seed=5))
+    frames = v.save(tmp_path / "v") / "frames"
+    q = tmp_path / "q.txt"
+    q.write_text("0 10 10\n")
+    cmd = [sys.executable, "-c", "import sys; from ompp.cli import main; "
+           "sys.exit(main(sys.argv[1:]))", "track", str(frames), "--queries", str(q),
+           "--preset", "tiny", "--set", "train.iterations=20"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    procs = [subprocess.Popen(cmd + ["--out", str(tmp_path / f"t{i}.npz"), "--work",
+                                     str(tmp_path / f"w{i}")], env=env, text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for i in range(10)]
+    results = [p.communicate(timeout=900) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [e for _, e in results]
+    first = np.load(tmp_path / "t0.npz")["tracks"]
+    for i in range(10):   # same seed, one thread each: the same tracks in every process
+        assert np.array_equal(np.load(tmp_path / f"t{i}.npz")["tracks"], first)
+        assert not [p for p in (tmp_path / f"w{i}").rglob("*") if ".tmp" in p.name]

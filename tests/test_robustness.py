@@ -2,6 +2,7 @@
 
 import dataclasses
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -15,7 +16,7 @@ from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import list_frames, read_video
 from ompp.checkpoint import previous_path
 from ompp.cli import main
-from ompp.errors import FitInterrupted, OmppInputError
+from ompp.errors import FitError, FitInterrupted, OmppInputError
 from ompp.outputs import atomic_output, check_output
 from ompp.queries import load_queries
 from ompp.training import fit, fit_fingerprint
@@ -208,36 +209,125 @@ def test_truncated_checkpoint_falls_back_to_the_previous_one(small_scene, small_
     assert res.resumed_from == 20 and any("previous checkpoint" in m for m in logs), logs
 
 
-def test_disk_full_at_a_checkpoint_keeps_the_fit(small_scene, small_cfg, tmp_path,
-                                                 monkeypatch):
-    import ompp.checkpoint as ck
+def can_mount_tmpfs() -> bool:
+    return shutil.which("unshare") is not None and subprocess.run(
+        ["unshare", "-rm", "sh", "-c", "mount -t tmpfs -o size=64k tmpfs /mnt"],
+        capture_output=True).returncode == 0
 
-    def full(*a, **k):
-        raise OSError(28, "No space left on device")
-    monkeypatch.setattr(ck.torch, "save", full)
-    logs = []
-    res = fit(small_scene, short(small_cfg, 25), tmp_path, log=logs.append)
-    assert len(res.history) == 25
-    assert any("not written (No space left on device)" in m for m in logs)
-    assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]
+
+needs_tmpfs = pytest.mark.skipif(not can_mount_tmpfs(), reason="a real full file system "
+                                 "needs a small tmpfs, mounted in a user namespace "
+                                 "(unshare -rm), which this machine does not allow")
+
+
+def in_full_filesystem(tmp_path, size: str, script: str) -> subprocess.CompletedProcess:
+    """Run the shell ``script`` with a tmpfs of ``size`` mounted at ``tmp_path/small`` (in
+    a mount namespace of its own, so nothing outlives it); ``$OMPP`` runs the CLI."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    ompp = tmp_path / "ompp.sh"
+    ompp.write_text(f"#!/bin/sh\nexec {sys.executable} -c 'import sys; from ompp.cli import "
+                    "main; sys.exit(main(sys.argv[1:]))' \"$@\"\n")
+    ompp.chmod(0o755)
+    env = dict(os.environ, OMPP=str(ompp), M=str(mnt), OMP_NUM_THREADS="1")
+    return subprocess.run(["unshare", "-rm", "sh", "-c",
+                           f"mount -t tmpfs -o size={size} tmpfs $M && {script}"],
+                          capture_output=True, text=True, env=env, timeout=600)
+
+
+@needs_tmpfs
+def test_disk_full_at_a_checkpoint_keeps_the_fit(tiny_video, tmp_path):
+    """A real full disk: torch.save then raises RuntimeError from its zip writer, not
+    OSError (the patched test of issue 12 simulated the wrong failure)."""
+    q = tmp_path / "q.txt"
+    q.write_text("0 10 10\n")
+    args = f"track {tiny_video} --queries {q} --work $M/w --preset tiny"
+    p = in_full_filesystem(tmp_path, "16m", (
+        f"$OMPP {args} --out {tmp_path}/a.npz --set train.iterations=10 >/dev/null 2>&1; "
+        "dd if=/dev/zero of=$M/filler bs=4k 2>/dev/null; "
+        f"$OMPP {args} --out {tmp_path}/b.npz --set train.iterations=30 "
+        "--set train.checkpoint_every=10; echo rc=$?; ls -a $M/w/fit"))
+    out = p.stdout + p.stderr
+    assert "rc=0" in p.stdout and "Traceback" not in out, out
+    assert "not written (No space left on device" in out, out
+    assert (tmp_path / "b.npz").exists()
+    assert ".tmp" not in p.stdout.split("rc=0")[1], out   # no temporary checkpoint left
+
+
+@needs_tmpfs
+def test_disk_full_during_preparation_is_one_line(tiny_video, tmp_path):
+    q = tmp_path / "q.txt"
+    q.write_text("0 10 10\n")
+    p = in_full_filesystem(tmp_path, "96k", (
+        f"$OMPP track {tiny_video} --queries {q} --out {tmp_path}/t.npz --work $M/w "
+        "--preset tiny --set train.iterations=10; echo rc=$?; "
+        "find $M/w -name '*tmp*' | wc -l"))
+    err = p.stderr.strip().splitlines()
+    assert "rc=1" in p.stdout and len(err) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert "No space left on device" in err[0] and "free the space" in err[0], err
+    assert p.stdout.strip().splitlines()[-1] == "0", p.stdout   # no temporary file left
+    assert not (tmp_path / "t.npz").exists()
+
+
+def hold_work_folder(w):
+    """A process holding work folder ``w`` as a run does, until killed."""
+    p = subprocess.Popen([sys.executable, "-c",
+                          "import sys, time; from ompp.workdir import work_folder\n"
+                          f"with work_folder({str(w)!r}, log=lambda m: None):\n"
+                          "    print('held', flush=True); time.sleep(60)"],
+                         stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "held"
+    return p
 
 
 def test_work_folder_lock(tmp_path):
     w = tmp_path / "work"
-    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    holder = hold_work_folder(w)
     try:
-        w.mkdir()
-        (w / LOCK_NAME).write_text(str(sleeper.pid))
-        with pytest.raises(OmppInputError, match=f"in use by process {sleeper.pid}"):
+        with pytest.raises(OmppInputError, match=f"in use by process {holder.pid}") as e:
             with work_folder(w, log=lambda m: None):
                 pass
+        assert str(w / LOCK_NAME) in str(e.value)   # the message names the lock file
     finally:
-        sleeper.kill()
-        sleeper.wait()
-    logs = []   # the owner is gone: its lock is taken over
+        holder.kill()   # kill -9: the kernel releases its lock, its file stays behind
+        holder.wait()
+    assert (w / LOCK_NAME).read_text() == str(holder.pid)
+    logs = []
     with work_folder(w, log=logs.append):
         assert (w / LOCK_NAME).read_text() == str(os.getpid())
     assert any("taking over" in m for m in logs) and not (w / LOCK_NAME).exists()
+
+
+def test_a_lock_file_of_an_unrelated_live_process_is_taken_over(tmp_path):
+    """A pid in a lock file means nothing once its run ended: the pid may belong to any
+    process now (here 1, which is always alive)."""
+    w = tmp_path / "work"
+    w.mkdir()
+    (w / LOCK_NAME).write_text("1")
+    logs = []
+    with work_folder(w, log=logs.append):
+        pass
+    assert any("taking over the lock of an ended run (pid 1)" in m for m in logs), logs
+
+
+def test_two_runs_on_one_work_folder_one_is_refused(tiny_video, tmp_path):
+    q = tmp_path / "q.txt"
+    q.write_text("0 10 10\n")
+    cmd = [sys.executable, "-c", "import sys; from ompp.cli import main; "
+           "sys.exit(main(sys.argv[1:]))", "track", str(tiny_video), "--queries", str(q),
+           "--work", str(tmp_path / "w"), "--preset", "tiny", "--set", "train.iterations=40"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    procs = [subprocess.Popen(cmd + ["--out", str(tmp_path / f"t{i}.npz")], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    rcs = sorted(p.returncode for p in procs)
+    errs = "".join(e for _, e in outs)
+    assert "Traceback" not in errs, errs
+    # one fits; the other is refused at once, or (when it came second) finds the fit made
+    assert rcs in ([0, 2], [0, 0]), (rcs, errs)
+    if rcs == [0, 2]:
+        assert "in use by process" in errs and LOCK_NAME in errs
 
 
 def test_failed_run_leaves_no_empty_work_folder(tmp_path):
@@ -403,15 +493,218 @@ def test_rerun_with_rrd_on_a_finished_fit_replays_its_history(tiny_video, tmp_pa
     assert list(rows.values()) == [60], rows
 
 
-def test_disk_full_during_preparation_is_one_line(tiny_video, tmp_path, capsys, monkeypatch):
-    import data_prep.correspondences as corr
+# ---- issue 22: nothing overwritten, nothing discarded without a word ------------------------
+
+def test_no_output_replaces_an_input(tmp_path, capsys):
+    from data_prep.video import write_video
+    v = tmp_path / "in.mp4"
+    write_video(v, make_video(SyntheticSpec(width=64, height=48, n_frames=5, seed=4)).frames)
+    before = v.read_bytes()
     q = tmp_path / "q.txt"
     q.write_text("0 10 10\n")
+    one_line_error(["track", str(v), "--queries", str(q), "--out", str(tmp_path / "t.npz"),
+                    "--overlay", str(v), "--preset", "tiny"], capsys, "is the input video")
+    assert v.read_bytes() == before and not (tmp_path / "t_work").exists()
+    np.savez(tmp_path / "s.npz", tracks=np.zeros((1, 5, 2), np.float32),
+             occluded=np.zeros((1, 5), bool), queries=np.zeros((1, 3)))
+    link = tmp_path / "link.npz"
+    link.symlink_to(tmp_path / "s.npz")   # another spelling of the same file
+    one_line_error(["track", str(v), "--queries", str(q), "--out", str(link), "--supervise",
+                    str(tmp_path / "s.npz"), "--preset", "tiny"], capsys,
+                   "is the --supervise tracks")
 
-    def full(path, arr, *a, **k):
-        raise OSError(28, "No space left on device", str(path))
-    monkeypatch.setattr(corr.np, "save", full)
-    one_line_error(["track", str(tiny_video), "--queries", str(q), "--out",
+
+def test_track_many_refuses_two_inputs_of_one_name(tiny_video, tmp_path, capsys):
+    other = tmp_path / "b" / "folder"
+    shutil.copytree(tiny_video.parent, other)
+    q = tmp_path / "q.txt"
+    q.write_text("0 10 10\n")
+    one_line_error(["track-many", str(tiny_video), str(other / "frames"), "--queries", str(q),
+                    "--out", str(tmp_path / "o"), "--preset", "tiny"], capsys,
+                   "share a name")  # before any work
+
+
+def test_a_fit_made_with_other_settings_is_kept_and_resumed(small_scene, small_cfg, tmp_path):
+    logs = []
+    a, b = short(small_cfg, 30), short(small_cfg, 20)
+    first = fit(small_scene, a, tmp_path, log=logs.append)
+    fit(small_scene, b, tmp_path, log=logs.append)
+    assert any("was made with other settings: kept in kept/" in m for m in logs), logs
+    logs.clear()
+    again = fit(small_scene, a, tmp_path, log=logs.append)
+    assert again.resumed_from == 30 and any("resuming it" in m for m in logs), logs
+    for k, v in first.model.state_dict().items():
+        assert torch.equal(v, again.model.state_dict()[k])
+    # the 20-step fit is the one kept now, and no more than KEEP_FITS are kept
+    from ompp.checkpoint import KEEP_FITS, KEPT
+    for it in range(21, 21 + KEEP_FITS + 1):
+        fit(small_scene, short(small_cfg, it), tmp_path, log=logs.append)
+    assert len(list((tmp_path / KEPT).iterdir())) == KEEP_FITS
+    assert any("deleted the oldest kept fit" in m for m in logs)
+
+
+def test_another_video_in_the_same_folder_keeps_the_first_scene(small_cfg, tmp_path):
+    from data_prep.prepare import KEPT_SCENES, prepare_scene
+    va = make_video(SyntheticSpec(width=64, height=48, n_frames=5, seed=1)).frames
+    vb = make_video(SyntheticSpec(width=64, height=48, n_frames=6, seed=2)).frames
+    logs = []
+    prepare_scene(va, tmp_path / "scene", small_cfg.prep, log=logs.append)
+    prepare_scene(vb, tmp_path / "scene", small_cfg.prep, log=logs.append)
+    assert any(f"kept in {KEPT_SCENES}/" in m for m in logs), logs
+    logs.clear()
+    s = prepare_scene(va, tmp_path / "scene", small_cfg.prep, log=logs.append)
+    assert s.n_frames == 5 and any("using it" in m for m in logs)
+    assert all("cached" in m for m in logs if m.startswith("[prep] ") and ":" in m
+               and "kept" not in m), logs
+
+
+# ---- issue 22: silently wrong ---------------------------------------------------------------
+
+@pytest.mark.parametrize("text, expected", [
+    ("x,y,t\n10,20,1\n30,12,3\n", [[1, 10, 20], [3, 30, 12]]),
+    ("t, x, y\n1 10 20\n", [[1, 10, 20]]),
+    ("Frame;X;Y\n".replace(";", ","), None),          # no rows: refused below
+    ("y x frame\n20 10 1\n", [[1, 10, 20]]),
+])
+def test_csv_headers_name_the_columns(tmp_path, text, expected):
+    p = tmp_path / "q.csv"
+    p.write_text(text)
+    if expected is None:
+        with pytest.raises(OmppInputError, match="shape"):
+            load_queries(p)
+    else:
+        assert load_queries(p).tolist() == expected
+
+
+@pytest.mark.parametrize("header", ["frame,u,v", "t,x,x", "a b c"])
+def test_csv_headers_with_unknown_names_are_refused(tmp_path, header):
+    p = tmp_path / "q.csv"
+    p.write_text(f"{header}\n1,10,20\n")
+    with pytest.raises(OmppInputError, match="expected the columns t"):
+        load_queries(p)
+
+
+def test_a_video_file_cut_short_is_refused(tmp_path):
+    frames = make_video(SyntheticSpec(width=64, height=48, n_frames=40, seed=4)).frames
+    p = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(p), cv2.VideoWriter_fourcc(*"MJPG"), 24, (64, 48))
+    for f in frames:
+        w.write(np.ascontiguousarray(f[..., ::-1]))
+    w.release()
+    assert len(read_video(p)) == 40
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 2])
+    with pytest.raises(OmppInputError, match="container says 40 frames, but only"):
+        read_video(p)
+
+
+def annotated(tmp_path, width, height, name="clip"):
+    v = make_video(SyntheticSpec(width=64, height=48, n_frames=6, n_tracks=10, seed=4))
+    d = tmp_path / "ds" / name
+    v.save(d)
+    np.savez(d / "annotations.npz", points=v.points, occluded=v.occluded, width=width,
+             height=height)
+    return tmp_path / "ds"
+
+
+def test_eval_checks_the_annotations_size_against_the_frames(tmp_path, capsys):
+    ds = annotated(tmp_path, 854, 480)
+    one_line_error(["eval", str(ds), "--work", str(tmp_path / "w"), "--preset", "tiny"],
+                   capsys, "say the frames are 854x480, but the frames in")
+
+
+def test_eval_refuses_a_misspelled_video_name(tmp_path, capsys):
+    ds = annotated(tmp_path, 64, 48)
+    annotated(tmp_path, 64, 48, "other")
+    one_line_error(["eval", str(ds), "--work", str(tmp_path / "w"), "--preset", "tiny",
+                    "--videos", "clip,otehr"], capsys, "'otehr' not in")
+
+
+def test_the_bad_step_count_survives_rollbacks(small_scene, small_cfg, monkeypatch):
+    """A fault that comes back a step after each rollback must end the fit: the count of
+    bad steps restarts only after ``rollback_every`` good steps."""
+    import ompp.training as tr
+    real = tr.loss_terms
+    calls = {"n": 0}
+
+    def flaky(model, batch, cfg, step):
+        calls["n"] += 1
+        terms = real(model, batch, cfg, step)
+        if calls["n"] > 10 and calls["n"] % 6:   # five bad steps, one good, again and again
+            terms["total"] = terms["total"] * float("nan")
+        return terms
+    monkeypatch.setattr(tr, "loss_terms", flaky)
+    logs = []
+    with pytest.raises(FitError, match="not finite at 20 steps"):
+        fit(small_scene, short(small_cfg, 200, rollback_every=10), None, log=logs.append)
+    assert sum("back to the last good state" in m for m in logs) == 3
+
+
+# ---- issue 22: tracebacks and late errors ---------------------------------------------------
+
+def test_frames_too_small_for_the_flow_are_refused_before_any_work(tmp_path, capsys):
+    (tmp_path / "v" / "frames").mkdir(parents=True)
+    for t in range(5):
+        cv2.imwrite(str(tmp_path / "v" / "frames" / f"{t:05d}.png"),
+                    np.random.default_rng(t).integers(0, 255, (10, 10, 3), np.uint8))
+    q = tmp_path / "q.txt"
+    q.write_text("0 5 5\n")
+    one_line_error(["track", str(tmp_path / "v" / "frames"), "--queries", str(q), "--out",
                     str(tmp_path / "t.npz"), "--preset", "tiny"], capsys,
-                   "No space left on device", rc=1)
-    assert not (tmp_path / "t.npz").exists()
+                   "DIS flow needs at least 12 px")
+    assert not (tmp_path / "t_work").exists()
+
+
+@pytest.mark.parametrize("damage", ["stages.json", "meta.json", "pool", "depth.npy",
+                                    "matches.npz"])
+def test_a_damaged_scene_file_remakes_its_stage_with_a_warning(small_video, small_cfg,
+                                                               tmp_path, damage):
+    from data_prep.prepare import prepare_scene
+    root = tmp_path / "scene"
+    prepare_scene(small_video.frames, root, small_cfg.prep, log=lambda m: None)
+    pool = sorted((root / "pools").glob("*.npy"))[3]
+    target = {"pool": pool}.get(damage, root / damage)
+    good = target.read_bytes()
+    target.write_bytes(good[: len(good) // 3])
+    logs = []
+    scene = prepare_scene(small_video.frames, root, small_cfg.prep, log=logs.append)
+    warned = [m for m in logs if "warning" in m]
+    assert len(warned) == 1 and target.name in warned[0], logs
+    assert target.read_bytes() == good or damage in ("stages.json", "meta.json")
+    assert scene.n_frames == small_video.frames.shape[0] and len(scene.flow_pairs()) > 0
+    scene.matches()
+
+
+def test_scene_json_files_are_written_whole(small_video, small_cfg, tmp_path):
+    from data_prep.prepare import prepare_scene
+    root = tmp_path / "scene"
+    prepare_scene(small_video.frames, root, small_cfg.prep, log=lambda m: None)
+    assert not [p for p in root.rglob("*") if ".tmp" in p.name]
+
+
+def test_a_legal_long_out_name_works_and_a_too_long_one_fails_first(tiny_video, tmp_path,
+                                                                    capsys):
+    q = tmp_path / "q.txt"
+    q.write_text("0 10 10\n")
+    long = tmp_path / ("t" * 251 + ".npz")   # 255 bytes: the most a name may have
+    assert main(["track", str(tiny_video), "--queries", str(q), "--out", str(long),
+                 "--work", str(tmp_path / "w"), "--preset", "tiny", "--set",
+                 "train.iterations=10"]) == 0
+    assert long.exists()
+    capsys.readouterr()
+    one_line_error(["track", str(tiny_video), "--queries", str(q), "--out",
+                    str(tmp_path / ("t" * 300 + ".npz")), "--work", str(tmp_path / "w2"),
+                    "--preset", "tiny"], capsys, "this file system allows 255")
+    assert not (tmp_path / "w2").exists()
+
+
+def test_os_errors_get_the_advice_of_their_cause(tmp_path):
+    from ompp.cli import os_error_advice
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(OSError) as e:
+        (tmp_path / "f" / "sub").mkdir()       # a file where a folder belongs
+    assert "free the space" not in os_error_advice(e.value)
+    assert "a file where a folder belongs" in os_error_advice(e.value)
+    with pytest.raises(OSError) as e:
+        open("/dev/full", "w").write("x" * 100_000)
+    assert "free the space" in os_error_advice(e.value)

@@ -66,11 +66,24 @@ def test_interrupted_fit_continues_identically(small_scene, small_cfg, tmp_path)
         assert torch.allclose(p, p2, atol=1e-6), n
 
 
-def test_non_finite_loss_stops_with_an_error(small_scene, small_cfg):
+def test_non_finite_loss_stops_with_an_error(small_scene, small_cfg, tmp_path):
+    """Long-term matches holding NaN (a scene file that loads but holds garbage; a NaN
+    learning rate is refused by the config now) make every step non-finite: the fit stops
+    with an error."""
+    import shutil
+
+    from data_prep.scene import Scene
+    root = tmp_path / "scene"
+    shutil.copytree(small_scene.root, root)
+    with np.load(root / "matches.npz") as z:
+        arrays = dict(z)
+    assert len(arrays["xy"]) > 0
+    arrays["xy"][:] = np.nan
+    np.savez(root / "matches.npz", **arrays)
     cfg = dataclasses.replace(small_cfg, train=dataclasses.replace(
-        small_cfg.train, lr_deform=float("nan"), max_bad_steps=3, iterations=20))
+        small_cfg.train, max_bad_steps=3, iterations=20))
     with pytest.raises(FitError, match="not finite"):
-        fit(small_scene, cfg, None, log=lambda m: None)
+        fit(Scene(root), cfg, None, log=lambda m: None)
 
 
 @pytest.mark.parametrize("ablation", ["no-depth", "no-longterm", "no-cadex"])

@@ -1,0 +1,524 @@
+"""Hostile cases against the command line, run on any checkout: what a user sees.
+
+    python benchmarks/robustness_cases.py [--code DIR] [--only NAME,...] [--out FILE.md]
+
+Each case builds its inputs in a temporary folder, runs ``ompp`` (the code in ``--code``,
+default this checkout, via ``PYTHONPATH``) in a subprocess on one thread, and judges what
+came back: ``ok`` (the expected outcome), ``traceback``, ``silently wrong`` (exit 0 with a
+wrong or destroyed result), ``late`` (refused, but only after the fit), ``misleading`` (a
+message with the wrong advice) or ``refused`` (one line, as expected). The table it prints
+is issue 22's "case | before | after" (run once with ``--code`` at the older commit).
+Cases that need a full file system mount a small tmpfs in a user namespace
+(``unshare -rm``) and are marked ``skipped`` where that is not allowed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = ["--preset", "tiny", "--set", "train.iterations=30"]
+MAIN = "import sys; from ompp.cli import main; sys.exit(main(sys.argv[1:]))"
+SHELL_OMPP = f"{sys.executable} -c '{MAIN}'"
+
+
+@dataclass
+class Run:
+    rc: int
+    out: str
+    err: str
+    seconds: float
+
+    @property
+    def traceback(self) -> bool:
+        return "Traceback (most recent call last)" in self.err
+
+    @property
+    def one_line_error(self) -> bool:
+        lines = [ln for ln in self.err.strip().splitlines() if ln.startswith("ompp: error")]
+        return self.rc != 0 and len(lines) == 1 and not self.traceback
+
+    def last(self) -> str:
+        lines = self.err.strip().splitlines() or self.out.strip().splitlines() or [""]
+        return lines[-1][:150]
+
+
+class Env:
+    def __init__(self, code: Path, root: Path):
+        self.code, self.root = code, root
+
+    def ompp(self, *args, timeout=600, prefix=()) -> Run:
+        env = dict(os.environ, PYTHONPATH=str(self.code), OMP_NUM_THREADS="1",
+                   PYTHONWARNINGS="ignore")
+        cmd = [*prefix, sys.executable, "-c", MAIN, *map(str, args)]
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout,
+                           cwd=self.root)
+        return Run(p.returncode, p.stdout, p.stderr, time.perf_counter() - t0)
+
+    def python(self, code: str) -> Run:
+        env = dict(os.environ, PYTHONPATH=str(self.code), OMP_NUM_THREADS="1")
+        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           env=env, cwd=self.root, timeout=300)
+        return Run(p.returncode, p.stdout, p.stderr, 0.0)
+
+
+def video_file(path: Path, n=8, w=64, h=48, four="MJPG") -> Path:
+    rng = np.random.default_rng(0)
+    base = (rng.random((h + 40, w + 40, 3)) * 255).astype(np.uint8)
+    base = cv2.GaussianBlur(base, (5, 5), 0)
+    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*four), 24, (w, h))
+    for t in range(n):
+        wr.write(np.ascontiguousarray(base[t:t + h, 2 * t:2 * t + w]))
+    wr.release()
+    return path
+
+
+def frames_folder(path: Path, n=8, w=64, h=48) -> Path:
+    path.mkdir(parents=True)
+    rng = np.random.default_rng(1)
+    base = cv2.GaussianBlur((rng.random((h + 40, w + 40, 3)) * 255).astype(np.uint8), (5, 5), 0)
+    for t in range(n):
+        crop = np.ascontiguousarray(base[t:t + h, 2 * t:2 * t + w])
+        cv2.imwrite(str(path / f"{t:05d}.png"), crop)
+    return path
+
+
+def queries(path: Path, text="0 10 10\n2 30 20\n") -> Path:
+    path.write_text(text)
+    return path
+
+
+def annotated_dataset(root: Path, width=64, height=48, name="clip") -> Path:
+    d = root / "ds" / name
+    frames_folder(d / "frames", n=8)
+    pts = np.tile(np.array([[10.0, 10.0], [30.0, 20.0]])[:, None], (1, 8, 1))
+    pts[:, :, 0] += 2 * np.arange(8)
+    np.savez(d / "annotations.npz", points=pts, occluded=np.zeros((2, 8), bool),
+             width=width, height=height)
+    return root / "ds"
+
+
+@dataclass
+class Case:
+    name: str
+    issue_class: str
+    run: Callable[[Env, Path], tuple[str, str]]   # (verdict, detail)
+
+
+def refused(r: Run, words: str = "") -> tuple[str, str]:
+    if r.traceback:
+        return "traceback", r.last()
+    if r.one_line_error and words.lower() in r.err.lower():
+        return "refused", r.last()
+    if r.rc == 0:
+        return "silently wrong", "exit 0: " + r.last()
+    return "misleading", r.last()
+
+
+CASES: list[Case] = []
+
+
+def case(name: str, issue_class: str):
+    def wrap(fn):
+        CASES.append(Case(name, issue_class, fn))
+        return fn
+    return wrap
+
+
+# ---- data lost ---------------------------------------------------------------------------
+
+@case("--overlay names the input video", "data lost")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.mp4", four="mp4v")
+    before = v.read_bytes()
+    r = e.ompp("track", v, "--queries", queries(d / "q.txt"), "--out", d / "t.npz",
+               "--overlay", v, *TINY)
+    if v.read_bytes() != before:
+        return "data lost", f"exit {r.rc}: the input video was overwritten"
+    return refused(r, "input")
+
+
+@case("--out names the --supervise tracks", "data lost")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.avi")
+    r0 = e.ompp("track", v, "--queries", queries(d / "q.txt"), "--out", d / "t.npz", *TINY)
+    assert r0.rc == 0, r0.err
+    before = (d / "t.npz").read_bytes()
+    r = e.ompp("track", v, "--queries", d / "q.txt", "--out", d / "t.npz", "--supervise",
+               d / "t.npz", "--work", d / "w2", *TINY)
+    if (d / "t.npz").read_bytes() != before:
+        return "data lost", f"exit {r.rc}: the supervision tracks were overwritten"
+    return refused(r, "input")
+
+
+@case("a setting changed and back: the first fit is kept", "data lost")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.avi")
+    q = queries(d / "q.txt")
+    args = ["track", v, "--queries", q, "--out", d / "t.npz", "--work", d / "w",
+            "--preset", "tiny"]
+    e.ompp(*args, "--set", "train.iterations=60")
+    e.ompp(*args, "--set", "train.iterations=20")
+    r = e.ompp(*args, "--set", "train.iterations=60")
+    if "resumed from step 60" in r.out + r.err:
+        return "ok", "the 60-step fit was kept: " + next(
+            ln for ln in (r.out + r.err).splitlines() if "kept" in ln or "resum" in ln)[:120]
+    return "data lost", "the 60-step fit was made again"
+
+
+@case("another video in the same --work: the first scene is kept", "data lost")
+def _(e: Env, d: Path):
+    a, b = video_file(d / "a.avi"), frames_folder(d / "b")
+    q = queries(d / "q.txt")
+    common = ["--queries", q, "--work", d / "w", *TINY]
+    e.ompp("track", a, "--out", d / "a.npz", *common)
+    e.ompp("track", b, "--out", d / "b.npz", *common)
+    r = e.ompp("track", a, "--out", d / "a.npz", *common)
+    text = r.out + r.err
+    if "[prep] frames: cached" in text and "resumed from step 30" in text:
+        return "ok", "scene and fit of the first video kept and reused"
+    return "data lost", "the first video was prepared and fitted again"
+
+
+def _unshare_ok() -> bool:
+    return shutil.which("unshare") is not None and subprocess.run(
+        ["unshare", "-rm", "true"], capture_output=True).returncode == 0
+
+
+@case("disk full at a checkpoint (real tmpfs)", "data lost")
+def _(e: Env, d: Path):
+    if not _unshare_ok():
+        return "skipped", "no user namespaces here"
+    v = video_file(d / "in.avi")
+    q = queries(d / "q.txt")
+    mnt = d / "small"
+    mnt.mkdir()
+    # prepare and fit once with room, then fill the disk and fit with other settings
+    script = (f"mount -t tmpfs -o size=24m tmpfs {mnt} && "
+              f"{SHELL_OMPP} track {v} --queries {q} --out {d}/a.npz --work {mnt}/w "
+              f"{' '.join(TINY)} > {d}/1.log 2>&1; "
+              f"dd if=/dev/zero of={mnt}/filler bs=4k 2>/dev/null; "
+              f"{SHELL_OMPP} "
+              f"track {v} --queries {q} --out {d}/b.npz --work {mnt}/w {' '.join(TINY)} --seed 7 "
+              f"--set train.checkpoint_every=10; echo rc=$?")
+    env = dict(os.environ, PYTHONPATH=str(e.code), OMP_NUM_THREADS="1")
+    p = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True,
+                       text=True, env=env, timeout=600)
+    r = Run(0 if "rc=0" in p.stdout else 1, p.stdout, p.stderr, 0)
+    if "Traceback" in p.stderr:
+        return "traceback", r.last()
+    if (d / "b.npz").exists() and "not written" in p.stdout + p.stderr:
+        return "ok", "fit finished, tracks written; " + next(
+            ln for ln in (p.stdout + p.stderr).splitlines() if "not written" in ln)[:110]
+    return "data lost", r.last()
+
+
+@case("disk full while preparing (real tmpfs)", "data lost")
+def _(e: Env, d: Path):
+    if not _unshare_ok():
+        return "skipped", "no user namespaces here"
+    v = video_file(d / "in.avi")
+    q = queries(d / "q.txt")
+    mnt = d / "small"
+    mnt.mkdir()
+    script = (f"mount -t tmpfs -o size=256k tmpfs {mnt} && "
+              f"{SHELL_OMPP} "
+              f"track {v} --queries {q} --out {d}/a.npz --work {mnt}/w {' '.join(TINY)}; "
+              f"echo rc=$?; ls -a {mnt}/w/scene 2>/dev/null | grep -c tmp")
+    env = dict(os.environ, PYTHONPATH=str(e.code), OMP_NUM_THREADS="1")
+    p = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True,
+                       text=True, env=env, timeout=600)
+    r = Run(1, p.stdout, p.stderr, 0)
+    if "Traceback" in p.stderr:
+        return "traceback", r.last()
+    tmp_left = p.stdout.strip().splitlines()[-1] not in ("0", "") if p.stdout.strip() else False
+    if r.one_line_error and "No space left" in p.stderr and "free the space" in p.stderr:
+        return ("refused" if not tmp_left else "misleading"), r.last() + (
+            " (temporary files left)" if tmp_left else "")
+    return "misleading", r.last()
+
+
+# ---- silently wrong ----------------------------------------------------------------------
+
+def _set_case(name: str, setting: str):
+    @case(f"--set {setting}", "silently wrong")
+    def _(e: Env, d: Path):
+        v = video_file(d / "in.avi")
+        r = e.ompp("track", v, "--queries", queries(d / "q.txt"), "--out", d / "t.npz",
+                   "--preset", "tiny", "--set", "train.iterations=30", "--set", setting)
+        return refused(r, setting.split("=")[0])
+
+
+for s in ("train.iterations=0", "train.lr_deform=-0.01", "train.lr_deform=1000",
+          "train.pairs_per_batch=0", "prep.video.max_side=0", "inference.cycle_median_frames=2",
+          "loss.w_depth=-1", "train.seed=-5", "prep.flow.cycle_threshold_px=nan"):
+    _set_case(s, s)
+
+
+@case("Python API: TrainConfig(iterations=0)", "silently wrong")
+def _(e: Env, d: Path):
+    r = e.python("from ompp.config import TrainConfig\n"
+                 "try:\n    TrainConfig(iterations=0)\nexcept ValueError as x:\n"
+                 "    print('refused:', x)\nelse:\n    print('accepted')")
+    return ("refused", r.out.strip()[:150]) if r.out.startswith("refused") else (
+        "silently wrong", "accepted")
+
+
+@case("CSV header x,y,t read by name", "silently wrong")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.avi")
+    q = queries(d / "q.csv", "x,y,t\n10,20,1\n30,12,3\n")
+    r = e.ompp("track", v, "--queries", q, "--out", d / "t.npz", *TINY)
+    if r.rc != 0:
+        return ("traceback" if r.traceback else "misleading"), "columns misread: " + r.last()
+    got = np.load(d / "t.npz")["queries"]
+    if np.allclose(got, [[1, 10, 20], [3, 30, 12]]):
+        return "ok", "queries read as (t, x, y) = (1, 10, 20), (3, 30, 12)"
+    return "silently wrong", f"queries taken as {got.tolist()}"
+
+
+@case("CSV header with an unknown column", "silently wrong")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.avi")
+    q = queries(d / "q.csv", "frame,u,v\n1,10,20\n")
+    return refused(e.ompp("track", v, "--queries", q, "--out", d / "t.npz", *TINY), "header")
+
+
+@case("video file cut short (AVI, 20 of 40 frames' bytes)", "silently wrong")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.avi", n=40)
+    data = v.read_bytes()
+    v.write_bytes(data[: len(data) // 2])
+    return refused(e.ompp("track", v, "--queries", queries(d / "q.txt"), "--out",
+                          d / "t.npz", *TINY), "decode")
+
+
+@case("eval: annotations say 854x480, frames are 64x48", "silently wrong")
+def _(e: Env, d: Path):
+    ds = annotated_dataset(d, 854, 480)
+    return refused(e.ompp("eval", ds, "--work", d / "w", "--no-baseline", *TINY), "854x480")
+
+
+@case("eval --videos with a misspelled name", "silently wrong")
+def _(e: Env, d: Path):
+    ds = annotated_dataset(d)
+    annotated_dataset(d, name="other")
+    return refused(e.ompp("eval", ds, "--work", d / "w", "--videos", "clip,otehr",
+                          "--no-baseline", *TINY), "otehr")
+
+
+# ---- tracebacks and late errors ----------------------------------------------------------
+
+@case("frames of 10x10 pixels (under DIS's 12)", "traceback")
+def _(e: Env, d: Path):
+    v = frames_folder(d / "f", w=10, h=10)
+    return refused(e.ompp("track", v, "--queries", queries(d / "q.txt", "0 5 5\n"), "--out",
+                          d / "t.npz", *TINY), "12")
+
+
+@case("damaged stages.json in the work folder", "traceback")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.avi")
+    args = ["track", v, "--queries", queries(d / "q.txt"), "--out", d / "t.npz", "--work",
+            d / "w", *TINY]
+    e.ompp(*args)
+    (d / "w" / "scene" / "stages.json").write_text('{"frames": "ab')
+    r = e.ompp(*args)
+    if r.rc == 0 and "damaged" in r.out + r.err:
+        return "ok", "remade with a warning"
+    return ("traceback" if r.traceback else "misleading"), r.last()
+
+
+@case("damaged meta.json in the work folder", "traceback")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.avi")
+    args = ["track", v, "--queries", queries(d / "q.txt"), "--out", d / "t.npz", "--work",
+            d / "w", *TINY]
+    e.ompp(*args)
+    (d / "w" / "scene" / "meta.json").write_text("")
+    r = e.ompp(*args)
+    if r.rc == 0 and ("making it again" in r.out + r.err):
+        return "ok", "remade with a warning"
+    return ("traceback" if r.traceback else "misleading"), r.last()
+
+
+@case("a pool .npy cut short in the work folder", "traceback")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.avi")
+    args = ["track", v, "--queries", queries(d / "q.txt"), "--out", d / "t.npz", "--work",
+            d / "w", *TINY, "--seed", "3"]
+    e.ompp(*args)
+    pool = sorted((d / "w" / "scene" / "pools").glob("*.npy"))[0]
+    pool.write_bytes(pool.read_bytes()[:100])
+    r = e.ompp(*args, "--set", "train.iterations=31")
+    if r.rc == 0 and "making it again" in r.out + r.err:
+        return "ok", "remade with a warning"
+    return ("traceback" if r.traceback else "misleading"), r.last()
+
+
+@case("queries .npy cut short", "traceback")
+def _(e: Env, d: Path):
+    np.save(d / "q.npy", np.zeros((50, 3)))
+    (d / "q.npy").write_bytes((d / "q.npy").read_bytes()[:200])
+    return refused(e.ompp("track", video_file(d / "in.avi"), "--queries", d / "q.npy",
+                          "--out", d / "t.npz", *TINY), "q.npy")
+
+
+@case("--supervise tracks .npz cut short", "traceback")
+def _(e: Env, d: Path):
+    np.savez(d / "s.npz", tracks=np.zeros((5, 8, 2), np.float32),
+             occluded=np.zeros((5, 8), bool), queries=np.zeros((5, 3)))
+    (d / "s.npz").write_bytes((d / "s.npz").read_bytes()[:300])
+    return refused(e.ompp("track", video_file(d / "in.avi"), "--queries", queries(d / "q.txt"),
+                          "--out", d / "t.npz", "--supervise", d / "s.npz", *TINY), "s.npz")
+
+
+@case("eval: annotations.npz cut short", "traceback")
+def _(e: Env, d: Path):
+    ds = annotated_dataset(d)
+    a = ds / "clip" / "annotations.npz"
+    a.write_bytes(a.read_bytes()[:200])
+    return refused(e.ompp("eval", ds, "--work", d / "w", "--no-baseline", *TINY),
+                   "annotations")
+
+
+@case("Tracks.load of an empty file", "traceback")
+def _(e: Env, d: Path):
+    (d / "t.npz").write_bytes(b"")
+    r = e.python(f"from ompp import Tracks\ntry:\n    Tracks.load({str(d / 't.npz')!r})\n"
+                 "except ValueError as x:\n    print('refused:', x)")
+    if r.out.startswith("refused"):
+        return "refused", r.out.strip()[:150]
+    return ("traceback" if r.traceback else "misleading"), r.last()
+
+
+@case("a legal 250-character --out", "late error")
+def _(e: Env, d: Path):
+    out = d / ("t" * 246 + ".npz")
+    r = e.ompp("track", video_file(d / "in.avi"), "--queries", queries(d / "q.txt"),
+               "--out", out, "--work", d / "w", *TINY)
+    if r.rc == 0 and out.exists():
+        return "ok", "written"
+    return ("traceback" if r.traceback else "late"), r.last()
+
+
+@case("a 300-character --out (too long)", "late error")
+def _(e: Env, d: Path):
+    out = d / ("t" * 296 + ".npz")
+    r = e.ompp("track", video_file(d / "in.avi"), "--queries", queries(d / "q.txt"),
+               "--out", out, "--work", d / "w", *TINY)
+    verdict, detail = refused(r, "long")
+    if verdict == "refused" and (d / "w").exists():
+        return "late", detail
+    return verdict, detail
+
+
+@case("--work names a file", "misleading")
+def _(e: Env, d: Path):
+    (d / "w").write_text("x")
+    return refused(e.ompp("track", video_file(d / "in.avi"), "--queries", queries(d / "q.txt"),
+                          "--out", d / "t.npz", "--work", d / "w", *TINY), "file")
+
+
+@case("a folder of the work folder replaced by a file", "misleading")
+def _(e: Env, d: Path):
+    v = video_file(d / "in.avi")
+    args = ["track", v, "--queries", queries(d / "q.txt"), "--out", d / "t.npz", "--work",
+            d / "w", *TINY]
+    e.ompp(*args)
+    shutil.rmtree(d / "w" / "fit")
+    (d / "w" / "fit").write_text("in the way")
+    r = e.ompp(*args, "--seed", "9")
+    if r.traceback:
+        return "traceback", r.last()
+    if r.rc != 0 and "free the space" in r.err:
+        return "misleading", r.last()
+    return ("refused" if r.one_line_error else "misleading"), r.last()
+
+
+@case("work folder held by another live run", "misleading")
+def _(e: Env, d: Path):
+    (d / "w").mkdir()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time; from ompp.workdir import work_folder\n"
+         f"with work_folder({str(d / 'w')!r}, log=lambda m: None):\n"
+         "    print('held', flush=True); time.sleep(60)"],
+        env=dict(os.environ, PYTHONPATH=str(e.code)), stdout=subprocess.PIPE, text=True)
+    try:
+        holder.stdout.readline()
+        r = e.ompp("track", video_file(d / "in.avi"), "--queries", queries(d / "q.txt"),
+                   "--out", d / "t.npz", "--work", d / "w", *TINY)
+    finally:
+        holder.kill()
+        holder.wait()
+    return refused(r, ".ompp.lock")
+
+
+@case("lock file naming an unrelated live process (pid 1)", "misleading")
+def _(e: Env, d: Path):
+    (d / "w").mkdir()
+    (d / "w" / ".ompp.lock").write_text("1")
+    r = e.ompp("track", video_file(d / "in.avi"), "--queries", queries(d / "q.txt"),
+               "--out", d / "t.npz", "--work", d / "w", *TINY)
+    if r.rc == 0:
+        return "ok", "taken over: " + next((ln for ln in r.out.splitlines() if "lock" in ln),
+                                           "")[:100]
+    return refused(r, ".ompp.lock")
+
+
+@case("track-many: two inputs with one name", "data lost")
+def _(e: Env, d: Path):
+    a = video_file((d / "x").mkdir() or d / "x" / "clip.avi")
+    b = video_file((d / "y").mkdir() or d / "y" / "clip.avi", n=10)
+    r = e.ompp("track-many", a, b, "--queries", queries(d / "q.txt"), "--out", d / "o", *TINY)
+    return refused(r, "clip")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--code", type=Path, default=REPO)
+    ap.add_argument("--only", default=None, help="comma-separated words: cases whose name "
+                    "holds one")
+    ap.add_argument("--out", type=Path, default=None, help="also write the table here")
+    args = ap.parse_args(argv)
+    env_root = Path(tempfile.mkdtemp(prefix="ompp-cases-"))
+    rows = []
+    try:
+        for c in CASES:
+            if args.only and not any(w in c.name for w in args.only.split(",")):
+                continue
+            d = env_root / f"case{len(rows):02d}"
+            d.mkdir()
+            t0 = time.perf_counter()
+            try:
+                verdict, detail = c.run(Env(args.code.resolve(), d), d)
+            except Exception as ex:   # the case's own set-up failed: say so, go on
+                verdict, detail = "case failed", f"{type(ex).__name__}: {str(ex)[:120]}"
+            rows.append((c.issue_class, c.name, verdict, detail.replace("|", "/")))
+            print(f"{c.name}: {verdict} ({time.perf_counter() - t0:.0f} s) {detail}",
+                  flush=True)
+    finally:
+        shutil.rmtree(env_root, ignore_errors=True)
+    table = ["| class | case | verdict | what the user sees |", "|---|---|---|---|"]
+    table += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    print("\n".join(table))
+    if args.out:
+        args.out.write_text("\n".join(table) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
