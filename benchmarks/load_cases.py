@@ -37,15 +37,17 @@ def make_videos(root: Path, n: int, code: Path) -> list[Path]:
               f"for k in range({n}):\n"
               "    make_video(SyntheticSpec(width=64, height=48, n_frames=5, n_tracks=10, "
               f"seed=20 + k)).save(Path({str(root)!r}) / f'v{{k:02d}}')\n")
-    subprocess.run([sys.executable, "-c", script], check=True,
+    subprocess.run([sys.executable, "-P", "-c", script], check=True,
                    env=dict(os.environ, PYTHONPATH=str(code)))
     return [root / f"v{k:02d}" for k in range(n)]
 
 
 def popen(args, code: Path, **kw):
     env = dict(os.environ, PYTHONPATH=str(code), OMP_NUM_THREADS="1")
-    return subprocess.Popen([sys.executable, "-c", MAIN, *map(str, args)], env=env, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, **kw)
+    # -P: "python -c" would otherwise put the current folder (a checkout, perhaps another
+    # one) ahead of PYTHONPATH
+    return subprocess.Popen([sys.executable, "-P", "-c", MAIN, *map(str, args)], env=env,
+                            text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, **kw)
 
 
 def kill_when_fitting(work: Path, timeout: float = 600) -> str:

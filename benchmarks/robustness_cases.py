@@ -31,7 +31,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["--preset", "tiny", "--set", "train.iterations=30"]
 MAIN = "import sys; from ompp.cli import main; sys.exit(main(sys.argv[1:]))"
-SHELL_OMPP = f"{sys.executable} -c '{MAIN}'"
+SHELL_OMPP = f"{sys.executable} -P -c '{MAIN}'"
 
 
 @dataclass
@@ -62,7 +62,8 @@ class Env:
     def ompp(self, *args, timeout=600, prefix=()) -> Run:
         env = dict(os.environ, PYTHONPATH=str(self.code), OMP_NUM_THREADS="1",
                    PYTHONWARNINGS="ignore")
-        cmd = [*prefix, sys.executable, "-c", MAIN, *map(str, args)]
+        # -P: "python -c" would put the current folder ahead of PYTHONPATH
+        cmd = [*prefix, sys.executable, "-P", "-c", MAIN, *map(str, args)]
         t0 = time.perf_counter()
         p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout,
                            cwd=self.root)
@@ -70,7 +71,7 @@ class Env:
 
     def python(self, code: str) -> Run:
         env = dict(os.environ, PYTHONPATH=str(self.code), OMP_NUM_THREADS="1")
-        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+        p = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True,
                            env=env, cwd=self.root, timeout=300)
         return Run(p.returncode, p.stdout, p.stderr, 0.0)
 
@@ -297,7 +298,7 @@ def _(e: Env, d: Path):
     return refused(e.ompp("track", v, "--queries", q, "--out", d / "t.npz", *TINY), "header")
 
 
-@case("video file cut short (AVI, 20 of 40 frames' bytes)", "silently wrong")
+@case("video file cut short (AVI, half its bytes)", "silently wrong")
 def _(e: Env, d: Path):
     v = video_file(d / "in.avi", n=40)
     data = v.read_bytes()
@@ -453,7 +454,7 @@ def _(e: Env, d: Path):
 def _(e: Env, d: Path):
     (d / "w").mkdir()
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from ompp.workdir import work_folder\n"
+        [sys.executable, "-P", "-c", "import sys, time; from ompp.workdir import work_folder\n"
          f"with work_folder({str(d / 'w')!r}, log=lambda m: None):\n"
          "    print('held', flush=True); time.sleep(60)"],
         env=dict(os.environ, PYTHONPATH=str(e.code)), stdout=subprocess.PIPE, text=True)

@@ -322,6 +322,10 @@ def report_recording(path) -> None:
             f"open it with: ompp view {path}")
 
 
+RRD_MAGIC = b"RRF"
+"""How every .rrd file starts (then the format's version digit)."""
+
+
 def cmd_view(args) -> int:
     """Open recordings in the Rerun viewer (native, or the web viewer with --web); several
     open side by side in its recording list, to compare runs."""
@@ -329,6 +333,14 @@ def cmd_view(args) -> int:
     for p in paths:
         if p.suffix != ".rrd" or not p.is_file():
             raise OmppInputError(f"{str(p)!r}: expected an existing .rrd recording")
+        with open(p, "rb") as f:
+            head = f.read(len(RRD_MAGIC))
+        if not head:
+            raise OmppInputError(f"recording {str(p)!r} is empty: its run was stopped before "
+                                 "it wrote anything")
+        if head != RRD_MAGIC:
+            raise OmppInputError(f"recording {str(p)!r} is not a Rerun recording: expected a "
+                                 f"file starting with {RRD_MAGIC!r}, found {head!r}")
     if not args.web and sys.platform.startswith("linux") and not (
             os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise OmppInputError("no display here (DISPLAY and WAYLAND_DISPLAY are unset): use "

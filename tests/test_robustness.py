@@ -438,7 +438,7 @@ def test_view_finds_its_own_rerun_and_binds_locally(tmp_path, monkeypatch):
     monkeypatch.setenv("PATH", "/nonexistent")   # as with the venv not activated
     monkeypatch.setenv("DISPLAY", ":0")
     rrd = tmp_path / "r.rrd"
-    rrd.write_bytes(b"x")
+    rrd.write_bytes(b"RRF2 a recording")
     assert main(["view", str(rrd)]) == 0
     exe = calls[0][0]
     assert os.path.dirname(exe) == os.path.dirname(sys.executable), exe
@@ -446,7 +446,7 @@ def test_view_finds_its_own_rerun_and_binds_locally(tmp_path, monkeypatch):
     assert cli.rerun_executable() == exe
     # several recordings open together, to compare them in the viewer's recording list
     other = tmp_path / "s.rrd"
-    other.write_bytes(b"x")
+    other.write_bytes(b"RRF2 a recording")
     assert main(["view", str(rrd), str(other)]) == 0
     assert calls[1][1:3] == [str(rrd), str(other)]
     assert main(["view", str(rrd), str(tmp_path / "gone.rrd")]) == 2 and len(calls) == 2

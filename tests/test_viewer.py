@@ -56,6 +56,16 @@ def test_without_a_display_view_says_to_use_web(tmp_path, monkeypatch, capsys):
     assert len(err) == 1 and f"ompp view --web {rrd}" in err[0], err
 
 
+@pytest.mark.parametrize("content, expected", [(b"", "is empty"),
+                                               (b"PK\x03\x04 a zip", "not a Rerun recording")])
+def test_view_names_a_file_that_is_no_recording(tmp_path, capsys, content, expected):
+    rrd = tmp_path / "r.rrd"
+    rrd.write_bytes(content)
+    assert main(["view", "--web", str(rrd)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and expected in err[0] and str(rrd) in err[0], err
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_stopping_view_web_stops_the_server_it_started_and_shows_no_banner(tmp_path):
     if listening(WEB_PORT):
