@@ -143,9 +143,19 @@ def _queries(queries, grid_size, grid_frame, dense_frame, dense_stride, size_of)
     if grid_size is not None:
         _, w, h = size_of()
         return square_grid(grid_size, w, h, grid_frame)
+    if isinstance(queries, (str, Path)):
+        from ompp.queries import load_queries
+        if not Path(queries).exists():
+            raise OmppInputError(f"queries {str(queries)[:60]!r}: expected rows (t, x, y) or "
+                                 "the path of a .npy, .txt or .csv file of them; no such file")
+        queries = load_queries(queries)   # the file a command line would take
     if type(queries).__module__.startswith("torch"):
         queries = queries.detach().cpu().numpy()
-    q = np.asarray(queries, np.float64)
+    try:
+        q = np.asarray(queries, np.float64)
+    except (TypeError, ValueError) as e:
+        raise OmppInputError(f"queries: expected rows (t, x, y) of numbers, found "
+                             f"{type(queries).__name__} ({e})") from None
     if q.ndim == 1 and q.size == 3:
         q = q[None]
     if q.ndim == 3 and q.shape[0] == 1:   # CoTracker's batch of one, (1, Q, 3)
@@ -166,7 +176,8 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
 
     video: a (T, H, W, 3) uint8 array, a torch tensor (see ``as_video``), a video file or a
         folder of frames.
-    queries: (Q, 3) rows (t, x, y), t the zero-based frame, x, y input pixels; or instead
+    queries: (Q, 3) rows (t, x, y), t the zero-based frame, x, y input pixels (or the path
+        of a .npy, .txt or .csv file of them, as ``ompp track --queries``); or instead
         ``grid_size=N`` (N x N points on frame ``grid_frame``, CoTracker's layout) or
         ``dense_frame=F`` (every ``dense_stride``-th pixel of frame F).
     preset / config: a named preset ("cpu", "paper", "tiny") or a ``TrackerConfig``.

@@ -77,6 +77,13 @@ def test_python_api_tracks_a_grid_and_given_queries(clip, tmp_path):
         ompp.track(clip.frames, [[0, 1, 1]], grid_size=3, preset="tiny")
     with pytest.raises(OmppInputError, match=r"rows \(t, x, y\)"):
         ompp.track(clip.frames, [[0, 1]], preset="tiny")
+    with pytest.raises(OmppInputError, match="no such file"):
+        ompp.track(clip.frames, "0 10 10", preset="tiny")
+    # a queries file, as ompp track --queries takes it
+    (tmp_path / "q.csv").write_text("x,y,t\n30,20,2\n")
+    again = ompp.track(clip.frames, tmp_path / "q.csv", preset="tiny", progress=False,
+                       work=tmp_path / "w")
+    assert np.allclose(again.tracks[0, 2], [30, 20])
     # the saved file is ompp track's format, and loads back
     path = out.save(tmp_path / "t.npz")
     back = Tracks.load(path)
