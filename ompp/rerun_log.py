@@ -605,14 +605,20 @@ def recording_summary(path: str | Path) -> dict[str, dict]:
     import warnings
 
     import rerun.chunk as chunk
-    with warnings.catch_warnings():
-        # a stream still open (or a viewer's byte stream) has no footer: read it whole
-        warnings.simplefilter("ignore")
-        reader = chunk.RrdReader(str(path))
+    if not Path(path).is_file():
+        raise OmppInputError(f"recording {str(path)!r} does not exist")
     try:
-        store = reader.store()
-    except RuntimeError:
-        store = reader.stream().collect()
+        with warnings.catch_warnings():
+            # a stream still open (or a viewer's byte stream) has no footer: read it whole
+            warnings.simplefilter("ignore")
+            reader = chunk.RrdReader(str(path))
+        try:
+            store = reader.store()
+        except RuntimeError:
+            store = reader.stream().collect()
+    except (RuntimeError, OSError, ValueError) as e:   # rerun reports any damage so
+        raise OmppInputError(f"recording {str(path)!r} does not read as a Rerun recording "
+                             f"({str(e).split(': ', 1)[-1][:100]})") from None
     out: dict[str, dict] = {}
     for line in str(store.summary()).splitlines():
         parts = line.split(" rows=")

@@ -99,3 +99,18 @@ def test_stopping_view_web_stops_the_server_it_started_and_shows_no_banner(tmp_p
     text = (tmp_path / "view.log").read_text()
     assert "viewer stopped" in text
     assert "Welcome to Rerun" not in text and "anonymous usage data" not in text, text
+
+
+@pytest.mark.parametrize("content, expected", [(b"", "does not read as a Rerun recording"),
+                                               (b"RRF2" + b"garbage" * 20, "does not read"),
+                                               (None, "does not exist")])
+def test_reading_back_a_damaged_recording_is_one_error(tmp_path, content, expected):
+    from ompp.errors import OmppInputError
+    from ompp.rerun_log import recording_summary
+    rrd = tmp_path / "r.rrd"
+    if content is not None:
+        rrd.write_bytes(content)
+    with pytest.raises(OmppInputError, match=expected):
+        recording_summary(rrd)
+    good = recording(tmp_path / "good.rrd")   # a whole one still reads
+    assert recording_summary(good)
