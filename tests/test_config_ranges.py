@@ -85,3 +85,17 @@ def test_settings_lists_every_field_with_its_valid_values(capsys):
     assert "# a number in (0, 1]" in line
     assert "# one of dis, raft" in next(ln for ln in out.splitlines()
                                         if ln.startswith("prep.flow.method ="))
+
+
+def test_every_widget_control_stays_inside_its_fields_range():
+    """A slider that reaches outside a field's range would fail in the user's notebook."""
+    from ompp.widgets import CONTROLS
+    cfg = preset("cpu")
+    for name, kind, opts in CONTROLS:
+        if kind == "ints":
+            continue   # typed text, checked by parse_ints and the range on building
+        ends = (opts["min"], opts["max"])
+        if kind == "log":
+            ends = tuple(10.0 ** e for e in ends)
+        for v in ends:
+            with_fields(cfg, {name: v})   # raises OmppInputError outside the range
