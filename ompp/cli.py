@@ -117,8 +117,9 @@ def cmd_demo(args) -> int:
     from ompp.metrics import strided_queries
     from ompp.overlay import write_overlay
     from ompp.pipeline import run_tracker
+    from ompp.outputs import check_work_folder
     cfg = build_config(args)
-    out = Path(args.out)
+    out = check_work_folder(args.out, "--out")
     t0 = time.perf_counter()
     video = make_video(SyntheticSpec(n_frames=DEMO_FRAMES, seed=args.seed or 0))
     folder = video.save(out / "video")
@@ -267,9 +268,8 @@ def refuse(message: str):
 def cmd_track_many(args) -> int:
     from ompp.jobs import PrefixLog, Task, run_tasks
     cfg = build_config(args)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise OmppInputError(f"--out {str(out)!r}: expected a folder, found a file")
+    from ompp.outputs import check_work_folder
+    out = check_work_folder(args.out, "--out")
     device = resolve_device(args.device)
     tasks = []
     for inp in args.inputs:
@@ -431,7 +431,8 @@ def cmd_settings(args) -> int:
 
 def cmd_data(args) -> int:
     from ompp.downloads import download, download_root, from_file
-    root = Path(args.to) if args.to else download_root()
+    from ompp.outputs import check_work_folder
+    root = check_work_folder(args.to, "--to") if args.to else download_root()
     if args.from_file:
         from_file(args.name, args.from_file, root, log=log)
     else:

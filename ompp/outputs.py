@@ -81,14 +81,15 @@ def refuse_overwriting(outputs: dict[str, Path | None], inputs: dict[str, Path |
                                      "one path per output")
 
 
-def check_work_folder(path: str | Path) -> Path:
-    """A work folder must be (or become) a folder: OmppInputError when it is a file or
-    lies under one, or cannot be written."""
+def check_work_folder(path: str | Path, what: str = "work folder") -> Path:
+    """A folder ompp writes into (a work folder; ``what`` names it otherwise, as
+    ``"--out"``) must be (or become) a folder: OmppInputError when it is a file or lies
+    under one, or cannot be written."""
     p = Path(path)
-    _check_name_lengths(p / "x", "work folder")
+    _check_name_lengths(p / "x", what)
     if p.exists() and not p.is_dir():
-        raise OmppInputError(f"work folder {str(p)!r} is a file: expected a folder")
-    _check_writable_above(p, p, "work folder")
+        raise OmppInputError(f"{what} {str(p)!r} is a file: expected a folder")
+    _check_writable_above(p, p, what)
     return p
 
 

@@ -708,3 +708,17 @@ def test_os_errors_get_the_advice_of_their_cause(tmp_path):
     with pytest.raises(OSError) as e:
         open("/dev/full", "w").write("x" * 100_000)
     assert "free the space" in os_error_advice(e.value)
+
+
+@pytest.mark.parametrize("command", [["demo", "--out", "{f}"], ["demo", "--out", "{f}/sub"],
+                                     ["data", "tapvid-davis", "--to", "{f}", "--from", "{f}"],
+                                     ["track-many", "{v}", "--queries", "{q}", "--out", "{f}"]])
+def test_output_folders_that_are_files_fail_first(tiny_video, tmp_path, capsys, command):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    q = tmp_path / "q.txt"
+    q.write_text("0 10 10\n")
+    args = [a.format(f=f, v=tiny_video, q=q) for a in command] + (
+        ["--preset", "tiny"] if command[0] != "data" else [])
+    one_line_error(args, capsys, "file")
+    assert f.read_text() == "x"
