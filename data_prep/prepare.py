@@ -199,8 +199,8 @@ def _swap_scene(root: Path, frames_fp: str, log: Log) -> None:
         kept.mkdir(exist_ok=True)
         shutil.rmtree(kept / theirs, ignore_errors=True)
         os.replace(root, kept / theirs)
-        log(f"[prep] {root} holds the scene of other frames ({source}): kept in "
-            f"{KEPT_SCENES}/{theirs}; this video gets its own")
+        log(f"[prep] {root} holds the scene of other frames ({source}; another video, or "
+            f"other prep.video settings): kept in {KEPT_SCENES}/{theirs}, and made anew")
         old = sorted((d for d in kept.iterdir() if d.is_dir() and d.name != frames_fp),
                      key=lambda d: d.stat().st_mtime)
         for d in old[:-KEEP_SCENES]:
