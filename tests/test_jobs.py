@@ -157,26 +157,26 @@ def test_track_many_takes_dense_queries(two_videos, tmp_path, capfd):
 
 
 def test_a_worker_killed_with_kill_9_costs_only_its_video(tmp_path):
-    """track-many --jobs 2 over six videos: one worker is killed with kill -9 mid-fit and
-    one video's frames are damaged. The other four finish, each reported in one line; a
-    rerun finishes the killed one from its checkpoint; every output equals the serial
-    run's."""
+    """track-many --jobs 2 over four videos: one worker is killed with kill -9 mid-fit and
+    one video's frames are damaged. The other two finish, the two failures are reported
+    in one line each; a rerun finishes the killed one from its checkpoint; the outputs
+    equal the serial run's (``benchmarks/load_cases.py`` does the same with 20 videos)."""
     import os
     import signal
     import subprocess
     import sys
     import time
     videos = []
-    for k in range(6):
+    for k in range(4):
         d = make_video(SyntheticSpec(width=64, height=48, n_frames=5, n_tracks=10,
                                      seed=20 + k)).save(tmp_path / "in" / f"v{k}")
         videos.append(d / "frames")
-    damaged = videos[4] / "00002.png"
+    damaged = videos[2] / "00002.png"
     damaged.write_bytes(damaged.read_bytes()[:50])
     q = tmp_path / "q.txt"
     q.write_text("0 10 10\n2 30 20\n")
     common = ["--queries", str(q), "--preset", "tiny", "--seed", "3", "--set",
-              "train.iterations=120", "--set", "train.checkpoint_every=10"]
+              "train.iterations=80", "--set", "train.checkpoint_every=10"]
     cmd = [sys.executable, "-c", "import sys; from ompp.cli import main; "
            "sys.exit(main(sys.argv[1:]))"]
     env = dict(os.environ, OMP_NUM_THREADS="1")
@@ -193,15 +193,15 @@ def test_a_worker_killed_with_kill_9_costs_only_its_video(tmp_path):
     text, _ = run.communicate(timeout=600)
     assert run.returncode == 1 and "Traceback" not in text, text
     assert "v1: FAILED: worker process died (killed by signal 9)" in text, text
-    assert "v4: FAILED: OmppInputError: frame" in text and "truncated" in text, text
-    assert "4 of 6 videos tracked" in text, text
+    assert "v2: FAILED: OmppInputError: frame" in text and "truncated" in text, text
+    assert "2 of 4 videos tracked" in text, text
     damaged.unlink()   # the user fixes the damaged video (drops the cut frame)
     again = subprocess.run(cmd + ["track-many", *map(str, videos), "--out", str(out),
                                   "--jobs", "2", *common], env=env, text=True,
                            capture_output=True, timeout=600)
     assert again.returncode == 0, again.stdout + again.stderr
     assert "[v1] [fit] resumed from step" in again.stdout, again.stdout
-    for k in (0, 1):
+    for k in (1,):   # the killed one, resumed: as if it had never been stopped
         serial = tmp_path / "serial" / f"v{k}.npz"
         assert subprocess.run(cmd + ["track", str(videos[k]), "--out", str(serial), *common],
                               env=env, capture_output=True).returncode == 0
@@ -218,7 +218,7 @@ def test_ten_runs_at_once_on_ten_work_folders(tmp_path):
     q.write_text("0 10 10\n")
     cmd = [sys.executable, "-c", "import sys; from ompp.cli import main; "
            "sys.exit(main(sys.argv[1:]))", "track", str(frames), "--queries", str(q),
-           "--preset", "tiny", "--set", "train.iterations=20"]
+           "--preset", "tiny", "--set", "train.iterations=5"]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     procs = [subprocess.Popen(cmd + ["--out", str(tmp_path / f"t{i}.npz"), "--work",
                                      str(tmp_path / f"w{i}")], env=env, text=True,

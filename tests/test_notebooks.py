@@ -107,6 +107,8 @@ def test_notebook_runs_in_its_smoke_setting_and_shows_what_it_says(path, data, t
                                                                     monkeypatch):
     if data == "with-data" and not DAVIS.is_dir():
         pytest.skip(f"needs the TAP-Vid-DAVIS clips at {DAVIS} (set OMPP_DATA)")
+    if data == "data-hidden" and path.stem[:2] not in NEEDS_A_CLIP:
+        pytest.skip("this notebook reads no data set: hidden or not, it is the same run")
     if data == "data-hidden":
         # a fresh clone: no data folder anywhere, not even the user cache
         (tmp_path / "empty").mkdir()
