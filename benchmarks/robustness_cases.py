@@ -199,25 +199,30 @@ def _unshare_ok() -> bool:
         ["unshare", "-rm", "true"], capture_output=True).returncode == 0
 
 
-@case("disk full at a checkpoint (real tmpfs)", "data lost")
-def _(e: Env, d: Path):
-    if not _unshare_ok():
-        return "skipped", "no user namespaces here"
+def in_small_tmpfs(e: Env, d: Path, size: str, script) -> subprocess.CompletedProcess:
+    """Run ``script(video, queries, mount)`` (shell text) with a tmpfs of ``size`` mounted at
+    ``d/small``, in a mount namespace of its own."""
     v = video_file(d / "in.avi")
     q = queries(d / "q.txt")
     mnt = d / "small"
     mnt.mkdir()
-    # prepare and fit once with room, then fill the disk and fit with other settings
-    script = (f"mount -t tmpfs -o size=24m tmpfs {mnt} && "
-              f"{SHELL_OMPP} track {v} --queries {q} --out {d}/a.npz --work {mnt}/w "
-              f"{' '.join(TINY)} > {d}/1.log 2>&1; "
-              f"dd if=/dev/zero of={mnt}/filler bs=4k 2>/dev/null; "
-              f"{SHELL_OMPP} "
-              f"track {v} --queries {q} --out {d}/b.npz --work {mnt}/w {' '.join(TINY)} --seed 7 "
-              f"--set train.checkpoint_every=10; echo rc=$?")
     env = dict(os.environ, PYTHONPATH=str(e.code), OMP_NUM_THREADS="1")
-    p = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True,
-                       text=True, env=env, timeout=600)
+    return subprocess.run(["unshare", "-rm", "sh", "-c", f"mount -t tmpfs -o size={size} "
+                           f"tmpfs {mnt} && " + script(v, q, mnt)],
+                          capture_output=True, text=True, env=env, timeout=600)
+
+
+@case("disk full at a checkpoint (real tmpfs)", "data lost")
+def _(e: Env, d: Path):
+    if not _unshare_ok():
+        return "skipped", "no user namespaces here"
+    # prepare and fit once with room, then fill the disk and fit with other settings
+    p = in_small_tmpfs(e, d, "24m", lambda v, q, mnt: (
+        f"{SHELL_OMPP} track {v} --queries {q} --out {d}/a.npz --work {mnt}/w "
+        f"{' '.join(TINY)} > {d}/1.log 2>&1; "
+        f"dd if=/dev/zero of={mnt}/filler bs=4k 2>/dev/null; "
+        f"{SHELL_OMPP} track {v} --queries {q} --out {d}/b.npz --work {mnt}/w "
+        f"{' '.join(TINY)} --seed 7 --set train.checkpoint_every=10; echo rc=$?"))
     r = Run(0 if "rc=0" in p.stdout else 1, p.stdout, p.stderr, 0)
     if "Traceback" in p.stderr:
         return "traceback", r.last()
@@ -231,17 +236,9 @@ def _(e: Env, d: Path):
 def _(e: Env, d: Path):
     if not _unshare_ok():
         return "skipped", "no user namespaces here"
-    v = video_file(d / "in.avi")
-    q = queries(d / "q.txt")
-    mnt = d / "small"
-    mnt.mkdir()
-    script = (f"mount -t tmpfs -o size=256k tmpfs {mnt} && "
-              f"{SHELL_OMPP} "
-              f"track {v} --queries {q} --out {d}/a.npz --work {mnt}/w {' '.join(TINY)}; "
-              f"echo rc=$?; ls -a {mnt}/w/scene 2>/dev/null | grep -c tmp")
-    env = dict(os.environ, PYTHONPATH=str(e.code), OMP_NUM_THREADS="1")
-    p = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True,
-                       text=True, env=env, timeout=600)
+    p = in_small_tmpfs(e, d, "256k", lambda v, q, mnt: (
+        f"{SHELL_OMPP} track {v} --queries {q} --out {d}/a.npz --work {mnt}/w "
+        f"{' '.join(TINY)}; echo rc=$?; ls -a {mnt}/w/scene 2>/dev/null | grep -c tmp"))
     r = Run(1, p.stdout, p.stderr, 0)
     if "Traceback" in p.stderr:
         return "traceback", r.last()
