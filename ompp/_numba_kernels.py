@@ -246,3 +246,50 @@ def grid_backward(table, u, v, extra, sides, offsets, lin_u, lin_v, slope, out, 
                 gv += ((ONE - fu) * (d2 - d0) + fu * (d3 - d1)) * half
         grad_u[i] = gu
         grad_v[i] = gv
+
+
+@_inline
+def _map_cell(p, size):
+    """Lower node (clamped so that node + 1 exists where size >= 2) and fraction of a
+    map-pixel coordinate p already clamped to [0, size - 1]."""
+    lo = min(int(np.floor(p)), max(size - 2, 0))
+    return lo, min(lo + 1, size - 1), p - np.float32(lo)
+
+
+@_jit
+def map_forward(maps, t, px, py, out):
+    """out[i] = bilinear value of maps[t[i]] (T, h, w) at map pixel (px[i], py[i])."""
+    h, w = maps.shape[1], maps.shape[2]
+    # flat offsets: numba's multi-dimensional indexing costs several times as much here
+    flat = maps.reshape(-1)
+    for i in range(t.shape[0]):
+        x0, x1, fx = _map_cell(px[i], w)
+        y0, y1, fy = _map_cell(py[i], h)
+        r0 = (t[i] * h + y0) * w
+        r1 = (t[i] * h + y1) * w
+        out[i] = ((flat[r0 + x0] * (ONE - fx) + flat[r0 + x1] * fx) * (ONE - fy)
+                  + (flat[r1 + x0] * (ONE - fx) + flat[r1 + x1] * fx) * fy)
+
+
+@_jit
+def map_backward(maps, t, px, py, g, grad_maps, grad_px, grad_py):
+    """Gradients of map_forward: scattered into grad_maps (T, h, w, zero on entry), and
+    with respect to the coordinates (the fractions' derivatives; the lower node is
+    piecewise constant)."""
+    h, w = maps.shape[1], maps.shape[2]
+    # flat offsets: a three-index ``+=`` ran 7x slower than this (numba 0.68, 64k points)
+    flat = maps.reshape(-1)
+    grad = grad_maps.reshape(-1)
+    for i in range(t.shape[0]):
+        x0, x1, fx = _map_cell(px[i], w)
+        y0, y1, fy = _map_cell(py[i], h)
+        gi = g[i]
+        r0 = (t[i] * h + y0) * w
+        r1 = (t[i] * h + y1) * w
+        m00, m01, m10, m11 = flat[r0 + x0], flat[r0 + x1], flat[r1 + x0], flat[r1 + x1]
+        grad[r0 + x0] += gi * (ONE - fx) * (ONE - fy)
+        grad[r0 + x1] += gi * fx * (ONE - fy)
+        grad[r1 + x0] += gi * (ONE - fx) * fy
+        grad[r1 + x1] += gi * fx * fy
+        grad_px[i] = gi * ((ONE - fy) * (m01 - m00) + fy * (m11 - m10))
+        grad_py[i] = gi * ((ONE - fx) * (m10 - m00) + fx * (m11 - m01))

@@ -6,7 +6,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ompp.sampling_ops import sample_frames, sample_frames_nearest
+from ompp.sampling_ops import sample_frames, sample_frames_nearest, sample_maps
 
 MIN_LINEAR_DEPTH = 1e-4
 """Linear maps are read clamped at this depth: a step may push a value through zero."""
@@ -48,8 +48,11 @@ class DepthMaps(nn.Module):
         h, w = self.maps.shape[1:]
         return (self.width - 1) / max(w - 1, 1), (self.height - 1) / max(h - 1, 1)
 
-    def _read(self, maps: Tensor, t: Tensor, xy: Tensor) -> Tensor:
-        read = sample_frames if self.sampling == "bilinear" else sample_frames_nearest
+    def _read(self, maps: Tensor, t: Tensor, xy: Tensor, compiled: bool = False) -> Tensor:
+        if self.sampling == "nearest":
+            read = sample_frames_nearest
+        else:
+            read = sample_maps if compiled else sample_frames
         v = read(maps, t, xy, self.width, self.height)
         return v.exp() if self.values == "log" else v.clamp(min=MIN_LINEAR_DEPTH)
 
@@ -63,11 +66,12 @@ class DepthMaps(nn.Module):
     def sample_many(self, points: list[tuple[Tensor, Tensor]], prior: bool = False
                     ) -> list[Tensor]:
         """``sample`` (or ``sample_prior``) of several sets of (N_k,) frames and (N_k, 2)
-        pixels in one lookup: its backward fills and scatters into the maps once, not once
-        per set. Returns one (N_k,) tensor per set."""
+        pixels in one lookup (the fast path's: compiled where ``ompp.kernels`` serves the
+        maps, ``ompp.sampling_ops.sample_maps``): its backward fills and scatters into the
+        maps once, not once per set. Returns one (N_k,) tensor per set."""
         t = torch.cat([p[0] for p in points])
         xy = torch.cat([p[1] for p in points])
-        d = self._read(self.prior_maps if prior else self.maps, t, xy)
+        d = self._read(self.prior_maps if prior else self.maps, t, xy, compiled=True)
         return list(d.split([len(p[0]) for p in points]))
 
     def neighbour_offsets(self, xy: Tensor) -> tuple[Tensor, Tensor]:

@@ -137,3 +137,28 @@ def grid_backward(table: Tensor, u: Tensor, v: Tensor, extra: Tensor, levels,
                                gn[s], tables[index[s.start]], gu[s], gv[s]))
     grad = tables[0] if len(chunks) == 1 else tables.sum(0)
     return torch.from_numpy(grad), torch.from_numpy(gu), torch.from_numpy(gv)
+
+
+def map_forward(maps: Tensor, t: Tensor, px: Tensor, py: Tensor) -> Tensor:
+    """See ``ompp.sampling_ops.sample_maps``: maps (T, h, w), t (N,) long, px, py (N,) map
+    pixel coordinates clamped to the map -> (N,)."""
+    k = _compiled().map_forward
+    mn, tn, xn, yn = _np(maps), _np(t), _np(px), _np(py)
+    out = np.empty_like(xn)
+    _run(k, _chunks(len(tn)), lambda s: (mn, tn[s], xn[s], yn[s], out[s]))
+    return torch.from_numpy(out)
+
+
+def map_backward(maps: Tensor, t: Tensor, px: Tensor, py: Tensor, g: Tensor
+                 ) -> tuple[Tensor, Tensor, Tensor]:
+    """Gradients of ``map_forward`` with respect to maps (T, h, w), px and py (N,)."""
+    k = _compiled().map_backward
+    mn, tn, xn, yn, gn = _np(maps), _np(t), _np(px), _np(py), _np(g)
+    chunks = _chunks(len(tn))
+    grads = np.zeros((len(chunks),) + mn.shape, np.float32)
+    gx, gy = np.empty_like(xn), np.empty_like(yn)
+    index = {s.start: c for c, s in enumerate(chunks)}
+    _run(k, chunks, lambda s: (mn, tn[s], xn[s], yn[s], gn[s], grads[index[s.start]],
+                               gx[s], gy[s]))
+    grad = grads[0] if len(chunks) == 1 else grads.sum(0)
+    return torch.from_numpy(grad), torch.from_numpy(gx), torch.from_numpy(gy)

@@ -139,3 +139,62 @@ def test_fast_path_needs_integer_frames_and_cadex_blocks():
     assert not Deformation(5, grids, DeformConfig(block="affine")).fused
     with pytest.raises(ValueError, match="impl"):
         Deformation(5, grids, DeformConfig(impl="gpu"))
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_sample_maps_equals_sample_frames(backend, threads, monkeypatch):
+    from ompp.sampling_ops import sample_frames, sample_maps
+    torch.set_num_threads(threads)
+    monkeypatch.setattr(kernels, "MIN_CHUNK", 256)    # several chunks with two threads
+    try:
+        gen = torch.Generator().manual_seed(5)
+        maps = torch.randn(4, 7, 11, generator=gen)
+        t = torch.randint(0, 4, (3000,), generator=gen)
+        # pixels of a 40 x 25 frame, some beyond its border (clamped: no gradient there)
+        xy = torch.rand(3000, 2, generator=gen) * torch.tensor([46.0, 31.0]) - 3.0
+        xy[:4] = torch.tensor([[0.0, 0.0], [39.0, 24.0], [39.0, 0.0], [0.0, 24.0]])
+        ref, ref_g = grads(lambda m, p: sample_frames(m, t, p, 40, 25), maps, xy)
+        out, out_g = grads(lambda m, p: sample_maps(m, t, p, 40, 25), maps, xy)
+        assert torch.allclose(out, ref, atol=1e-5)
+        assert torch.allclose(out[:4], maps[t[:4], [0, 6, 0, 6], [0, 10, 10, 0]], atol=1e-5)
+        for a, b in zip(ref_g, out_g):
+            assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)
+        assert bool((out_g[1][(xy[:, 0] < 0) | (xy[:, 0] > 39), 0] == 0).all())
+        assert float(out_g[0].abs().sum()) > 0
+    finally:
+        torch.set_num_threads(1)
+
+
+def test_fast_loss_terms_equal_the_reference(backend):
+    # the whole loss, depth lookups included (the fast path samples the maps in one
+    # compiled pass, the reference in four gathers per lookup)
+    from ompp.config import preset, with_fields
+    from ompp.model import TrackerModel
+    from ompp.sampler import Batch
+    from ompp.training import loss_terms
+    gen = torch.Generator().manual_seed(11)
+    prior = 1.0 + 0.3 * torch.rand(6, 30, 40, generator=gen)
+    n = 1500
+    t_src, t_dst = (torch.randint(0, 6, (n,), generator=gen) for _ in range(2))
+    xy = torch.rand(n, 2, generator=gen) * torch.tensor([39.0, 29.0])
+    batch = Batch(t_src, xy, t_dst, xy + torch.randn(n, 2, generator=gen), torch.ones(n),
+                  torch.rand(n, generator=gen) < 0.3, torch.ones(n, dtype=torch.bool))
+    out = []
+    for impl in ("reference", "fast"):
+        cfg = with_fields(preset("tiny"), {"deform.impl": impl})
+        model = TrackerModel(prior, cfg, seed=3)
+        if out:
+            model.load_state_dict(out[0][2])
+        else:
+            with torch.no_grad():
+                model.depth.maps.add_(0.1 * torch.randn(model.depth.maps.shape, generator=gen))
+        terms = loss_terms(model, batch, cfg.loss, 10)
+        terms["total"].backward()
+        out.append(({k: float(v) for k, v in terms.items()}, model.depth.maps.grad.clone(),
+                    model.state_dict()))
+    (ref, ref_grad, _), (fast, fast_grad, _) = out
+    assert ref.keys() == fast.keys() and "depth_grad" in ref
+    for k in ref:
+        assert fast[k] == pytest.approx(ref[k], rel=1e-4, abs=1e-6), k
+    assert float(ref_grad.abs().sum()) > 0
+    assert (fast_grad - ref_grad).norm() <= 1e-4 * ref_grad.norm()
