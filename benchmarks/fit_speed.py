@@ -1,7 +1,7 @@
 """How fast ompp fits and tracks on this machine: prints the figures and writes them to JSON.
 
-    python benchmarks/fit_speed.py [--parts step,clip,curve,dense,scene] [--out FILE]
-        [--device cpu|cuda] [--data DIR]
+    python benchmarks/fit_speed.py [--parts step,fixed,clip,curve,dense,scene,length]
+        [--out FILE] [--device cpu|cuda] [--data DIR]
 
 Parts (each adds its entry to the JSON; run them together or one at a time):
 
@@ -11,6 +11,10 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   correspondences, with 1 and 2 threads, for the fast path and the reference path
   (``DeformConfig.impl``), measured alternately in this one process; the ratio is the
   target's figure. With ``--device cuda`` the same on the GPU.
+- ``fixed``: the cost per step that does not depend on the batch: the fast path's step at
+  batches of 256 to 16k on one thread, the intercept of a straight line through them, and
+  a profile of the 256-point step (its operations by self time), which shows what the
+  fixed cost is made of.
 - ``clip``: prepare, fit and track one 32-frame 480p TAP-Vid-DAVIS clip with the ``cpu``
   preset on one core (a fresh process, so its peak memory is its own): seconds per stage,
   AJ, peak resident memory and the scene folder's size.
@@ -22,6 +26,12 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   threads.
 - ``scene``: preparation time, peak memory and scene size of the 100-frame
   davis_full/parkour.
+- ``length``: cost per frame at the ``cpu`` preset's settings for a long video and its
+  first 32 frames (davis_full/parkour, 100 frames, and badja_dev/bear, 82), each in a
+  fresh one-thread process: preparation seconds, fit seconds (``FIT_PROBE_STEPS`` steps
+  per 32 frames are run and timed; the preset's fit is that time per step times its steps,
+  ``train.budget_frames`` scaling them with the length), tracking seconds of a fixed query
+  grid through every frame, peak memory and the scene folder's size, each per frame.
 - ``plot``: redraw the curve's plot from the JSON.
 
 Thread counts are set here, not inherited: speed on this shared 2-core machine is compared
@@ -52,6 +62,74 @@ from ompp.datasets import DATA_ENV, data_root  # noqa: E402
 
 CLIPS = ("blackswan", "soapbox")
 """The two clips of the curve (and blackswan the clip of ``clip`` and ``dense``)."""
+
+
+def _step_timer(cfg, device: str, n_frames: int = 32):
+    """A fresh model of ``cfg`` and a function that runs one full training step on a batch
+    of n random correspondences (two batches alternate) and returns its seconds."""
+    from ompp.model import TrackerModel
+    from ompp.sampler import Batch
+    from ompp.training import build_optimiser, loss_terms
+    gen = torch.Generator().manual_seed(0)
+    prior = 1.0 + 0.3 * torch.rand(n_frames, 480, 854, generator=gen)
+    model = TrackerModel(prior, cfg, seed=cfg.train.seed).to(device)
+    opt, _ = build_optimiser(model, cfg)
+    batches: dict[int, list] = {}
+
+    def batch(n):
+        t_src, t_dst = (torch.randint(0, n_frames, (n,), generator=gen) for _ in range(2))
+        xy = torch.rand(n, 2, generator=gen) * torch.tensor([853.0, 479.0])
+        return Batch(t_src, xy, t_dst, xy + 3 * torch.randn(n, 2, generator=gen),
+                     torch.ones(n), torch.rand(n, generator=gen) < 0.3,
+                     torch.ones(n, dtype=torch.bool)).to(device)
+
+    def step(n: int, k: int) -> float:
+        if n not in batches:
+            batches[n] = [batch(n) for _ in range(2)]
+        t0 = time.perf_counter()
+        terms = loss_terms(model, batches[n][k % 2], cfg.loss, 300)
+        opt.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        opt.step()
+        if device != "cpu":
+            torch.cuda.synchronize()
+        return time.perf_counter() - t0
+    return step
+
+
+def fixed_cost(device: str, sizes=(256, 1024, 4096, 16384), rounds: int = 8) -> dict:
+    """Fast-path step seconds at each batch size (median of ``rounds``, the sizes taken in
+    turn so that the machine's load falls on all alike), the line through them, and the
+    256-point step's profile."""
+    import numpy as np
+    torch.set_num_threads(1)
+    step = _step_timer(preset("cpu"), device)
+    times: dict[int, list[float]] = {n: [] for n in sizes}
+    for k in range(rounds + 2):
+        for n in sizes:
+            dt = step(n, k)
+            if k >= 2:   # two warm-up rounds
+                times[n].append(dt)
+    med = {n: float(np.median(v)) for n, v in times.items()}
+    slope, intercept = np.polyfit(list(med), list(med.values()), 1)
+    for n in sizes:
+        print(f"[fixed] batch {n:6d}: {1e3 * med[n]:7.1f} ms per step")
+    print(f"[fixed] line through them: {1e3 * intercept:.1f} ms + {1e6 * slope:.2f} us per "
+          "correspondence")
+    from torch.profiler import profile
+    with profile() as prof:
+        for k in range(5):
+            step(sizes[0], k)
+    rows = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
+    total = sum(e.self_cpu_time_total for e in rows)
+    top = [dict(op=e.key, ms_per_step=e.self_cpu_time_total / 5e3,
+                share=e.self_cpu_time_total / total) for e in rows[:12]]
+    print(f"[fixed] profile of the {sizes[0]}-point step, by self time:")
+    for r in top:
+        print(f"[fixed]   {r['op'][:40]:40s} {r['ms_per_step']:6.2f} ms  {100 * r['share']:4.1f}%")
+    return dict(device=device, ms_per_step={str(n): 1e3 * v for n, v in med.items()},
+                fixed_ms=1e3 * intercept, us_per_correspondence=1e6 * slope,
+                profile_256=top)
 
 
 def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[dict]:
@@ -260,6 +338,87 @@ def long_scene(data: Path, work: Path) -> dict:
     return r
 
 
+FIT_PROBE_STEPS = 120
+"""Steps per 32 frames that ``length`` runs and times (the preset runs 2,400)."""
+
+LENGTH_RUN = PEAK + r"""
+import json, sys, time
+import numpy as np
+import torch
+torch.set_num_threads(1)
+from data_prep.prepare import prepare_scene
+from ompp.config import for_frames, preset, with_iterations
+from ompp.inference import track
+from ompp.queries import grid_queries
+from ompp.training import fit
+frames, work, probe = sys.argv[1], sys.argv[2], int(sys.argv[3])
+cfg = preset("cpu")
+t = time.perf_counter()
+scene = prepare_scene(frames, work + "/scene", cfg.prep, log=lambda m: None)
+prep = time.perf_counter() - t
+n = scene.n_frames
+short = with_iterations(cfg, probe)
+steps = for_frames(short, n).train.iterations
+t = time.perf_counter()
+result = fit(scene, short, work + "/fit", log=lambda m: None)
+fit_s = time.perf_counter() - t
+q = grid_queries(0, scene.size, 1000)
+t = time.perf_counter()
+track(result.model, q, cfg.inference)
+track_s = time.perf_counter() - t
+print("RESULT", json.dumps(dict(frames=n, prep_seconds=prep, probe_steps=steps,
+      probe_fit_seconds=fit_s, preset_steps=for_frames(cfg, n).train.iterations,
+      track_seconds=track_s, queries=len(q), peak_rss_mb=peak_mb())))
+"""
+
+LONG_VIDEOS = (("davis_full", "parkour"), ("badja_dev", "bear"))
+
+
+def length_cost(data: Path, work: Path) -> list[dict]:
+    out = []
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    for dataset, name in LONG_VIDEOS:
+        frames = data / dataset / name / "frames"
+        if not frames.is_dir():
+            print(f"[length] skipping {dataset}/{name}: no {frames}")
+            continue
+        short = work / "length" / f"{name}-32-frames"
+        short.mkdir(parents=True, exist_ok=True)
+        for f in sorted(frames.iterdir())[:32]:   # the first 32 frames, as links
+            if not (short / f.name).exists():
+                (short / f.name).symlink_to(f.resolve())
+        rows = []
+        for src, tag in ((short, "32"), (frames, "all")):
+            run = work / "length" / f"{name}-{tag}"
+            res = subprocess.run([sys.executable, "-c", LENGTH_RUN, str(src), str(run),
+                                  str(FIT_PROBE_STEPS)], capture_output=True, text=True,
+                                 env=env, cwd=REPO)
+            if res.returncode:
+                raise RuntimeError(f"length run {name} {tag} failed:\n{res.stderr[-3000:]}")
+            r = json.loads(res.stdout.split("RESULT", 1)[1])
+            r["scene_mb"] = disk_mb(run / "scene")
+            n = r["frames"]
+            per_step = r["probe_fit_seconds"] / r["probe_steps"]
+            r.update(video=f"{dataset}/{name}", fit_seconds_per_step=per_step,
+                     preset_fit_seconds=per_step * r["preset_steps"])
+            r["per_frame"] = dict(prep_s=r["prep_seconds"] / n,
+                                  fit_s=r["preset_fit_seconds"] / n,
+                                  track_ms=1e3 * r["track_seconds"] / n,
+                                  peak_rss_mb=r["peak_rss_mb"] / n, scene_mb=r["scene_mb"] / n)
+            pf = r["per_frame"]
+            print(f"[length] {dataset}/{name}, {n} frames: per frame prep {pf['prep_s']:.2f} s, "
+                  f"fit {pf['fit_s']:.2f} s ({1e3 * per_step:.0f} ms x {r['preset_steps']} "
+                  f"steps), track {pf['track_ms']:.1f} ms ({r['queries']} queries), peak "
+                  f"memory {pf['peak_rss_mb']:.1f} MB, scene {pf['scene_mb']:.1f} MB",
+                  flush=True)
+            rows.append(r)
+        a, b = (x["per_frame"] for x in rows)
+        print(f"[length] {name}: per frame, {rows[1]['frames']} frames / 32 frames: " + ", ".join(
+            f"{k} x{b[k] / a[k]:.2f}" for k in a))
+        out += rows
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--parts", default="step,clip,curve,dense,scene")
@@ -277,12 +436,16 @@ def main() -> None:
     results = json.loads(out_path.read_text()) if out_path.exists() else {}
     results["machine"] = dict(cpu=os.cpu_count(), torch=torch.__version__,
                               date=time.strftime("%Y-%m-%d"))
-    needs_data = {"clip", "curve", "scene"} & set(parts)
+    needs_data = {"clip", "curve", "scene", "length"} & set(parts)
     if needs_data and not (data / "tapvid_davis_32f").is_dir():
         print(f"skipping {sorted(needs_data)}: no TAP-Vid-DAVIS clips under {data}")
         parts = [x for x in parts if x not in needs_data]
     if "step" in parts:
         results[f"step_{args.device}"] = step_speed(args.device)
+    if "fixed" in parts:
+        results[f"fixed_{args.device}"] = fixed_cost(args.device)
+    if "length" in parts:
+        results["length"] = length_cost(data, work)
     if "clip" in parts:
         results["clip"] = clip_time(data, work)
     if "curve" in parts:

@@ -16,8 +16,11 @@ the MLP, ``grid_sample`` the grids, autograd through every small operation), and
 - the first MLP layer is linear, so its product with the bilinearly interpolated grid
   features equals the bilinear interpolation of the grid nodes multiplied by it: each block
   projects its grid nodes and the temporal code of every frame through that layer once per
-  call (``CadexCoupling.fused_table``), and a point then costs one weighted gather of 9
-  rows (``ompp.fused_ops.grid_rows``) instead of a 114 x 56 product per point;
+  call (``CadexCoupling.fused_table``), and a point then costs one weighted gather of 11
+  rows (``ompp.fused_ops.grid_rows``) instead of a 114 x 56 product per point; a grid
+  level with more nodes than the call has points is read directly instead (its 4 corners'
+  raw features times the layer's columns), so that few points do not pay for projecting
+  every node;
 - the temporal code of every frame is computed once and shared by all blocks and by both
   halves ``T_i`` and ``T_j^-1``;
 - points travel as three (N,) columns, so a block replaces one column instead of stacking a
@@ -28,6 +31,8 @@ It needs integer frame indices (the temporal code is looked up per frame).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 from torch import Tensor, nn
 
@@ -35,6 +40,31 @@ from ompp.config import DeformConfig, GridConfig
 from ompp.fused_ops import grid_rows, piecewise_linear_fused
 from ompp.grids import SpatialGrids, TemporalGrids
 from ompp.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
+
+
+DIRECT_LOOKUPS_PER_NODE = 0.25
+"""A grid level is read directly (not projected into the table) while the lookups of a call
+number fewer than this many per node of the level. Projecting costs S^2 x C x H1
+multiply-adds forward and twice backward, a direct lookup C x H1 per point alike plus a
+gather, a zero-filled gradient and an addition of its own; side by side (one thread, 2-core
+machine, ``cpu`` preset) the direct read gained 29% at 1,024 points a step (2,048 lookups
+of a 96^2 level) and lost 14% at 4,096 (8,192 lookups)."""
+
+
+class FusedWeights(NamedTuple):
+    """What a block's fast path reads from its parameters, built once per call of the stack
+    (``CadexCoupling.fused_weights``).
+
+    table: (rows, H1) projected rows (``CadexCoupling.fused_table``) of the grid levels in
+    ``levels`` ((side, first row) each), then one row per frame from ``frame_offset``, then
+    the two conditioning coordinates' columns. direct: the levels left out of the table,
+    each (nodes (S^2 + 1, C) with a zero last row, side, the first layer's columns (H1, C)
+    for them): a point reads its 4 corners' raw features and multiplies them by the
+    columns, which for few points costs less than projecting every node."""
+    table: Tensor
+    levels: tuple[tuple[int, int], ...]
+    frame_offset: int
+    direct: tuple[tuple[Tensor, int, Tensor], ...]
 
 
 def mlp(sizes: list[int], leaky_slope: float, final_scale: float) -> nn.Sequential:
@@ -78,12 +108,6 @@ class CadexCoupling(nn.Module):
         n_in = 2 + temporal_dim + self.spatial.out_dim
         self.net = mlp([n_in, *cfg.hidden, 2 * cfg.n_control + 2], cfg.leaky_slope,
                        cfg.init_output_scale)
-        sides = [g.shape[-1] for g in self.spatial.grids]
-        offsets = [sum(s * s for s in sides[:k]) for k in range(len(sides))]
-        self.levels = tuple(zip(sides, offsets))
-        """(side, first row) of each spatial grid in ``fused_table``."""
-        self.frame_offset = sum(s * s for s in sides)
-        """Row of frame 0's temporal row in ``fused_table``."""
 
     def params(self, x: Tensor, t_feat: Tensor):
         """Knots of the 1-D map for each point; depend only on the unchanged coordinates."""
@@ -101,32 +125,65 @@ class CadexCoupling(nn.Module):
         z = piecewise_linear_inverse(y[:, self.dim], *self.params(y, t_feat))
         return replace_column(self.dim, y, z)
 
-    def fused_table(self, temporal_all: Tensor) -> Tensor:
+    def fused_table(self, temporal_all: Tensor, skip: frozenset[int] = frozenset()
+                    ) -> Tensor:
         """(sum S^2 + T + 2, H1) rows whose weighted sums give the first layer's
         pre-activation: every spatial grid node multiplied by the layer's columns for its
-        grid; for each frame its temporal code multiplied by the temporal columns, plus the
-        bias; then the columns of the two conditioning coordinates.
-        temporal_all: (T, F) temporal code of every frame."""
+        grid (grids whose index is in ``skip`` left out); for each frame its temporal code
+        multiplied by the temporal columns, plus the bias; then the columns of the two
+        conditioning coordinates. temporal_all: (T, F) temporal code of every frame."""
         lin = self.net[0]
         n_t = temporal_all.shape[1]
         rows, col = [], 2 + n_t
-        for g in self.spatial.grids:
+        for k, g in enumerate(self.spatial.grids):
             c = g.shape[0]
-            rows.append(g.reshape(c, -1).t() @ lin.weight[:, col:col + c].t())
+            if k not in skip:
+                rows.append(g.reshape(c, -1).t() @ lin.weight[:, col:col + c].t())
             col += c
         rows.append(torch.addmm(lin.bias, temporal_all, lin.weight[:, 2:2 + n_t].t()))
         rows.append(lin.weight[:, :2].t())
         return torch.cat(rows, 0)
 
-    def fused(self, cols: list[Tensor], t: Tensor, table: Tensor, inverse: bool = False
-              ) -> list[Tensor]:
+    def fused_weights(self, temporal_all: Tensor, n_points: int | None = None
+                      ) -> FusedWeights:
+        """The block's ``FusedWeights`` for ``n_points`` point lookups in all (None: many).
+        A grid level of S x S nodes is projected into the table unless the lookups number
+        fewer than ``DIRECT_LOOKUPS_PER_NODE`` x S^2; then it is read directly, which takes
+        the cost per step that does not depend on the batch down for small batches."""
+        lin = self.net[0]
+        n_t = temporal_all.shape[1]
+        skip, direct, levels, col, offset = set(), [], [], 2 + n_t, 0
+        for k, g in enumerate(self.spatial.grids):
+            c, side = g.shape[0], g.shape[-1]
+            if n_points is not None and n_points < DIRECT_LOOKUPS_PER_NODE * side * side:
+                skip.add(k)
+                nodes = torch.cat([g.reshape(c, -1).t(), g.new_zeros(1, c)], 0)
+                direct.append((nodes, side, lin.weight[:, col:col + c]))
+            else:
+                levels.append((side, offset))
+                offset += side * side
+            col += c
+        return FusedWeights(self.fused_table(temporal_all, frozenset(skip)), tuple(levels),
+                            offset, tuple(direct))
+
+    def fused(self, cols: list[Tensor], t: Tensor, weights: FusedWeights,
+              inverse: bool = False) -> list[Tensor]:
         """The block (or its inverse) on points as three (N,) columns, with the block's
-        ``fused_table``; t: (N,) long frame index. Returns the columns, one replaced."""
+        ``fused_weights``; t: (N,) long frame index. Returns the columns, one replaced."""
         u, v = torch.tanh(cols[self.cond[0]]), torch.tanh(cols[self.cond[1]])
+        table = weights.table
         n_rows = table.shape[0]
-        # the first layer and its activation in one operation
-        h = grid_rows(table, u, v, t + self.frame_offset, self.levels,
-                      linear=(n_rows - 2, n_rows - 1), slope=self.cfg.leaky_slope)
+        slope = self.cfg.leaky_slope
+        # the first layer and its activation in one operation (the activation after the
+        # direct levels' share where there are any)
+        h = grid_rows(table, u, v, t + weights.frame_offset, weights.levels,
+                      linear=(n_rows - 2, n_rows - 1),
+                      slope=None if weights.direct else slope)
+        if weights.direct:
+            for nodes, side, columns in weights.direct:
+                zero_row = torch.full_like(t, side * side)
+                h = h + grid_rows(nodes, u, v, zero_row, ((side, 0),)) @ columns.t()
+            h = torch.nn.functional.leaky_relu(h, slope)
         for layer in list(self.net)[2:]:
             h = layer(h)
         out = list(cols)
@@ -189,11 +246,12 @@ class Deformation(nn.Module):
     def _use_fused(self, *ts: Tensor) -> bool:
         return self.fused and not any(t.is_floating_point() for t in ts)
 
-    def _tables(self, device) -> list[Tensor]:
+    def _tables(self, device, n_points: int) -> list[FusedWeights]:
+        """Each block's ``FusedWeights`` for ``n_points`` lookups (points times passes)."""
         f = self.temporal(torch.arange(self.temporal.n_frames, device=device))
-        return [blk.fused_table(f) for blk in self.blocks]
+        return [blk.fused_weights(f, n_points) for blk in self.blocks]
 
-    def _fused_pass(self, cols: list[Tensor], t: Tensor, tables: list[Tensor],
+    def _fused_pass(self, cols: list[Tensor], t: Tensor, tables: list[FusedWeights],
                     inverse: bool) -> list[Tensor]:
         order = range(len(self.blocks))
         for k in (reversed(order) if inverse else order):
@@ -203,8 +261,8 @@ class Deformation(nn.Module):
     def to_canonical(self, x: Tensor, t: Tensor) -> Tensor:
         """x: (N, 3) in frame t (N,) -> (N, 3) canonical."""
         if self._use_fused(t):
-            return torch.stack(self._fused_pass(list(x.unbind(1)), t, self._tables(x.device),
-                                                False), 1)
+            return torch.stack(self._fused_pass(list(x.unbind(1)), t,
+                                                self._tables(x.device, len(x)), False), 1)
         f = self.temporal(t)
         for blk in self.blocks:
             x = blk(x, f)
@@ -213,8 +271,8 @@ class Deformation(nn.Module):
     def from_canonical(self, u: Tensor, t: Tensor) -> Tensor:
         """u: (N, 3) canonical -> (N, 3) in frame t (N,)."""
         if self._use_fused(t):
-            return torch.stack(self._fused_pass(list(u.unbind(1)), t, self._tables(u.device),
-                                                True), 1)
+            return torch.stack(self._fused_pass(list(u.unbind(1)), t,
+                                                self._tables(u.device, len(u)), True), 1)
         f = self.temporal(t)
         for blk in reversed(self.blocks):
             u = blk.inverse(u, f)
@@ -224,7 +282,7 @@ class Deformation(nn.Module):
         """Carry (N, 3) points from frames t_src to frames t_dst: T_dst^-1(T_src(x))."""
         if self._use_fused(t_src, t_dst):
             # one set of tables serves both halves
-            tables = self._tables(x.device)
+            tables = self._tables(x.device, 2 * len(x))
             cols = self._fused_pass(list(x.unbind(1)), t_src, tables, False)
             return torch.stack(self._fused_pass(cols, t_dst, tables, True), 1)
         return self.from_canonical(self.to_canonical(x, t_src), t_dst)

@@ -93,8 +93,11 @@ def test_grid_rows_equals_grid_sample_lookups(backend, linear, slope):
         assert torch.allclose(a, b, atol=1e-4, rtol=1e-4), k
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-def test_fast_deformation_equals_the_reference(backend, threads, monkeypatch):
+@pytest.mark.parametrize("threads,n", [(1, 2000), (2, 2000), (1, 12)])
+def test_fast_deformation_equals_the_reference(backend, threads, n, monkeypatch):
+    # 2,000 points project both grid levels (6^2, 12^2 nodes) into the tables; 12 points
+    # (24 lookups, under a quarter of 144) project the 6^2 level and read the 12^2 one
+    # directly
     torch.set_num_threads(threads)
     monkeypatch.setattr(kernels, "MIN_CHUNK", 256)    # several chunks with two threads
     try:
@@ -104,8 +107,11 @@ def test_fast_deformation_equals_the_reference(backend, threads, monkeypatch):
         fast.load_state_dict(ref.state_dict())
         assert fast.fused and not ref.fused
         gen = torch.Generator().manual_seed(3)
-        x = torch.randn(2000, 3, generator=gen)
-        ts, td = (torch.randint(0, 9, (2000,), generator=gen) for _ in range(2))
+        x = torch.randn(n, 3, generator=gen)
+        ts, td = (torch.randint(0, 9, (n,), generator=gen) for _ in range(2))
+        direct = [len(w.direct) for w in fast._tables(x.device, 2 * n)]
+        assert direct == [0 if n == 2000 else 1] * len(direct)
+        assert all(len(w.levels) == 2 - d for w, d in zip(fast._tables(x.device, 2 * n), direct))
         outs = []
         for net in (ref, fast):
             xx = x.clone().requires_grad_()
@@ -114,7 +120,14 @@ def test_fast_deformation_equals_the_reference(backend, threads, monkeypatch):
             outs.append((y.detach(), xx.grad, [p.grad for p in net.parameters()]))
             net.zero_grad()
         assert torch.allclose(outs[0][0], outs[1][0], atol=1e-5)
-        assert torch.allclose(outs[0][1], outs[1][1], atol=1e-4, rtol=1e-4)
+        # input gradients point by point; with two threads the reference's sums run in
+        # another order from run to run, and about one run in six puts one point of 2,000
+        # that close to a knot or a cell border on the other side (7e-4 apart): a point in
+        # a thousand may differ, the whole gradient may not
+        gx_ref, gx_fast = outs[0][1], outs[1][1]
+        off = ((gx_ref - gx_fast).abs() > 1e-4 + 1e-4 * gx_ref.abs()).any(1)
+        assert float(off.float().mean()) <= 1e-3
+        assert (gx_ref - gx_fast).norm() <= 1e-4 * gx_ref.norm()
         # parameter gradients sum thousands of terms (some nearly cancel): compare the
         # whole gradient relative to its size
         a, b = (torch.cat([p.flatten() for p in o[2]]) for o in outs)
@@ -190,7 +203,7 @@ def test_fast_loss_terms_equal_the_reference(backend):
                 model.depth.maps.add_(0.1 * torch.randn(model.depth.maps.shape, generator=gen))
         terms = loss_terms(model, batch, cfg.loss, 10)
         terms["total"].backward()
-        out.append(({k: float(v) for k, v in terms.items()}, model.depth.maps.grad.clone(),
+        out.append(({k: float(v.detach()) for k, v in terms.items()}, model.depth.maps.grad.clone(),
                     model.state_dict()))
     (ref, ref_grad, _), (fast, fast_grad, _) = out
     assert ref.keys() == fast.keys() and "depth_grad" in ref
