@@ -1,6 +1,6 @@
 """How fast ompp fits and tracks on this machine: prints the figures and writes them to JSON.
 
-    python benchmarks/fit_speed.py [--parts step,fixed,clip,curve,dense,scene,length]
+    python benchmarks/fit_speed.py [--parts step,fixed,threads,clip,curve,dense,scene,length]
         [--out FILE] [--device cpu|cuda] [--data DIR]
 
 Parts (each adds its entry to the JSON; run them together or one at a time):
@@ -15,12 +15,15 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   batches of 256 to 16k on one thread, the intercept of a straight line through them, and
   a profile of the 256-point step (its operations by self time), which shows what the
   fixed cost is made of.
+- ``threads``: what two threads speed up: the 16k step profiled at 1 and 2 threads,
+  each operation's time at both.
 - ``clip``: prepare, fit and track one 32-frame 480p TAP-Vid-DAVIS clip with the ``cpu``
   preset on one core (a fresh process, so its peak memory is its own): seconds per stage,
   AJ, peak resident memory and the scene folder's size.
-- ``curve``: AJ against wall-clock time on two clips for several step counts (the preset's
-  schedules scaled with ``with_iterations``), the clips in two worker processes of one
-  thread each; a plot goes to docs/fit_speed_aj_vs_time.png.
+- ``curve``: AJ against wall-clock time on three clips (``CURVE_CLIPS``) for the ``cpu``
+  preset and a variant (``curve_series``) at several step counts (schedules scaled with ``with_iterations``),
+  the clips in two worker processes of one thread each; a plot goes to
+  docs/fit_speed_aj_vs_time.png.
 - ``dense``: every pixel of one 480p frame tracked through all 32 frames (fitted model of
   the ``clip`` part when there is one, else a fresh one): point-frames per second, 1 and 2
   threads.
@@ -132,6 +135,42 @@ def fixed_cost(device: str, sizes=(256, 1024, 4096, 16384), rounds: int = 8) -> 
                 profile_256=top)
 
 
+def thread_profile(n: int = 16384, steps: int = 6) -> dict:
+    """What two threads speed up: the fast path's step at batch ``n`` profiled with 1 and
+    with 2 threads, one model, the thread counts taken in turn; each operation's self time
+    at both counts. An operation that keeps its time at 2 threads runs on one of them
+    (torch splits elementwise work only above 32,768 elements; numba's kernels split
+    the points between threads in ``ompp.kernels``)."""
+    from torch.profiler import profile
+    step = _step_timer(preset("cpu"), "cpu")
+    totals: dict[int, dict[str, float]] = {1: {}, 2: {}}
+    wall = {1: 0.0, 2: 0.0}
+    for k in range(4):   # warm-up at both counts
+        torch.set_num_threads(1 + k % 2)
+        step(n, k)
+    for rnd in range(2):
+        for th in (1, 2):
+            torch.set_num_threads(th)
+            with profile() as prof:
+                for k in range(steps // 2):
+                    wall[th] += step(n, k)
+            for e in prof.key_averages():
+                totals[th][e.key] = totals[th].get(e.key, 0.0) + e.self_cpu_time_total
+    torch.set_num_threads(1)
+    per = steps * 1e3   # microseconds over all steps -> ms per step
+    keys = sorted(totals[1], key=lambda key: -totals[1][key])[:14]
+    rows = [dict(op=key, ms_1=totals[1][key] / per, ms_2=totals[2].get(key, 0.0) / per)
+            for key in keys]
+    ratio = wall[1] / wall[2]
+    print(f"[threads] batch {n}: {1e3 * wall[1] / steps:.0f} ms per step with 1 thread, "
+          f"{1e3 * wall[2] / steps:.0f} ms with 2 (x{ratio:.2f}; under the profiler)")
+    for r in rows:
+        print(f"[threads]   {r['op'][:40]:40s} 1 thread {r['ms_1']:6.1f} ms, 2 threads "
+              f"{r['ms_2']:6.1f} ms")
+    return dict(batch=n, ms_per_step_1=1e3 * wall[1] / steps,
+                ms_per_step_2=1e3 * wall[2] / steps, speedup=ratio, ops=rows)
+
+
 def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[dict]:
     from ompp.model import TrackerModel
     from ompp.sampler import Batch
@@ -239,22 +278,51 @@ def clip_time(data: Path, work: Path) -> dict:
     return r
 
 
-def aj_curve(data: Path, work: Path, steps=(150, 300, 600, 1200, 2400)) -> dict:
+CURVE_CLIPS = ("blackswan", "soapbox", "dogs-jump")
+"""The curve's clips: two the fit gets right and one with fast motion."""
+
+
+def curve_series() -> dict[str, tuple]:
+    """The curve's series: label -> (config, step counts). Today's ``cpu`` preset, its
+    schedules scaled to each step count, beside the same with both learning rates doubled
+    at 1,200 steps (the lever that halves the steps with the least loss on a first try,
+    benchmarks/results/issue23.md)."""
+    cpu = preset("cpu")
+    faster = with_fields(cpu, {"train.lr_deform": 2 * cpu.train.lr_deform,
+                               "train.lr_depth": 2 * cpu.train.lr_depth})
+    return {"cpu": (cpu, (600, 1200, 2400)), "cpu, learning rates x2": (faster, (1200,))}
+
+
+def aj_curve(data: Path, work: Path, series: dict[str, tuple] | None = None) -> dict:
+    """AJ against prepare + fit + track seconds for each series at each of its step counts
+    on ``CURVE_CLIPS``, the clips in two worker processes of one thread each (so the
+    seconds of one point are measured beside another's, as on any loaded machine)."""
     from ompp.evaluate import evaluate_variants
-    base = preset("cpu")
-    variants = {f"{n} steps": with_iterations(base, n) for n in steps}
-    folders = [data / "tapvid_davis_32f" / c for c in CLIPS]
+    series = series or curve_series()
+    variants = {f"{label} {n}": with_iterations(cfg, n)
+                for label, (cfg, steps) in series.items() for n in steps}
+    folders = [data / "tapvid_davis_32f" / c for c in CURVE_CLIPS]
     res = evaluate_variants(folders, variants, work / "curve", workers=2, threads=1,
                             baseline=False, log=lambda m: print(m, flush=True))
     out = {}
     for clip, rows in res.items():
-        prep = max(r.get("prep_seconds", 0.0) for r in rows.values())   # the run that prepared
-        out[clip] = [dict(steps=n, AJ=rows[f"{n} steps"]["AJ"],
-                          delta_avg=rows[f"{n} steps"]["delta_avg"],
-                          seconds=prep + rows[f"{n} steps"]["fit_seconds"]
-                          + rows[f"{n} steps"]["track_seconds"]) for n in steps]
-        for p in out[clip]:
-            print(f"[curve] {clip} {p['steps']:5d} steps: AJ {p['AJ']:.1f} in {p['seconds']:.0f} s")
+        prep = {}   # preparation seconds of the run that prepared each scene
+        for label, (cfg, steps) in series.items():
+            key = cfg.fingerprint("prep", "camera")
+            prep[key] = max(prep.get(key, 0.0),
+                            *(rows[f"{label} {n}"].get("prep_seconds", 0.0) for n in steps))
+        out[clip] = {label: [dict(steps=n, AJ=rows[f"{label} {n}"]["AJ"],
+                                  delta_avg=rows[f"{label} {n}"]["delta_avg"],
+                                  OA=rows[f"{label} {n}"]["OA"],
+                                  seconds=prep[cfg.fingerprint("prep", "camera")]
+                                  + rows[f"{label} {n}"]["fit_seconds"]
+                                  + rows[f"{label} {n}"]["track_seconds"])
+                             for n in steps]
+                     for label, (cfg, steps) in series.items()}
+        for label, pts in out[clip].items():
+            for p in pts:
+                print(f"[curve] {clip} {label} {p['steps']:5d} steps: AJ {p['AJ']:.1f} in "
+                      f"{p['seconds']:.0f} s")
     plot_curve(out, REPO / "docs" / "fit_speed_aj_vs_time.png")
     return out
 
@@ -263,17 +331,21 @@ def plot_curve(curve: dict, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for clip, pts in curve.items():
-        ax.plot([p["seconds"] for p in pts], [p["AJ"] for p in pts], "o-", label=clip)
-        for p in pts:
-            ax.annotate(str(p["steps"]), (p["seconds"], p["AJ"]), textcoords="offset points",
-                        xytext=(4, -10), fontsize=8)
-    ax.axvline(120, color="grey", ls=":", lw=1, label="2 minutes")
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    styles = ["o-", "s--", "^:"]
+    for c, (clip, series) in enumerate(curve.items()):
+        if isinstance(series, list):   # a JSON from before the curve had series
+            series = {"cpu": series}
+        for k, (label, pts) in enumerate(series.items()):
+            ax.plot([p["seconds"] for p in pts], [p["AJ"] for p in pts], styles[k % 3],
+                    color=f"C{c}", label=f"{clip}, {label}")
+            for p in pts:
+                ax.annotate(str(p["steps"]), (p["seconds"], p["AJ"]),
+                            textcoords="offset points", xytext=(4, -10), fontsize=7)
     ax.set_xlabel("prepare + fit + track, seconds on one core")
     ax.set_ylabel("AJ (strided)")
-    ax.set_title("cpu preset, steps scaled (labels: steps)")
-    ax.legend()
+    ax.set_title("AJ against time to it (labels: steps; schedules scaled)")
+    ax.legend(fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -374,7 +446,30 @@ print("RESULT", json.dumps(dict(frames=n, prep_seconds=prep, probe_steps=steps,
 LONG_VIDEOS = (("davis_full", "parkour"), ("badja_dev", "bear"))
 
 
-def length_cost(data: Path, work: Path) -> list[dict]:
+def step_by_length(lengths=(32, 100), n: int = 16384, rounds: int = 8) -> dict:
+    """Seconds of one training step (the preset's batch) of a model of each video length,
+    the lengths taken in turn in this one process: the fit's cost per step against the
+    length, free of the load that separate runs meet (the fit of a video of T frames runs
+    T / 32 times the steps with ``train.budget_frames``)."""
+    import numpy as np
+    torch.set_num_threads(1)
+    cfg = preset("cpu")
+    steps = {t: _step_timer(cfg, "cpu", t) for t in lengths}
+    times: dict[int, list[float]] = {t: [] for t in lengths}
+    for k in range(rounds + 2):
+        for t in lengths:
+            dt = steps[t](n, k)
+            if k >= 2:
+                times[t].append(dt)
+    med = {t: float(np.median(v)) for t, v in times.items()}
+    for t in lengths:
+        print(f"[length] step of a {t}-frame model, batch {n}: {1e3 * med[t]:.0f} ms "
+              f"(x{med[t] / med[lengths[0]]:.2f} the {lengths[0]}-frame step)", flush=True)
+    return {str(t): 1e3 * v for t, v in med.items()}
+
+
+def length_cost(data: Path, work: Path) -> dict:
+    by_frames = step_by_length()
     out = []
     env = dict(os.environ, OMP_NUM_THREADS="1")
     for dataset, name in LONG_VIDEOS:
@@ -412,11 +507,11 @@ def length_cost(data: Path, work: Path) -> list[dict]:
                   f"memory {pf['peak_rss_mb']:.1f} MB, scene {pf['scene_mb']:.1f} MB",
                   flush=True)
             rows.append(r)
-        a, b = (x["per_frame"] for x in rows)
-        print(f"[length] {name}: per frame, {rows[1]['frames']} frames / 32 frames: " + ", ".join(
+        a, b = (x["per_frame"] for x in rows[-2:])
+        print(f"[length] {name}: per frame, {rows[-1]['frames']} frames / 32 frames: " + ", ".join(
             f"{k} x{b[k] / a[k]:.2f}" for k in a))
         out += rows
-    return out
+    return dict(step_ms_by_frames=by_frames, videos=out)
 
 
 def main() -> None:
@@ -442,6 +537,8 @@ def main() -> None:
         parts = [x for x in parts if x not in needs_data]
     if "step" in parts:
         results[f"step_{args.device}"] = step_speed(args.device)
+    if "threads" in parts:
+        results["thread_profile"] = thread_profile()
     if "fixed" in parts:
         results[f"fixed_{args.device}"] = fixed_cost(args.device)
     if "length" in parts:
