@@ -1,6 +1,6 @@
 """How fast ompp fits and tracks on this machine: prints the figures and writes them to JSON.
 
-    python benchmarks/fit_speed.py [--parts step,fixed,threads,clip,curve,dense,scene,length]
+    python benchmarks/fit_speed.py [--parts step,fixed,changes,threads,clip,curve,dense,scene,length]
         [--out FILE] [--device cpu|cuda] [--data DIR]
 
 Parts (each adds its entry to the JSON; run them together or one at a time):
@@ -15,6 +15,7 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   batches of 256 to 16k on one thread, the intercept of a straight line through them, and
   a profile of the 256-point step (its operations by self time), which shows what the
   fixed cost is made of.
+- ``changes``: each of issue 23's changes to the fast path off and on, side by side.
 - ``threads``: what two threads speed up: the 16k step profiled at 1 and 2 threads,
   each operation's time at both.
 - ``clip``: prepare, fit and track one 32-frame 480p TAP-Vid-DAVIS clip with the ``cpu``
@@ -133,6 +134,47 @@ def fixed_cost(device: str, sizes=(256, 1024, 4096, 16384), rounds: int = 8) -> 
     return dict(device=device, ms_per_step={str(n): 1e3 * v for n, v in med.items()},
                 fixed_ms=1e3 * intercept, us_per_correspondence=1e6 * slope,
                 profile_256=top)
+
+
+def change_ratios(rounds: int = 14) -> list[dict]:
+    """Each of issue 23's changes to the fast path switched off and on in this one process,
+    the two models' steps taken in turn (one thread): the step's seconds either way.
+
+    - direct lookups (``ompp.bijections.DIRECT_LOOKUPS_PER_NODE``, 0 projects every level)
+      at batches of 256 and 1,024;
+    - the compiled depth-map sampling (``ompp.sampling_ops.sample_maps``; off: the
+      reference's ``sample_frames``) at 16,384.
+    """
+    import numpy as np
+    import ompp.bijections as bij
+    import ompp.depth_maps as dm
+    import ompp.sampling_ops as so
+    torch.set_num_threads(1)
+    on_direct, on_sample = bij.DIRECT_LOOKUPS_PER_NODE, dm.sample_maps
+    cases = [("direct lookups", n, lambda on: setattr(bij, "DIRECT_LOOKUPS_PER_NODE",
+                                                      on_direct if on else 0.0))
+             for n in (256, 1024)]
+    cases.append(("compiled depth sampling", 16384,
+                  lambda on: setattr(dm, "sample_maps", on_sample if on else so.sample_frames)))
+    out = []
+    try:
+        for name, n, switch in cases:
+            steps = {on: _step_timer(preset("cpu"), "cpu") for on in (False, True)}
+            times: dict[bool, list[float]] = {False: [], True: []}
+            for k in range(rounds + 2):
+                for on in (False, True):
+                    switch(on)
+                    dt = steps[on](n, k)
+                    if k >= 2:
+                        times[on].append(dt)
+            off_ms, on_ms = (1e3 * float(np.median(times[on])) for on in (False, True))
+            print(f"[changes] {name}, batch {n}: off {off_ms:.1f} ms, on {on_ms:.1f} ms per "
+                  f"step (x{off_ms / on_ms:.2f})", flush=True)
+            out.append(dict(change=name, batch=n, off_ms=off_ms, on_ms=on_ms,
+                            speedup=off_ms / on_ms))
+    finally:
+        bij.DIRECT_LOOKUPS_PER_NODE, dm.sample_maps = on_direct, on_sample
+    return out
 
 
 def thread_profile(n: int = 16384, steps: int = 6) -> dict:
@@ -537,6 +579,8 @@ def main() -> None:
         parts = [x for x in parts if x not in needs_data]
     if "step" in parts:
         results[f"step_{args.device}"] = step_speed(args.device)
+    if "changes" in parts:
+        results["changes"] = change_ratios()
     if "threads" in parts:
         results["thread_profile"] = thread_profile()
     if "fixed" in parts:
