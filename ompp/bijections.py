@@ -38,7 +38,7 @@ from torch import Tensor, nn
 
 from ompp.config import DeformConfig, GridConfig
 from ompp.fused_ops import grid_rows, piecewise_linear_fused
-from ompp.grids import SpatialGrids, TemporalGrids
+from ompp.grids import SpatialGrids, TemporalGrids, lookup_2d
 from ompp.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
 
 
@@ -58,13 +58,13 @@ class FusedWeights(NamedTuple):
     table: (rows, H1) projected rows (``CadexCoupling.fused_table``) of the grid levels in
     ``levels`` ((side, first row) each), then one row per frame from ``frame_offset``, then
     the two conditioning coordinates' columns. direct: the levels left out of the table,
-    each (nodes (S^2 + 1, C) with a zero last row, side, the first layer's columns (H1, C)
-    for them): a point reads its 4 corners' raw features and multiplies them by the
-    columns, which for few points costs less than projecting every node."""
+    each (its grid (C, S, S), the first layer's columns (H1, C) for it): a point reads its
+    bilinear raw features and multiplies them by the columns, which for few points costs
+    less than projecting every node."""
     table: Tensor
     levels: tuple[tuple[int, int], ...]
     frame_offset: int
-    direct: tuple[tuple[Tensor, int, Tensor], ...]
+    direct: tuple[tuple[Tensor, Tensor], ...]
 
 
 def mlp(sizes: list[int], leaky_slope: float, final_scale: float) -> nn.Sequential:
@@ -157,8 +157,7 @@ class CadexCoupling(nn.Module):
             c, side = g.shape[0], g.shape[-1]
             if n_points is not None and n_points < DIRECT_LOOKUPS_PER_NODE * side * side:
                 skip.add(k)
-                nodes = torch.cat([g.reshape(c, -1).t(), g.new_zeros(1, c)], 0)
-                direct.append((nodes, side, lin.weight[:, col:col + c]))
+                direct.append((g, lin.weight[:, col:col + c]))
             else:
                 levels.append((side, offset))
                 offset += side * side
@@ -180,9 +179,11 @@ class CadexCoupling(nn.Module):
                       linear=(n_rows - 2, n_rows - 1),
                       slope=None if weights.direct else slope)
         if weights.direct:
-            for nodes, side, columns in weights.direct:
-                zero_row = torch.full_like(t, side * side)
-                h = h + grid_rows(nodes, u, v, zero_row, ((side, 0),)) @ columns.t()
+            uv = torch.stack([u, v], 1)
+            for grid, columns in weights.direct:
+                # grid_sample reads the (C, S, S) grid where it lies: no copy of it in
+                # the node-major layout a table needs
+                h = h + lookup_2d(grid, uv) @ columns.t()
             h = torch.nn.functional.leaky_relu(h, slope)
         for layer in list(self.net)[2:]:
             h = layer(h)
