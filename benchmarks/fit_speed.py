@@ -1,6 +1,7 @@
 """How fast ompp fits and tracks on this machine: prints the figures and writes them to JSON.
 
-    python benchmarks/fit_speed.py [--parts step,fixed,changes,threads,clip,curve,dense,scene,length]
+    python benchmarks/fit_speed.py
+        [--parts step,fixed,changes,threads,clip,curve,dense,scene,length]
         [--out FILE] [--device cpu|cuda] [--data DIR]
 
 Parts (each adds its entry to the JSON; run them together or one at a time):
@@ -22,9 +23,9 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   preset on one core (a fresh process, so its peak memory is its own): seconds per stage,
   AJ, peak resident memory and the scene folder's size.
 - ``curve``: AJ against wall-clock time on three clips (``CURVE_CLIPS``) for the ``cpu``
-  preset and a variant (``curve_series``) at several step counts (schedules scaled with ``with_iterations``),
-  the clips in two worker processes of one thread each; a plot goes to
-  docs/fit_speed_aj_vs_time.png.
+  preset and a variant (``curve_series``) at several step counts (schedules scaled with
+  ``with_iterations``), the clips in two worker processes of one thread each; a plot goes
+  to docs/fit_speed_aj_vs_time.png.
 - ``dense``: every pixel of one 480p frame tracked through all 32 frames (fitted model of
   the ``clip`` part when there is one, else a fresh one): point-frames per second, 1 and 2
   threads.
