@@ -36,7 +36,8 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   fresh one-thread process: preparation seconds, fit seconds (``FIT_PROBE_STEPS`` steps
   per 32 frames are run and timed; the preset's fit is that time per step times its steps,
   ``train.budget_frames`` scaling them with the length), tracking seconds of a fixed query
-  grid through every frame, peak memory and the scene folder's size, each per frame.
+  grid through every frame (also side by side in this process), peak memory and the
+  scene folder's size, each per frame.
 - ``plot``: redraw the curve's plot from the JSON.
 
 Thread counts are set here, not inherited: speed on this shared 2-core machine is compared
@@ -511,6 +512,33 @@ def step_by_length(lengths=(32, 100), n: int = 16384, rounds: int = 8) -> dict:
     return {str(t): 1e3 * v for t, v in med.items()}
 
 
+def track_by_length(runs: list[Path], rounds: int = 3) -> list[float]:
+    """Milliseconds per frame of tracking a 1,000-query grid through every frame with the
+    fitted model of each of ``runs`` (``length``'s work folders), the runs taken in turn in
+    this one process (the best of ``rounds``): the tracking cost against the length, free
+    of the load that separate runs meet."""
+    from data_prep.scene import Scene
+    from ompp.inference import track
+    from ompp.model import TrackerModel
+    from ompp.queries import grid_queries
+    torch.set_num_threads(1)
+    cfg = preset("cpu")
+    jobs = []
+    for run in runs:
+        scene = Scene(run / "scene")
+        model = TrackerModel(torch.from_numpy(scene.depth()), cfg, seed=cfg.train.seed)
+        model.load_state_dict(torch.load(run / "fit" / "checkpoint.pt",
+                                         weights_only=False)["model"])
+        jobs.append((model, grid_queries(0, scene.size, 1000), scene.n_frames))
+    best = [float("inf")] * len(jobs)
+    for _ in range(rounds + 1):   # the first round warms up
+        for k, (model, q, n) in enumerate(jobs):
+            t0 = time.perf_counter()
+            track(model, q, cfg.inference)
+            best[k] = min(best[k], 1e3 * (time.perf_counter() - t0) / n)
+    return best
+
+
 def length_cost(data: Path, work: Path) -> dict:
     by_frames = step_by_length()
     out = []
@@ -550,6 +578,12 @@ def length_cost(data: Path, work: Path) -> dict:
                   f"memory {pf['peak_rss_mb']:.1f} MB, scene {pf['scene_mb']:.1f} MB",
                   flush=True)
             rows.append(r)
+        side = track_by_length([work / "length" / f"{name}-{tag}" for tag in ("32", "all")])
+        for r, ms in zip(rows, side):
+            r["per_frame"]["track_ms_side_by_side"] = ms
+        print(f"[length] {name}: tracking per frame side by side in one process: "
+              f"{side[0]:.1f} ms at {rows[0]['frames']} frames, {side[1]:.1f} ms at "
+              f"{rows[1]['frames']}", flush=True)
         a, b = (x["per_frame"] for x in rows[-2:])
         print(f"[length] {name}: per frame, {rows[-1]['frames']} frames / 32 frames: " + ", ".join(
             f"{k} x{b[k] / a[k]:.2f}" for k in a))
