@@ -47,6 +47,7 @@ as ratios measured side by side, never across runs.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -66,8 +67,8 @@ sys.path.insert(0, str(REPO))
 from ompp.config import preset, with_fields, with_iterations  # noqa: E402
 from ompp.datasets import DATA_ENV, data_root  # noqa: E402
 
-CLIPS = ("blackswan", "soapbox")
-"""The two clips of the curve (and blackswan the clip of ``clip`` and ``dense``)."""
+CLIP = "blackswan"
+"""The clip of ``clip`` and ``dense``."""
 
 
 def _step_timer(cfg, device: str, n_frames: int = 32):
@@ -103,6 +104,20 @@ def _step_timer(cfg, device: str, n_frames: int = 32):
     return step
 
 
+def _medians_in_turn(runs: dict, rounds: int, warm_up: int = 2) -> dict:
+    """{key: median seconds} of ``runs`` ({key: f(k) -> seconds of one step}), taken in
+    turn for ``warm_up + rounds`` rounds, the first ``warm_up`` left out: the machine's load
+    falls on every key alike."""
+    import numpy as np
+    times: dict = {key: [] for key in runs}
+    for k in range(warm_up + rounds):
+        for key, run in runs.items():
+            dt = run(k)
+            if k >= warm_up:
+                times[key].append(dt)
+    return {key: float(np.median(v)) for key, v in times.items()}
+
+
 def fixed_cost(device: str, sizes=(256, 1024, 4096, 16384), rounds: int = 8) -> dict:
     """Fast-path step seconds at each batch size (median of ``rounds``, the sizes taken in
     turn so that the machine's load falls on all alike), the line through them, and the
@@ -110,13 +125,7 @@ def fixed_cost(device: str, sizes=(256, 1024, 4096, 16384), rounds: int = 8) -> 
     import numpy as np
     torch.set_num_threads(1)
     step = _step_timer(preset("cpu"), device)
-    times: dict[int, list[float]] = {n: [] for n in sizes}
-    for k in range(rounds + 2):
-        for n in sizes:
-            dt = step(n, k)
-            if k >= 2:   # two warm-up rounds
-                times[n].append(dt)
-    med = {n: float(np.median(v)) for n, v in times.items()}
+    med = _medians_in_turn({n: (lambda k, n=n: step(n, k)) for n in sizes}, rounds)
     slope, intercept = np.polyfit(list(med), list(med.values()), 1)
     for n in sizes:
         print(f"[fixed] batch {n:6d}: {1e3 * med[n]:7.1f} ms per step")
@@ -147,7 +156,6 @@ def change_ratios(rounds: int = 14) -> list[dict]:
     - the compiled depth-map sampling (``ompp.sampling_ops.sample_maps``; off: the
       reference's ``sample_frames``) at 16,384.
     """
-    import numpy as np
     import ompp.bijections as bij
     import ompp.depth_maps as dm
     import ompp.sampling_ops as so
@@ -162,14 +170,13 @@ def change_ratios(rounds: int = 14) -> list[dict]:
     try:
         for name, n, switch in cases:
             steps = {on: _step_timer(preset("cpu"), "cpu") for on in (False, True)}
-            times: dict[bool, list[float]] = {False: [], True: []}
-            for k in range(rounds + 2):
-                for on in (False, True):
-                    switch(on)
-                    dt = steps[on](n, k)
-                    if k >= 2:
-                        times[on].append(dt)
-            off_ms, on_ms = (1e3 * float(np.median(times[on])) for on in (False, True))
+
+            def timed(on, k, n=n, switch=switch, steps=steps):
+                switch(on)
+                return steps[on](n, k)
+            med = _medians_in_turn({on: functools.partial(timed, on) for on in (False, True)},
+                                   rounds)
+            off_ms, on_ms = 1e3 * med[False], 1e3 * med[True]
             print(f"[changes] {name}, batch {n}: off {off_ms:.1f} ms, on {on_ms:.1f} ms per "
                   f"step (x{off_ms / on_ms:.2f})", flush=True)
             out.append(dict(change=name, batch=n, off_ms=off_ms, on_ms=on_ms,
@@ -216,50 +223,23 @@ def thread_profile(n: int = 16384, steps: int = 6) -> dict:
 
 
 def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[dict]:
-    from ompp.model import TrackerModel
-    from ompp.sampler import Batch
-    from ompp.training import build_optimiser, loss_terms
-    base = preset("cpu")
-    gen = torch.Generator().manual_seed(0)
-    prior = 1.0 + 0.3 * torch.rand(32, 480, 854, generator=gen)
-    out = []
-
-    def batch(n):
-        t_src, t_dst = (torch.randint(0, 32, (n,), generator=gen) for _ in range(2))
-        xy = torch.rand(n, 2, generator=gen) * torch.tensor([853.0, 479.0])
-        return Batch(t_src, xy, t_dst, xy + 3 * torch.randn(n, 2, generator=gen), torch.ones(n),
-                     torch.rand(n, generator=gen) < 0.3, torch.ones(n, dtype=torch.bool)
-                     ).to(device)
-
     from ompp import kernels
+    base = preset("cpu")
     compiled = kernels.available
-
+    out = []
     for th in threads:
         torch.set_num_threads(th)
         for n in sizes:
-            batches = [batch(n) for _ in range(2)]
             row = dict(device=device, threads=th, batch=n)
             # the fast path without its compiled kernels (torch operations), at one size
             variants = ["fast", "reference"] + (["fast_torch"] if n == 16384 and th == 1
                                                 and device == "cpu" else [])
             for impl in variants:
                 kernels.available = compiled if impl != "fast_torch" else (lambda t: False)
-                cfg = with_fields(base, {"deform.impl": impl.split("_")[0]})
-                model = TrackerModel(prior, cfg, seed=cfg.train.seed).to(device)
-                opt, _ = build_optimiser(model, cfg)
+                step = _step_timer(with_fields(base, {"deform.impl": impl.split("_")[0]}),
+                                   device)
                 reps = max(3, int(4e5 // n)) if device == "cpu" else 20
-                for k in range(reps + 2):   # two warm-up steps
-                    if k == 2:
-                        if device != "cpu":
-                            torch.cuda.synchronize()
-                        t0 = time.perf_counter()
-                    terms = loss_terms(model, batches[k % 2], cfg.loss, 300)
-                    opt.zero_grad(set_to_none=True)
-                    terms["total"].backward()
-                    opt.step()
-                if device != "cpu":
-                    torch.cuda.synchronize()
-                dt = (time.perf_counter() - t0) / reps
+                dt = sum(step(n, k) for k in range(reps + 2)[2:]) / reps   # 2 warm-up steps
                 row[impl] = dict(ms_per_step=1e3 * dt, corr_per_s=n / dt)
             kernels.available = compiled
             row["speedup"] = row["fast"]["corr_per_s"] / row["reference"]["corr_per_s"]
@@ -308,14 +288,14 @@ def disk_mb(folder: Path) -> float:
 
 
 def clip_time(data: Path, work: Path) -> dict:
-    folder = data / "tapvid_davis_32f" / CLIPS[0]
+    folder = data / "tapvid_davis_32f" / CLIP
     env = dict(os.environ, OMP_NUM_THREADS="1")
     out = subprocess.run([sys.executable, "-c", CLIP_RUN, str(folder), str(work / "clip")],
                          capture_output=True, text=True, env=env, cwd=REPO, check=True).stdout
     r = json.loads(out.split("RESULT", 1)[1])
     r["scene_mb"] = disk_mb(work / "clip" / "scene")
-    r["clip"] = CLIPS[0]
-    print(f"[clip] {CLIPS[0]}, cpu preset, one core: prep {r['prep_seconds']:.0f} s, fit "
+    r["clip"] = CLIP
+    print(f"[clip] {CLIP}, cpu preset, one core: prep {r['prep_seconds']:.0f} s, fit "
           f"{r['fit_seconds']:.0f} s, track {r['track_seconds']:.1f} s, total "
           f"{r['seconds']:.0f} s; AJ {r['AJ']:.1f}; peak memory {r['peak_rss_mb']:.0f} MB; "
           f"scene {r['scene_mb']:.0f} MB")
@@ -495,17 +475,10 @@ def step_by_length(lengths=(32, 100), n: int = 16384, rounds: int = 8) -> dict:
     the lengths taken in turn in this one process: the fit's cost per step against the
     length, free of the load that separate runs meet (the fit of a video of T frames runs
     T / 32 times the steps with ``train.budget_frames``)."""
-    import numpy as np
     torch.set_num_threads(1)
     cfg = preset("cpu")
     steps = {t: _step_timer(cfg, "cpu", t) for t in lengths}
-    times: dict[int, list[float]] = {t: [] for t in lengths}
-    for k in range(rounds + 2):
-        for t in lengths:
-            dt = steps[t](n, k)
-            if k >= 2:
-                times[t].append(dt)
-    med = {t: float(np.median(v)) for t, v in times.items()}
+    med = _medians_in_turn({t: functools.partial(steps[t], n) for t in lengths}, rounds)
     for t in lengths:
         print(f"[length] step of a {t}-frame model, batch {n}: {1e3 * med[t]:.0f} ms "
               f"(x{med[t] / med[lengths[0]]:.2f} the {lengths[0]}-frame step)", flush=True)

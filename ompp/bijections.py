@@ -18,9 +18,9 @@ the MLP, ``grid_sample`` the grids, autograd through every small operation), and
   projects its grid nodes and the temporal code of every frame through that layer once per
   call (``CadexCoupling.fused_table``), and a point then costs one weighted gather of 11
   rows (``ompp.fused_ops.grid_rows``) instead of a 114 x 56 product per point; a grid
-  level with more nodes than the call has points is read directly instead (its 4 corners'
-  raw features times the layer's columns), so that few points do not pay for projecting
-  every node;
+  level with many more nodes than the call has points (``DIRECT_LOOKUPS_PER_NODE``) is
+  read directly instead (its bilinear raw features times the layer's columns), so that few
+  points do not pay for projecting every node;
 - the temporal code of every frame is computed once and shared by all blocks and by both
   halves ``T_i`` and ``T_j^-1``;
 - points travel as three (N,) columns, so a block replaces one column instead of stacking a
@@ -46,9 +46,9 @@ DIRECT_LOOKUPS_PER_NODE = 0.25
 """A grid level is read directly (not projected into the table) while the lookups of a call
 number fewer than this many per node of the level. Projecting costs S^2 x C x H1
 multiply-adds forward and twice backward, a direct lookup C x H1 per point alike plus a
-gather, a zero-filled gradient and an addition of its own; side by side (one thread, 2-core
-machine, ``cpu`` preset) the direct read gained 29% at 1,024 points a step (2,048 lookups
-of a 96^2 level) and lost 14% at 4,096 (8,192 lookups)."""
+``grid_sample`` and an addition of its own, so the direct read pays only well below one
+lookup per node (measured: ``benchmarks/fit_speed.py --parts changes``, figures in
+benchmarks/results/issue23.md)."""
 
 
 class FusedWeights(NamedTuple):

@@ -72,6 +72,17 @@ def _run(fn, chunks: list[slice], per_chunk) -> None:
     list(_pool(len(chunks)).map(lambda s: fn(*per_chunk(s)), chunks))
 
 
+def _run_scattering(fn, n: int, shape: tuple, per_chunk) -> np.ndarray:
+    """A backward kernel over n points that scatters into a gradient of ``shape``:
+    ``fn(*per_chunk(s, grad))`` for every chunk s, each chunk into a zeroed gradient of its
+    own (threads never write to one array), summed. Returns the (shape) float32 sum."""
+    chunks = _chunks(n)
+    grads = np.zeros((len(chunks),) + tuple(shape), np.float32)
+    index = {s.start: c for c, s in enumerate(chunks)}
+    _run(fn, chunks, lambda s: per_chunk(s, grads[index[s.start]]))
+    return grads[0] if len(chunks) == 1 else grads.sum(0)
+
+
 def _np(t: Tensor) -> np.ndarray:
     return t.detach().contiguous().numpy()
 
@@ -129,13 +140,9 @@ def grid_backward(table: Tensor, u: Tensor, v: Tensor, extra: Tensor, levels,
     sl = np.float32(-1.0 if slope is None else slope)
     sides, offsets = _levels(levels)
     lu, lv = linear if linear is not None else (-1, -1)
-    chunks = _chunks(len(un))
-    tables = np.zeros((len(chunks),) + tn.shape, np.float32)
     gu, gv = np.empty_like(un), np.empty_like(vn)
-    index = {s.start: c for c, s in enumerate(chunks)}
-    _run(k, chunks, lambda s: (tn, un[s], vn[s], en[s], sides, offsets, lu, lv, sl, on[s],
-                               gn[s], tables[index[s.start]], gu[s], gv[s]))
-    grad = tables[0] if len(chunks) == 1 else tables.sum(0)
+    grad = _run_scattering(k, len(un), tn.shape, lambda s, grad: (
+        tn, un[s], vn[s], en[s], sides, offsets, lu, lv, sl, on[s], gn[s], grad, gu[s], gv[s]))
     return torch.from_numpy(grad), torch.from_numpy(gu), torch.from_numpy(gv)
 
 
@@ -154,11 +161,7 @@ def map_backward(maps: Tensor, t: Tensor, px: Tensor, py: Tensor, g: Tensor
     """Gradients of ``map_forward`` with respect to maps (T, h, w), px and py (N,)."""
     k = _compiled().map_backward
     mn, tn, xn, yn, gn = _np(maps), _np(t), _np(px), _np(py), _np(g)
-    chunks = _chunks(len(tn))
-    grads = np.zeros((len(chunks),) + mn.shape, np.float32)
     gx, gy = np.empty_like(xn), np.empty_like(yn)
-    index = {s.start: c for c, s in enumerate(chunks)}
-    _run(k, chunks, lambda s: (mn, tn[s], xn[s], yn[s], gn[s], grads[index[s.start]],
-                               gx[s], gy[s]))
-    grad = grads[0] if len(chunks) == 1 else grads.sum(0)
+    grad = _run_scattering(k, len(tn), mn.shape, lambda s, grad: (
+        mn, tn[s], xn[s], yn[s], gn[s], grad, gx[s], gy[s]))
     return torch.from_numpy(grad), torch.from_numpy(gx), torch.from_numpy(gy)
