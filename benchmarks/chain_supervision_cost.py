@@ -19,11 +19,11 @@ import torch
 def main() -> None:
     from data_prep.prepare import prepare_scene
     from ompp.config import cpu
-    from ompp.datasets import data_root, load_annotated
-    from ompp.model import TrackerModel
-    from ompp.sampler import CorrespondenceSampler
-    from ompp.supervision import chain_supervision
-    from ompp.training import build_optimiser, loss_terms
+    from ompp.evaluation.datasets import data_root, load_annotated
+    from ompp.model.tracker import TrackerModel
+    from ompp.fit.sampler import CorrespondenceSampler
+    from ompp.fit.supervision import chain_supervision
+    from ompp.fit.training import build_optimiser, loss_terms
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--clip", default="blackswan")

@@ -65,7 +65,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from ompp.config import preset, with_fields, with_iterations  # noqa: E402
-from ompp.datasets import DATA_ENV, data_root  # noqa: E402
+from ompp.evaluation.datasets import DATA_ENV, data_root  # noqa: E402
 
 CLIP = "blackswan"
 """The clip of ``clip`` and ``dense``."""
@@ -74,9 +74,9 @@ CLIP = "blackswan"
 def _step_timer(cfg, device: str, n_frames: int = 32):
     """A fresh model of ``cfg`` and a function that runs one full training step on a batch
     of n random correspondences (two batches alternate) and returns its seconds."""
-    from ompp.model import TrackerModel
-    from ompp.sampler import Batch
-    from ompp.training import build_optimiser, loss_terms
+    from ompp.model.tracker import TrackerModel
+    from ompp.fit.sampler import Batch
+    from ompp.fit.training import build_optimiser, loss_terms
     gen = torch.Generator().manual_seed(0)
     prior = 1.0 + 0.3 * torch.rand(n_frames, 480, 854, generator=gen)
     model = TrackerModel(prior, cfg, seed=cfg.train.seed).to(device)
@@ -151,14 +151,14 @@ def change_ratios(rounds: int = 14) -> list[dict]:
     """Each of issue 23's changes to the fast path switched off and on in this one process,
     the two models' steps taken in turn (one thread): the step's seconds either way.
 
-    - direct lookups (``ompp.bijections.DIRECT_LOOKUPS_PER_NODE``, 0 projects every level)
+    - direct lookups (``ompp.model.bijections.DIRECT_LOOKUPS_PER_NODE``, 0 projects every level)
       at batches of 256 and 1,024;
-    - the compiled depth-map sampling (``ompp.sampling_ops.sample_maps``; off: the
+    - the compiled depth-map sampling (``ompp.model.fast.sampling_ops.sample_maps``; off: the
       reference's ``sample_frames``) at 16,384.
     """
-    import ompp.bijections as bij
-    import ompp.depth_maps as dm
-    import ompp.sampling_ops as so
+    import ompp.model.bijections as bij
+    import ompp.model.depth_maps as dm
+    import ompp.model.fast.sampling_ops as so
     torch.set_num_threads(1)
     on_direct, on_sample = bij.DIRECT_LOOKUPS_PER_NODE, dm.sample_maps
     cases = [("direct lookups", n, lambda on: setattr(bij, "DIRECT_LOOKUPS_PER_NODE",
@@ -191,7 +191,7 @@ def thread_profile(n: int = 16384, steps: int = 6) -> dict:
     with 2 threads, one model, the thread counts taken in turn; each operation's self time
     at both counts. An operation that keeps its time at 2 threads runs on one of them
     (torch splits elementwise work only above 32,768 elements; numba's kernels split
-    the points between threads in ``ompp.kernels``)."""
+    the points between threads in ``ompp.model.fast.kernels``)."""
     from torch.profiler import profile
     step = _step_timer(preset("cpu"), "cpu")
     totals: dict[int, dict[str, float]] = {1: {}, 2: {}}
@@ -223,7 +223,7 @@ def thread_profile(n: int = 16384, steps: int = 6) -> dict:
 
 
 def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[dict]:
-    from ompp import kernels
+    from ompp.model.fast import kernels
     base = preset("cpu")
     compiled = kernels.available
     out = []
@@ -274,7 +274,7 @@ import json, sys, time
 import torch
 torch.set_num_threads(1)
 from ompp.config import preset
-from ompp.evaluate import evaluate_video
+from ompp.evaluation.evaluate import evaluate_video
 rows = evaluate_video(sys.argv[1], preset("cpu"), "strided", sys.argv[2], log=lambda m: None,
                       baseline=False)
 r = rows["ompp"]
@@ -321,7 +321,7 @@ def aj_curve(data: Path, work: Path, series: dict[str, tuple] | None = None) -> 
     """AJ against prepare + fit + track seconds for each series at each of its step counts
     on ``CURVE_CLIPS``, the clips in two worker processes of one thread each (so the
     seconds of one point are measured beside another's, as on any loaded machine)."""
-    from ompp.evaluate import evaluate_variants
+    from ompp.evaluation.evaluate import evaluate_variants
     series = series or curve_series()
     variants = {f"{label} {n}": with_iterations(cfg, n)
                 for label, (cfg, steps) in series.items() for n in steps}
@@ -378,9 +378,9 @@ def plot_curve(curve: dict, path: Path) -> None:
 
 def dense_speed(work: Path, threads=(1, 2)) -> list[dict]:
     from data_prep.scene import Scene
-    from ompp.inference import track
-    from ompp.queries import dense_queries
-    from ompp.model import TrackerModel
+    from ompp.tracking.inference import track
+    from ompp.tracking.queries import dense_queries
+    from ompp.model.tracker import TrackerModel
     cfg = preset("cpu")
     scene_dir = work / "clip" / "scene"
     if scene_dir.exists():
@@ -444,9 +444,9 @@ import torch
 torch.set_num_threads(1)
 from data_prep.prepare import prepare_scene
 from ompp.config import for_frames, preset, with_iterations
-from ompp.inference import track
-from ompp.queries import grid_queries
-from ompp.training import fit
+from ompp.tracking.inference import track
+from ompp.tracking.queries import grid_queries
+from ompp.fit.training import fit
 frames, work, probe = sys.argv[1], sys.argv[2], int(sys.argv[3])
 cfg = preset("cpu")
 t = time.perf_counter()
@@ -491,9 +491,9 @@ def track_by_length(runs: list[Path], rounds: int = 3) -> list[float]:
     this one process (the best of ``rounds``): the tracking cost against the length, free
     of the load that separate runs meet."""
     from data_prep.scene import Scene
-    from ompp.inference import track
-    from ompp.model import TrackerModel
-    from ompp.queries import grid_queries
+    from ompp.tracking.inference import track
+    from ompp.model.tracker import TrackerModel
+    from ompp.tracking.queries import grid_queries
     torch.set_num_threads(1)
     cfg = preset("cpu")
     jobs = []

@@ -22,7 +22,7 @@ import numpy as np
 from data_prep.flow import DIS_PRESETS, cycle_mask, flow_estimator, to_gray, warp_sample
 from data_prep.video import list_frames, read_frame
 from ompp.config import preset
-from ompp.datasets import list_videos, load_annotated
+from ompp.evaluation.datasets import list_videos, load_annotated
 
 
 def dis_variant(preset_name: str, params: dict[str, int]):

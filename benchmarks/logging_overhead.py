@@ -20,8 +20,8 @@ import torch
 from data_prep.prepare import prepare_scene
 from data_prep.synthetic import SyntheticSpec, make_video
 from ompp.config import preset
-from ompp.rerun_log import Recorder
-from ompp.training import fit
+from ompp.viz.rerun_log import Recorder
+from ompp.fit.training import fit
 
 
 def main() -> None:

@@ -27,7 +27,7 @@ cfg = preset(sys.argv[2])
 if sys.argv[1] == "prep":
     prepare_scene(sys.argv[3], sys.argv[4] + "/scene", cfg.prep)
 else:
-    from ompp.training import fit
+    from ompp.fit.training import fit
     fit(Scene(sys.argv[4] + "/scene"), cfg, sys.argv[4] + "/fit", device="cpu")
 import resource
 print("PEAK_RSS_KB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
@@ -39,7 +39,7 @@ def disk_mb(folder: Path) -> float:
 
 
 def main() -> None:
-    from ompp.datasets import data_root
+    from ompp.evaluation.datasets import data_root
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", default=None)
     ap.add_argument("--work", default="/tmp/ompp-memory-parkour")

@@ -8,7 +8,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from ompp.notebook_run import notebooks_dir, run_notebook
+from ompp.viz.notebook_run import notebooks_dir, run_notebook
 
 
 def main():

@@ -451,7 +451,7 @@ def _(e: Env, d: Path):
 def _(e: Env, d: Path):
     (d / "w").mkdir()
     holder = subprocess.Popen(
-        [sys.executable, "-P", "-c", "import sys, time; from ompp.workdir import work_folder\n"
+        [sys.executable, "-P", "-c", "import sys, time; from ompp.run.workdir import work_folder\n"
          f"with work_folder({str(d / 'w')!r}, log=lambda m: None):\n"
          "    print('held', flush=True); time.sleep(60)"],
         env=dict(os.environ, PYTHONPATH=str(e.code)), stdout=subprocess.PIPE, text=True)

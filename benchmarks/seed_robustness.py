@@ -16,8 +16,8 @@ import json
 from pathlib import Path
 
 from ompp.config import preset, with_ablation, with_iterations, with_seed
-from ompp.datasets import data_root
-from ompp.evaluate import evaluate_variants, spread
+from ompp.evaluation.datasets import data_root
+from ompp.evaluation.evaluate import evaluate_variants, summarise
 
 
 def main() -> None:
@@ -49,7 +49,7 @@ def main() -> None:
         for prior in chosen:
             for metric in ("delta_avg", "AJ"):
                 vals = [rows[k][metric] for k in rows if k.startswith(prior + "/")]
-                s = table.setdefault(clip, {}).setdefault(prior, {})[metric] = spread(vals)
+                s = table.setdefault(clip, {}).setdefault(prior, {})[metric] = summarise(vals)
                 print(f"{clip:<14}{prior:<10}{metric:<10}" +
                       "".join(f"{s[k]:8.2f}" for k in ("min", "max", "mean", "std")))
     if args.out:

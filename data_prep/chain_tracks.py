@@ -4,7 +4,7 @@ The chain is what the fit must never do worse than where it is right: each point
 the consecutive flows forwards and backwards from its start frame, and is cut (not visible
 from there on, in that direction) at the first link whose forward-backward check fails or
 that leaves the frame. Such tracks span the whole video at Q x T cost, where the scene's
-pools hold pairs only up to ``chain.max_gap`` frames apart; ``ompp.supervision`` fits them
+pools hold pairs only up to ``chain.max_gap`` frames apart; ``ompp.fit.supervision`` fits them
 as correspondences of their own.
 """
 

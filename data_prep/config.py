@@ -17,7 +17,7 @@ and what each reads:
 
 Learned models' settings (weights paths, variants, input sizes) sit beside the stage that
 runs the model. Pixel thresholds are given at ``video.reference_height`` rows and scale with
-the frame height (``ompp.units``).
+the frame height (``ompp.common.units``).
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from typing import Literal
 
 from data_prep.ranges import (COUNT_MAX, PIXELS_MAX, WEIGHT_MAX, Range, above, at_least,
                               check_fields)
-from ompp.errors import OmppInputError
-from ompp.units import REFERENCE_HEIGHT
+from ompp.common.errors import OmppInputError
+from ompp.common.units import REFERENCE_HEIGHT
 
 
 DINO_MODEL = "facebook/dinov2-small"

@@ -43,9 +43,9 @@ import numpy as np
 from data_prep.config import PrepConfig
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
                             feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
-from ompp.errors import failed_write
-from ompp.progress import Progress
-from ompp.units import scaled_threshold
+from ompp.common.errors import failed_write
+from ompp.common.progress import Progress
+from ompp.common.units import scaled_threshold
 
 FLOW_UNITS = 16
 """Stored flows are int16 in 1/16 pixel: +-2047 px at a rounding error under 0.04 px."""

@@ -9,12 +9,12 @@ import numpy as np
 import torch
 
 from data_prep.weights import optional_module
-from ompp.camera import Pinhole, unproject
+from ompp.common.camera import Pinhole, unproject
 
 
 def back_project(depth: np.ndarray, fov_deg: float, stride: int = 1
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """The model's pinhole lift (``ompp.camera.unproject``) of an (H, W) depth map, every
+    """The model's pinhole lift (``ompp.common.camera.unproject``) of an (H, W) depth map, every
     ``stride``-th pixel. Returns points (N, 3) (X right, Y down, Z forward) and their
     pixels (N, 2) (x, y)."""
     h, w = depth.shape

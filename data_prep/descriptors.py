@@ -6,7 +6,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 
 SIZE_PER_STRIDE = 0.5

@@ -18,7 +18,7 @@ import torch
 
 from data_prep.config import DINO_MODEL
 from data_prep.weights import from_pretrained, model_reference, transformers_module
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 FLAG = "--dino-weights"
 IMAGENET_MEAN = (0.485, 0.456, 0.406)

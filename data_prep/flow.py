@@ -14,7 +14,7 @@ import numpy as np
 
 from data_prep.config import FlowConfig
 from data_prep.match_filters import normalise
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 DIS_PRESETS = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
                "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,

@@ -19,7 +19,7 @@ import torch.nn.functional as F
 
 from data_prep.config import DEPTH_MODEL_IDS
 from data_prep.weights import from_pretrained, is_model_id, model_reference, transformers_module
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 DEPTH_MODELS = {"zoedepth": "ZoeDepthForDepthEstimation",
                 "depth-anything": "DepthAnythingForDepthEstimation"}

@@ -13,7 +13,7 @@ from typing import Mapping
 import numpy as np
 
 from data_prep.matches import Matches
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 
 RELEASE_DENSITY_PATCHES = 32.0 / 14.0

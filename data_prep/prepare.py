@@ -32,8 +32,8 @@ from data_prep.match_filters import feature_map_matches, filter_stages, sample_m
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.scene import Scene, settings_hash
 from data_prep.video import existing_input, list_frames, read_video, resize_frames, working_size
-from ompp.errors import OmppInputError
-from ompp.units import scaled_threshold
+from ompp.common.errors import OmppInputError
+from ompp.common.units import scaled_threshold
 
 Log = Callable[[str], None]
 

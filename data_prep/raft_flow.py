@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 
 from data_prep.weights import OFFLINE_ENV, offline, optional_module, weights_file
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 RAFT_VARIANTS = ("large", "small")
 FLAG = "--flow-weights"

@@ -18,7 +18,7 @@ import math
 import typing
 from dataclasses import dataclass
 
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v"}
 FRAME_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp"}
@@ -216,3 +216,34 @@ def write_video(path: str | Path, frames: np.ndarray, fps: float = DEFAULT_FPS) 
         raise OmppInputError(f"cannot write video {str(path)!r}: {e}") from None
     finally:
         writer.close()
+
+
+def as_video(video) -> str | Path | np.ndarray:
+    """A path (video file or frame folder) as it is; an array or torch tensor as (T, H, W, 3)
+    uint8. Tensors and arrays may be channel-first (T, 3, H, W) and may carry a leading
+    batch of one (CoTracker's (1, T, 3, H, W)); floats are read as 0-255 (CoTracker's
+    convention), or as 0-1 when none exceeds 1."""
+    if isinstance(video, (str, Path)):
+        return video
+    if type(video).__module__.startswith("torch"):
+        video = video.detach().cpu().numpy()
+    a = np.asarray(video)
+    if a.ndim == 5 and a.shape[0] == 1:
+        a = a[0]
+    if a.ndim == 4 and a.shape[1] == 3 and a.shape[-1] != 3:
+        a = a.transpose(0, 2, 3, 1)
+    if a.ndim != 4 or a.shape[-1] != 3:
+        raise OmppInputError(f"video: expected a path or frames (T, H, W, 3) / (T, 3, H, W), "
+                             f"found shape {a.shape}")
+    if a.dtype == np.uint8:
+        return a
+    if not np.issubdtype(a.dtype, np.number) or a.dtype == bool:
+        raise OmppInputError(f"video: expected uint8 or float frames, found {a.dtype}")
+    f = a.astype(np.float64)
+    if not np.isfinite(f).all() or f.min() < 0 or f.max() > 255:
+        raise OmppInputError(f"video: expected values in [0, 255], found [{np.nanmin(f):g}, "
+                             f"{np.nanmax(f):g}]" + ("" if np.isfinite(f).all() else
+                                                     " and non-finite values"))
+    if f.max() <= 1:
+        f = f * 255
+    return np.round(f).astype(np.uint8)

@@ -16,7 +16,7 @@ import json
 import os
 from pathlib import Path
 
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 
 def _given(path: str | Path | None, what: str, flag: str, folder: bool) -> Path:

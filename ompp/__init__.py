@@ -10,7 +10,8 @@ Coordinate convention, used everywhere inside the library:
   the point is not visible.
 
 Conversions to other conventions (TAP-Vid's ``(t, y, x)`` at 256x256, ``grid_sample``'s
-``[-1, 1]``) happen only at the boundaries: ``ompp.metrics`` and ``ompp.sampling_ops``.
+``[-1, 1]``) happen only at the boundaries: ``ompp.evaluation.metrics`` and
+``ompp.model.fast.sampling_ops``.
 """
 
 __version__ = "0.1.0"
@@ -24,7 +25,7 @@ def __getattr__(name):
         from ompp import api
         return getattr(api, name)
     if name == "show":
-        from ompp.overlay import show
+        from ompp.viz.overlay import show
         return show
     if name in ("preset", "TrackerConfig"):
         from ompp import config

@@ -11,129 +11,21 @@ from __future__ import annotations
 
 import contextlib
 import tempfile
-import zipfile
-import zlib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from ompp.errors import OmppInputError
+from data_prep.video import as_video
+from ompp.common.errors import OmppInputError
+from ompp.tracking.tracks import Tracks
 
-
-@dataclass(frozen=True)
-class Tracks:
-    """What a run gives: ``tracks`` (Q, T, 2) float32 (x, y) in input pixels, ``occluded``
-    (Q, T) bool (True where not visible), ``queries`` (Q, 3) (t, x, y), and for dense
-    tracking ``grid_shape`` (rows, columns): query ``r * columns + c`` is grid row r,
-    column c. The ``.npz`` of ``ompp track`` holds the same arrays."""
-
-    tracks: np.ndarray
-    occluded: np.ndarray
-    queries: np.ndarray
-    grid_shape: tuple[int, int] | None = None
-
-    def __post_init__(self):
-        q, t = self.occluded.shape if self.occluded.ndim == 2 else (None, None)
-        if (self.tracks.ndim != 3 or self.tracks.shape[2] != 2 or q is None
-                or self.tracks.shape[:2] != (q, t) or self.queries.shape != (q, 3)):
-            raise OmppInputError(f"tracks: expected tracks (Q, T, 2), occluded (Q, T) and "
-                                 f"queries (Q, 3), found {self.tracks.shape}, "
-                                 f"{self.occluded.shape} and {self.queries.shape}")
-
-    @property
-    def visible(self) -> np.ndarray:
-        """(Q, T) bool, True where the point is visible."""
-        return ~self.occluded
-
-    @property
-    def visibility(self) -> np.ndarray:
-        """``visible`` under CoTracker's name."""
-        return self.visible
-
-    def to_cotracker(self):
-        """CoTracker's output layout: ``(pred_tracks, pred_visibility)``, torch tensors of
-        shape (1, T, Q, 2) float32 (x, y in input pixels) and (1, T, Q) bool."""
-        import torch
-        tracks = torch.from_numpy(np.ascontiguousarray(self.tracks.transpose(1, 0, 2)))
-        vis = torch.from_numpy(np.ascontiguousarray(self.visible.T))
-        return tracks.float()[None], vis[None]
-
-    def __repr__(self) -> str:
-        q, t = self.occluded.shape
-        share = float(self.visible.mean()) if self.occluded.size else 0.0
-        grid = ("" if self.grid_shape is None
-                else f", grid {self.grid_shape[0]}x{self.grid_shape[1]}")
-        return f"Tracks({q} queries x {t} frames, {share:.0%} visible{grid})"
-
-    def save(self, path: str | Path) -> Path:
-        """Write the ``.npz`` of ``ompp track`` (whole or not at all)."""
-        from ompp.outputs import atomic_output
-        extra = {} if self.grid_shape is None else dict(grid_shape=np.array(self.grid_shape))
-        with atomic_output(path) as tmp:
-            np.savez(tmp, tracks=self.tracks.astype(np.float32),
-                     occluded=self.occluded.astype(bool), queries=np.asarray(self.queries),
-                     **extra)
-        return Path(path)
-
-    @classmethod
-    def load(cls, path: str | Path) -> "Tracks":
-        """Read an ``.npz`` written by ``ompp track``, ``Tracks.save`` or any tracker that
-        writes the same three arrays."""
-        p = Path(path)
-        try:
-            with np.load(p) as z:
-                missing = {"tracks", "occluded", "queries"} - set(z.files)
-                if missing:
-                    raise OmppInputError(f"tracks file {str(p)!r}: expected arrays tracks, "
-                                         f"occluded and queries, found {sorted(z.files)}")
-                gs = tuple(int(v) for v in z["grid_shape"]) if "grid_shape" in z.files else None
-                return cls(np.asarray(z["tracks"], np.float32), np.asarray(z["occluded"], bool),
-                           np.asarray(z["queries"], np.float64), gs)
-        except OmppInputError:
-            raise
-        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:
-            # a cut-off or damaged .npz raises any of these
-            raise OmppInputError(f"tracks file {str(p)!r} could not be read as .npz "
-                                 f"({type(e).__name__}: {str(e)[:80]}): expected arrays "
-                                 "tracks, occluded and queries") from None
-
-
-def as_video(video) -> str | Path | np.ndarray:
-    """A path (video file or frame folder) as it is; an array or torch tensor as (T, H, W, 3)
-    uint8. Tensors and arrays may be channel-first (T, 3, H, W) and may carry a leading
-    batch of one (CoTracker's (1, T, 3, H, W)); floats are read as 0-255 (CoTracker's
-    convention), or as 0-1 when none exceeds 1."""
-    if isinstance(video, (str, Path)):
-        return video
-    if type(video).__module__.startswith("torch"):
-        video = video.detach().cpu().numpy()
-    a = np.asarray(video)
-    if a.ndim == 5 and a.shape[0] == 1:
-        a = a[0]
-    if a.ndim == 4 and a.shape[1] == 3 and a.shape[-1] != 3:
-        a = a.transpose(0, 2, 3, 1)
-    if a.ndim != 4 or a.shape[-1] != 3:
-        raise OmppInputError(f"video: expected a path or frames (T, H, W, 3) / (T, 3, H, W), "
-                             f"found shape {a.shape}")
-    if a.dtype == np.uint8:
-        return a
-    if not np.issubdtype(a.dtype, np.number) or a.dtype == bool:
-        raise OmppInputError(f"video: expected uint8 or float frames, found {a.dtype}")
-    f = a.astype(np.float64)
-    if not np.isfinite(f).all() or f.min() < 0 or f.max() > 255:
-        raise OmppInputError(f"video: expected values in [0, 255], found [{np.nanmin(f):g}, "
-                             f"{np.nanmax(f):g}]" + ("" if np.isfinite(f).all() else
-                                                     " and non-finite values"))
-    if f.max() <= 1:
-        f = f * 255
-    return np.round(f).astype(np.uint8)
+__all__ = ["track", "Tracks", "as_video"]
 
 
 def _queries(queries, grid_size, grid_frame, dense_frame, dense_stride, size_of):
-    from ompp.pipeline import DenseQueries
-    from ompp.queries import square_grid
+    from ompp.run.pipeline import DenseQueries
+    from ompp.tracking.queries import square_grid
     given = [queries is not None, grid_size is not None, dense_frame is not None]
     if sum(given) != 1:
         raise OmppInputError("track: expected exactly one of queries, grid_size or "
@@ -144,7 +36,7 @@ def _queries(queries, grid_size, grid_frame, dense_frame, dense_stride, size_of)
         _, w, h = size_of()
         return square_grid(grid_size, w, h, grid_frame)
     if isinstance(queries, (str, Path)):
-        from ompp.queries import load_queries
+        from ompp.tracking.queries import load_queries
         if not Path(queries).exists():
             raise OmppInputError(f"queries {str(queries)[:60]!r}: expected rows (t, x, y) or "
                                  "the path of a .npy, .txt or .csv file of them; no such file")
@@ -192,10 +84,10 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     from data_prep.video import probe_video
     from ompp.config import TrackerConfig, with_seed
     from ompp.config import preset as named
-    from ompp.device import resolve_device
-    from ompp.pipeline import DenseQueries, run_tracker
-    from ompp.progress import progress_mode
-    from ompp.rerun_log import Recorder, recording_name
+    from ompp.common.device import resolve_device
+    from ompp.run.pipeline import DenseQueries, run_tracker
+    from ompp.common.progress import progress_mode
+    from ompp.viz.rerun_log import Recorder, recording_name
     cfg = config if config is not None else named(preset)
     if not isinstance(cfg, TrackerConfig):
         raise OmppInputError(f"config: expected an ompp.config.TrackerConfig, found "

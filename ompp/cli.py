@@ -16,10 +16,10 @@ from data_prep.config import (DEPTH_MODEL_IDS, DINO_MODEL, DepthPriorConfig, Flo
                               MatchConfig)
 from ompp.config import (ABLATIONS, PRESETS, InferenceConfig, choices, preset, with_ablation,
                          with_fields, with_iterations)
-from ompp.datasets import QUERY_MODES
-from ompp.downloads import ARCHIVES
-from ompp.errors import FitError, FitInterrupted, OmppInputError
-from ompp.overlay import COLOUR_BY, OVERLAY_MAX_TRACKS, POSITION_COLOURS_FROM, TRAIL
+from ompp.evaluation.datasets import QUERY_MODES
+from ompp.evaluation.downloads import ARCHIVES
+from ompp.common.errors import FitError, FitInterrupted, OmppInputError
+from ompp.viz.overlay import COLOUR_BY, OVERLAY_MAX_TRACKS, POSITION_COLOURS_FROM, TRAIL
 
 OMP_SPIN_COUNT = "30000"
 """GOMP_SPINCOUNT for runs of the CLI that do not set it: torch's idle OpenMP threads spin
@@ -29,7 +29,7 @@ their second thread (the 98k-point step with 2 threads: 1.0 s at the default, 0.
 
 
 def resolve_device(name):
-    from ompp.device import resolve_device as resolve
+    from ompp.common.device import resolve_device as resolve
     return resolve(name)
 
 
@@ -76,8 +76,8 @@ def write_results(path: Path, head: str, results: dict, failed: list[str]) -> No
     """The eval table: JSON (every metric, per video and method) for a ``.json`` path, else
     the text table as printed; written whole or not at all."""
     import json
-    from ompp.evaluate import format_table
-    from ompp.outputs import write_text
+    from ompp.evaluation.evaluate import format_table
+    from ompp.common.outputs import write_text
     if path.suffix == ".json":
         text = json.dumps(dict(settings=head, results=results, failed=failed), indent=1,
                           default=float)
@@ -91,7 +91,7 @@ def check_outputs(out=None, overlay=None, rrd=None, work=None, inputs=None) -> N
     """Every path a run will write, checked before any work (a bad one would otherwise
     fail only after the whole fit); none may be one of ``inputs`` (``{"the input video":
     path}``)."""
-    from ompp.outputs import check_output, check_work_folder, refuse_overwriting
+    from ompp.common.outputs import check_output, check_work_folder, refuse_overwriting
     if out is not None:
         check_output(out, "--out", ".npz")
     if overlay is not None:
@@ -112,12 +112,12 @@ def cmd_demo(args) -> int:
     from data_prep.synthetic import SyntheticSpec, make_video
     from data_prep.video import DEFAULT_FPS
     from ompp.api import Tracks
-    from ompp.datasets import load_annotated
-    from ompp.evaluate import score
-    from ompp.metrics import strided_queries
-    from ompp.overlay import write_overlay
-    from ompp.pipeline import run_tracker
-    from ompp.outputs import check_work_folder
+    from ompp.evaluation.datasets import load_annotated
+    from ompp.evaluation.evaluate import score
+    from ompp.evaluation.metrics import strided_queries
+    from ompp.viz.overlay import write_overlay
+    from ompp.run.pipeline import run_tracker
+    from ompp.common.outputs import check_work_folder
     cfg = build_config(args)
     out = check_work_folder(args.out, "--out")
     t0 = time.perf_counter()
@@ -156,12 +156,12 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
     from ompp.api import Tracks
     if rrd is not None and recorder is None:
         recorder = open_recorder(rrd, cfg, source)
-    from ompp.overlay import pick_tracks
-    from ompp.pipeline import DenseQueries, run_tracker
+    from ompp.viz.overlay import pick_tracks
+    from ompp.run.pipeline import DenseQueries, run_tracker
     if isinstance(queries, DenseQueries):
         # every pixel: the tracks stream to the file instead of being held in memory
         from data_prep.video import probe_video
-        from ompp.outputs import TracksWriter
+        from ompp.common.outputs import TracksWriter
         n_frames, wi, hi = probe_video(source)
         rows, cols = queries.grid_shape(wi, hi)
         drawn = pick_tracks(rows * cols, overlay_tracks, (hi, wi)) if overlay else ()
@@ -183,7 +183,7 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
     log(f"[track] wrote {out}")
     if overlay:
         from data_prep.video import read_video, video_fps
-        from ompp.overlay import write_overlay
+        from ompp.viz.overlay import write_overlay
         rate = fps or video_fps(source)
         n = write_overlay(Path(overlay), read_video(source), tracks, occluded, rate, 0,
                           trail=trail, colour_by=colour_by)
@@ -204,8 +204,8 @@ def chosen_queries(args, source, queries_file=None):
     """The queries of ``--queries`` (``queries_file`` for it where given), ``--grid`` or
     ``--dense`` for the video ``source``, and a phrase saying which; exactly one of them."""
     from data_prep.video import probe_video
-    from ompp.pipeline import DenseQueries
-    from ompp.queries import load_queries, square_grid
+    from ompp.run.pipeline import DenseQueries
+    from ompp.tracking.queries import load_queries, square_grid
     check_query_flags(args)
     if args.queries:
         queries = load_queries(queries_file or args.queries)
@@ -266,9 +266,9 @@ def refuse(message: str):
 
 
 def cmd_track_many(args) -> int:
-    from ompp.jobs import PrefixLog, Task, run_tasks
+    from ompp.run.jobs import PrefixLog, Task, run_tasks
     cfg = build_config(args)
-    from ompp.outputs import check_work_folder
+    from ompp.common.outputs import check_work_folder
     out = check_work_folder(args.out, "--out")
     device = resolve_device(args.device)
     tasks = []
@@ -310,7 +310,7 @@ def open_recorder(path, cfg, source=None):
     holding the config and this command line."""
     if not path:
         return None
-    from ompp.rerun_log import Recorder, recording_name
+    from ompp.viz.rerun_log import Recorder, recording_name
     rec = Recorder.to_file(path, cfg.log)
     rec.identify(recording_name(source, cfg), cfg, ["ompp", *sys.argv[1:]])
     return rec
@@ -361,7 +361,7 @@ def viewer_env() -> dict[str, str]:
     config = Path(env.get("XDG_CONFIG_HOME") or Path.home() / ".config")
     if (config / "rerun" / "analytics.json").is_file():
         return env
-    from ompp.datasets import user_data
+    from ompp.evaluation.datasets import user_data
     ours = user_data().parent / "rerun-config"
     (ours / "rerun").mkdir(parents=True, exist_ok=True)
     (ours / "rerun" / "analytics.json").write_text(json.dumps({
@@ -430,8 +430,8 @@ def cmd_settings(args) -> int:
 
 
 def cmd_data(args) -> int:
-    from ompp.downloads import download, download_root, from_file
-    from ompp.outputs import check_work_folder
+    from ompp.evaluation.downloads import download, download_root, from_file
+    from ompp.common.outputs import check_work_folder
     root = check_work_folder(args.to, "--to") if args.to else download_root()
     if args.from_file:
         from_file(args.name, args.from_file, root, log=log)
@@ -441,11 +441,11 @@ def cmd_data(args) -> int:
 
 
 def cmd_eval(args) -> int:
-    from ompp.datasets import list_videos
-    from ompp.evaluate import evaluate_video, format_table
-    from ompp.jobs import PrefixLog, Task, run_tasks
-    from ompp.downloads import locate
-    from ompp.tapvid_pickle import is_tapvid_pickle, unpack
+    from ompp.evaluation.datasets import list_videos
+    from ompp.evaluation.evaluate import evaluate_video, format_table
+    from ompp.run.jobs import PrefixLog, Task, run_tasks
+    from ompp.evaluation.downloads import locate
+    from ompp.evaluation.tapvid_pickle import is_tapvid_pickle, unpack
     cfg = build_config(args)
     work = Path(args.work)
     dataset = args.dataset
@@ -468,15 +468,15 @@ def cmd_eval(args) -> int:
                 f"not in {args.dataset}; expected names among "
                 f"{', '.join(v.name for v in videos)}")
         videos = [v for v in videos if v.name in names]
-    from ompp.badja import is_joint_video, load_joint_video
-    from ompp.datasets import load_annotated
+    from ompp.evaluation.badja import is_joint_video, load_joint_video
+    from ompp.evaluation.datasets import load_annotated
     for v in videos:   # damaged or inconsistent annotations: one line, before any work
         if args.truth is None and is_joint_video(v):
             load_joint_video(v)
         else:
             load_annotated(v, args.truth)
     if args.out:
-        from ompp.outputs import check_output
+        from ompp.common.outputs import check_output
         check_output(args.out, "--out")
     check_outputs(work=work)
     device = resolve_device(args.device)

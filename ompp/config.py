@@ -21,8 +21,8 @@ from data_prep.config import (ChainConfig, DepthPriorConfig, FeatureConfig,  # n
                               VideoConfig)
 from data_prep.ranges import (COUNT_MAX, PIXELS_MAX, WEIGHT_MAX, above, at_least,
                               check_fields, describe, fraction, odd)
-from ompp.errors import OmppInputError
-from ompp.units import REFERENCE_HEIGHT
+from ompp.common.errors import OmppInputError
+from ompp.common.units import REFERENCE_HEIGHT
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,7 @@ class DeformConfig:
     """The affine block's scale is ``exp(affine_max_log_scale * tanh(.))``."""
     impl: Literal["fast", "reference"] = "fast"
     """How the CaDeX++ stack is computed (the same function and parameters either way; see
-    ``ompp/bijections.py``): ``fast`` (fused first layer, hand-written backward passes) or
+    ``ompp/model/bijections.py``): ``fast`` (fused first layer, hand-written backward passes) or
     ``reference`` (the direct transcription, kept to measure against). The affine block has
     one implementation."""
 
@@ -352,7 +352,7 @@ class TrainConfig:
     rollback_every: int = 100
     """Steps between in-memory copies of the last good state."""
     diverge_window: int = 50
-    """Steps over which the flow residual is averaged to tell divergence (``ompp.divergence``).
+    """Steps over which the flow residual is averaged to tell divergence (``ompp.fit.divergence``).
     """
     diverge_factor: float = 3.0
     """The fit has diverged when that average exceeds this times the lowest one at a kept
@@ -429,7 +429,7 @@ class InferenceConfig:
 
 @dataclass(frozen=True)
 class LogConfig:
-    """Rerun recordings (``ompp.rerun_log``); scalars are logged every step."""
+    """Rerun recordings (``ompp.viz.rerun_log``); scalars are logged every step."""
 
     SECTION = "log"
     RANGES = dict(

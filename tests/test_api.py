@@ -13,9 +13,10 @@ from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import read_video, video_fps, write_video
 from ompp.api import Tracks, as_video
 from ompp.cli import main, parser
-from ompp.errors import OmppInputError
-from ompp.overlay import OVERLAY_MAX_TRACKS, pick_tracks, spread, write_overlay
-from ompp.queries import GRID_MARGIN, square_grid
+from ompp.common.errors import OmppInputError
+from ompp.common.indices import evenly_spaced
+from ompp.viz.overlay import OVERLAY_MAX_TRACKS, pick_tracks, write_overlay
+from ompp.tracking.queries import GRID_MARGIN, square_grid
 
 
 @pytest.fixture(scope="module")
@@ -139,18 +140,18 @@ def test_videos_are_h264_at_the_asked_rate_and_odd_sizes_are_padded(tmp_path):
     assert video_fps(tmp_path) == 24.0     # a folder carries no rate
 
 
-def test_spread_takes_distinct_evenly_spaced_indices_with_both_ends():
-    assert spread(5, 9).tolist() == [0, 1, 2, 3, 4]
-    assert spread(10, 4).tolist() == [0, 3, 6, 9]
+def test_evenly_spaced_takes_distinct_evenly_spaced_indices_with_both_ends():
+    assert evenly_spaced(5, 9).tolist() == [0, 1, 2, 3, 4]
+    assert evenly_spaced(10, 4).tolist() == [0, 3, 6, 9]
     for n, k in ((1001, 1000), (7, 1), (100, 3)):
-        idx = spread(n, k)
+        idx = evenly_spaced(n, k)
         assert len(idx) == len(set(idx.tolist())) == k and idx[0] == 0
         assert k == 1 or idx[-1] == n - 1
 
 
 def test_recordings_are_named_after_the_input_the_variant_and_the_seed():
     from ompp.config import preset
-    from ompp.rerun_log import recording_name
+    from ompp.viz.rerun_log import recording_name
     cfg = preset("cpu")
     assert recording_name("data/blackswan/frames", cfg) == "blackswan · cpu · seed 1234"
     assert recording_name(Path("x/clip.mp4"), cfg, "no-depth") == \
@@ -250,7 +251,7 @@ def test_dense_tracks_stream_to_the_file_in_chunks_and_match_the_in_memory_resul
 
 
 def test_tracks_writer_refuses_chunks_that_do_not_fit(tmp_path):
-    from ompp.outputs import TracksWriter
+    from ompp.common.outputs import TracksWriter
     w = TracksWriter(tmp_path / "t.npz", 4, 3)
     w.add(np.zeros((3, 3, 2)), np.zeros((3, 3), bool))
     with pytest.raises(ValueError, match="does not fit"):

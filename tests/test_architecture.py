@@ -1,33 +1,95 @@
-"""The shape of the code: module-level imports form no cycle, and data_prep (which turns a
-video into the optimisation's inputs) reads only ompp's small shared helpers, never the
-model, the training or the tracker's config."""
+"""The shape of the code: the folders follow the pipeline, and every import, at the top of a
+module or inside a function, points down it (so there is no cycle either).
+
+The stages, from the bottom: ``ompp.common`` (helpers every stage shares), ``data_prep``
+(a video to the fit's inputs), ``ompp.config``, ``ompp.model``, ``ompp.fit``,
+``ompp.tracking``, ``ompp.viz``, ``ompp.run``, ``ompp.evaluation``, and the entry points
+(``ompp``, ``ompp.api``, ``ompp.cli``). A module may import its own stage and the ones
+below it."""
 
 import ast
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("ompp", "data_prep")
-DATA_PREP_MAY_USE = {"ompp", "ompp.errors", "ompp.units", "ompp.camera", "ompp.progress"}
+STAGES = (
+    ("common", ("ompp.common",)),
+    ("prepare", ("data_prep",)),
+    ("config", ("ompp.config",)),
+    ("model", ("ompp.model",)),
+    ("fit", ("ompp.fit",)),
+    ("tracking", ("ompp.tracking",)),
+    ("viz", ("ompp.viz",)),
+    ("run", ("ompp.run",)),
+    ("evaluation", ("ompp.evaluation",)),
+    ("entry", ("ompp.api", "ompp.cli", "ompp")),
+)
 
 
-def module_imports() -> dict[str, set[str]]:
-    """{module: the package modules it imports at module level} (imports inside functions
-    are deferred on purpose and left out)."""
-    modules = {f"{pkg}.{p.stem}" if p.stem != "__init__" else pkg: p
-               for pkg in PACKAGES for p in (ROOT / pkg).glob("*.py")}
+def package_modules() -> dict[str, Path]:
+    """{dotted module name: its file} for every module of ``ompp`` and ``data_prep``."""
+    modules = {}
+    for pkg in PACKAGES:
+        for p in sorted((ROOT / pkg).rglob("*.py")):
+            parts = p.relative_to(ROOT).with_suffix("").parts
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            modules[".".join(parts)] = p
+    return modules
+
+
+def _imported(node: ast.AST, name: str, is_package: bool, modules) -> list[str]:
+    """The package modules one import statement of module ``name`` names."""
+    if isinstance(node, ast.Import):
+        targets = [a.name for a in node.names]
+    elif isinstance(node, ast.ImportFrom):
+        base = node.module or ""
+        if node.level:
+            here = name.split(".") if is_package else name.split(".")[:-1]
+            here = here[:len(here) - node.level + 1]
+            base = ".".join(here + ([node.module] if node.module else []))
+        # ``from ompp.fit import training`` names the module ompp.fit.training
+        targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                   for a in node.names]
+    else:
+        return []
+    found = []
+    for t in targets:
+        while t and t not in modules:
+            t = t.rpartition(".")[0]
+        if t and t != name:
+            found.append(t)
+    return found
+
+
+def module_imports(top_level_only: bool = False) -> dict[str, set[str]]:
+    """{module: the package modules it imports}, reading every import statement in the
+    module (inside functions and ``if TYPE_CHECKING`` blocks too) unless
+    ``top_level_only``."""
+    modules = package_modules()
     graph = {}
     for name, path in modules.items():
+        tree = ast.parse(path.read_text())
+        nodes = tree.body if top_level_only else ast.walk(tree)
         deps = set()
-        for node in ast.parse(path.read_text()).body:
-            if isinstance(node, ast.Import):
-                targets = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-                targets = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
-            else:
-                continue
-            deps |= {t for t in targets if t in modules and t != name}
+        for node in nodes:
+            deps.update(_imported(node, name, path.name == "__init__.py", modules))
         graph[name] = deps
     return graph
+
+
+def stage_of(module: str) -> int:
+    """Index into ``STAGES`` of the stage holding ``module`` (the longest prefix wins)."""
+    best, best_len = None, -1
+    for i, (_, prefixes) in enumerate(STAGES):
+        for p in prefixes:
+            if (module == p or module.startswith(p + ".")) and len(p) > best_len:
+                best, best_len = i, len(p)
+    if best is None:
+        raise AssertionError(f"{module} belongs to no stage of STAGES: add it to one")
+    return best
 
 
 def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
@@ -52,19 +114,58 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
     return None
 
 
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """Every import that points up the pipeline, as 'a (stage) -> b (stage)'."""
+    up = []
+    for a, deps in sorted(graph.items()):
+        for b in sorted(deps):
+            if stage_of(b) > stage_of(a):
+                up.append(f"{a} ({STAGES[stage_of(a)][0]}) -> {b} ({STAGES[stage_of(b)][0]})")
+    return up
+
+
 def test_find_cycle_finds_one():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set(), "c": {"a", "b"}}) is None
 
 
+def test_imports_inside_functions_are_read(tmp_path, monkeypatch):
+    """The old test read only module-level imports and missed a circle that closed through
+    a function's import: this one must see it."""
+    pkg = tmp_path / "ompp"
+    (pkg / "fit").mkdir(parents=True)
+    (pkg / "viz").mkdir()
+    for f in ("__init__.py", "fit/__init__.py", "viz/__init__.py"):
+        (pkg / f).write_text("")
+    (pkg / "fit" / "training.py").write_text("def fit():\n    from ompp.viz import plots\n")
+    (pkg / "viz" / "plots.py").write_text("from ompp.fit.training import fit\n")
+    monkeypatch.setattr(__import__(__name__), "ROOT", tmp_path)
+    graph = module_imports()
+    assert graph["ompp.fit.training"] == {"ompp.viz.plots"}
+    assert module_imports(top_level_only=True)["ompp.fit.training"] == set()
+    assert find_cycle(graph) is not None
+    assert upward_imports(graph) == ["ompp.fit.training (fit) -> ompp.viz.plots (viz)"]
+
+
+def test_every_module_has_a_stage():
+    graph = module_imports()
+    assert len(graph) > 60 and "data_prep.config" in graph["ompp.config"]
+    for m in graph:
+        stage_of(m)
+
+
 def test_module_imports_form_no_cycle():
     graph = module_imports()
-    assert len(graph) > 40 and "data_prep.config" in graph["ompp.config"]
     assert find_cycle(graph) is None, find_cycle(graph)
 
 
-def test_data_prep_uses_only_ompps_shared_helpers():
-    beyond = {m: sorted(d - DATA_PREP_MAY_USE) for m, d in module_imports().items()
-              if m.startswith("data_prep")}
-    beyond = {m: [d for d in ds if d.startswith("ompp")] for m, ds in beyond.items()}
-    assert not any(beyond.values()), {m: d for m, d in beyond.items() if d}
+def test_every_import_points_down_the_pipeline():
+    assert upward_imports(module_imports()) == []
+
+
+@pytest.mark.parametrize("module", ["ompp.common.errors", "ompp.fit.recorder"])
+def test_low_modules_import_nothing_above(module):
+    """Spot checks on two the rest lean on: errors imports nothing of ours, and the fit's
+    recorder protocol nothing from the viewer's side."""
+    deps = module_imports()[module]
+    assert all(stage_of(d) <= stage_of(module) for d in deps), deps

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from ompp.bijections import Deformation, coupling_masks
+from ompp.model.bijections import Deformation, coupling_masks
 from ompp.config import DeformConfig, GridConfig
 
 

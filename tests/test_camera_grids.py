@@ -4,11 +4,11 @@ import pytest
 
 import torch
 
-from ompp.camera import Pinhole, project, scene_bound, unproject
+from ompp.common.camera import Pinhole, project, scene_bound, unproject
 from ompp.config import GridConfig
-from ompp.depth_maps import DepthMaps
-from ompp.grids import lookup_1d, lookup_2d, temporal_resolutions
-from ompp.sampling_ops import sample_frames
+from ompp.model.depth_maps import DepthMaps
+from ompp.model.grids import lookup_1d, lookup_2d, temporal_resolutions
+from ompp.model.fast.sampling_ops import sample_frames
 
 
 def test_project_unproject_round_trip():
@@ -95,7 +95,7 @@ def test_linear_nearest_depth_maps_as_released():
 
 
 def test_a_grid_fitted_to_its_own_lookups_is_recovered():
-    from ompp.grids import fit_grid_1d, fit_grid_2d, lookup_1d, lookup_2d
+    from ompp.model.grids import fit_grid_1d, fit_grid_2d, lookup_1d, lookup_2d
     g = torch.randn(1, 7)
     s = torch.rand(300)
     assert torch.allclose(fit_grid_1d(s, lookup_1d(g, s)[:, 0], 7), g, atol=1e-4)
@@ -109,7 +109,7 @@ def test_a_grid_fitted_to_its_own_lookups_is_recovered():
 
 
 def test_fit_depth_moves_only_the_nodes_near_its_pixels():
-    from ompp.depth_maps import fit_depth
+    from ompp.model.depth_maps import fit_depth
     prior = torch.ones(2, 40, 60) * 2.0
     dm = DepthMaps(prior, 0.5)
     xy = torch.tensor([[30.0, 20.0]] * 4)

@@ -9,8 +9,8 @@ from data_prep.chain_tracks import chain_tracks, grid_points, start_frames
 from data_prep.prepare import prepare_scene
 from data_prep.synthetic import texture
 from ompp.config import with_fields
-from ompp.supervision import chain_supervision, merge
-from ompp.training import fit
+from ompp.fit.supervision import chain_supervision, merge
+from ompp.fit.training import fit
 
 SHIFT = (2.0, 1.0)
 """Pixels per frame (x, y) the translating video moves."""

@@ -144,7 +144,7 @@ def _write_badja(video, folder, every=2):
 
 
 def test_badja_scoring_by_hand(tmp_path):
-    from ompp.badja import joint_queries, joint_scores, load_joint_video
+    from ompp.evaluation.badja import joint_queries, joint_scores, load_joint_video
     video = make_video(SyntheticSpec(width=64, height=48, n_frames=6, n_tracks=8, seed=0))
     _write_badja(video, tmp_path / "clip")
     v = load_joint_video(tmp_path / "clip")

@@ -3,7 +3,7 @@ import dataclasses
 import pytest
 
 from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 
 def test_presets_are_frozen_and_named():

@@ -9,7 +9,7 @@ import ompp.config as config
 from data_prep.ranges import describe, numeric_fields
 from ompp.cli import main
 from ompp.config import PRESETS, TrainConfig, preset, with_fields, with_iterations
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 
 def config_classes():
@@ -89,7 +89,7 @@ def test_settings_lists_every_field_with_its_valid_values(capsys):
 
 def test_every_widget_control_stays_inside_its_fields_range():
     """A slider that reaches outside a field's range would fail in the user's notebook."""
-    from ompp.widgets import CONTROLS
+    from ompp.viz.widgets import CONTROLS
     cfg = preset("cpu")
     for name, kind, opts in CONTROLS:
         if kind == "ints":

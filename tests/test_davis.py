@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from data_prep.video import read_video
-from ompp.baseline import chain_flow
-from ompp.datasets import data_root, list_videos, load_annotated, sample_queries
-from ompp.evaluate import score
+from ompp.evaluation.baseline import chain_flow
+from ompp.evaluation.datasets import data_root, list_videos, load_annotated, sample_queries
+from ompp.evaluation.evaluate import score
 
 DAVIS = data_root() / "tapvid_davis_32f"
 pytestmark = pytest.mark.skipif(not DAVIS.is_dir(), reason=f"TAP-Vid-DAVIS clips not found at "

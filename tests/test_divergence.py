@@ -1,13 +1,13 @@
-"""A fit that diverges with finite losses is caught and brought back (ompp.divergence)."""
+"""A fit that diverges with finite losses is caught and brought back (ompp.fit.divergence)."""
 
 import numpy as np
 import torch
 
 from ompp.config import with_fields
-from ompp.divergence import DivergenceWatch
-from ompp.inference import track
-from ompp.queries import grid_queries
-from ompp.training import fit
+from ompp.fit.divergence import DivergenceWatch
+from ompp.tracking.inference import track
+from ompp.tracking.queries import grid_queries
+from ompp.fit.training import fit
 
 
 def test_watch_tells_a_rise_from_noise():

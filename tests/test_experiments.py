@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from ompp.config import with_ablation
-from ompp.errors import OmppInputError
-from ompp.evaluate import evaluate_variants, evaluate_video, spread
+from ompp.common.errors import OmppInputError
+from ompp.evaluation.evaluate import evaluate_variants, evaluate_video, summarise
 from ompp.config import with_seed
 
 
@@ -40,9 +40,9 @@ def test_variants_share_prepared_inputs_and_score_like_single_runs(dataset, smal
 
 
 def test_spread_by_hand_and_bad_arguments(dataset, small_cfg, tmp_path):
-    s = spread([1.0, 3.0, 2.0, 6.0])
+    s = summarise([1.0, 3.0, 2.0, 6.0])
     assert s == dict(min=1.0, max=6.0, mean=3.0, std=pytest.approx(np.sqrt(3.5)))
     with pytest.raises(OmppInputError, match="at least one value"):
-        spread([])
+        summarise([])
     with pytest.raises(OmppInputError, match="workers and threads"):
         evaluate_variants([dataset], {"full": small_cfg}, tmp_path, workers=0)

@@ -5,12 +5,12 @@ compiled kernels and with the torch operations that stand in for them."""
 import pytest
 import torch
 
-from ompp import kernels
-from ompp.bijections import Deformation
+from ompp.model.fast import kernels
+from ompp.model.bijections import Deformation
 from ompp.config import DeformConfig, GridConfig
-from ompp.fused_ops import grid_rows, piecewise_linear_fused
-from ompp.grids import lookup_2d
-from ompp.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
+from ompp.model.fast.fused_ops import grid_rows, piecewise_linear_fused
+from ompp.model.grids import lookup_2d
+from ompp.model.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
 from tests.test_bijections import perturbed
 
 BACKENDS = ["torch"] + (["numba"] if kernels._compiled() is not None else [])
@@ -156,7 +156,7 @@ def test_fast_path_needs_integer_frames_and_cadex_blocks():
 
 @pytest.mark.parametrize("threads", [1, 2])
 def test_sample_maps_equals_sample_frames(backend, threads, monkeypatch):
-    from ompp.sampling_ops import sample_frames, sample_maps
+    from ompp.model.fast.sampling_ops import sample_frames, sample_maps
     torch.set_num_threads(threads)
     monkeypatch.setattr(kernels, "MIN_CHUNK", 256)    # several chunks with two threads
     try:
@@ -182,9 +182,9 @@ def test_fast_loss_terms_equal_the_reference(backend):
     # the whole loss, depth lookups included (the fast path samples the maps in one
     # compiled pass, the reference in four gathers per lookup)
     from ompp.config import preset, with_fields
-    from ompp.model import TrackerModel
-    from ompp.sampler import Batch
-    from ompp.training import loss_terms
+    from ompp.model.tracker import TrackerModel
+    from ompp.fit.sampler import Batch
+    from ompp.fit.training import loss_terms
     gen = torch.Generator().manual_seed(11)
     prior = 1.0 + 0.3 * torch.rand(6, 30, 40, generator=gen)
     n = 1500

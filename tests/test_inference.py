@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from ompp.config import InferenceConfig, tiny
-from ompp.errors import OmppInputError
-from ompp.inference import track, track_dense, validate_queries
-from ompp.model import TrackerModel
+from ompp.common.errors import OmppInputError
+from ompp.tracking.inference import track, track_dense, validate_queries
+from ompp.model.tracker import TrackerModel
 
 
 @pytest.fixture
@@ -42,7 +42,7 @@ def test_leaving_the_image_is_occluded(identity_model, monkeypatch):
 def test_tracks_equal_carrying_each_query_to_each_frame(occlusion):
     """track() carries each query to the canonical space once; the result is the model's
     carry from the query frame to every frame."""
-    from ompp.inference import map_and_test
+    from ompp.tracking.inference import map_and_test
     from tests.test_bijections import perturbed
     model = TrackerModel(torch.full((5, 30, 40), 2.0) + torch.rand(5, 30, 40), tiny(), seed=0)
     perturbed(model.deform, 0.2)
@@ -80,7 +80,7 @@ def test_bad_queries_are_named(q, msg):
 def test_depth_test_threshold_is_in_camera_depth_units(monkeypatch):
     """eps_d compares camera depths (the maps' units), whatever the scene bound's z scale."""
     import math
-    from ompp.camera import SceneBound
+    from ompp.common.camera import SceneBound
     model = TrackerModel(torch.full((2, 30, 40), 10.0), tiny(), seed=0,
                          bound=SceneBound((0.0, 0.0, 10.0), (1.0, 1.0, 5.0)))
     monkeypatch.setattr(model.deform, "to_canonical", lambda u, t: u)
@@ -94,7 +94,7 @@ def test_depth_test_threshold_is_in_camera_depth_units(monkeypatch):
 
 
 def test_median_in_time_by_hand():
-    from ompp.inference import median_in_time
+    from ompp.tracking.inference import median_in_time
     x = torch.tensor([[0.0, 9.0, 0.0, 0.0, 5.0, 6.0, 7.0]])
     assert median_in_time(x, 1).tolist() == x.tolist()
     # a one-frame spike goes, a lasting rise stays; the ends repeat their value
@@ -102,7 +102,7 @@ def test_median_in_time_by_hand():
 
 
 def test_occlusion_combinations_and_relative_depth():
-    from ompp.inference import decide_occlusion
+    from ompp.tracking.inference import decide_occlusion
     off = torch.tensor([False, False, False, False, True])
     behind = torch.tensor([False, True, False, True, False])
     miss = torch.tensor([0.0, 0.0, 20.0, 20.0, 0.0])   # working pixels
@@ -155,7 +155,7 @@ def test_many_queries_print_progress(identity_model):
 
 
 def test_unusable_positions_hold_the_nearest_usable_one_towards_the_query():
-    from ompp.inference import bound_positions, hold_position
+    from ompp.tracking.inference import bound_positions, hold_position
     xy = torch.arange(12, dtype=torch.float32).view(1, 6, 2).repeat(2, 1, 1)
     bad = torch.tensor([[False, True, False, False, True, True],
                         [True, True, False, True, False, False]])

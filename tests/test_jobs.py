@@ -6,8 +6,8 @@ import pytest
 
 from data_prep.synthetic import SyntheticSpec, make_video
 from ompp.cli import main
-from ompp.errors import OmppInputError
-from ompp.jobs import Task, run_tasks
+from ompp.common.errors import OmppInputError
+from ompp.run.jobs import Task, run_tasks
 
 
 def square(x):
@@ -102,7 +102,7 @@ def test_workers_end_when_their_parent_is_killed(tmp_path):
     import time
     pid_file = tmp_path / "worker.pid"
     code = f"""
-from ompp.jobs import Task, run_tasks
+from ompp.run.jobs import Task, run_tasks
 body = "import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(120)"
 run_tasks([Task("a", exec, (body,)), Task("b", exec, (body,))], jobs=2)
 """

@@ -7,7 +7,7 @@ import pytest
 from data_prep.dino import DinoFeatures, token_grid
 from data_prep.learned_depth import DepthModel
 from data_prep.raft_flow import load_raft, raft_flow
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 from tiny_models import save_depth_model, save_dinov2, save_raft_small
 
 
@@ -165,7 +165,7 @@ HUB_CACHE_CHECK = """
 import sys
 from data_prep.dino import DinoFeatures
 from data_prep.learned_depth import DepthModel
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 import numpy as np
 f = DinoFeatures("ompp-test/tiny-dinov2", max_side=None)
 print("dino", f(np.zeros((28, 42, 3), np.uint8)).shape)

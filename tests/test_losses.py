@@ -2,7 +2,8 @@ import pytest
 import torch
 
 from ompp.config import LossConfig
-from ompp.losses import (depth_gradient_l2, hard_weights, inlier_mask, longterm_weight, pixel_l1,
+from ompp.fit.losses import (depth_gradient_l2, hard_weights, inlier_mask, longterm_weight,
+    pixel_l1,
                          weighted_mean)
 
 
@@ -30,8 +31,8 @@ def test_hard_weights():
 
 
 def test_a_point_behind_the_camera_has_a_bounded_loss_and_gradient():
-    from ompp.camera import Pinhole, unproject
-    from ompp.losses import outlier_l1, project_for_loss
+    from ompp.common.camera import Pinhole, unproject
+    from ompp.fit.losses import outlier_l1, project_for_loss
     cam = Pinhole(160, 120)
     g = torch.Generator().manual_seed(0)
     xy_dst = 2 + torch.rand(4096, 2, generator=g) * torch.tensor([155.0, 115.0])
@@ -62,7 +63,7 @@ def test_a_point_behind_the_camera_has_a_bounded_loss_and_gradient():
 
 
 def test_flow_and_longterm_terms_are_averaged_apart():
-    from ompp.losses import split_mean
+    from ompp.fit.losses import split_mean
     lt_few = torch.tensor([False] * 8 + [True] * 2)
     lt_many = torch.tensor([False] * 2 + [True] * 8)
     values = lambda lt: torch.where(lt, 10.0, 1.0)   # flow error 1, long-term error 10

@@ -6,7 +6,7 @@ import pytest
 from data_prep.match_filters import (background_mask, local_noise_mask, local_similarity,
                                      mutual_max_matches, sample_mask, sparsity_filter)
 from ompp.config import MatchFilterConfig
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 CFG = MatchFilterConfig()
 

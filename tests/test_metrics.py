@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from ompp.errors import OmppInputError
-from ompp.metrics import (evaluation_mask, first_queries, flow_disagreement, strided_queries,
+from ompp.common.errors import OmppInputError
+from ompp.evaluation.metrics import (evaluation_mask, first_queries, flow_disagreement,
+    strided_queries,
                           tapvid_metrics, temporal_coherence)
 
 
@@ -108,7 +109,7 @@ def test_flow_disagreement():
 
 
 def test_reappearance_mask_by_hand():
-    from ompp.metrics import reappearance_mask
+    from ompp.evaluation.metrics import reappearance_mask
     occ = np.array([[0, 0, 1, 1, 0, 0],      # query 0: hidden at 2-3, back at 4-5
                     [0, 1, 0, 0, 0, 0],      # query 3: hidden at 1, so 0 is beyond it
                     [0, 0, 0, 0, 0, 0]], bool)
@@ -119,8 +120,8 @@ def test_reappearance_mask_by_hand():
 
 
 def test_reidentification_aj_scores_only_points_back_from_an_occlusion():
-    from ompp.datasets import Annotated
-    from ompp.evaluate import format_table, score
+    from ompp.evaluation.datasets import Annotated
+    from ompp.evaluation.evaluate import format_table, score
     gt = np.zeros((2, 6, 2))
     gt[..., 0] = np.arange(6) * 10.0
     occ = np.array([[0, 0, 1, 1, 0, 0], [0, 0, 0, 0, 0, 0]], bool)

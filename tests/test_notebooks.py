@@ -6,8 +6,8 @@ import re
 
 import pytest
 
-from ompp.datasets import data_root
-from ompp.notebook_run import notebooks_dir, run_notebook
+from ompp.evaluation.datasets import data_root
+from ompp.viz.notebook_run import notebooks_dir, run_notebook
 
 pytest.importorskip("nbclient", reason="the notebooks extra: pip install -e '.[notebooks]'")
 pytest.importorskip("rerun_notebook", reason="the notebooks extra: pip install -e '.[notebooks]'")

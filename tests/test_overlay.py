@@ -4,7 +4,7 @@ tracks coloured by position."""
 import numpy as np
 import pytest
 
-from ompp.overlay import draw_tracks, marker_radius, overlay_colours, position_colours
+from ompp.viz.overlay import draw_tracks, marker_radius, overlay_colours, position_colours
 
 
 def changed(a, b):
@@ -54,7 +54,7 @@ def test_dense_tracks_are_coloured_by_where_they_start():
 
 
 def test_an_occluded_point_is_drawn_where_it_was_last_seen():
-    from ompp.overlay import last_seen
+    from ompp.viz.overlay import last_seen
     tr = np.array([[[1, 1], [2, 2], [0, 0], [0, 0], [5, 5]],
                    [[0, 0], [0, 0], [3, 3], [4, 4], [0, 0]],
                    [[7, 7], [0, 0], [0, 0], [0, 0], [0, 0]]], float)
@@ -64,7 +64,7 @@ def test_an_occluded_point_is_drawn_where_it_was_last_seen():
 
 
 def test_a_default_overlay_draws_fewer_tracks_on_a_small_frame():
-    from ompp.overlay import OVERLAY_MAX_TRACKS, overlay_limit, pick_tracks
+    from ompp.viz.overlay import OVERLAY_MAX_TRACKS, overlay_limit, pick_tracks
     assert overlay_limit(192, 256) < overlay_limit(480, 854) <= OVERLAY_MAX_TRACKS
     assert overlay_limit() == OVERLAY_MAX_TRACKS
     assert len(pick_tracks(1083, None, (192, 256))) == overlay_limit(192, 256)

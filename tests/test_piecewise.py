@@ -1,6 +1,6 @@
 import torch
 
-from ompp.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
+from ompp.model.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
 
 
 def random_map(n, b=4, seed=0):

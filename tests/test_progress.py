@@ -1,6 +1,6 @@
 import pytest
 
-from ompp.progress import Progress, progress_mode
+from ompp.common.progress import Progress, progress_mode
 
 
 def test_lines_come_once_per_tenth_with_rate_and_time_left():
@@ -73,7 +73,7 @@ def test_a_bar_stays_visible_on_a_terminal_that_reports_no_width(tmp_path):
     import sys
     master, slave = pty.openpty()      # a new pseudo-terminal reports 0 columns
     assert os.get_terminal_size(slave).columns == 0
-    code = ("from ompp.progress import Progress\n"
+    code = ("from ompp.common.progress import Progress\n"
             "with Progress(20, 'fit', print, 'step') as bar:\n"
             "    for _ in range(20): bar.update(1)\n")
     env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "OMPP_PROGRESS")}

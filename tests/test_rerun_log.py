@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 from ompp.config import LogConfig, with_fields
-from ompp.errors import OmppInputError
-from ompp.pipeline import run_tracker
-from ompp.records import StepRecord
-from ompp.rerun_log import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOG_LOSS,
+from ompp.common.errors import OmppInputError
+from ompp.run.pipeline import run_tracker
+from ompp.fit.records import StepRecord
+from ompp.viz.rerun_log import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOG_LOSS,
                             LOSS, MATCHES, METRICS, OCCLUSION, RESIDUAL_BY_FRAME, RESIDUALS,
                             RGB, TRACKS, TRUTH, NullRecorder, Recorder, recording_summary)
-from ompp.queries import grid_queries
+from ompp.tracking.queries import grid_queries
 
 pytest.importorskip("rerun", reason="rerun-sdk is a dependency: pip install -e .")
 
@@ -70,9 +70,9 @@ def test_recording_holds_every_part_of_the_run(recorded):
 def test_residuals_tell_where_a_fit_misses(recorded, small_cfg):
     import torch
 
-    from ompp.inference import flow_residuals
-    from ompp.model import TrackerModel
-    from ompp.sampler import residual_probe
+    from ompp.tracking.inference import flow_residuals
+    from ompp.model.tracker import TrackerModel
+    from ompp.fit.sampler import residual_probe
     _, res, _, _ = recorded
     scene = res.scene
     probe = residual_probe(scene, 32, seed=0)
@@ -142,7 +142,7 @@ def test_grid_queries_cover_the_frame():
 
 
 def test_flow_colours_encode_direction_and_length():
-    from ompp.overlay import flow_colours
+    from ompp.viz.overlay import flow_colours
     f = np.zeros((1, 4, 2), np.float32)
     f[0, 1] = (4, 0)      # right, full length
     f[0, 2] = (-4, 0)     # left, full length

@@ -14,13 +14,13 @@ import torch
 
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import list_frames, read_video
-from ompp.checkpoint import previous_path
+from ompp.fit.checkpoint import previous_path
 from ompp.cli import main
-from ompp.errors import FitError, FitInterrupted, OmppInputError
-from ompp.outputs import atomic_output, check_output
-from ompp.queries import load_queries
-from ompp.training import fit, fit_fingerprint
-from ompp.workdir import LOCK_NAME, work_folder
+from ompp.common.errors import FitError, FitInterrupted, OmppInputError
+from ompp.common.outputs import atomic_output, check_output
+from ompp.tracking.queries import load_queries
+from ompp.fit.training import fit, fit_fingerprint
+from ompp.run.workdir import LOCK_NAME, work_folder
 
 
 def short(cfg, iterations, **train):
@@ -272,7 +272,7 @@ def test_disk_full_during_preparation_is_one_line(tiny_video, tmp_path):
 def hold_work_folder(w):
     """A process holding work folder ``w`` as a run does, until killed."""
     p = subprocess.Popen([sys.executable, "-c",
-                          "import sys, time; from ompp.workdir import work_folder\n"
+                          "import sys, time; from ompp.run.workdir import work_folder\n"
                           f"with work_folder({str(w)!r}, log=lambda m: None):\n"
                           "    print('held', flush=True); time.sleep(60)"],
                          stdout=subprocess.PIPE, text=True)
@@ -359,7 +359,7 @@ def test_sigint_saves_a_checkpoint_and_the_rerun_continues_identically(small_sce
 
 
 def test_checkpoints_by_time(small_scene, small_cfg, tmp_path, monkeypatch):
-    import ompp.training as tr
+    import ompp.fit.training as tr
     clock = iter(range(0, 10_000, 7))   # every step seems to take 7 s
     monkeypatch.setattr(tr.time, "monotonic", lambda: next(clock))
     steps = []
@@ -379,7 +379,7 @@ def test_run_control_fields_keep_the_checkpoint(small_cfg):
 # ---- the fit itself -----------------------------------------------------------------------
 
 def test_non_finite_steps_are_skipped_and_rolled_back(small_scene, small_cfg, monkeypatch):
-    import ompp.training as tr
+    import ompp.fit.training as tr
     real = tr.loss_terms
     calls = {"n": 0}
 
@@ -456,8 +456,8 @@ def test_a_killed_recording_is_readable_up_to_its_last_flush(tmp_path):
     code = f"""
 import os, numpy as np
 from ompp.config import LogConfig
-from ompp.records import StepRecord
-from ompp.rerun_log import Recorder
+from ompp.fit.records import StepRecord
+from ompp.viz.rerun_log import Recorder
 rec = Recorder.to_file({str(tmp_path / 'run.rrd')!r}, LogConfig(flush_seconds=0.05))
 for step in range(50):
     rec.fit_step(StepRecord(step, {{"total": float(step)}}))
@@ -466,17 +466,17 @@ os._exit(9)   # killed: no close, no footer
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 9, r.stderr
-    from ompp.rerun_log import partial_path
+    from ompp.viz.rerun_log import partial_path
     part = partial_path(tmp_path / "run.rrd")
     assert part.exists() and not (tmp_path / "run.rrd").exists()
-    from ompp.rerun_log import LOSS, recording_summary
+    from ompp.viz.rerun_log import LOSS, recording_summary
     rows = {k: v["rows"] for k, v in recording_summary(part).items()
             if k.lstrip("/").startswith(LOSS)}
     assert rows and max(rows.values()) == 50, rows
 
 
 def test_rerun_with_rrd_on_a_finished_fit_replays_its_history(tiny_video, tmp_path, capsys):
-    from ompp.rerun_log import LOSS, recording_summary
+    from ompp.viz.rerun_log import LOSS, recording_summary
     q = tmp_path / "q.txt"
     q.write_text("0 10 10\n")
     args = ["track", str(tiny_video), "--queries", str(q), "--out", str(tmp_path / "t.npz"),
@@ -536,7 +536,7 @@ def test_a_fit_made_with_other_settings_is_kept_and_resumed(small_scene, small_c
     for k, v in first.model.state_dict().items():
         assert torch.equal(v, again.model.state_dict()[k])
     # the 20-step fit is the one kept now, and no more than KEEP_FITS are kept
-    from ompp.checkpoint import KEEP_FITS, KEPT
+    from ompp.fit.checkpoint import KEEP_FITS, KEPT
     for it in range(21, 21 + KEEP_FITS + 1):
         fit(small_scene, short(small_cfg, it), tmp_path, log=logs.append)
     assert len(list((tmp_path / KEPT).iterdir())) == KEEP_FITS
@@ -623,7 +623,7 @@ def test_eval_refuses_a_misspelled_video_name(tmp_path, capsys):
 def test_the_bad_step_count_survives_rollbacks(small_scene, small_cfg, monkeypatch):
     """A fault that comes back a step after each rollback must end the fit: the count of
     bad steps restarts only after ``rollback_every`` good steps."""
-    import ompp.training as tr
+    import ompp.fit.training as tr
     real = tr.loss_terms
     calls = {"n": 0}
 

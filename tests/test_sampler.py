@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from ompp.config import TrainConfig, with_fields
-from ompp.sampler import CorrespondenceSampler, curriculum_window, gap_probabilities, pair_weight
+from ompp.fit.sampler import (CorrespondenceSampler, curriculum_window, gap_probabilities,
+                              pair_weight)
 
 
 def test_curriculum_window_grows_from_the_centre():
@@ -66,8 +67,8 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
     import torch
 
     from data_prep.prepare import prepare_scene
-    from ompp.model import TrackerModel
-    from ompp.training import loss_terms
+    from ompp.model.tracker import TrackerModel
+    from ompp.fit.training import loss_terms
     prep = with_fields(small_cfg.prep, {"flow.reliable_max_gap": 2,
                                         "matches.method": "dense-sift"})
     scene = prepare_scene(small_video.frames, tmp_path, prep, log=lambda m: None)
@@ -99,7 +100,7 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
 
 
 def test_weighted_sample_without_replacement_follows_the_weights():
-    from ompp.sampler import weighted_sample
+    from ompp.fit.sampler import weighted_sample
     rng = np.random.default_rng(0)
     prob = np.array([1.0, 2.0, 4.0, 1.0])
     picks = [weighted_sample(prob, 2, rng) for _ in range(4000)]

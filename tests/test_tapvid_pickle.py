@@ -11,9 +11,9 @@ import pytest
 
 from data_prep.synthetic import SyntheticSpec, make_video
 from ompp.cli import main
-from ompp.datasets import list_videos, load_annotated
-from ompp.errors import OmppInputError
-from ompp.tapvid_pickle import read_tapvid_pickle, to_pixels, unpack
+from ompp.evaluation.datasets import list_videos, load_annotated
+from ompp.common.errors import OmppInputError
+from ompp.evaluation.tapvid_pickle import read_tapvid_pickle, to_pixels, unpack
 
 
 def entry(seed, jpeg=False, n_frames=6):
@@ -108,7 +108,7 @@ def test_eval_scores_an_official_pickle_in_both_query_modes(davis_pickle, tmp_pa
 
 def test_without_data_a_notebook_clip_is_a_synthetic_video_announced_once(tmp_path,
                                                                            monkeypatch):
-    from ompp.datasets import example_clip, example_dataset
+    from ompp.evaluation.datasets import example_clip, example_dataset
     monkeypatch.setenv("OMPP_DATA", str(tmp_path / "empty"))
     said = []
     folder = example_clip("blackswan", tmp_path / "out", said.append)

@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from ompp.config import with_ablation
-from ompp.inference import track
-from ompp.metrics import strided_queries, tapvid_metrics
-from ompp.training import FitError, fit
+from ompp.tracking.inference import track
+from ompp.evaluation.metrics import strided_queries, tapvid_metrics
+from ompp.fit.training import FitError, fit
 
 
 def short(cfg, iterations):

@@ -12,8 +12,8 @@ import pytest
 
 from ompp.cli import main
 from ompp.config import LogConfig
-from ompp.records import StepRecord
-from ompp.rerun_log import Recorder
+from ompp.fit.records import StepRecord
+from ompp.viz.rerun_log import Recorder
 
 WEB_PORT = 9090   # the port Rerun's web viewer serves on by default
 
@@ -105,8 +105,8 @@ def test_stopping_view_web_stops_the_server_it_started_and_shows_no_banner(tmp_p
                                                (b"RRF2" + b"garbage" * 20, "does not read"),
                                                (None, "does not exist")])
 def test_reading_back_a_damaged_recording_is_one_error(tmp_path, content, expected):
-    from ompp.errors import OmppInputError
-    from ompp.rerun_log import recording_summary
+    from ompp.common.errors import OmppInputError
+    from ompp.viz.rerun_log import recording_summary
     rrd = tmp_path / "r.rrd"
     if content is not None:
         rrd.write_bytes(content)

@@ -3,13 +3,13 @@
 import pytest
 
 from ompp.config import preset
-from ompp.errors import OmppInputError
+from ompp.common.errors import OmppInputError
 
 pytest.importorskip("ipywidgets", reason="the notebooks extra: pip install -e '.[notebooks]'")
 
 
 def test_controls_start_at_the_base_config_and_run_with_the_widget_values():
-    from ompp.widgets import CONTROLS, FitControls
+    from ompp.viz.widgets import CONTROLS, FitControls
     base = preset("tiny")
     seen = []
     controls = FitControls(base, lambda cfg: seen.append(cfg) or "done")
@@ -30,7 +30,7 @@ def test_controls_start_at_the_base_config_and_run_with_the_widget_values():
 
 
 def test_controls_reach_nested_preparation_fields():
-    from ompp.widgets import FitControls
+    from ompp.viz.widgets import FitControls
     base = preset("tiny")
     seen = []
     controls = FitControls(base, seen.append,
@@ -42,7 +42,7 @@ def test_controls_reach_nested_preparation_fields():
 
 
 def test_bad_text_is_reported_and_nothing_runs():
-    from ompp.widgets import FitControls, parse_ints
+    from ompp.viz.widgets import FitControls, parse_ints
     seen = []
     controls = FitControls(preset("tiny"), seen.append)
     controls.widgets["grids.spatial_resolutions"].value = "12, many"
@@ -52,7 +52,7 @@ def test_bad_text_is_reported_and_nothing_runs():
 
 
 def test_controls_show_readable_labels_and_keep_the_field_in_the_tooltip():
-    from ompp.widgets import CONTROLS, LABELS, FitControls
+    from ompp.viz.widgets import CONTROLS, LABELS, FitControls
     controls = FitControls(preset("tiny"), lambda cfg: None)
     for name, _, _ in CONTROLS:
         w = controls.widgets[name]
@@ -61,7 +61,7 @@ def test_controls_show_readable_labels_and_keep_the_field_in_the_tooltip():
 
 
 def test_sliders_call_the_figure_again_when_one_moves():
-    from ompp.widgets import Sliders
+    from ompp.viz.widgets import Sliders
     seen = []
     s = Sliders(lambda n, x: seen.append((n, x)) or n * x,
                 n=("count", 1, 10, 1, 3), x=("scale", 0.0, 1.0, 0.1, 0.5))
@@ -81,8 +81,8 @@ def test_sliders_log_each_redraw_to_a_recording(tmp_path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ompp.rerun_log import Recorder, recording_summary
-    from ompp.widgets import Sliders
+    from ompp.viz.rerun_log import Recorder, recording_summary
+    from ompp.viz.widgets import Sliders
     rec = Recorder.to_file(tmp_path / "s.rrd", blueprint=False)
 
     def draw(k):

@@ -1,0 +1,176 @@
+"""The annotated data sets: where they are (``data_root``), one annotated video
+(``load_annotated``), the videos of a folder (``list_videos``) and TAP-Vid's query
+protocols (``sample_queries``).
+
+A dataset folder holds one folder per video with ``frames/`` and ``annotations.npz``
+(``points`` (N, T, 2) x, y in frame pixels; ``occluded`` (N, T); ``height``, ``width``), or
+``badja.npz`` (joint tracks of long videos, ``ompp.evaluation.badja``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import zipfile
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from data_prep.synthetic import SyntheticSpec, make_video
+from data_prep.video import probe_video
+from ompp.evaluation.badja import is_joint_video
+from ompp.common.errors import OmppInputError
+from ompp.evaluation.metrics import first_queries, strided_queries
+
+DATA_ENV = "OMPP_DATA"
+
+
+DEFAULT_DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
+"""Where the data sets are looked for when ``$OMPP_DATA`` is not set: ``shared/data`` beside
+the repository's folder (``../shared/data`` from its root), the layout of the development
+machine and CI. Nothing is read from there unless a caller asks for ``data_root()``."""
+
+
+def user_data() -> Path:
+    """The user's cache folder for data sets (``ompp data`` puts them there when
+    ``$OMPP_DATA`` is not set): ``$XDG_CACHE_HOME/ompp/data``, else ``~/.cache/ompp/data``."""
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache) / "ompp" / "data"
+
+
+def data_root() -> Path:
+    """The folder holding the data sets (``tapvid_davis_32f``, ``badja_dev``,
+    ``tapvid_davis``, ...): ``$OMPP_DATA`` when set, else ``DEFAULT_DATA`` where it exists
+    (the development layout), else ``user_data()``."""
+    env = os.environ.get(DATA_ENV)
+    if env:
+        return Path(env)
+    return DEFAULT_DATA if DEFAULT_DATA.is_dir() else user_data()
+
+
+@dataclass(frozen=True)
+class Annotated:
+    name: str
+    frames_dir: Path
+    points: np.ndarray
+    occluded: np.ndarray
+    width: int
+    height: int
+
+
+def load_annotated(folder: str | Path, truth: str | Path | None = None) -> Annotated:
+    """The video in ``folder`` with its ``annotations.npz``, or (``truth``) with the
+    annotations of the clip of the same name in the folder ``truth``: a longer video scored
+    on the annotated first frames (``../shared/data/davis_full`` against
+    ``tapvid_davis_32f``)."""
+    folder = Path(folder)
+    ann = (Path(truth) / folder.name if truth is not None else folder) / "annotations.npz"
+    if not ann.exists() or not (folder / "frames").is_dir():
+        raise OmppInputError(f"{str(folder)!r} is not an annotated video: expected frames/ and "
+                             f"{str(ann)!r}")
+    try:
+        with np.load(ann) as z:
+            video = Annotated(folder.name, folder / "frames", z["points"].astype(np.float64),
+                              z["occluded"].astype(bool), int(z["width"]), int(z["height"]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        raise OmppInputError(f"annotations {str(ann)!r} do not load ({type(e).__name__}: "
+                             f"{str(e)[:80]}): expected an .npz with points (N, T, 2), "
+                             "occluded (N, T), width and height") from None
+    n, t = video.occluded.shape if video.occluded.ndim == 2 else (-1, -1)
+    if video.points.shape != (n, t, 2):
+        raise OmppInputError(f"annotations {str(ann)!r}: expected points (N, T, 2) and "
+                             f"occluded (N, T), found {video.points.shape} and "
+                             f"{video.occluded.shape}")
+    frames, w, h = probe_video(video.frames_dir)
+    if (w, h) != (video.width, video.height):
+        # scoring thresholds are in pixels of (width, height): a wrong size scales them
+        raise OmppInputError(f"annotations {str(ann)!r} say the frames are "
+                             f"{video.width}x{video.height}, but the frames in "
+                             f"{str(video.frames_dir)!r} are {w}x{h}")
+    if frames < t:
+        raise OmppInputError(f"annotations {str(ann)!r} cover {t} frames, but "
+                             f"{str(video.frames_dir)!r} holds {frames}")
+    return video
+
+
+def list_videos(dataset: str | Path, truth: str | Path | None = None) -> list[Path]:
+    """The video folders of ``dataset``: those with ``annotations.npz`` or ``badja.npz``,
+    or (``truth``) those with frames whose name has annotations in ``truth``."""
+    d = Path(dataset)
+    if not d.is_dir():
+        raise OmppInputError(f"dataset folder {str(d)!r} does not exist")
+    if truth is not None and not Path(truth).is_dir():
+        raise OmppInputError(f"truth folder {str(truth)!r} does not exist")
+
+    def scored(p: Path) -> bool:
+        if truth is not None:
+            return (p / "frames").is_dir() and (Path(truth) / p.name / "annotations.npz").exists()
+        return (p / "annotations.npz").exists() or is_joint_video(p)
+
+    vids = sorted(p for p in d.iterdir() if scored(p))
+    if not vids:
+        raise OmppInputError(f"dataset folder {str(d)!r} holds no video folder with "
+                             + ("annotations in the truth folder" if truth is not None else
+                                "annotations.npz or badja.npz"))
+    return vids
+
+
+QUERY_MODES = ("strided", "first")
+"""TAP-Vid's query protocols: every visible point every 5 frames, or each where it first
+appears."""
+
+
+def sample_queries(video: Annotated, mode: str):
+    if mode == "strided":
+        return strided_queries(video.points, video.occluded)
+    if mode == "first":
+        return first_queries(video.points, video.occluded)
+    raise OmppInputError(f"unknown query mode {mode!r}: expected 'first' or 'strided'")
+
+
+DEV_CLIPS = "tapvid_davis_32f"
+"""The development clips' folder under ``data_root()`` that the notebooks read."""
+
+EXAMPLE_SPEC = SyntheticSpec(width=320, height=240, n_frames=32, n_tracks=300, seed=0,
+                             fast_speed=9.0)
+"""The synthetic stand-in for a real clip: 32 frames with crossing objects (occlusion and
+depth order) and one fast object, every point's position and visibility known."""
+
+
+_ANNOUNCED: set[Path] = set()
+"""Synthetic stand-ins already announced in this process: the line is said once per clip."""
+
+
+def example_clip(name: str, out: str | Path, log: Callable[[str], None] = print) -> Path:
+    """The folder of the annotated clip ``name`` (``data_root()/tapvid_davis_32f/name``), or,
+    where it is absent, of a synthetic video with exact ground truth written under ``out``
+    (``synthetic-<name>``, the same video for the same name), after one line saying where
+    real clips come from. Notebooks call it, so they run on a fresh clone."""
+    real = data_root() / DEV_CLIPS / name
+    if (real / "annotations.npz").is_file() and (real / "frames").is_dir():
+        return real
+    folder = Path(out) / f"synthetic-{name}"
+    if folder not in _ANNOUNCED:
+        _ANNOUNCED.add(folder)
+        log(f"no clip {name!r} in {data_root() / DEV_CLIPS} (set {DATA_ENV} to the folder "
+            f"that holds {DEV_CLIPS}/, or fetch the TAP-Vid benchmark with `ompp data "
+            f"tapvid-davis`): using a synthetic video with exact ground truth, {folder}")
+    if not (folder / "annotations.npz").is_file():
+        seed = zlib.crc32(name.encode()) % 10_000
+        make_video(dataclasses.replace(EXAMPLE_SPEC, seed=seed)).save(folder)
+    return folder
+
+
+def example_dataset(out: str | Path, names: tuple[str, ...] = ("blackswan", "dogs-jump"),
+                    log: Callable[[str], None] = print) -> Path:
+    """``data_root()/tapvid_davis_32f`` where it exists, else a folder under ``out`` holding
+    a synthetic video for each of ``names`` (``example_clip``)."""
+    real = data_root() / DEV_CLIPS
+    if real.is_dir():
+        return real
+    for name in names:
+        example_clip(name, out, log)
+    return Path(out)

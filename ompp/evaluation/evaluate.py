@@ -1,0 +1,233 @@
+"""Scoring the tracker (and the chained-flow baseline) on TAP-Vid-style folders.
+
+A dataset folder holds one folder per video with ``frames/`` and ``annotations.npz``
+(``points`` (N, T, 2) x, y in frame pixels; ``occluded`` (N, T); ``height``, ``width``), the
+layout of ``../shared/data/tapvid_davis_32f``, or ``badja.npz`` (joint tracks of long
+videos, ``ompp.evaluation.badja``, ``../shared/data/badja_dev``). Longer videos without tracks of
+their own are scored on their first frames against another folder's annotations of the
+same clips (``truth``, e.g. ``davis_full`` against ``tapvid_davis_32f``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from data_prep.video import read_video
+from ompp.evaluation.badja import is_joint_video, joint_queries, joint_scores, load_joint_video
+from ompp.evaluation.baseline import chain_flow
+from ompp.config import TrackerConfig
+from ompp.evaluation.datasets import Annotated, load_annotated, sample_queries
+from ompp.common.errors import OmppInputError
+from ompp.evaluation.metrics import reappearance_mask, tapvid_metrics, temporal_coherence
+from ompp.run.pipeline import run_tracker, track_input
+from ompp.fit.training import fit_fingerprint
+
+def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> dict:
+    """TAP-Vid metrics and TC of one video, plus ``AJ_reid``: AJ on the frames beyond a
+    ground-truth occlusion (``reappearance_mask``; NaN where no point comes back)."""
+    m = tapvid_metrics(q, gt, gt_occ, tracks, occ, mode, video.width, video.height)
+    m["TC"] = temporal_coherence(gt, gt_occ, tracks, video.width, video.height)
+    back = reappearance_mask(q[:, 0], gt_occ)
+    m["n_reid"] = float((back & ~gt_occ).sum())
+    m["AJ_reid"] = (tapvid_metrics(q, gt, gt_occ, tracks, occ, mode, video.width,
+                                   video.height, subset=back)["AJ"]
+                    if m["n_reid"] else float("nan"))
+    return m
+
+
+def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path,
+                    device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
+                    recorder=None, scene_dir: str | Path | None = None) -> dict[str, dict]:
+    """Rows {"ompp", "chained-flow"} of delta_seg and delta_avg for one BADJA-style clip
+    (``ompp.evaluation.badja``)."""
+    video = load_joint_video(folder)
+    q, joints = joint_queries(video)
+    res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log,
+                      recorder=recorder, scene_dir=scene_dir)
+    rows = {"ompp": joint_scores(video, q, joints, res.tracks)}
+    rows["ompp"]["seconds"] = res.seconds["total"]
+    if baseline:
+        t0 = time.perf_counter()
+        bt, _ = chain_flow(read_video(video.frames_dir), q)
+        rows["chained-flow"] = joint_scores(video, q, joints, bt)
+        rows["chained-flow"]["seconds"] = time.perf_counter() - t0
+    return rows
+
+
+def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: str | Path,
+                   device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
+                   occlusion_variants: tuple[str, ...] = (), recorder=None,
+                   scene_dir: str | Path | None = None, truth: str | Path | None = None
+                   ) -> dict[str, dict]:
+    """Rows {"ompp": metrics, "chained-flow": metrics} for one annotated video, plus a row
+    "ompp/occ=NAME" per other occlusion test, scored on the same fitted model. ``recorder``
+    and ``scene_dir`` go to ``run_tracker``. A BADJA-style folder is scored by
+    ``evaluate_joints``. With ``truth`` the whole video in ``folder`` is fitted and its
+    first frames are scored against the annotations of the same clip in ``truth``."""
+    if truth is None and is_joint_video(folder):
+        return evaluate_joints(folder, cfg, work_dir, device, log, baseline, recorder,
+                               scene_dir)
+    video = load_annotated(folder, truth)
+    q, gt, gt_occ = sample_queries(video, mode)
+    res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log,
+                      recorder=recorder, scene_dir=scene_dir, close_recorder=False,
+                      truth=None if truth is not None else (gt, gt_occ))
+    n_ann = gt.shape[1]
+    if res.tracks.shape[1] < n_ann:
+        raise OmppInputError(f"{video.name}: {res.tracks.shape[1]} frames, but the "
+                             f"annotations cover {n_ann}")
+    res = dataclasses.replace(res, tracks=res.tracks[:, :n_ann],
+                              occluded=res.occluded[:, :n_ann])
+    rows = {"ompp": score(video, q, gt, gt_occ, res.tracks, res.occluded, mode)}
+    if recorder is not None:
+        recorder.metrics({k: rows["ompp"][k] for k in ("AJ", "delta_avg", "OA", "TC")})
+        recorder.close()
+    rows["ompp"]["seconds"] = res.seconds["total"]
+    rows["ompp"].update({f"{k}_seconds": v for k, v in res.seconds.items() if k != "total"})
+    for occ in occlusion_variants:
+        t0 = time.perf_counter()
+        tracks, occluded, _ = track_input(res.fit.model, res.scene, q,
+                                       dataclasses.replace(cfg.inference, occlusion=occ))
+        tracks, occluded = tracks[:, :n_ann], occluded[:, :n_ann]
+        rows[f"ompp/occ={occ}"] = score(video, q, gt, gt_occ, tracks, occluded, mode)
+        rows[f"ompp/occ={occ}"]["seconds"] = time.perf_counter() - t0
+    if baseline:
+        t0 = time.perf_counter()
+        # a chain to a frame uses only the frames up to it: the annotated ones suffice
+        bt, bo = chain_flow(read_video(video.frames_dir)[:n_ann], q)
+        rows["chained-flow"] = score(video, q, gt, gt_occ, bt, bo, mode)
+        rows["chained-flow"]["seconds"] = time.perf_counter() - t0
+    return rows
+
+
+COLUMNS = ("AJ", "delta_avg", "OA", "TC", "AJ_reid", "delta_seg", "seconds")
+"""Table columns, those that some row has: TAP-Vid folders give AJ ... AJ_reid (AJ on
+points back from an occlusion), BADJA folders delta_seg and delta_avg."""
+
+
+def format_table(results: dict[str, dict[str, dict]]) -> str:
+    """results[video][method] = metrics -> a text table with per-video rows and the mean
+    (over the videos that have a value: AJ_reid is missing where no point comes back)."""
+    methods = sorted({m for r in results.values() for m in r})
+    cols = [c for c in COLUMNS if any(c in x for r in results.values() for x in r.values())]
+
+    def cell(v) -> str:
+        return f"{v:>10.2f}" if v is not None and np.isfinite(v) else f"{'-':>10}"
+
+    # columns as wide as the longest name, so a long video or method name stays apart
+    nv = max([16] + [len(v) + 2 for v in results])
+    nm = max([14] + [len(m) + 2 for m in methods])
+    lines = [f"{'video':<{nv}}{'method':<{nm}}" + "".join(f"{c:>10}" for c in cols)]
+    for v, r in results.items():
+        for m in methods:
+            if m in r:
+                lines.append(f"{v:<{nv}}{m:<{nm}}" + "".join(cell(r[m].get(c)) for c in cols))
+    for m in methods:
+        vals = [r[m] for r in results.values() if m in r]
+
+        def mean(c):
+            xs = [x[c] for x in vals if c in x and np.isfinite(x[c])]
+            return float(np.mean(xs)) if xs else None
+
+        lines.append(f"{'MEAN':<{nv}}{m:<{nm}}" + "".join(cell(mean(c)) for c in cols))
+    return "\n".join(lines)
+
+
+def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, work: str,
+               baseline: bool, threads: int, record_dir: str | None = None
+               ) -> dict[str, dict]:
+    """Fits of one video that share prepared inputs, one after another (a worker's task);
+    with ``record_dir`` each writes ``record_dir/<video>/<variant>.rrd``."""
+    import torch
+
+    from ompp.common.progress import progress_mode
+    torch.set_num_threads(threads)
+    out: dict[str, dict] = {}
+    scene = Path(work) / "scene"
+    for k, (name, cfg) in enumerate(runs):
+        # one folder per fitting setup: a run fitted before (same settings, same inputs)
+        # resumes from its final checkpoint instead of fitting again
+        fit_key = fit_fingerprint(cfg)
+        rec = None
+        if record_dir is not None:
+            from ompp.viz.rerun_log import Recorder, recording_name
+            video = Path(folder).name
+            rec = Recorder.to_file(Path(record_dir) / video / f"{_slug(name)}.rrd", cfg.log)
+            rec.identify(recording_name(folder, cfg, name), cfg)
+        with progress_mode("off"):   # the table's lines are the progress
+            rows = evaluate_video(folder, cfg, mode, Path(work) / f"fit-{fit_key}",
+                                  log=lambda m: None, baseline=baseline and k == 0,
+                                  scene_dir=scene, recorder=rec)
+        out[name] = rows["ompp"]
+        if "chained-flow" in rows:
+            out["chained-flow"] = rows["chained-flow"]
+    return out
+
+
+def _slug(name: str) -> str:
+    """A variant's name as a file name: ``full seed 3`` -> ``full_seed_3``."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConfig],
+                      work_root: str | Path, mode: str = "strided", workers: int = 1,
+                      threads: int = 1, baseline: bool = True,
+                      log: Callable[[str], None] = print,
+                      record_dir: str | Path | None = None) -> dict[str, dict[str, dict]]:
+    """results[video][variant] = metrics for every named config on every annotated video
+    (plus "chained-flow" with ``baseline``), as ``evaluate_video`` scores them.
+
+    Variants with the same preparation settings share one prepared scene per video (seeds
+    and block types are fits of the same inputs). Groups run in ``workers`` processes of
+    ``threads`` torch threads each, largest first; one process per core with one thread
+    each is the fastest use of a CPU (two threads on a busy core ran ten times slower).
+    With ``record_dir``, every fit also writes a recording ``record_dir/<video>/<variant>.rrd``
+    (named, with its config, ground truth and metrics): open them together with ``ompp view``
+    to compare the variants in the viewer's recording list."""
+    from concurrent.futures import ProcessPoolExecutor
+    if workers < 1 or threads < 1:
+        raise OmppInputError(f"workers and threads: expected at least 1, found {workers} "
+                             f"and {threads}")
+    names = {str(f): load_annotated(f).name for f in folders}
+    groups: dict[str, list] = {}   # preparation fingerprint -> the variants that share it
+    for variant, cfg in variants.items():
+        groups.setdefault(cfg.fingerprint("prep", "camera"), []).append((variant, cfg))
+    tasks = []
+    for folder in folders:
+        name = names[str(folder)]
+        for g, (fp, runs) in enumerate(groups.items()):
+            tasks.append((name, (str(folder), runs, mode, str(Path(work_root) / name / fp),
+                                 baseline and g == 0, threads,
+                                 None if record_dir is None else str(record_dir))))
+    tasks.sort(key=lambda t: -len(t[1][1]))
+    results: dict[str, dict[str, dict]] = {name: {} for name in names.values()}
+
+    def done(name, rows):
+        results[name].update(rows)
+        log(f"[eval] {name}: " + ", ".join(f"{v} AJ {m['AJ']:.1f}" for v, m in rows.items()))
+
+    if workers == 1:
+        for name, args in tasks:
+            done(name, _run_group(*args))
+    else:
+        import multiprocessing
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+            futures = [(name, ex.submit(_run_group, *args)) for name, args in tasks]
+            for name, f in futures:
+                done(name, f.result())
+    return {v: {k: results[v][k] for k in [*variants, "chained-flow"] if k in results[v]}
+            for v in results}
+
+
+def summarise(values) -> dict[str, float]:
+    """min, max, mean and (population) std of a list of numbers: the seed-robustness row."""
+    a = np.asarray(list(values), np.float64)
+    if a.size == 0:
+        raise OmppInputError("summarise: expected at least one value, found none")
+    return dict(min=float(a.min()), max=float(a.max()), mean=float(a.mean()),
+                std=float(a.std()))

@@ -1,0 +1,169 @@
+"""Compiled CPU kernels of the fast deformation path (numba), one loop over points each.
+
+On a CPU, the fast path's two custom operations (``ompp.model.fast.fused_ops``) spend their time in
+dozens of small tensor operations (knots, comparisons, gathers, cumulated sums) and in the
+scatter of the grid lookups' backward pass, which torch's ``index_add_`` does at about a
+float per nanosecond. Written as plain loops and compiled by numba, each becomes one pass
+over the points: the piecewise-linear map and its gradient cost about 50x less, the
+grid scatter 6-8x less. Numba is optional: without it (or with ``OMPP_NUMBA=0``), and on a
+GPU, ``ompp.model.fast.fused_ops`` computes the same values with torch operations.
+
+Threads: the kernels release the GIL; with ``torch.get_num_threads() > 1`` the points are
+split into one chunk per thread, run side by side from a thread pool, and the gradient
+tables of the chunks are summed.
+
+Values agree with the torch operations up to float32 rounding (sums are reassociated).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import torch
+from torch import Tensor
+
+NUMBA_ENV = "OMPP_NUMBA"
+"""Set to 0 to use torch operations even where numba is installed."""
+
+MIN_CHUNK = int(os.environ.get("OMPP_MIN_CHUNK", 4096))
+"""Fewer points than this per thread run in one chunk (threads would cost more than they
+save)."""
+
+
+@functools.lru_cache(maxsize=1)
+def _compiled():
+    """The compiled kernels (``ompp.model.fast._numba_kernels``), or None where numba is missing or
+    turned off. numba compiles them on first use and caches them on disk, so only a first
+    run pays a few seconds."""
+    if os.environ.get(NUMBA_ENV, "1") == "0":
+        return None
+    try:
+        from ompp.model.fast import _numba_kernels
+    except ImportError:
+        return None
+    return _numba_kernels
+
+
+def available(t: Tensor) -> bool:
+    """Whether the compiled kernels serve tensors like ``t`` (float32 on the CPU, numba
+    installed and not turned off)."""
+    return t.device.type == "cpu" and t.dtype == torch.float32 and _compiled() is not None
+
+
+@functools.lru_cache(maxsize=4)
+def _pool(workers: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(workers, thread_name_prefix="ompp-kernel")
+
+
+def _chunks(n: int) -> list[slice]:
+    k = max(1, min(torch.get_num_threads(), n // MIN_CHUNK))
+    bounds = np.linspace(0, n, k + 1).round().astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _run(fn, chunks: list[slice], per_chunk) -> None:
+    """fn(*per_chunk(s)) for every chunk, side by side when there are several."""
+    if len(chunks) == 1:
+        fn(*per_chunk(chunks[0]))
+        return
+    list(_pool(len(chunks)).map(lambda s: fn(*per_chunk(s)), chunks))
+
+
+def _run_scattering(fn, n: int, shape: tuple, per_chunk) -> np.ndarray:
+    """A backward kernel over n points that scatters into a gradient of ``shape``:
+    ``fn(*per_chunk(s, grad))`` for every chunk s, each chunk into a zeroed gradient of its
+    own (threads never write to one array), summed. Returns the (shape) float32 sum."""
+    chunks = _chunks(n)
+    grads = np.zeros((len(chunks),) + tuple(shape), np.float32)
+    index = {s.start: c for c, s in enumerate(chunks)}
+    _run(fn, chunks, lambda s: per_chunk(s, grads[index[s.start]]))
+    return grads[0] if len(chunks) == 1 else grads.sum(0)
+
+
+def _np(t: Tensor) -> np.ndarray:
+    return t.detach().contiguous().numpy()
+
+
+def pwl_forward(z: Tensor, logits: Tensor, n_control: int, min_increment: float,
+                max_slope: float, inverse: bool) -> Tensor:
+    """See ``ompp.model.fast.fused_ops.piecewise_linear_fused``: z (N,), logits (N, 2B+2) ->
+    (N,)."""
+    k = _compiled().pwl_forward
+    zn, rn = _np(z), _np(torch.sigmoid(logits))
+    y = np.empty_like(zn)
+    _run(k, _chunks(len(zn)), lambda s: (zn[s], rn[s], n_control, np.float32(min_increment),
+                                         np.float32(max_slope), inverse, y[s]))
+    return torch.from_numpy(y)
+
+
+def pwl_backward(z: Tensor, logits: Tensor, g: Tensor, n_control: int, min_increment: float,
+                 max_slope: float, inverse: bool) -> tuple[Tensor, Tensor]:
+    """Gradients (N,), (N, 2B+2) of ``pwl_forward`` with respect to z and logits."""
+    k = _compiled().pwl_backward
+    r = torch.sigmoid(logits)
+    zn, rn, gn = _np(z), _np(r), _np(g)
+    gz, gl = np.empty_like(zn), np.empty_like(rn)
+    _run(k, _chunks(len(zn)), lambda s: (zn[s], rn[s], gn[s], n_control,
+                                         np.float32(min_increment), np.float32(max_slope),
+                                         inverse, gz[s], gl[s]))
+    return torch.from_numpy(gz), torch.from_numpy(gl)
+
+
+def _levels(levels) -> tuple[np.ndarray, np.ndarray]:
+    return (np.array([s for s, _ in levels], np.int64),
+            np.array([o for _, o in levels], np.int64))
+
+
+def grid_forward(table: Tensor, u: Tensor, v: Tensor, extra: Tensor, levels,
+                 linear: tuple[int, int] | None, slope: float | None) -> Tensor:
+    """See ``ompp.model.fast.fused_ops.grid_rows``."""
+    k = _compiled().grid_forward
+    tn, un, vn, en = _np(table), _np(u), _np(v), _np(extra)
+    sides, offsets = _levels(levels)
+    lu, lv = linear if linear is not None else (-1, -1)
+    out = np.empty((len(un), tn.shape[1]), np.float32)
+    sl = np.float32(-1.0 if slope is None else slope)
+    _run(k, _chunks(len(un)), lambda s: (tn, un[s], vn[s], en[s], sides, offsets, lu, lv, sl,
+                                         out[s]))
+    return torch.from_numpy(out)
+
+
+def grid_backward(table: Tensor, u: Tensor, v: Tensor, extra: Tensor, levels,
+                  linear: tuple[int, int] | None, slope: float | None, out: Tensor, g: Tensor
+                  ) -> tuple[Tensor, Tensor, Tensor]:
+    """Gradients of ``grid_forward`` (whose output was ``out``) with respect to table
+    (R, D), u (N,) and v (N,)."""
+    k = _compiled().grid_backward
+    tn, un, vn, en, gn, on = _np(table), _np(u), _np(v), _np(extra), _np(g), _np(out)
+    sl = np.float32(-1.0 if slope is None else slope)
+    sides, offsets = _levels(levels)
+    lu, lv = linear if linear is not None else (-1, -1)
+    gu, gv = np.empty_like(un), np.empty_like(vn)
+    grad = _run_scattering(k, len(un), tn.shape, lambda s, grad: (
+        tn, un[s], vn[s], en[s], sides, offsets, lu, lv, sl, on[s], gn[s], grad, gu[s], gv[s]))
+    return torch.from_numpy(grad), torch.from_numpy(gu), torch.from_numpy(gv)
+
+
+def map_forward(maps: Tensor, t: Tensor, px: Tensor, py: Tensor) -> Tensor:
+    """See ``ompp.model.fast.sampling_ops.sample_maps``: maps (T, h, w), t (N,) long, px, py (N,)
+    map
+    pixel coordinates clamped to the map -> (N,)."""
+    k = _compiled().map_forward
+    mn, tn, xn, yn = _np(maps), _np(t), _np(px), _np(py)
+    out = np.empty_like(xn)
+    _run(k, _chunks(len(tn)), lambda s: (mn, tn[s], xn[s], yn[s], out[s]))
+    return torch.from_numpy(out)
+
+
+def map_backward(maps: Tensor, t: Tensor, px: Tensor, py: Tensor, g: Tensor
+                 ) -> tuple[Tensor, Tensor, Tensor]:
+    """Gradients of ``map_forward`` with respect to maps (T, h, w), px and py (N,)."""
+    k = _compiled().map_backward
+    mn, tn, xn, yn, gn = _np(maps), _np(t), _np(px), _np(py), _np(g)
+    gx, gy = np.empty_like(xn), np.empty_like(yn)
+    grad = _run_scattering(k, len(tn), mn.shape, lambda s, grad: (
+        mn, tn[s], xn[s], yn[s], gn[s], grad, gx[s], gy[s]))
+    return torch.from_numpy(grad), torch.from_numpy(gx), torch.from_numpy(gy)

@@ -1,0 +1,177 @@
+"""The whole tracker on one video: prepare, fit, track, convert back to input pixels."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from data_prep.prepare import check_working_size, prepare_scene
+from data_prep.scene import Scene
+from data_prep.video import probe_video
+from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
+from ompp.common.errors import OmppInputError
+from ompp.tracking.inference import track, validate_queries
+from ompp.common.indices import evenly_spaced
+from ompp.tracking.queries import dense_queries
+from ompp.fit.supervision import supervision_from_tracks
+from ompp.fit.recorder import NullRecorder
+from ompp.fit.training import FitResult, fit
+from ompp.run.workdir import work_folder
+
+
+@dataclass(frozen=True)
+class DenseQueries:
+    """Every ``stride``-th pixel of input frame ``frame`` as queries, row-major: dense
+    tracking. Its queries are made once the input size is known."""
+
+    frame: int
+    stride: int = 1
+
+    def grid_shape(self, width: int, height: int) -> tuple[int, int]:
+        """(rows, columns) of the query grid on a ``width`` x ``height`` frame."""
+        return len(range(0, height, self.stride)), len(range(0, width, self.stride))
+
+
+@dataclass
+class TrackResult:
+    tracks: np.ndarray    # (Q, T, 2) float32, input pixels
+    occluded: np.ndarray  # (Q, T) bool
+    scene: Scene
+    fit: FitResult
+    seconds: dict
+    queries: np.ndarray   # (Q, 3) t, x, y in input pixels
+
+
+def to_working(queries: np.ndarray, scene: Scene) -> np.ndarray:
+    """Queries (t, x, y) in input pixels -> working pixels."""
+    sx, sy = scene.to_input_scale
+    q = np.array(queries, np.float64)
+    q[:, 1] /= sx
+    q[:, 2] /= sy
+    return q
+
+
+def to_input(tracks: np.ndarray, scene: Scene) -> np.ndarray:
+    """Tracks (..., 2) in working pixels -> input pixels."""
+    sx, sy = scene.to_input_scale
+    return (tracks * np.array([sx, sy], np.float32)).astype(np.float32)
+
+
+def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig,
+                log: Callable[[str], None] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Track (Q, 3) queries given in input pixels. Returns tracks in input pixels, occluded,
+    and the same tracks in working pixels (what the recorder draws over working frames)."""
+    working, occ = track(model, to_working(queries, scene), cfg, log=log)
+    tracks = to_input(working, scene)
+    # the query frame keeps the exact query position (no round-off from the rescaling)
+    q = np.asarray(queries)
+    tracks[np.arange(len(q)), q[:, 0].astype(int)] = q[:, 1:]
+    return tracks, occ, working
+
+
+def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
+                work_dir: str | Path,
+                device: torch.device | str = "cpu", log: Callable[[str], None] = print,
+                on_step=None, recorder=None, scene_dir: str | Path | None = None,
+                truth: tuple[np.ndarray, np.ndarray] | None = None,
+                close_recorder: bool = True, supervise=None, sink=None) -> TrackResult:
+    """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
+    (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and
+    checkpoints live in ``work_dir`` (the prepared inputs in ``scene_dir`` when given, so
+    runs that differ only in fitting share them). A ``recorder``
+    (``ompp.viz.rerun_log.Recorder``) gets the inputs, the fit and the final tracks, and
+    ``truth`` ((Q, T, 2) input-pixel tracks and (Q, T) occlusion) where known; it is
+    closed at the end unless ``close_recorder`` is False (to log metrics after scoring).
+    ``supervise``: tracks of this video from another tracker (anything with ``tracks`` and
+    ``occluded`` in input pixels, such as ``ompp.Tracks``), fitted as extra correspondences.
+    ``sink``: an object with ``add(tracks, occluded)`` (``ompp.common.outputs.TracksWriter``) that
+    gets the tracks ``inference.stream_queries`` queries at a time, in query order; the
+    result then holds no tracks (``tracks`` and ``occluded`` are None)."""
+    if not isinstance(queries, DenseQueries) or supervise is not None:
+        # bad queries or supervision fail now, not after minutes of preparation
+        n, wi, hi = probe_video(source)
+        check_working_size(wi, hi, cfg.prep, "video" if isinstance(source, np.ndarray)
+                           else repr(str(source)))
+        if not isinstance(queries, DenseQueries):
+            validate_queries(queries, n, wi, hi)
+        if supervise is not None:
+            supervision_from_tracks(supervise.tracks, supervise.occluded, n, (wi, hi), (1, 1))
+    with work_folder(work_dir, log):
+        return _run_in_folder(source, queries, cfg, Path(work_dir), device, log, on_step,
+                              recorder, scene_dir, truth, close_recorder, supervise, sink)
+
+
+def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log, on_step,
+                   recorder, scene_dir, truth, close_recorder, supervise, sink
+                   ) -> TrackResult:
+    cfg, note = occlusion_fallback(cfg)
+    if note:
+        log(note)
+    t0 = time.perf_counter()
+    scene = prepare_scene(source, Path(scene_dir) if scene_dir else work / "scene", cfg.prep,
+                          log, device=device,
+                          fov_deg=cfg.camera.fov_deg)
+    t1 = time.perf_counter()
+    wi, hi = scene.input_size
+    if isinstance(queries, DenseQueries):
+        if not 0 <= queries.frame < scene.n_frames or queries.stride < 1:
+            raise OmppInputError(f"dense tracking of frame {queries.frame} with stride "
+                                 f"{queries.stride}: expected a frame in [0, "
+                                 f"{scene.n_frames - 1}] and a stride of at least 1")
+        queries = dense_queries(queries.frame, wi, hi, queries.stride)
+    validate_queries(queries, scene.n_frames, wi, hi)
+    recorder = recorder or NullRecorder()
+    recorder.prepared(scene, cfg.depth.map_scale, cfg.prep)
+    sup = None
+    if supervise is not None:
+        sup = supervision_from_tracks(supervise.tracks, supervise.occluded, scene.n_frames,
+                                      scene.input_size, scene.to_input_scale)
+        log(f"[fit] supervision: {len(sup.xy)} tracks of another tracker, "
+            f"{cfg.train.supervise_pairs} pairs per step at weight {cfg.loss.w_supervise:g}")
+    result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step,
+                 recorder=recorder, supervision=sup)
+    t2 = time.perf_counter()
+    if sink is None:
+        tracks, occ, working = track_input(result.model, scene, queries, cfg.inference, log)
+        recorder.tracks(working, occ, scene.size, final=True)
+    else:
+        tracks = occ = None
+        _stream_tracks(result.model, scene, queries, cfg.inference, sink, recorder, log)
+    t3 = time.perf_counter()
+    if truth is not None:
+        sx, sy = scene.to_input_scale
+        recorder.truth(np.asarray(truth[0], np.float32) / np.array([sx, sy], np.float32),
+                       np.asarray(truth[1], bool), scene.size)
+    if close_recorder:
+        recorder.close()
+    seconds = dict(prep=t1 - t0, fit=t2 - t1, track=t3 - t2, total=t3 - t0)
+    log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"
+        f" fit {seconds['fit']:.0f} s, track {seconds['track']:.1f} s")
+    return TrackResult(tracks, occ, scene, result, seconds, np.asarray(queries))
+
+
+def _stream_tracks(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig, sink,
+                   recorder, log) -> None:
+    """Track ``queries`` ``cfg.stream_queries`` at a time into ``sink``; the recorder gets an
+    even sample of them (as many as it draws of final tracks)."""
+    from ompp.common.progress import Progress
+    n, per = len(queries), max(1, cfg.stream_queries)
+    limit = getattr(getattr(recorder, "cfg", None), "final_tracks", 0)
+    shown = evenly_spaced(n, limit) if limit else np.zeros(0, int)
+    drawn_t, drawn_o = [], []
+    with Progress(n, "track", log, "queries") as bar:
+        for a in range(0, n, per):
+            tracks, occ, working = track_input(model, scene, queries[a:a + per], cfg)
+            sink.add(tracks, occ)
+            pick = shown[(shown >= a) & (shown < a + per)] - a
+            drawn_t.append(working[pick])
+            drawn_o.append(occ[pick])
+            bar.update(len(tracks))
+    if len(shown):
+        recorder.tracks(np.concatenate(drawn_t), np.concatenate(drawn_o), scene.size, final=True)

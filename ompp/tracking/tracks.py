@@ -1,0 +1,90 @@
+"""``Tracks``: what a run gives, in the library's convention, with its ``.npz`` file."""
+
+from __future__ import annotations
+
+import zipfile
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ompp.common.errors import OmppInputError
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """What a run gives: ``tracks`` (Q, T, 2) float32 (x, y) in input pixels, ``occluded``
+    (Q, T) bool (True where not visible), ``queries`` (Q, 3) (t, x, y), and for dense
+    tracking ``grid_shape`` (rows, columns): query ``r * columns + c`` is grid row r,
+    column c. The ``.npz`` of ``ompp track`` holds the same arrays."""
+
+    tracks: np.ndarray
+    occluded: np.ndarray
+    queries: np.ndarray
+    grid_shape: tuple[int, int] | None = None
+
+    def __post_init__(self):
+        q, t = self.occluded.shape if self.occluded.ndim == 2 else (None, None)
+        if (self.tracks.ndim != 3 or self.tracks.shape[2] != 2 or q is None
+                or self.tracks.shape[:2] != (q, t) or self.queries.shape != (q, 3)):
+            raise OmppInputError(f"tracks: expected tracks (Q, T, 2), occluded (Q, T) and "
+                                 f"queries (Q, 3), found {self.tracks.shape}, "
+                                 f"{self.occluded.shape} and {self.queries.shape}")
+
+    @property
+    def visible(self) -> np.ndarray:
+        """(Q, T) bool, True where the point is visible."""
+        return ~self.occluded
+
+    @property
+    def visibility(self) -> np.ndarray:
+        """``visible`` under CoTracker's name."""
+        return self.visible
+
+    def to_cotracker(self):
+        """CoTracker's output layout: ``(pred_tracks, pred_visibility)``, torch tensors of
+        shape (1, T, Q, 2) float32 (x, y in input pixels) and (1, T, Q) bool."""
+        import torch
+        tracks = torch.from_numpy(np.ascontiguousarray(self.tracks.transpose(1, 0, 2)))
+        vis = torch.from_numpy(np.ascontiguousarray(self.visible.T))
+        return tracks.float()[None], vis[None]
+
+    def __repr__(self) -> str:
+        q, t = self.occluded.shape
+        share = float(self.visible.mean()) if self.occluded.size else 0.0
+        grid = ("" if self.grid_shape is None
+                else f", grid {self.grid_shape[0]}x{self.grid_shape[1]}")
+        return f"Tracks({q} queries x {t} frames, {share:.0%} visible{grid})"
+
+    def save(self, path: str | Path) -> Path:
+        """Write the ``.npz`` of ``ompp track`` (whole or not at all)."""
+        from ompp.common.outputs import atomic_output
+        extra = {} if self.grid_shape is None else dict(grid_shape=np.array(self.grid_shape))
+        with atomic_output(path) as tmp:
+            np.savez(tmp, tracks=self.tracks.astype(np.float32),
+                     occluded=self.occluded.astype(bool), queries=np.asarray(self.queries),
+                     **extra)
+        return Path(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Tracks":
+        """Read an ``.npz`` written by ``ompp track``, ``Tracks.save`` or any tracker that
+        writes the same three arrays."""
+        p = Path(path)
+        try:
+            with np.load(p) as z:
+                missing = {"tracks", "occluded", "queries"} - set(z.files)
+                if missing:
+                    raise OmppInputError(f"tracks file {str(p)!r}: expected arrays tracks, "
+                                         f"occluded and queries, found {sorted(z.files)}")
+                gs = tuple(int(v) for v in z["grid_shape"]) if "grid_shape" in z.files else None
+                return cls(np.asarray(z["tracks"], np.float32), np.asarray(z["occluded"], bool),
+                           np.asarray(z["queries"], np.float64), gs)
+        except OmppInputError:
+            raise
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:
+            # a cut-off or damaged .npz raises any of these
+            raise OmppInputError(f"tracks file {str(p)!r} could not be read as .npz "
+                                 f"({type(e).__name__}: {str(e)[:80]}): expected arrays "
+                                 "tracks, occluded and queries") from None

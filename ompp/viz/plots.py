@@ -1,0 +1,119 @@
+"""matplotlib figures of results: metric bars per video and variant, seed spreads, loss
+curves. Each returns the figure, so a notebook shows it and a script can save it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ompp.fit.records import StepRecord
+
+
+def metric_bars(results: dict[str, dict[str, dict]], metric: str = "AJ", title: str = ""):
+    """results[video][variant] = metrics -> grouped bars of ``metric``, with the mean over
+    the videos as the last group."""
+    import matplotlib.pyplot as plt
+    videos = list(results)
+    variants = list(dict.fromkeys(v for r in results.values() for v in r))
+    groups = videos + ["mean"]
+    width = 0.8 / max(len(variants), 1)
+    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(groups) + 2), 3.5))
+    for k, var in enumerate(variants):
+        vals = [results[v][var][metric] if var in results[v] else np.nan for v in videos]
+        vals.append(float(np.nanmean(vals)))
+        ax.bar(np.arange(len(groups)) + (k - (len(variants) - 1) / 2) * width, vals, width,
+               label=var)
+    ax.set_xticks(np.arange(len(groups)), groups, rotation=20)
+    ax.set_ylabel(metric)
+    ax.set_title(title or f"{metric} per video")
+    ax.legend(fontsize=8, ncol=min(4, len(variants)))
+    fig.tight_layout()
+    return fig
+
+
+def seed_spread(values: dict[str, list[float]], metric: str = "delta_avg"):
+    """values[method] = one ``metric`` per seed -> the seeds as dots over a min-max bar."""
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5, 3))
+    for k, (name, vals) in enumerate(values.items()):
+        v = np.asarray(vals, np.float64)
+        ax.plot([k, k], [v.min(), v.max()], color="0.7", lw=6, solid_capstyle="round")
+        ax.scatter(np.full(len(v), k), v, zorder=3)
+    ax.set_xticks(range(len(values)), list(values))
+    ax.set_ylabel(metric)
+    ax.set_title(f"{metric} over seeds")
+    fig.tight_layout()
+    return fig
+
+
+def loss_curves(history: list[StepRecord], terms: tuple[str, ...] | None = None):
+    """Per-step loss terms of a fit's history (``FitResult.history``), log scale."""
+    import matplotlib.pyplot as plt
+    terms = terms or tuple(history[0].losses)
+    steps = [r.step for r in history]
+    fig, ax = plt.subplots(figsize=(7.5, 3))
+    for k in terms:
+        v = np.array([r.losses.get(k, np.nan) for r in history], np.float64)
+        if np.nanmax(np.abs(v), initial=0) > 0:
+            ax.plot(steps, np.abs(v), label=k, lw=1)
+    ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the curves
+    fig.tight_layout()
+    return fig
+
+
+def match_filter_figure(frame_i: np.ndarray, frame_j: np.ndarray, stages, max_lines: int = 400):
+    """Frames i and j side by side with a line per long-term match between its two ends:
+    green the matches every filter kept, and in a colour per filter those it removed.
+    ``stages`` is ``data_prep.prepare.match_stages``' list of (name, (N, 4) x_i, y_i, x_j, y_j,
+    cosines), each stage's survivors; at most ``max_lines`` lines per colour."""
+    import matplotlib.pyplot as plt
+
+    from data_prep.match_filters import removed_matches
+    from ompp.viz.overlay import KEPT_COLOUR, removed_colour
+    w = frame_i.shape[1]
+    fig, ax = plt.subplots(figsize=(12, 3.8))
+    ax.imshow(np.concatenate([frame_i, frame_j], 1))
+
+    def draw(xy, colour, label, kept):
+        pick = xy[:: max(1, len(xy) // max_lines)]
+        # kept matches thin and faint underneath; removed ones thick, on top, with a cross
+        # at each end, so that the few a filter takes out stand out from the many it keeps
+        style = (dict(lw=0.6, alpha=0.45, zorder=2) if kept else
+                 dict(lw=1.6, alpha=0.95, zorder=3, marker="x", ms=5, mew=1.5))
+        for k, (x0, y0, x1, y1) in enumerate(pick):
+            ax.plot([x0, x1 + w], [y0, y1], color=colour, label=label if k == 0 else None,
+                    **style)
+        if not len(pick):
+            ax.plot([], [], color=colour, label=label, **style)
+
+    draw(stages[-1][1], np.array(KEPT_COLOUR) / 255, f"kept: {len(stages[-1][1])}", True)
+    for n in range(1, len(stages)):
+        gone = removed_matches(stages[n - 1][1], stages[n][1])
+        draw(gone, np.array(removed_colour(n)) / 255, f"removed by {stages[n][0]}: {len(gone)}",
+             False)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.axis("off")
+    fig.tight_layout()
+    return fig
+
+
+
+def match_stage_bars(stages):
+    """Matches left after each filter of ``data_prep.prepare.match_stages``' list, as
+    horizontal bars (names read without overlap), each labelled with its count and how many
+    that filter removed."""
+    import matplotlib.pyplot as plt
+    names = [s[0] for s in stages]
+    counts = [len(s[1]) for s in stages]
+    fig, ax = plt.subplots(figsize=(7, 0.45 * len(stages) + 1.0))
+    ax.barh(range(len(stages)), counts, color="tab:green")
+    ax.set_yticks(range(len(stages)), labels=names)
+    ax.invert_yaxis()
+    for k, n in enumerate(counts):
+        text = f"{n}" if k == 0 else f"{n}  (-{counts[k - 1] - n})"
+        ax.text(n, k, " " + text, va="center", fontsize=9)
+    ax.set_xlim(0, 1.25 * max(counts + [1]))
+    ax.set_xlabel("matches left after the stage")
+    fig.tight_layout()
+    return fig
