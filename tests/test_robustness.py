@@ -432,7 +432,7 @@ def test_a_new_prep_field_enters_its_stage_key(small_video, small_cfg, tmp_path)
 
 
 def test_view_finds_its_own_rerun_and_binds_locally(tmp_path, monkeypatch):
-    import ompp.cli as cli
+    import ompp.cli.view as cli
     calls = []
     monkeypatch.setattr(cli, "run_viewer", lambda cmd, env: calls.append(cmd) or 0)
     monkeypatch.setenv("PATH", "/nonexistent")   # as with the venv not activated

@@ -1,0 +1,7 @@
+"""``python -m ompp.cli``: the ``ompp`` command."""
+
+import sys
+
+from ompp.cli import main
+
+sys.exit(main())
