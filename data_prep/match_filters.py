@@ -246,3 +246,11 @@ def removed_matches(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     kept = {tuple(r) for r in np.asarray(after).tolist()}
     rows = [r for r in np.asarray(before).tolist() if tuple(r) not in kept]
     return np.asarray(rows, np.float64).reshape(-1, 4)
+
+
+def removals(stages) -> list[tuple[int, str, np.ndarray]]:
+    """What each filter of a chain removed: ``stages`` is ``data_prep.prepare.match_stages``'
+    list of (name, (N, 4) x_i, y_i, x_j, y_j survivors, ...), the first the raw matches;
+    returns (k, filter name, (M, 4) removed) for each filter k = 1, 2, ..."""
+    return [(n, stages[n][0], removed_matches(stages[n - 1][1], stages[n][1]))
+            for n in range(1, len(stages))]

@@ -87,7 +87,7 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     from ompp.common.device import resolve_device
     from ompp.run.pipeline import DenseQueries, run_tracker
     from ompp.common.progress import progress_mode
-    from ompp.viz.rerun_log import Recorder, recording_name
+    from ompp.viz.recording import Recorder, recording_name
     cfg = config if config is not None else named(preset)
     if not isinstance(cfg, TrackerConfig):
         raise OmppInputError(f"config: expected an ompp.config.TrackerConfig, found "

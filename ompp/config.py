@@ -429,7 +429,7 @@ class InferenceConfig:
 
 @dataclass(frozen=True)
 class LogConfig:
-    """Rerun recordings (``ompp.viz.rerun_log``); scalars are logged every step."""
+    """Rerun recordings (``ompp.viz.recording``); scalars are logged every step."""
 
     SECTION = "log"
     RANGES = dict(

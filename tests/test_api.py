@@ -151,7 +151,7 @@ def test_evenly_spaced_takes_distinct_evenly_spaced_indices_with_both_ends():
 
 def test_recordings_are_named_after_the_input_the_variant_and_the_seed():
     from ompp.config import preset
-    from ompp.viz.rerun_log import recording_name
+    from ompp.viz.recording import recording_name
     cfg = preset("cpu")
     assert recording_name("data/blackswan/frames", cfg) == "blackswan · cpu · seed 1234"
     assert recording_name(Path("x/clip.mp4"), cfg, "no-depth") == \

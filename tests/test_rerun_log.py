@@ -14,7 +14,7 @@ from ompp.config import LogConfig, with_fields
 from ompp.common.errors import OmppInputError
 from ompp.run.pipeline import run_tracker
 from ompp.fit.records import StepRecord
-from ompp.viz.rerun_log import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOG_LOSS,
+from ompp.viz.recording import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOG_LOSS,
                             LOSS, MATCHES, METRICS, OCCLUSION, RESIDUAL_BY_FRAME, RESIDUALS,
                             RGB, TRACKS, TRUTH, NullRecorder, Recorder, recording_summary)
 from ompp.tracking.queries import grid_queries

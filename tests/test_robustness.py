@@ -457,7 +457,7 @@ def test_a_killed_recording_is_readable_up_to_its_last_flush(tmp_path):
 import os, numpy as np
 from ompp.config import LogConfig
 from ompp.fit.records import StepRecord
-from ompp.viz.rerun_log import Recorder
+from ompp.viz.recording import Recorder
 rec = Recorder.to_file({str(tmp_path / 'run.rrd')!r}, LogConfig(flush_seconds=0.05))
 for step in range(50):
     rec.fit_step(StepRecord(step, {{"total": float(step)}}))
@@ -466,17 +466,17 @@ os._exit(9)   # killed: no close, no footer
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 9, r.stderr
-    from ompp.viz.rerun_log import partial_path
+    from ompp.viz.recording import partial_path
     part = partial_path(tmp_path / "run.rrd")
     assert part.exists() and not (tmp_path / "run.rrd").exists()
-    from ompp.viz.rerun_log import LOSS, recording_summary
+    from ompp.viz.recording import LOSS, recording_summary
     rows = {k: v["rows"] for k, v in recording_summary(part).items()
             if k.lstrip("/").startswith(LOSS)}
     assert rows and max(rows.values()) == 50, rows
 
 
 def test_rerun_with_rrd_on_a_finished_fit_replays_its_history(tiny_video, tmp_path, capsys):
-    from ompp.viz.rerun_log import LOSS, recording_summary
+    from ompp.viz.recording import LOSS, recording_summary
     q = tmp_path / "q.txt"
     q.write_text("0 10 10\n")
     args = ["track", str(tiny_video), "--queries", str(q), "--out", str(tmp_path / "t.npz"),

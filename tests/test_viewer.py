@@ -13,7 +13,7 @@ import pytest
 from ompp.cli import main
 from ompp.config import LogConfig
 from ompp.fit.records import StepRecord
-from ompp.viz.rerun_log import Recorder
+from ompp.viz.recording import Recorder
 
 WEB_PORT = 9090   # the port Rerun's web viewer serves on by default
 
@@ -106,7 +106,7 @@ def test_stopping_view_web_stops_the_server_it_started_and_shows_no_banner(tmp_p
                                                (None, "does not exist")])
 def test_reading_back_a_damaged_recording_is_one_error(tmp_path, content, expected):
     from ompp.common.errors import OmppInputError
-    from ompp.viz.rerun_log import recording_summary
+    from ompp.viz.recording import recording_summary
     rrd = tmp_path / "r.rrd"
     if content is not None:
         rrd.write_bytes(content)

@@ -81,7 +81,7 @@ def test_sliders_log_each_redraw_to_a_recording(tmp_path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ompp.viz.rerun_log import Recorder, recording_summary
+    from ompp.viz.recording import Recorder, recording_summary
     from ompp.viz.widgets import Sliders
     rec = Recorder.to_file(tmp_path / "s.rrd", blueprint=False)
 

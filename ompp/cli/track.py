@@ -196,7 +196,7 @@ def open_recorder(path, cfg, source=None):
     holding the config and this command line."""
     if not path:
         return None
-    from ompp.viz.rerun_log import Recorder, recording_name
+    from ompp.viz.recording import Recorder, recording_name
     rec = Recorder.to_file(path, cfg.log)
     rec.identify(recording_name(source, cfg), cfg, ["ompp", *sys.argv[1:]])
     return rec

@@ -155,7 +155,7 @@ def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, wo
         fit_key = fit_fingerprint(cfg)
         rec = None
         if record_dir is not None:
-            from ompp.viz.rerun_log import Recorder, recording_name
+            from ompp.viz.recording import Recorder, recording_name
             video = Path(folder).name
             rec = Recorder.to_file(Path(record_dir) / video / f"{_slug(name)}.rrd", cfg.log)
             rec.identify(recording_name(folder, cfg, name), cfg)

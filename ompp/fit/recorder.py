@@ -1,7 +1,7 @@
 """What the fit tells a recorder, and the recorder that records nothing.
 
 ``fit`` reports every step (``fit_step``), asks when a snapshot is due (``snapshot_due``)
-and hands over the model for one (``snapshot_model``); ``ompp.viz.rerun_log.Recorder``
+and hands over the model for one (``snapshot_model``); ``ompp.viz.recording.Recorder``
 writes them to a Rerun recording. The fit imports only this module, so the dependency
 points from the viewer's side down to the fit, never back.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 
 class NullRecorder:
-    """Logging switched off: the methods of ``ompp.viz.rerun_log.Recorder``, each doing
+    """Logging switched off: the methods of ``ompp.viz.recording.Recorder``, each doing
     nothing (a test checks that the two have the same methods, so a misspelt call fails
     here too). It lives here, with the fit that calls it, so that fitting needs nothing
     of the viewer's side."""

@@ -210,7 +210,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         on_step: Callable[[int, StepRecord, TrackerModel], None] | None = None,
         recorder=None, supervision: SupervisionTracks | None = None) -> FitResult:
     """Optimise a fresh model on ``scene``; resumes from ``work_dir/checkpoint.pt`` when it
-    holds a checkpoint made with the same settings. ``recorder`` (``ompp.viz.rerun_log``) gets
+    holds a checkpoint made with the same settings. ``recorder`` (``ompp.viz.recording``) gets
     every step's scalars and, every ``cfg.log.every`` steps, a snapshot of the model.
     ``supervision``: tracks from another tracker, fitted as correspondences of their own
     (``train.supervise_pairs``, ``loss.w_supervise``).

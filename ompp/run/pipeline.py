@@ -85,7 +85,7 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
     (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and
     checkpoints live in ``work_dir`` (the prepared inputs in ``scene_dir`` when given, so
     runs that differ only in fitting share them). A ``recorder``
-    (``ompp.viz.rerun_log.Recorder``) gets the inputs, the fit and the final tracks, and
+    (``ompp.viz.recording.Recorder``) gets the inputs, the fit and the final tracks, and
     ``truth`` ((Q, T, 2) input-pixel tracks and (Q, T) occlusion) where known; it is
     closed at the end unless ``close_recorder`` is False (to log metrics after scoring).
     ``supervise``: tracks of this video from another tracker (anything with ``tracks`` and

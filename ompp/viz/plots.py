@@ -69,7 +69,7 @@ def match_filter_figure(frame_i: np.ndarray, frame_j: np.ndarray, stages, max_li
     cosines), each stage's survivors; at most ``max_lines`` lines per colour."""
     import matplotlib.pyplot as plt
 
-    from data_prep.match_filters import removed_matches
+    from data_prep.match_filters import removals
     from ompp.viz.overlay import KEPT_COLOUR, removed_colour
     w = frame_i.shape[1]
     fig, ax = plt.subplots(figsize=(12, 3.8))
@@ -88,10 +88,8 @@ def match_filter_figure(frame_i: np.ndarray, frame_j: np.ndarray, stages, max_li
             ax.plot([], [], color=colour, label=label, **style)
 
     draw(stages[-1][1], np.array(KEPT_COLOUR) / 255, f"kept: {len(stages[-1][1])}", True)
-    for n in range(1, len(stages)):
-        gone = removed_matches(stages[n - 1][1], stages[n][1])
-        draw(gone, np.array(removed_colour(n)) / 255, f"removed by {stages[n][0]}: {len(gone)}",
-             False)
+    for n, name, gone in removals(stages):
+        draw(gone, np.array(removed_colour(n)) / 255, f"removed by {name}: {len(gone)}", False)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax.axis("off")
     fig.tight_layout()

@@ -148,7 +148,7 @@ class Sliders:
     moves, with what it prints or plots shown under the sliders: a figure a reader can play
     with. ``values`` is the current setting; ``result`` what the last ``update`` returned.
 
-    With a ``recorder`` (``ompp.viz.rerun_log.Recorder``) every redraw is also logged: the figure
+    With a ``recorder`` (``ompp.viz.recording.Recorder``) every redraw is also logged: the figure
     as an image at ``path`` and each slider's value at ``path/values/<name>``, on a
     ``setting`` timeline counting the redraws, so the recording follows the sliders."""
 

@@ -1,12 +1,5 @@
-"""Rerun recordings of a run: the one module that logs (rerun-sdk, pinned in pyproject.toml).
-
-Entity paths are the constants below; timelines are ``iteration`` (fitting) and ``frame``
-(video time). Images are JPEG, depth is 16-bit millimetres of the depth maps' own units,
-and everything is logged at the working resolution scaled to ``LogConfig.max_side`` (depth
-to ``LogConfig.depth_max_side``, as Rerun stores depth uncompressed), so a
-recording stays small. ``NullRecorder`` has the same methods and does nothing: code that
-logs never checks whether logging is on.
-"""
+"""``Recorder``: a run logged to a Rerun recording, the one place that writes them
+(rerun-sdk, pinned in pyproject.toml)."""
 
 from __future__ import annotations
 
@@ -22,47 +15,18 @@ from typing import TYPE_CHECKING
 
 from ompp.config import LogConfig
 from ompp.common.errors import OmppInputError
-from ompp.fit.recorder import NullRecorder  # noqa: F401  (its old home)
 from ompp.common.indices import evenly_spaced
 from ompp.fit.records import StepRecord
 from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
+from ompp.viz.recording.blueprint import default_blueprint
+from ompp.viz.recording.entities import (
+    APP_ID, ITERATION, FRAME, LOSS, LOG_LOSS, LR, GRAD_NORM, CORRESPONDENCES, RGB, TRACKS,
+    TRAILS, FINAL_TRACKS, FINAL_TRAILS, DEPTH, DEPTH_PRIOR, OCCLUSION, MATCHES, FLOW, QUERIES,
+    TRUTH, RESIDUALS, RESIDUAL_BY_FRAME, CONFIG, COMMAND, METRICS, VISIBLE_RGB, OCCLUDED_RGB,
+    TRUTH_RGB, QUERY_RGB)
 
 if TYPE_CHECKING:
     from ompp.tracking.inference import Snapshot
-
-APP_ID = "ompp"
-ITERATION = "iteration"
-FRAME = "frame"
-
-LOSS = "fit/loss"                 # fit/loss/<term>: every loss term and the total
-LOG_LOSS = "fit/log10_loss"       # fit/log10_loss/<term>: the same, log10 (the default view)
-LR = "fit/lr"                     # fit/lr/<group>
-GRAD_NORM = "fit/grad_norm"       # fit/grad_norm/<group>
-CORRESPONDENCES = "fit/correspondences"  # .../flow and .../longterm per step
-VIDEO = "video"
-RGB = "video/rgb"                 # the frames (JPEG), on the frame timeline
-TRACKS = "video/rgb/tracks"       # current (or final) track points over the frames
-TRAILS = "video/rgb/trails"       # their recent path
-FINAL_TRACKS = "video/rgb/final_tracks"  # tracks of the finished fit (frame timeline only)
-FINAL_TRAILS = "video/rgb/final_trails"
-DEPTH = "depth/optimised"         # current depth maps (mm)
-DEPTH_PRIOR = "depth/prior"       # the prior they started from (mm)
-OCCLUSION = "occlusion/predicted"  # predicted occlusion of a grid of points, per frame
-MATCHES = "prep/matches"          # long-term matches of sample pairs
-FLOW = "prep/flow"                # flow of consecutive frames and its cycle mask
-QUERIES = "video/rgb/queries"     # query points, each on its own frame
-TRUTH = "video/rgb/truth"         # ground-truth tracks where known (frame timeline only)
-RESIDUALS = "video/rgb/residuals"  # flow probe points coloured by the fit's miss, per frame
-RESIDUAL_BY_FRAME = "fit/residual_by_frame"  # bar chart: each frame's mean flow miss (px)
-CONFIG = "run/config"             # the full configuration (text, static)
-COMMAND = "run/command"           # the command line (text, static)
-METRICS = "run/metrics"           # final scores where the truth is known (text, static)
-NOTEBOOK = "notebook"             # notebook/<name>/...: what a step-by-step notebook shows
-
-VISIBLE_RGB = (40, 220, 90)
-OCCLUDED_RGB = (230, 40, 40)
-TRUTH_RGB = (60, 200, 255)
-QUERY_RGB = (255, 220, 0)
 
 
 def _scale(size: tuple[int, int], max_side: int) -> float:
@@ -433,7 +397,7 @@ class Recorder:
         chain removed, in that filter's colour (``<pair>/removed/<k>_<filter>``)."""
         import cv2
 
-        from data_prep.match_filters import removed_matches
+        from data_prep.match_filters import removals
         from data_prep.prepare import match_stages
         from ompp.viz.overlay import removed_colour
         m = scene.matches()
@@ -456,9 +420,8 @@ class Recorder:
             h, w2 = rows[k].shape[:2]
             shift = (w2 // 2, k * h)
             stages = match_stages(scene, prep, i, j) if prep is not None else None
-            for n in range(1, len(stages or [])):
-                name = stages[n][0].replace(" + ", "_").replace(" ", "_")
-                gone = removed_matches(stages[n - 1][1], stages[n][1])
+            for n, name, gone in removals(stages or []):
+                name = name.replace(" + ", "_").replace(" ", "_")
                 self._match_lines(f"{base}/removed/{n}_{name}", gone * s, shift,
                                   removed_colour(n))
             if (i, j) in index:
@@ -510,110 +473,6 @@ class Tee:
         def call(*args, **kwargs):
             return [c(*args, **kwargs) for c in calls][0]
         return call
-
-
-def default_blueprint():
-    """Loss curves on a log10 scale (and, in tabs, the linear losses, learning rates,
-    gradient norms, correspondence counts) beside the frames with tracks (and the ground
-    truth where known); below, in tabs: depth, prior and occlusion; where the fit misses its
-    flow (probe points coloured by their miss, and each frame's mean miss); the prepared flows with
-    their cycle masks; the long-term matches; the run's config, command and metrics. It opens
-    on the ``iteration`` timeline: the views then show the last frame as the fit goes; on
-    the ``frame`` timeline they replay the video at the latest snapshot, with the final
-    tracks."""
-    import rerun.blueprint as rrb
-    legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop)
-
-    def series(origin, name):
-        return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend)
-
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(
-                rrb.Vertical(
-                    rrb.Tabs(
-                        series(LOG_LOSS, "loss terms (log10)"),
-                        series(LOSS, "loss terms"),
-                    ),
-                    rrb.Tabs(
-                        series(GRAD_NORM, "gradient norms"),
-                        series(LR, "learning rates"),
-                        series(CORRESPONDENCES, "correspondences"),
-                    ),
-                    row_shares=[2, 1],
-                ),
-                rrb.Spatial2DView(origin=VIDEO, name="frames and tracks",
-                                  contents=[f"+ /{VIDEO}/**", f"- /{RESIDUALS}"]),
-            ),
-            rrb.Tabs(
-                rrb.Horizontal(
-                    rrb.Spatial2DView(origin=DEPTH, name="depth (optimised)"),
-                    rrb.Spatial2DView(origin=DEPTH_PRIOR, name="depth prior"),
-                    rrb.Spatial2DView(origin=OCCLUSION,
-                                      name="occlusion of the middle frame's grid"),
-                    name="depth and occlusion",
-                ),
-                rrb.Horizontal(
-                    rrb.Spatial2DView(origin=VIDEO, name="flow residual per point",
-                                      contents=[f"+ /{RGB}", f"+ /{RESIDUALS}"]),
-                    rrb.BarChartView(origin=RESIDUAL_BY_FRAME,
-                                     name="mean flow residual by frame (px)"),
-                    name="where the fit misses",
-                ),
-                rrb.Horizontal(
-                    rrb.Spatial2DView(origin=f"{FLOW}/colour", name="flow t -> t+1"),
-                    rrb.Spatial2DView(origin=f"{FLOW}/cycle_mask", name="its cycle mask"),
-                    name="prepared flows",
-                ),
-                rrb.Spatial2DView(origin=MATCHES, name="long-term matches"),
-                rrb.Horizontal(
-                    rrb.TextDocumentView(origin=METRICS, name="metrics"),
-                    rrb.TextDocumentView(origin=CONFIG, name="config"),
-                    rrb.TextDocumentView(origin=COMMAND, name="command"),
-                    name="run",
-                ),
-            ),
-            row_shares=[3, 2],
-        ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=ITERATION),
-    )
-
-
-def recording_summary(path: str | Path) -> dict[str, dict]:
-    """Per entity path of a ``.rrd``: rows (summed over its chunks), whether static, and
-    its timelines."""
-    import warnings
-
-    import rerun.chunk as chunk
-    if not Path(path).is_file():
-        raise OmppInputError(f"recording {str(path)!r} does not exist")
-    try:
-        with warnings.catch_warnings():
-            # a stream still open (or a viewer's byte stream) has no footer: read it whole
-            warnings.simplefilter("ignore")
-            reader = chunk.RrdReader(str(path))
-        try:
-            store = reader.store()
-        except RuntimeError:
-            store = reader.stream().collect()
-    except (RuntimeError, OSError, ValueError) as e:   # rerun reports any damage so
-        raise OmppInputError(f"recording {str(path)!r} does not read as a Rerun recording "
-                             f"({str(e).split(': ', 1)[-1][:100]})") from None
-    out: dict[str, dict] = {}
-    for line in str(store.summary()).splitlines():
-        parts = line.split(" rows=")
-        if len(parts) != 2:
-            continue
-        rows, rest = parts[1].split(" ", 1)
-        timelines = {t.strip(" '") for t in rest.split("timelines=[", 1)[1].split("]")[0]
-                     .split(",") if t.strip(" '")}
-        e = out.setdefault(parts[0], dict(rows=0, static=False, timelines=set()))
-        e["rows"] += int(rows)
-        e["static"] |= "static=True" in rest
-        e["timelines"] |= timelines
-    return out
 
 
 def recording_name(source, cfg, variant: str | None = None) -> str:
