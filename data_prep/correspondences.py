@@ -18,15 +18,7 @@ frame comes (at most about ``flow.max_gap``^2 / 2 fields). Where the direct flow
 it wins, and the chain goes on from it (``chain.restart``); elsewhere a valid chain fills
 in; beyond ``flow.max_gap`` the chain alone gives the pair.
 
-Files (in the scene folder)::
-
-    flows/I_J.npy          (H, W, 2) int16 flow of consecutive frames, in 1/16 px
-    flows/I_J.mask.npy     (H, ceil(W/8)) uint8 bit-packed consistent mask (np.packbits)
-    flows/I_J.reliable.npy bit-packed "occluded but reliable" mask (reliable_max_gap > 0)
-    pools/I_J.npy          (K, 4) int16 rows x, y, dx, dy (flow in 1/16 px); the rows of
-                           consistent pixels first, then occluded-but-reliable ones
-    pools/index.json       {"I_J": [rows, consistent rows, valid pixels]}
-    counts.npy             (T, H, W) uint8 partners with a consistent correspondence
+Its files are listed in ``data_prep.scene_files``.
 """
 
 from __future__ import annotations
@@ -34,100 +26,22 @@ from __future__ import annotations
 import functools
 import json
 import shutil
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from data_prep.config import PrepConfig
+from data_prep.scene_files import (COUNTS, FLOWS, FRAMES, POOL_INDEX, POOL_SETTINGS, POOLS,
+                                   DirectFlow, Pool, frame_file, load_consecutive, pair_file,
+                                   pair_name, quantise_flow, save_atomic, save_consecutive,
+                                   save_json_atomic)
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
                             feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
-from ompp.common.errors import failed_write
 from ompp.common.progress import Progress
 from ompp.common.units import scaled_threshold
 
-FLOW_UNITS = 16
-"""Stored flows are int16 in 1/16 pixel: +-2047 px at a rounding error under 0.04 px."""
-
 Log = Callable[[str], None]
-
-
-def quantise_flow(flow: np.ndarray) -> np.ndarray:
-    """(..., 2) float flow in pixels -> int16 in 1/16 px (clipped to the int16 range)."""
-    return np.clip(np.round(np.asarray(flow, np.float32) * FLOW_UNITS), -32767,
-                   32767).astype(np.int16)
-
-
-def dequantise_flow(q: np.ndarray) -> np.ndarray:
-    """int16 in 1/16 px -> float32 pixels."""
-    return np.asarray(q, np.float32) / FLOW_UNITS
-
-
-def pair_name(i: int, j: int) -> str:
-    return f"{i:05d}_{j:05d}"
-
-
-def pair_file(folder: Path, i: int, j: int, suffix: str) -> Path:
-    """The file of frame pair (i, j) in ``folder``: ``00003_00004.mask.npy`` for (3, 4)."""
-    return folder / f"{pair_name(i, j)}{suffix}"
-
-
-def frame_file(folder: Path, i: int, suffix: str) -> Path:
-    """The file of frame i in ``folder``: ``00012.json`` for i = 12 and suffix ``.json``."""
-    return folder / f"{i:05d}{suffix}"
-
-
-def save_atomic(path: Path, arr: np.ndarray) -> None:
-    """np.save through a temporary file, so a crash never leaves a half-written array (and
-    a failed write, a full disk, leaves no temporary file)."""
-    tmp = path.with_name(path.name + ".tmp.npy")
-    try:
-        np.save(tmp, arr)
-        tmp.replace(path)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        raise failed_write(e, path) from e
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def save_json_atomic(path: Path, obj) -> None:
-    """``obj`` as JSON through a temporary file: a kill mid-write leaves the old file or
-    the new one, never half of one."""
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(json.dumps(obj, indent=1))
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-@dataclass(frozen=True)
-class Pool:
-    """Trusted correspondences of one frame pair: rows (K, 4) int16 x, y, dx, dy (flow in
-    1/16 px), the first ``n_consistent`` from cycle-consistent (or chained) flow, the rest
-    "occluded but reliable" (position only, no depth)."""
-
-    rows: np.ndarray
-    n_consistent: int
-
-    def __len__(self) -> int:
-        return len(self.rows)
-
-    def xy(self, idx=slice(None)) -> np.ndarray:
-        """(k, 2) float32 source pixels (x, y)."""
-        return np.asarray(self.rows[idx, :2], np.float32)
-
-    def flow(self, idx=slice(None)) -> np.ndarray:
-        """(k, 2) float32 flow (dx, dy) in pixels."""
-        return dequantise_flow(self.rows[idx, 2:])
-
-    def depth_ok(self, idx=slice(None)) -> np.ndarray:
-        """(k,) bool: False for the occluded-but-reliable rows."""
-        return np.arange(len(self.rows))[idx] < self.n_consistent
 
 
 def draw_pool(consistent: np.ndarray, reliable: np.ndarray | None, flow: np.ndarray,
@@ -149,13 +63,6 @@ def draw_pool(consistent: np.ndarray, reliable: np.ndarray | None, flow: np.ndar
     rows[:, 1] = idx // w
     rows[:, 2:] = quantise_flow(flow.reshape(-1, 2)[idx])
     return Pool(rows, len(cons))
-
-
-@dataclass
-class DirectFlow:
-    flow: np.ndarray                 # (H, W, 2) float32
-    mask: np.ndarray                 # (H, W) bool: cycle-consistent (and appearance-checked)
-    reliable: np.ndarray | None      # (H, W) bool, disjoint from mask; None beyond its gap
 
 
 class DirectPairs:
@@ -198,26 +105,6 @@ class DirectPairs:
             del self.pending[k]
 
 
-def _unpack(packed: np.ndarray, width: int) -> np.ndarray:
-    return np.unpackbits(packed, axis=1, count=width).astype(bool)
-
-
-def save_consecutive(root: Path, i: int, j: int, d: DirectFlow) -> None:
-    flows = root / "flows"
-    save_atomic(pair_file(flows, i, j, ".npy"), quantise_flow(d.flow))
-    save_atomic(pair_file(flows, i, j, ".mask.npy"), np.packbits(d.mask, axis=1))
-    if d.reliable is not None:
-        save_atomic(pair_file(flows, i, j, ".reliable.npy"), np.packbits(d.reliable, axis=1))
-
-
-def load_consecutive(root: Path, i: int, j: int, width: int) -> DirectFlow:
-    flows = root / "flows"
-    rel = pair_file(flows, i, j, ".reliable.npy")
-    return DirectFlow(dequantise_flow(np.load(pair_file(flows, i, j, ".npy"))),
-                      _unpack(np.load(pair_file(flows, i, j, ".mask.npy")), width),
-                      _unpack(np.load(rel), width) if rel.exists() else None)
-
-
 def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device="cpu",
                             feature: Callable[[int], np.ndarray] | None = None) -> None:
     """The flow stage: consecutive dense flows, then per source frame its pools and counts.
@@ -226,14 +113,14 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     matcher has them (appearance and chain checks). Resumes: a source frame whose pools are
     complete (``pools/IIIII.json``) is not recomputed, nor a consecutive flow on disk, if
     they were made with this ``fingerprint``."""
-    frames = np.load(root / "frames.npy", mmap_mode="r")
+    frames = np.load(root / FRAMES, mmap_mode="r")
     n, h, w = frames.shape[:3]
-    marker = root / "pools" / "settings.txt"
+    marker = root / POOL_SETTINGS
     if not marker.exists() or marker.read_text() != fingerprint:
         # (the last four are dense fields of an earlier layout: gigabytes)
-        for sub in ("flows", "pools", "masks", "reliable", "chained_flows", "chained_masks"):
+        for sub in (FLOWS, POOLS, "masks", "reliable", "chained_flows", "chained_masks"):
             shutil.rmtree(root / sub, ignore_errors=True)
-    for sub in ("flows", "pools"):
+    for sub in (FLOWS, POOLS):
         (root / sub).mkdir(exist_ok=True)
     marker.write_text(fingerprint)
     direct = DirectPairs(frames, cfg, feature, device)
@@ -241,7 +128,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     # 1. consecutive flows, kept dense
     with Progress(n - 1, "prep", log, "flow pairs", tenths=False) as bar:
         for i in range(n - 1):
-            if not pair_file(root / "flows", i + 1, i, ".mask.npy").exists():
+            if not pair_file(root / FLOWS, i + 1, i, ".mask.npy").exists():
                 save_consecutive(root, i, i + 1, direct.get(i, i + 1))
                 save_consecutive(root, i + 1, i, direct.get(i + 1, i))
             bar.update(1)
@@ -253,7 +140,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     filled = 0
     bar = Progress(n, "prep", log, "frames of flow")
     for i in range(n):
-        if frame_file(root / "pools", i, ".json").exists():
+        if frame_file(root / POOLS, i, ".json").exists():
             bar.update(1)
             continue
         counts = np.zeros((h, w), np.uint8)
@@ -261,8 +148,8 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
         for d in (-1, 1):   # backward first: it takes the flows held since earlier frames
             filled += _pools_in_direction(root, cfg, frames, i, d, consecutive, direct,
                                           feature, grid, counts, index)
-        save_atomic(frame_file(root / "pools", i, ".counts.npy"), counts)
-        save_json_atomic(frame_file(root / "pools", i, ".json"), index)
+        save_atomic(frame_file(root / POOLS, i, ".counts.npy"), counts)
+        save_json_atomic(frame_file(root / POOLS, i, ".json"), index)
         direct.drop_before(i + 1)
         bar.update(1)
     bar.close()
@@ -270,13 +157,13 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     # 3. assemble the per-frame results
     index, counts = {}, np.zeros((n, h, w), np.uint8)
     for i in range(n):
-        index.update(json.loads(frame_file(root / "pools", i, ".json").read_text()))
-        counts[i] = np.load(frame_file(root / "pools", i, ".counts.npy"))
-    save_atomic(root / "counts.npy", counts)
-    save_json_atomic(root / "pools" / "index.json", index)
+        index.update(json.loads(frame_file(root / POOLS, i, ".json").read_text()))
+        counts[i] = np.load(frame_file(root / POOLS, i, ".counts.npy"))
+    save_atomic(root / COUNTS, counts)
+    save_json_atomic(root / POOL_INDEX, index)
     for i in range(n):
-        frame_file(root / "pools", i, ".json").unlink()
-        frame_file(root / "pools", i, ".counts.npy").unlink()
+        frame_file(root / POOLS, i, ".json").unlink()
+        frame_file(root / POOLS, i, ".counts.npy").unlink()
     n_direct = sum(1 for k in index if abs(int(k[:5]) - int(k[6:])) <= cfg.flow.max_gap)
     log(f"[prep] flow: {len(index)} frame pairs ({n_direct} direct, {len(index) - n_direct} "
         f"chained only; {2 * direct.computed} {cfg.flow.method} flows computed, {filled} "
@@ -337,7 +224,7 @@ def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, con
             continue
         rng = np.random.default_rng([cfg.flow.pool_seed, i, j])
         pool = draw_pool(consistent, reliable, flow, cfg.flow.pool_points, rng)
-        save_atomic(pair_file(root / "pools", i, j, ".npy"), pool.rows)
+        save_atomic(pair_file(root / POOLS, i, j, ".npy"), pool.rows)
         n_valid = int(consistent.sum() + (0 if reliable is None else reliable.sum()))
         index[pair_name(i, j)] = [len(pool), pool.n_consistent, n_valid]
         counts += consistent

@@ -22,8 +22,7 @@ from typing import Callable
 import numpy as np
 
 from data_prep.config import PrepConfig
-from data_prep.correspondences import (compute_correspondences, frame_file, save_atomic,
-                                       save_json_atomic)
+from data_prep.correspondences import compute_correspondences
 from data_prep.depth import motion_depth
 from data_prep.depth_validity import depth_validity, erode
 from data_prep.descriptors import dense_sift
@@ -31,6 +30,9 @@ from data_prep.flow import DIS_MIN_SIDE, flow_size, to_gray
 from data_prep.match_filters import feature_map_matches, filter_stages, sample_mask
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.scene import Scene, settings_hash
+from data_prep.scene_files import (DEPTH, DEPTH_VALID, FEATURES, FRAMES, MATCHES,
+                                   META, POOL_INDEX, POOLS, STAGE_FILES, STAGES, frame_file,
+                                   save_atomic, save_json_atomic)
 from data_prep.video import existing_input, list_frames, read_video, resize_frames, working_size
 from ompp.common.errors import OmppInputError
 from ompp.common.units import scaled_threshold
@@ -96,7 +98,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
     frames_key = {"stage": asdict(cfg.video), "inputs": [src_fp]}
     _swap_scene(root, settings_hash(frames_key), log)
     root.mkdir(parents=True, exist_ok=True)
-    stages_path = root / "stages.json"
+    stages_path = root / STAGES
     stages = {}
     if stages_path.exists():
         try:
@@ -133,8 +135,8 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         check_working_size(wi, hi, cfg, "video" if isinstance(source, np.ndarray)
                            else repr(str(source)))
         w, h = working_size(wi, hi, cfg.video.max_side)
-        save_atomic(root / "frames.npy", resize_frames(video, (w, h)))
-        save_json_atomic(root / "meta.json", dict(
+        save_atomic(root / FRAMES, resize_frames(video, (w, h)))
+        save_json_atomic(root / META, dict(
             n_frames=int(video.shape[0]), width=w, height=h, input_width=int(wi),
             input_height=int(hi), source=str(source) if not isinstance(source, np.ndarray)
             else "array"))
@@ -147,7 +149,7 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         feat_key = key(cfg.features, frames_key, cfg.matches.method)
         run("features", feat_key, lambda fp: _compute_features(root, cfg, log, device))
     else:
-        shutil.rmtree(root / "features", ignore_errors=True)
+        shutil.rmtree(root / FEATURES, ignore_errors=True)
     flow_key = {**key(cfg.flow, frames_key, feat_key), "chain": asdict(cfg.chain)}
 
     def do_flow(fp):
@@ -155,11 +157,11 @@ def prepare_scene(source: str | Path | np.ndarray, root: str | Path, cfg: PrepCo
         feature = _feature_reader(scene, 2 * max(cfg.flow.max_gap, cfg.chain.max_gap) + 2) \
             if cfg.uses_features() else None
         compute_correspondences(root, cfg, fp, log, device, feature)
-        meta = json.loads((root / "meta.json").read_text())
-        index = json.loads((root / "pools" / "index.json").read_text())
+        meta = json.loads((root / META).read_text())
+        index = json.loads((root / POOL_INDEX).read_text())
         meta["flow_pairs"] = sorted([int(k[:5]), int(k[6:])] for k in index)
         meta["max_gap"] = max([abs(a - b) for a, b in meta["flow_pairs"]], default=0)
-        save_json_atomic(root / "meta.json", meta)
+        save_json_atomic(root / META, meta)
 
     run("flow", flow_key, do_flow)
     run("depth", key(cfg.depth, flow_key if cfg.depth.method == "motion" else frames_key,
@@ -179,7 +181,7 @@ KEEP_SCENES = 2
 
 def _frames_key_of(root: Path) -> str | None:
     try:
-        return json.loads((root / "stages.json").read_text()).get("frames")
+        return json.loads((root / STAGES).read_text()).get("frames")
     except (OSError, ValueError, AttributeError):
         return None
 
@@ -191,7 +193,7 @@ def _swap_scene(root: Path, frames_fp: str, log: Log) -> None:
     kept = root.parent / KEPT_SCENES
     theirs = _frames_key_of(root) if root.exists() else None
     if theirs is not None and theirs != frames_fp:
-        meta = root / "meta.json"
+        meta = root / META
         try:
             source = json.loads(meta.read_text()).get("source", "?")
         except (OSError, ValueError, AttributeError):
@@ -214,12 +216,6 @@ def _swap_scene(root: Path, frames_fp: str, log: Log) -> None:
             "using it")
 
 
-STAGE_FILES = {"frames": ("frames.npy", "meta.json"),
-               "features": ("features/*.npy",),
-               "flow": ("meta.json", "pools/index.json", "pools/*.npy", "flows/*.npy",
-                        "counts.npy"),
-               "depth": ("depth.npy", "depth_valid.npy?"),
-               "matches": ("matches.npz",)}
 """What each stage leaves in the scene folder (``data_prep/scene.py``): a name, a glob, or a
 name ending in ``?`` for a file that only some settings make."""
 
@@ -258,16 +254,16 @@ def stage_damage(root: Path, name: str) -> str | None:
             if why:
                 return f"file {f.relative_to(root)} {why}"
     if name == "flow":
-        index = json.loads((root / "pools" / "index.json").read_text())
-        missing = [k for k in index if not (root / "pools" / f"{k}.npy").exists()]
+        index = json.loads((root / POOL_INDEX).read_text())
+        missing = [k for k in index if not (root / POOLS / f"{k}.npy").exists()]
         if missing:
             return f"pool {missing[0]}.npy is missing ({len(missing)} in all)"
     return None
 
 
 def _compute_features(root: Path, cfg: PrepConfig, log: Log, device) -> None:
-    frames = np.load(root / "frames.npy", mmap_mode="r")
-    out = root / "features"
+    frames = np.load(root / FRAMES, mmap_mode="r")
+    out = root / FEATURES
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir()
     if cfg.matches.method == "dinov2":
@@ -285,9 +281,9 @@ def _compute_features(root: Path, cfg: PrepConfig, log: Log, device) -> None:
 
 def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float | None
                    ) -> None:
-    frames = np.load(root / "frames.npy", mmap_mode="r")
+    frames = np.load(root / FRAMES, mmap_mode="r")
     dp, ref = cfg.depth, cfg.video.reference_height
-    (root / "depth_valid.npy").unlink(missing_ok=True)
+    (root / DEPTH_VALID).unlink(missing_ok=True)
     if dp.method == "constant":
         depth = np.full(frames.shape[:3], dp.constant_depth, np.float32)
     elif dp.method == "motion":
@@ -306,12 +302,12 @@ def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float
         valid = np.stack([depth_validity(z, fov_deg, dp.valid_neighbours,
                                          dp.valid_std, dp.valid_stride)
                           for z in depth])
-        save_atomic(root / "depth_valid.npy", valid)
+        save_atomic(root / DEPTH_VALID, valid)
         log(f"[prep] depth: {dp.method}, median {np.median(depth):.3g}, "
             f"{100 * (1 - valid.mean()):.1f}% of pixels outliers")
     else:
         raise ValueError(f"unknown depth prior {dp.method!r}")
-    save_atomic(root / "depth.npy", depth.astype(np.float16))
+    save_atomic(root / DEPTH, depth.astype(np.float16))
     if dp.method in ("constant", "motion"):
         near = float((depth < dp.constant_depth - 1e-3).mean())
         log(f"[prep] depth: {dp.method} prior ({100 * near:.0f}% of pixels nearer)")
@@ -353,7 +349,7 @@ def match_stages(scene: Scene, cfg: PrepConfig, i: int, j: int
 
 
 def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
-    frames = np.load(root / "frames.npy", mmap_mode="r")
+    frames = np.load(root / FRAMES, mmap_mode="r")
     scene = Scene(root)
     h, w = frames.shape[1:3]
     m_cfg = cfg.matches
@@ -378,5 +374,5 @@ def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
             m = feature_map_matches(feats, pairs, (w, h), filters, density, valid=masks)
     else:
         raise ValueError(f"unknown matcher {m_cfg.method!r}")
-    m.save(root / "matches.npz")
+    m.save(root / MATCHES)
     log(f"[prep] matches: {len(m)} over {len(m.pairs)} frame pairs ({m_cfg.method})")

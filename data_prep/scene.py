@@ -29,7 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from data_prep.correspondences import Pool, frame_file, load_consecutive, pair_file, pair_name
+from data_prep.scene_files import (COUNTS, DEPTH, DEPTH_VALID, FEATURES, FRAMES, MATCHES,
+                                   META, POOL_INDEX, POOLS, STAGES, Pool, frame_file,
+                                   load_consecutive, pair_file, pair_name)
 from data_prep.matches import Matches
 
 
@@ -43,12 +45,12 @@ class Scene:
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
-        self.meta = json.loads((self.root / "meta.json").read_text())
+        self.meta = json.loads((self.root / META).read_text())
         self._frames = None
 
     def fingerprint(self) -> str:
         """Identity of the prepared inputs (their stage fingerprints)."""
-        return settings_hash(json.loads((self.root / "stages.json").read_text()))
+        return settings_hash(json.loads((self.root / STAGES).read_text()))
 
     @property
     def n_frames(self) -> int:
@@ -72,7 +74,7 @@ class Scene:
 
     def frames(self) -> np.ndarray:
         if self._frames is None:
-            self._frames = np.load(self.root / "frames.npy", mmap_mode="r")
+            self._frames = np.load(self.root / FRAMES, mmap_mode="r")
         return self._frames
 
     def flow_pairs(self) -> list[tuple[int, int]]:
@@ -81,7 +83,7 @@ class Scene:
 
     @functools.cached_property
     def _pool_index(self) -> dict[str, list[int]]:
-        return json.loads((self.root / "pools" / "index.json").read_text())
+        return json.loads((self.root / POOL_INDEX).read_text())
 
     def pool(self, i: int, j: int) -> Pool:
         """The trusted correspondences of frames i -> j (a memory map; see
@@ -90,7 +92,7 @@ class Scene:
         if name not in self._pool_index:
             raise KeyError(f"no correspondences for frames {i} -> {j}: the scene has pairs "
                            f"up to {self.meta.get('max_gap')} frames apart")
-        return Pool(np.load(pair_file(self.root / "pools", i, j, ".npy"), mmap_mode="r"),
+        return Pool(np.load(pair_file(self.root / POOLS, i, j, ".npy"), mmap_mode="r"),
                     self._pool_index[name][1])
 
     def valid_fraction(self, i: int, j: int) -> float:
@@ -118,20 +120,20 @@ class Scene:
 
     def features(self, t: int) -> np.ndarray | None:
         """(h, w, C) float16 feature map of frame t, or None when the scene has none."""
-        p = frame_file(self.root / "features", t, ".npy")
+        p = frame_file(self.root / FEATURES, t, ".npy")
         return np.load(p) if p.exists() else None
 
     def depth_valid(self) -> np.ndarray | None:
         """(T, H, W) bool validity of a learned depth prior, or None (weight-free priors)."""
-        p = self.root / "depth_valid.npy"
+        p = self.root / DEPTH_VALID
         return np.load(p, mmap_mode="r") if p.exists() else None
 
     def counts(self) -> np.ndarray:
-        return np.load(self.root / "counts.npy", mmap_mode="r")
+        return np.load(self.root / COUNTS, mmap_mode="r")
 
     def depth(self) -> np.ndarray:
         """(T, H, W) float32 depth prior (stored as float16)."""
-        return np.load(self.root / "depth.npy").astype(np.float32)
+        return np.load(self.root / DEPTH).astype(np.float32)
 
     def matches(self) -> Matches:
-        return Matches.load(self.root / "matches.npz")
+        return Matches.load(self.root / MATCHES)
