@@ -23,7 +23,8 @@ def main() -> None:
     from ompp.model.tracker import TrackerModel
     from ompp.fit.sampler import CorrespondenceSampler
     from ompp.fit.supervision import chain_supervision
-    from ompp.fit.training import build_optimiser, loss_terms
+    from ompp.fit.objective import loss_terms
+    from ompp.fit.optimiser import build_optimiser
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--clip", default="blackswan")
@@ -57,7 +58,7 @@ def main() -> None:
                 batch = sampler.sample(step)
                 terms = loss_terms(model, batch, cfg.loss, step)
                 opt.zero_grad(set_to_none=True)
-                terms["total"].backward()
+                terms.total.backward()
                 opt.step()
             times[name].append((time.perf_counter() - t) / a.steps)
             points[name] = len(batch)

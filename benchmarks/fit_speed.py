@@ -76,7 +76,8 @@ def _step_timer(cfg, device: str, n_frames: int = 32):
     of n random correspondences (two batches alternate) and returns its seconds."""
     from ompp.model.tracker import TrackerModel
     from ompp.fit.sampler import Batch
-    from ompp.fit.training import build_optimiser, loss_terms
+    from ompp.fit.objective import loss_terms
+    from ompp.fit.optimiser import build_optimiser
     gen = torch.Generator().manual_seed(0)
     prior = 1.0 + 0.3 * torch.rand(n_frames, 480, 854, generator=gen)
     model = TrackerModel(prior, cfg, seed=cfg.train.seed).to(device)
@@ -96,7 +97,7 @@ def _step_timer(cfg, device: str, n_frames: int = 32):
         t0 = time.perf_counter()
         terms = loss_terms(model, batches[n][k % 2], cfg.loss, 300)
         opt.zero_grad(set_to_none=True)
-        terms["total"].backward()
+        terms.total.backward()
         opt.step()
         if device != "cpu":
             torch.cuda.synchronize()

@@ -184,7 +184,7 @@ def test_fast_loss_terms_equal_the_reference(backend):
     from ompp.config import preset, with_fields
     from ompp.model.tracker import TrackerModel
     from ompp.fit.sampler import Batch
-    from ompp.fit.training import loss_terms
+    from ompp.fit.objective import loss_terms
     gen = torch.Generator().manual_seed(11)
     prior = 1.0 + 0.3 * torch.rand(6, 30, 40, generator=gen)
     n = 1500
@@ -202,8 +202,8 @@ def test_fast_loss_terms_equal_the_reference(backend):
             with torch.no_grad():
                 model.depth.maps.add_(0.1 * torch.randn(model.depth.maps.shape, generator=gen))
         terms = loss_terms(model, batch, cfg.loss, 10)
-        terms["total"].backward()
-        out.append(({k: float(v.detach()) for k, v in terms.items()}, model.depth.maps.grad.clone(),
+        terms.total.backward()
+        out.append((terms.as_floats(), model.depth.maps.grad.clone(),
                     model.state_dict()))
     (ref, ref_grad, _), (fast, fast_grad, _) = out
     assert ref.keys() == fast.keys() and "depth_grad" in ref

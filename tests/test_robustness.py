@@ -379,7 +379,7 @@ def test_run_control_fields_keep_the_checkpoint(small_cfg):
 # ---- the fit itself -----------------------------------------------------------------------
 
 def test_non_finite_steps_are_skipped_and_rolled_back(small_scene, small_cfg, monkeypatch):
-    import ompp.fit.training as tr
+    import ompp.fit.step as tr
     real = tr.loss_terms
     calls = {"n": 0}
 
@@ -387,7 +387,7 @@ def test_non_finite_steps_are_skipped_and_rolled_back(small_scene, small_cfg, mo
         calls["n"] += 1
         terms = real(model, batch, cfg, step)
         if 12 <= calls["n"] < 18:   # six bad steps in a row: one rollback after five
-            terms["total"] = terms["total"] * float("nan")
+            terms = dataclasses.replace(terms, total=terms.total * float("nan"))
         return terms
     monkeypatch.setattr(tr, "loss_terms", flaky)
     logs = []
@@ -623,7 +623,7 @@ def test_eval_refuses_a_misspelled_video_name(tmp_path, capsys):
 def test_the_bad_step_count_survives_rollbacks(small_scene, small_cfg, monkeypatch):
     """A fault that comes back a step after each rollback must end the fit: the count of
     bad steps restarts only after ``rollback_every`` good steps."""
-    import ompp.fit.training as tr
+    import ompp.fit.step as tr
     real = tr.loss_terms
     calls = {"n": 0}
 
@@ -631,7 +631,7 @@ def test_the_bad_step_count_survives_rollbacks(small_scene, small_cfg, monkeypat
         calls["n"] += 1
         terms = real(model, batch, cfg, step)
         if calls["n"] > 10 and calls["n"] % 6:   # five bad steps, one good, again and again
-            terms["total"] = terms["total"] * float("nan")
+            terms = dataclasses.replace(terms, total=terms.total * float("nan"))
         return terms
     monkeypatch.setattr(tr, "loss_terms", flaky)
     logs = []

@@ -68,7 +68,7 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
 
     from data_prep.prepare import prepare_scene
     from ompp.model.tracker import TrackerModel
-    from ompp.fit.training import loss_terms
+    from ompp.fit.objective import loss_terms
     prep = with_fields(small_cfg.prep, {"flow.reliable_max_gap": 2,
                                         "matches.method": "dense-sift"})
     scene = prepare_scene(small_video.frames, tmp_path, prep, log=lambda m: None)
@@ -95,8 +95,8 @@ def test_occluded_but_reliable_flow_supervises_position_only(small_video, small_
             assert scene.reliable(i, j)[y, x] and not scene.mask(i, j)[y, x]
     model = TrackerModel(torch.from_numpy(scene.depth()), small_cfg, seed=small_cfg.train.seed)
     only_hidden = dataclasses.replace(b, depth_ok=torch.zeros_like(b.depth_ok))
-    assert loss_terms(model, only_hidden, small_cfg.loss, 0)["depth"].item() == 0.0
-    assert loss_terms(model, b, small_cfg.loss, 0)["depth"].item() > 0.0
+    assert loss_terms(model, only_hidden, small_cfg.loss, 0).depth.item() == 0.0
+    assert loss_terms(model, b, small_cfg.loss, 0).depth.item() > 0.0
 
 
 def test_weighted_sample_without_replacement_follows_the_weights():

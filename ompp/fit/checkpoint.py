@@ -126,3 +126,39 @@ def load_checkpoint(path: Path, fingerprint: str,
     if _unpark(path, fingerprint, log):
         return load_checkpoint(path, fingerprint, log)
     return None
+
+
+class Checkpointer:
+    """Where and when one fit saves: ``path`` (None: never), every ``every`` steps or
+    ``seconds`` seconds (0: not by that rule), under ``fingerprint``. A checkpoint that
+    cannot be written (a full disk) is a warning: the fit goes on."""
+
+    def __init__(self, path: Path | None, fingerprint: str, every: int, seconds: float,
+                 log: Callable[[str], None]):
+        self.path, self.fingerprint, self.every, self.seconds = path, fingerprint, every, seconds
+        self.log = log
+        self.last = time.monotonic()
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+
+    def due(self, steps_done: int) -> bool:
+        """Whether the fit should save after ``steps_done`` steps."""
+        return bool((self.every and steps_done % self.every == 0)
+                    or (self.seconds and time.monotonic() - self.last >= self.seconds))
+
+    def save(self, steps_done: int, model, optimiser, scheduler, sampler, history) -> bool:
+        """Save the state after ``steps_done`` steps; whether a checkpoint was written."""
+        if self.path is None:
+            return False
+        try:
+            save_checkpoint(self.path, steps_done, self.fingerprint, model, optimiser,
+                            scheduler, sampler.rng.bit_generator.state,
+                            [r.as_row() for r in history])
+            return True
+        except OSError as e:
+            self.log(f"[fit] warning: checkpoint at step {steps_done} not written "
+                     f"({e.strerror or e}); fitting goes on")
+            return False
+        finally:
+            # a failed save waits for the next turn too, not one warning per step
+            self.last = time.monotonic()

@@ -24,6 +24,12 @@ class StepRecord:
     def total(self) -> float:
         return self.losses["total"]
 
+    @property
+    def pixel_flow(self) -> float:
+        """The mean pixel error of the step's flow correspondences: the residual a fit's
+        progress line and divergence watch follow."""
+        return self.losses["pixel_flow"]
+
     def as_row(self) -> dict[str, float]:
         """A flat dict (``lr/<group>``, ``grad/<group>``), the layout stored in checkpoints."""
         return dict(self.losses, step=self.step, n_flow=self.n_flow, n_longterm=self.n_longterm,

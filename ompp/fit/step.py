@@ -1,0 +1,42 @@
+"""One optimisation step: the batch's loss, its gradients (clipped), and the update, or
+nothing when the loss or a gradient is not finite."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ompp.config import TrackerConfig
+from ompp.fit.objective import loss_terms
+from ompp.fit.optimiser import grad_norm
+from ompp.fit.records import StepRecord
+from ompp.fit.sampler import Batch
+from ompp.model.tracker import TrackerModel
+
+
+def take_step(model: TrackerModel, opt, sched, batch: Batch, cfg: TrackerConfig, step: int,
+              depth_params: list) -> StepRecord | None:
+    """Minimise the loss of ``batch`` by one step of ``opt`` (and ``sched``), the gradient
+    of the deformation clipped to ``train.deform_grad_clip`` (when above 0) and that of
+    ``depth_params`` to ``train.depth_grad_clip``. Returns what the step did, or None, with
+    the model untouched, when the loss or a gradient was not finite."""
+    tc = cfg.train
+    terms = loss_terms(model, batch, cfg.loss, step)
+    opt.zero_grad(set_to_none=True)
+    if not bool(torch.isfinite(terms.total)):
+        return None
+    terms.total.backward()
+    if tc.deform_grad_clip > 0:
+        grads = {"deform": float(torch.nn.utils.clip_grad_norm_(
+            list(model.deform.parameters()), tc.deform_grad_clip))}
+    else:
+        grads = {"deform": grad_norm(model.deform.parameters())}
+    if depth_params:
+        grads["depth"] = float(torch.nn.utils.clip_grad_norm_(depth_params, tc.depth_grad_clip))
+    if not all(np.isfinite(v) for v in grads.values()):
+        return None
+    lrs = {g["name"]: g["lr"] for g in opt.param_groups}
+    opt.step()
+    sched.step()
+    return StepRecord(step, terms.as_floats(), lrs, grads, int(batch.flow.sum()),
+                      int(batch.longterm.sum()))
