@@ -359,7 +359,7 @@ def test_sigint_saves_a_checkpoint_and_the_rerun_continues_identically(small_sce
 
 
 def test_checkpoints_by_time(small_scene, small_cfg, tmp_path, monkeypatch):
-    import ompp.fit.training as tr
+    import ompp.fit.checkpoint as tr
     clock = iter(range(0, 10_000, 7))   # every step seems to take 7 s
     monkeypatch.setattr(tr.time, "monotonic", lambda: next(clock))
     steps = []

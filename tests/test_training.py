@@ -7,7 +7,8 @@ import torch
 from ompp.config import with_ablation
 from ompp.tracking.inference import track
 from ompp.evaluation.metrics import strided_queries, tapvid_metrics
-from ompp.fit.training import FitError, fit
+from ompp.common.errors import FitError
+from ompp.fit.training import fit
 
 
 def short(cfg, iterations):
