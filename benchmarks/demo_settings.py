@@ -40,8 +40,8 @@ def main(argv=None):
             res = run_tracker(folder / "frames", q, cfg, f"{d}/work", log=lambda m: None)
     m = score(ann, q, gt, occ, res.tracks, res.occluded, "strided")
     print(name, frames, steps, settings,
-          f"AJ {m['AJ']:.1f} delta {m['delta_avg']:.1f} OA {m['OA']:.1f}",
-          {k: round(v) for k, v in res.seconds.items()},
+          f"AJ {m.AJ:.1f} delta {m.delta_avg:.1f} OA {m.OA:.1f}",
+          {k: round(v) for k, v in res.seconds.as_dict().items()},
           f"total {time.perf_counter() - t0:.0f} s", flush=True)
 
 

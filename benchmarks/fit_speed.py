@@ -278,7 +278,7 @@ from ompp.config import preset
 from ompp.evaluation.evaluate import evaluate_video
 rows = evaluate_video(sys.argv[1], preset("cpu"), "strided", sys.argv[2], log=lambda m: None,
                       baseline=False)
-r = rows["ompp"]
+r = rows["ompp"].as_dict()
 r["peak_rss_mb"] = peak_mb()
 print("RESULT", json.dumps(r))
 """
@@ -336,12 +336,12 @@ def aj_curve(data: Path, work: Path, series: dict[str, tuple] | None = None) -> 
             key = cfg.fingerprint("prep", "camera")
             prep[key] = max(prep.get(key, 0.0),
                             *(rows[f"{label} {n}"].get("prep_seconds", 0.0) for n in steps))
-        out[clip] = {label: [dict(steps=n, AJ=rows[f"{label} {n}"]["AJ"],
-                                  delta_avg=rows[f"{label} {n}"]["delta_avg"],
-                                  OA=rows[f"{label} {n}"]["OA"],
+        out[clip] = {label: [dict(steps=n, AJ=rows[f"{label} {n}"].AJ,
+                                  delta_avg=rows[f"{label} {n}"].delta_avg,
+                                  OA=rows[f"{label} {n}"].OA,
                                   seconds=prep[cfg.fingerprint("prep", "camera")]
-                                  + rows[f"{label} {n}"]["fit_seconds"]
-                                  + rows[f"{label} {n}"]["track_seconds"])
+                                  + rows[f"{label} {n}"].get("fit_seconds")
+                                  + rows[f"{label} {n}"].get("track_seconds"))
                              for n in steps]
                      for label, (cfg, steps) in series.items()}
         for label, pts in out[clip].items():

@@ -48,7 +48,7 @@ def main() -> None:
     for clip, rows in res.items():
         for prior in chosen:
             for metric in ("delta_avg", "AJ"):
-                vals = [rows[k][metric] for k in rows if k.startswith(prior + "/")]
+                vals = [rows[k].get(metric) for k in rows if k.startswith(prior + "/")]
                 s = table.setdefault(clip, {}).setdefault(prior, {})[metric] = summarise(vals)
                 print(f"{clip:<14}{prior:<10}{metric:<10}" +
                       "".join(f"{s[k]:8.2f}" for k in ("min", "max", "mean", "std")))

@@ -31,6 +31,7 @@ from ompp.evaluation.baseline import chain_flow
 from ompp.config import preset
 from ompp.evaluation.datasets import data_root, list_videos, load_annotated
 from ompp.evaluation.evaluate import score
+from ompp.evaluation.scores import HEADLINE
 from ompp.evaluation.metrics import strided_queries
 
 
@@ -57,7 +58,7 @@ def bench_flow(videos, methods):
         for m in methods:
             t0 = time.perf_counter()
             tracks, occ = chain_flow(frames, q, flow_fn=FLOWS[m])
-            r = score(ann, q, gt, gt_occ, tracks, occ, "strided")
+            r = score(ann, q, gt, gt_occ, tracks, occ, "strided").as_dict()
             r["s"] = time.perf_counter() - t0
             rows[m].append(r)
             print(f"{v.name:16s} {m:14s} AJ {r['AJ']:5.1f} d_avg {r['delta_avg']:5.1f} "
@@ -65,7 +66,7 @@ def bench_flow(videos, methods):
     print(f"\nmean over {len(videos)} clips")
     print("| flow | AJ | delta_avg | OA | TC | s/clip |\n|---|---|---|---|---|---|")
     for m, rs in rows.items():
-        mean = {k: np.mean([r[k] for r in rs]) for k in ("AJ", "delta_avg", "OA", "TC", "s")}
+        mean = {k: np.mean([r[k] for r in rs]) for k in HEADLINE + ("s",)}
         print(f"| {m} | {mean['AJ']:.2f} | {mean['delta_avg']:.2f} | {mean['OA']:.2f} | "
               f"{mean['TC']:.2f} | {mean['s']:.1f} |")
 

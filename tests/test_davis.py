@@ -32,4 +32,4 @@ def test_chained_flow_beats_zero_motion_on_a_real_clip(tmp_path):
     bt, bo = chain_flow(frames, q, preset="ultrafast")
     ours = score(a, q, gt, go, bt, bo, "strided")
     zero = score(a, q, gt, go, np.repeat(q[:, None, 1:], 12, 1), np.zeros_like(go), "strided")
-    assert ours["delta_avg"] > zero["delta_avg"] + 10
+    assert ours.delta_avg > zero.delta_avg + 10

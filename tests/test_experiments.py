@@ -29,14 +29,14 @@ def test_variants_share_prepared_inputs_and_score_like_single_runs(dataset, smal
     assert len(scenes) == 2
     single = evaluate_video(dataset, small_cfg, "strided", tmp_path / "single",
                             log=lambda m: None)
-    assert res["synth"]["full"]["AJ"] == single["ompp"]["AJ"]
-    assert res["synth"]["chained-flow"]["AJ"] == single["chained-flow"]["AJ"]
-    assert res["synth"]["seed 7"]["AJ"] != res["synth"]["full"]["AJ"]
+    assert res["synth"]["full"].AJ == single["ompp"].AJ
+    assert res["synth"]["chained-flow"].AJ == single["chained-flow"].AJ
+    assert res["synth"]["seed 7"].AJ != res["synth"]["full"].AJ
     # two worker processes give the same numbers
     res2 = evaluate_variants([dataset], variants, tmp_path / "b", workers=2,
                              log=lambda m: None)
     for v in variants:
-        assert res2["synth"][v]["AJ"] == res["synth"][v]["AJ"], v
+        assert res2["synth"][v].AJ == res["synth"][v].AJ, v
 
 
 def test_spread_by_hand_and_bad_arguments(dataset, small_cfg, tmp_path):

@@ -9,6 +9,7 @@ from ompp.cli.paths import check_outputs, write_results
 from ompp.cli.settings import build_config, log, resolve_device
 from ompp.common.errors import OmppInputError
 from ompp.evaluation.downloads import ARCHIVES
+from ompp.evaluation.scores import SUMMARY
 
 
 def cmd_settings(args) -> int:
@@ -81,8 +82,8 @@ def cmd_eval(args) -> int:
     results = {o.name: o.value for o in outcomes if o.ok}
     for name, r in results.items():
         m = r["ompp"]
-        log(f"[eval] {name}: " + " ".join(f"{k} {m[k]:.1f}" for k in
-                                          ("AJ", "delta_avg", "OA", "delta_seg") if k in m))
+        log(f"[eval] {name}: " + " ".join(f"{k} {m.get(k):.1f}" for k in SUMMARY
+                                          if m.get(k) is not None))
     failed = [o for o in outcomes if not o.ok]
     head = f"mode {args.mode}, preset {cfg.name}, ablation {args.ablation}, seed {cfg.train.seed}"
     log("\n" + head)

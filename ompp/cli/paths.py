@@ -16,7 +16,8 @@ def write_results(path: Path, head: str, results: dict, failed: list[str]) -> No
     from ompp.common.outputs import write_text
     from ompp.evaluation.evaluate import format_table
     if path.suffix == ".json":
-        text = json.dumps(dict(settings=head, results=results, failed=failed), indent=1,
+        rows = {v: {m: x.as_dict() for m, x in r.items()} for v, r in results.items()}
+        text = json.dumps(dict(settings=head, results=rows, failed=failed), indent=1,
                           default=float)
     else:
         text = "\n".join([head, format_table(results) if results else ""] +

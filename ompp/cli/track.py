@@ -43,12 +43,12 @@ def cmd_demo(args) -> int:
                       log=log, recorder=rec, truth=(gt, gt_occ), close_recorder=False)
     m = score(ann, q, gt, gt_occ, res.tracks, res.occluded, "strided")
     if rec is not None:
-        rec.metrics({k: m[k] for k in ("AJ", "delta_avg", "OA", "TC")})
+        rec.metrics(m.headline())
         rec.close()
     Tracks(res.tracks, res.occluded, q).save(out / "tracks.npz")
     write_overlay(out / "overlay.mp4", video.frames, res.tracks, res.occluded, DEFAULT_FPS)
-    log(f"[demo] strided, {len(q)} queries: AJ {m['AJ']:.1f}  delta_avg {m['delta_avg']:.1f}  "
-        f"OA {m['OA']:.1f}  TC {m['TC']:.2f}")
+    log(f"[demo] strided, {len(q)} queries: AJ {m.AJ:.1f}  delta_avg {m.delta_avg:.1f}  "
+        f"OA {m.OA:.1f}  TC {m.TC:.2f}")
     log(f"[demo] wrote {out / 'tracks.npz'} and {out / 'overlay.mp4'} "
         f"({time.perf_counter() - t0:.0f} s in all)")
     report_recording(args.rrd)

@@ -23,11 +23,12 @@ from ompp.evaluation.baseline import chain_flow
 from ompp.config import TrackerConfig
 from ompp.evaluation.datasets import Annotated, load_annotated, sample_queries
 from ompp.common.errors import OmppInputError
+from ompp.evaluation.scores import COLUMNS, Scores
 from ompp.evaluation.metrics import reappearance_mask, tapvid_metrics, temporal_coherence
 from ompp.run.pipeline import run_tracker, track_input
 from ompp.fit.training import fit_fingerprint
 
-def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> dict:
+def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> Scores:
     """TAP-Vid metrics and TC of one video, plus ``AJ_reid``: AJ on the frames beyond a
     ground-truth occlusion (``reappearance_mask``; NaN where no point comes back)."""
     m = tapvid_metrics(q, gt, gt_occ, tracks, occ, mode, video.width, video.height)
@@ -37,25 +38,25 @@ def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> dict:
     m["AJ_reid"] = (tapvid_metrics(q, gt, gt_occ, tracks, occ, mode, video.width,
                                    video.height, subset=back)["AJ"]
                     if m["n_reid"] else float("nan"))
-    return m
+    return Scores.from_dict(m)
 
 
 def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path,
                     device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
-                    recorder=None, scene_dir: str | Path | None = None) -> dict[str, dict]:
+                    recorder=None, scene_dir: str | Path | None = None) -> dict[str, Scores]:
     """Rows {"ompp", "chained-flow"} of delta_seg and delta_avg for one BADJA-style clip
     (``ompp.evaluation.badja``)."""
     video = load_joint_video(folder)
     q, joints = joint_queries(video)
     res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log,
                       recorder=recorder, scene_dir=scene_dir)
-    rows = {"ompp": joint_scores(video, q, joints, res.tracks)}
-    rows["ompp"]["seconds"] = res.seconds["total"]
+    rows = {"ompp": Scores.from_dict(joint_scores(video, q, joints, res.tracks)).with_values(
+        seconds=res.seconds.total)}
     if baseline:
         t0 = time.perf_counter()
         bt, _ = chain_flow(read_video(video.frames_dir), q)
-        rows["chained-flow"] = joint_scores(video, q, joints, bt)
-        rows["chained-flow"]["seconds"] = time.perf_counter() - t0
+        rows["chained-flow"] = Scores.from_dict(joint_scores(video, q, joints, bt)).with_values(
+            seconds=time.perf_counter() - t0)
     return rows
 
 
@@ -63,7 +64,7 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
                    device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
                    occlusion_variants: tuple[str, ...] = (), recorder=None,
                    scene_dir: str | Path | None = None, truth: str | Path | None = None
-                   ) -> dict[str, dict]:
+                   ) -> dict[str, Scores]:
     """Rows {"ompp": metrics, "chained-flow": metrics} for one annotated video, plus a row
     "ompp/occ=NAME" per other occlusion test, scored on the same fitted model. ``recorder``
     and ``scene_dir`` go to ``run_tracker``. A BADJA-style folder is scored by
@@ -85,36 +86,33 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
                               occluded=res.occluded[:, :n_ann])
     rows = {"ompp": score(video, q, gt, gt_occ, res.tracks, res.occluded, mode)}
     if recorder is not None:
-        recorder.metrics({k: rows["ompp"][k] for k in ("AJ", "delta_avg", "OA", "TC")})
+        recorder.metrics(rows["ompp"].headline())
         recorder.close()
-    rows["ompp"]["seconds"] = res.seconds["total"]
-    rows["ompp"].update({f"{k}_seconds": v for k, v in res.seconds.items() if k != "total"})
+    rows["ompp"] = rows["ompp"].with_values(
+        seconds=res.seconds.total, **{f"{k}_seconds": v for k, v in res.seconds.as_dict().items()
+                                      if k != "total"})
     for occ in occlusion_variants:
         t0 = time.perf_counter()
         tracks, occluded, _ = track_input(res.fit.model, res.scene, q,
                                        dataclasses.replace(cfg.inference, occlusion=occ))
         tracks, occluded = tracks[:, :n_ann], occluded[:, :n_ann]
-        rows[f"ompp/occ={occ}"] = score(video, q, gt, gt_occ, tracks, occluded, mode)
-        rows[f"ompp/occ={occ}"]["seconds"] = time.perf_counter() - t0
+        rows[f"ompp/occ={occ}"] = score(video, q, gt, gt_occ, tracks, occluded, mode
+                                        ).with_values(seconds=time.perf_counter() - t0)
     if baseline:
         t0 = time.perf_counter()
         # a chain to a frame uses only the frames up to it: the annotated ones suffice
         bt, bo = chain_flow(read_video(video.frames_dir)[:n_ann], q)
-        rows["chained-flow"] = score(video, q, gt, gt_occ, bt, bo, mode)
-        rows["chained-flow"]["seconds"] = time.perf_counter() - t0
+        rows["chained-flow"] = score(video, q, gt, gt_occ, bt, bo, mode).with_values(
+            seconds=time.perf_counter() - t0)
     return rows
 
 
-COLUMNS = ("AJ", "delta_avg", "OA", "TC", "AJ_reid", "delta_seg", "seconds")
-"""Table columns, those that some row has: TAP-Vid folders give AJ ... AJ_reid (AJ on
-points back from an occlusion), BADJA folders delta_seg and delta_avg."""
-
-
-def format_table(results: dict[str, dict[str, dict]]) -> str:
-    """results[video][method] = metrics -> a text table with per-video rows and the mean
+def format_table(results: dict[str, dict[str, Scores]]) -> str:
+    """results[video][method] = Scores -> a text table with per-video rows and the mean
     (over the videos that have a value: AJ_reid is missing where no point comes back)."""
     methods = sorted({m for r in results.values() for m in r})
-    cols = [c for c in COLUMNS if any(c in x for r in results.values() for x in r.values())]
+    cols = [c for c in COLUMNS if any(x.get(c) is not None for r in results.values()
+                                      for x in r.values())]
 
     def cell(v) -> str:
         return f"{v:>10.2f}" if v is not None and np.isfinite(v) else f"{'-':>10}"
@@ -131,7 +129,7 @@ def format_table(results: dict[str, dict[str, dict]]) -> str:
         vals = [r[m] for r in results.values() if m in r]
 
         def mean(c):
-            xs = [x[c] for x in vals if c in x and np.isfinite(x[c])]
+            xs = [x.get(c) for x in vals if x.get(c) is not None and np.isfinite(x.get(c))]
             return float(np.mean(xs)) if xs else None
 
         lines.append(f"{'MEAN':<{nv}}{m:<{nm}}" + "".join(cell(mean(c)) for c in cols))
@@ -140,14 +138,14 @@ def format_table(results: dict[str, dict[str, dict]]) -> str:
 
 def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, work: str,
                baseline: bool, threads: int, record_dir: str | None = None
-               ) -> dict[str, dict]:
+               ) -> dict[str, Scores]:
     """Fits of one video that share prepared inputs, one after another (a worker's task);
     with ``record_dir`` each writes ``record_dir/<video>/<variant>.rrd``."""
     import torch
 
     from ompp.common.progress import progress_mode
     torch.set_num_threads(threads)
-    out: dict[str, dict] = {}
+    out: dict[str, Scores] = {}
     scene = Path(work) / "scene"
     for k, (name, cfg) in enumerate(runs):
         # one folder per fitting setup: a run fitted before (same settings, same inputs)
@@ -178,8 +176,8 @@ def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConf
                       work_root: str | Path, mode: str = "strided", workers: int = 1,
                       threads: int = 1, baseline: bool = True,
                       log: Callable[[str], None] = print,
-                      record_dir: str | Path | None = None) -> dict[str, dict[str, dict]]:
-    """results[video][variant] = metrics for every named config on every annotated video
+                      record_dir: str | Path | None = None) -> dict[str, dict[str, Scores]]:
+    """results[video][variant] = Scores for every named config on every annotated video
     (plus "chained-flow" with ``baseline``), as ``evaluate_video`` scores them.
 
     Variants with the same preparation settings share one prepared scene per video (seeds
@@ -205,11 +203,11 @@ def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConf
                                  baseline and g == 0, threads,
                                  None if record_dir is None else str(record_dir))))
     tasks.sort(key=lambda t: -len(t[1][1]))
-    results: dict[str, dict[str, dict]] = {name: {} for name in names.values()}
+    results: dict[str, dict[str, Scores]] = {name: {} for name in names.values()}
 
     def done(name, rows):
         results[name].update(rows)
-        log(f"[eval] {name}: " + ", ".join(f"{v} AJ {m['AJ']:.1f}" for v, m in rows.items()))
+        log(f"[eval] {name}: " + ", ".join(f"{v} AJ {m.AJ:.1f}" for v, m in rows.items()))
 
     if workers == 1:
         for name, args in tasks:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,13 +38,36 @@ class DenseQueries:
         return len(range(0, height, self.stride)), len(range(0, width, self.stride))
 
 
+@dataclass(frozen=True)
+class Timings:
+    """Seconds a run spent in each stage: preparing the scene, fitting, tracking."""
+
+    prep: float
+    fit: float
+    track: float
+
+    def __post_init__(self):
+        for name in ("prep", "fit", "track"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"Timings.{name}: expected seconds >= 0, found {v!r}")
+
+    @property
+    def total(self) -> float:
+        return self.prep + self.fit + self.track
+
+    def as_dict(self) -> dict[str, float]:
+        """{"prep", "fit", "track", "total"}: seconds, as the eval table's columns take them."""
+        return dict(prep=self.prep, fit=self.fit, track=self.track, total=self.total)
+
+
 @dataclass
 class TrackResult:
     tracks: np.ndarray    # (Q, T, 2) float32, input pixels
     occluded: np.ndarray  # (Q, T) bool
     scene: Scene
     fit: FitResult
-    seconds: dict
+    seconds: Timings
     queries: np.ndarray   # (Q, 3) t, x, y in input pixels
 
 
@@ -150,9 +174,9 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log,
                        np.asarray(truth[1], bool), scene.size)
     if close_recorder:
         recorder.close()
-    seconds = dict(prep=t1 - t0, fit=t2 - t1, track=t3 - t2, total=t3 - t0)
-    log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds['prep']:.0f} s,"
-        f" fit {seconds['fit']:.0f} s, track {seconds['track']:.1f} s")
+    seconds = Timings(prep=t1 - t0, fit=t2 - t1, track=t3 - t2)
+    log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds.prep:.0f} s,"
+        f" fit {seconds.fit:.0f} s, track {seconds.track:.1f} s")
     return TrackResult(tracks, occ, scene, result, seconds, np.asarray(queries))
 
 
