@@ -256,7 +256,9 @@ class TrainConfig:
                 f"above 1, found {self.diverge_factor}")
 
     iterations: int = 22_000
-    """Optimisation steps (of a video of at most ``budget_frames`` frames)."""
+    """Optimisation steps (of a video of at most ``budget_frames`` frames). Set through
+    ``with_fields`` (``--set``, ``--iterations``, the notebooks' control) it scales every step
+    schedule with it (``with_iterations``)."""
     budget_frames: int = 0
     """0: ``iterations`` steps whatever the video's length. N > 0: ``iterations`` steps per
     N frames of a longer video, every step schedule scaled alike (``for_frames``): the
@@ -576,12 +578,13 @@ def demo() -> TrackerConfig:
 
 def tiny() -> TrackerConfig:
     """Seconds-long settings for tests and smoke runs; not for accuracy."""
-    return with_fields(dataclasses.replace(cpu(), name="tiny"), {
+    # its schedules are set as they are, not scaled from cpu's (``_with_fields``)
+    return _with_fields(dataclasses.replace(cpu(), name="tiny"), {
         "prep.video.max_side": 160, "prep.flow.max_gap": 3, "prep.flow.min_height": 0,
         "prep.chain.max_gap": 4, "prep.matches.sift_features": 300,
         "prep.matches.max_pairs": 20, "grids.spatial_resolutions": (8, 24),
         "train.iterations": 60, "train.pairs_per_batch": 8, "train.points_per_pair": 64,
-        "train.checkpoint_every": 20, "train.lr_step": 1000, "train.curriculum_every": 10})
+        "train.checkpoint_every": 20, "train.lr_step": 1000, "train.curriculum_every": 10}, "")
 
 
 PRESETS = {"paper": paper, "cpu": cpu, "demo": demo, "tiny": tiny}
@@ -721,7 +724,15 @@ def with_fields(cfg, values: dict[str, object]):
     ``{"train.lr_deform": 1e-3, "prep.flow.max_gap": 6, "grids.spatial_resolutions": (8, 64)}``
     (any depth: ``prep.matches.dino_filters.local_radius``); the notebooks' controls, the
     CLI's ``--set`` and the experiments build their configs this way. Names and value types
-    are checked: a typo is an error, not a silently ignored setting."""
+    are checked: a typo is an error, not a silently ignored setting.
+
+    ``train.iterations`` means the same here as ``--iterations`` and the notebooks' control:
+    the fit's steps with every step schedule scaled to match (``with_iterations``); a
+    schedule field set in the same call is taken as given."""
+    values = dict(values)
+    if isinstance(cfg, TrackerConfig) and "train.iterations" in values:
+        steps = _with_fields(cfg, {"train.iterations": values.pop("train.iterations")}, "")
+        cfg = with_iterations(cfg, steps.train.iterations)
     return _with_fields(cfg, values, "")
 
 

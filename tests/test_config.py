@@ -63,7 +63,7 @@ def test_with_fields_replaces_named_fields_and_checks_them():
                              "grids.spatial_resolutions": [8, 64]})
     assert cfg.train.lr_deform == 1e-3 and cfg.train.iterations == 300
     assert isinstance(cfg.train.iterations, int) and cfg.grids.spatial_resolutions == (8, 64)
-    assert cfg.train.lr_depth == base.train.lr_depth and cfg.loss == base.loss
+    assert cfg.train.lr_depth == base.train.lr_depth and cfg.loss.w_depth == base.loss.w_depth
     with pytest.raises(OmppInputError, match="has no field 'lr_deformm'"):
         with_fields(base, {"train.lr_deformm": 1e-3})
     with pytest.raises(OmppInputError, match="the config has no field 'lr_deform'"):
@@ -82,6 +82,32 @@ def test_with_fields_replaces_named_fields_and_checks_them():
     assert with_fields(base, {"prep.flow.pool_points": None}).prep.flow.pool_points is None
     with pytest.raises(OmppInputError, match="expected a value like"):
         with_fields(base, {"train.iterations": None})
+
+
+def test_train_iterations_means_one_thing_everywhere():
+    """``--set train.iterations=N``, ``--iterations N``, ``with_fields`` and the notebooks'
+    control all fit N steps with the step schedules scaled (``with_iterations``); a
+    schedule field given in the same call is taken as given."""
+    from ompp.cli import build_config, parser
+    from ompp.config import with_fields, with_iterations
+    pytest.importorskip("ipywidgets")
+    from ompp.viz.widgets import FitControls
+    base = preset("cpu")
+    scaled = with_iterations(base, 600)
+    assert scaled.train.lr_step != base.train.lr_step   # there is something to scale
+    assert with_fields(base, {"train.iterations": 600}) == scaled
+    by_set = build_config(parser().parse_args(["settings", "--set", "train.iterations=600"]))
+    by_flag = build_config(parser().parse_args(["settings", "--iterations", "600"]))
+    assert by_set == by_flag == scaled
+    controls = FitControls(base, lambda cfg: cfg)
+    controls.widgets["train.iterations"].value = 600
+    by_widget = controls.config()
+    assert (by_widget.train.iterations, by_widget.train.lr_step, by_widget.loss.longterm_schedule,
+            by_widget.train.curriculum_every) == (600, scaled.train.lr_step,
+                                                  scaled.loss.longterm_schedule,
+                                                  scaled.train.curriculum_every)
+    explicit = with_fields(base, {"train.iterations": 600, "train.lr_step": 7})
+    assert explicit.train.lr_step == 7 and explicit.loss == scaled.loss
 
 
 def test_with_fields_reaches_nested_stage_configs():

@@ -90,7 +90,8 @@ def add_common_options(sp):
                     "video, 1)")
     sp.add_argument("--iterations", type=counted("--iterations"), default=None, metavar="N",
                     help="fit N steps with the preset's step schedules scaled to match "
-                    "(learning-rate steps, long-term weights, curriculum)")
+                    "(learning-rate steps, long-term weights, curriculum); the same as --set "
+                    "train.iterations=N")
     g = sp.add_argument_group("learned priors (local weights only; default: the preset's "
                               "weight-free inputs)")
     g.add_argument("--flow", default=None, choices=choices(FlowConfig, "method"),

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from ompp.config import TrackerConfig, field_value, with_fields, with_iterations
+from ompp.config import TrackerConfig, field_value, with_fields
 from ompp.common.errors import OmppInputError
 
 LABELS = {
@@ -108,12 +108,10 @@ class FitControls:
         return out
 
     def config(self) -> TrackerConfig:
-        """The base config with the widgets' values; a new number of iterations scales the
-        step schedules with it (``with_iterations``), so a short fit keeps its proportions."""
-        values = self.values()
-        n = values.pop("train.iterations", self.base.train.iterations)
-        cfg = with_fields(self.base, values)
-        return cfg if n == cfg.train.iterations else with_iterations(cfg, int(n))
+        """The base config with the widgets' values (``with_fields``: a new number of
+        iterations scales the step schedules with it, as ``--iterations`` does, so a short
+        fit keeps its proportions)."""
+        return with_fields(self.base, self.values())
 
     def run(self, in_output_area: bool = False):
         """Run with the current settings; errors in the settings print as its output.
