@@ -221,9 +221,7 @@ class ChainConfig:
     restart: bool = True
     """True (release): at every gap the chain restarts from the direct flow wherever that is
     valid, so it survives a failed link. False: a chain ends at its first failed link.
-    With the L2 colour check, on the 10 dev clips at 600 steps: 52.47 AJ against 53.21 for
-    the old chains, a difference carried by bmx-trees alone (+6.6, a clip that swings 11-26
-    AJ between settings at 600 steps): the release's way kept."""
+    Measured: benchmarks/results/config_choices.md."""
     min_cos: float = 0.5
     """Chained flows stop where the feature cosine to the source pixel falls to this (release
     0.5; with feature maps only)."""
@@ -320,8 +318,8 @@ class MatchConfig:
     """Lowe's ratio test threshold for SIFT matches."""
     min_spacing_px: float = 4.0
     """SIFT / ORB matches of one pair closer than this (in the first frame, at
-    ``reference_height``) are thinned to the best one (duplicates of one keypoint). Thinning
-    SIFT matches to 32 px cost blackswan 13 AJ points (53.2 -> 40.4)."""
+    ``reference_height``) are thinned to the best one (duplicates of one keypoint).
+    Measured: benchmarks/results/config_choices.md."""
     depth_valid_erode_px: float = 3.0
     """Long-term matches must lie this far inside the depth-validity mask (at
     ``reference_height``; learned depth only)."""

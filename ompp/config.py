@@ -140,8 +140,8 @@ class DepthConfig:
     """Whether the depth maps are optimised (False freezes them at the prior)."""
     values: Literal["log", "linear"] = "log"
     """What is optimised: log-depth (ompp; depth stays positive, and a step changes depth
-    in proportion to it) or linear depth (the release). Kept ours: on the 10 dev clips at
-    600 steps, log + bilinear 52.47 AJ, the release's linear + nearest 50.90."""
+    in proportion to it) or linear depth (the release). Why ours:
+    benchmarks/results/config_choices.md."""
     sampling: Literal["bilinear", "nearest"] = "bilinear"
     """Maps area-downsampled from the prior and read bilinearly (ompp), or
     nearest-neighbour resized and read (the release)."""
@@ -192,8 +192,8 @@ class LossConfig:
     leave the pixel term (and, at the camera plane, the depth term); the bounded
     ``outlier`` term pulls them back.
     False: every prediction counts (z clamped at 1e-6), as before; one point behind the
-    camera then gives a ~1e8 px term that swamps the batch. On the 10 dev clips at 600
-    steps neutral (52.47 AJ against 52.48 without): kept for the bounded loss."""
+    camera then gives a ~1e8 px term that swamps the batch. Measured:
+    benchmarks/results/config_choices.md."""
     min_depth: float = 1e-2
     """|z| below which a prediction is masked (release 1e-2), camera depth units."""
     mask_padding_px: float = 0.0
@@ -210,8 +210,7 @@ class LossConfig:
     """As the release: the flow and long-term terms are averaged over their own
     correspondences, then weighted (``longterm_schedule``). False: one weighted mean over
     the pooled batch, where the long-term share follows how many matches a batch drew.
-    On the 10 dev clips at 600 steps 52.47 AJ against 52.72 pooled (within run-to-run
-    noise): the release's way kept."""
+    Measured: benchmarks/results/config_choices.md."""
     hard_weight_max: float = 0.0
     """0: plain L1 (the paper). Above 0, each correspondence is weighted by its own error over
     the batch's median error, clipped to [1 / hard_weight_max, hard_weight_max]: a minority
@@ -272,8 +271,8 @@ class TrainConfig:
     ``longterm_pairs`` long-term pairs x b points, b the smallest match count of any
     long-term pair (at least ``longterm_min_points``). "split": one budget of
     ``pairs_per_batch`` pairs, ``longterm_fraction`` of them long-term, each of up to
-    ``points_per_pair`` matches (ompp before issue 11). On the 10 dev clips at 600 steps
-    "stacked" 52.47 AJ, "split" (32 pairs) 51.23."""
+    ``points_per_pair`` matches (ompp before issue 11). Measured:
+    benchmarks/results/config_choices.md."""
     longterm_pairs: int = 96
     """Long-term pairs per step in the "stacked" layout (release 96)."""
     longterm_min_points: int = 4
@@ -286,8 +285,8 @@ class TrainConfig:
     """"split" layout: fraction of the pairs that come from long-term matches."""
     sample_replace: bool = False
     """False (release): a pair's points are drawn without replacement, with probability
-    proportional to 1 / sqrt(count + 1). True: with replacement (13-43% duplicates). On
-    the 10 dev clips at 600 steps 52.47 AJ without, 52.20 with."""
+    proportional to 1 / sqrt(count + 1). True: with replacement. Measured:
+    benchmarks/results/config_choices.md."""
     lr_deform: float = 3e-3
     """Adam learning rate of the deformation network and its grids."""
     lr_depth: float = 5e-3
@@ -308,10 +307,8 @@ class TrainConfig:
     The pools hold flow pairs up to ``prep.chain.max_gap`` frames apart; these tracks carry
     the chain's answer across the whole video, drawn through the ``supervise_pairs`` pairs
     of each step like tracks given with ``--supervise``.
-    Off in ``cpu``: on the 10 dev clips it helped a short fit (600 steps: AJ 50.82 -> 52.04)
-    and hurt a full one (2,400 steps: 58.13 -> 56.15; parkour gained, 18.4 -> 20.1), and
-    on badja_dev at 600 steps per 32 frames it lowered delta_seg (44.50 -> 42.44): a fit
-    that has settled is pulled towards the chain's drift."""
+    Off in ``cpu``: it helped a short fit and hurt a full one, where a fit that has settled
+    is pulled towards the chain's drift (benchmarks/results/config_choices.md)."""
     chain_grid_px: float = 16.0
     """Spacing of the chained grid, pixels at ``REFERENCE_HEIGHT`` rows."""
     chain_every: int = 8
@@ -529,19 +526,17 @@ def paper() -> TrackerConfig:
 
 
 def cpu() -> TrackerConfig:
-    """Best accuracy within a few minutes on one CPU core (measured choices, see the issue
-    notes): frames at most 854 px wide, direct DIS flows (on frames upscaled to at least 480
-    rows) up to 8 frames apart chained up to 12, the weight-free three-layer motion depth
-    prior, 2,400 steps of 32 pairs x 512 points, half of them long-term (larger batches
-    cost less per point on a CPU; with the fast path 2,400 steps take the time 1,200 took
-    before, and AJ still rose from 1,200 to 2,400 on the curve of
-    docs/fit_speed_aj_vs_time.png), the release's step-based schedules scaled to the
-    shorter run, and occlusion where both the relative depth test and the cycle test
-    agree."""
+    """Best accuracy within a few minutes on one CPU core: frames at most 854 px wide,
+    direct DIS flows (on frames upscaled to at least 480 rows) up to 8 frames apart chained
+    up to 12, the weight-free three-layer motion depth prior, 2,400 steps of 32 pairs x 512
+    points, half of them long-term (larger batches cost less per point on a CPU), the
+    release's step-based schedules scaled to the shorter run, and occlusion where both the
+    relative depth test and the cycle test agree. The measurements behind each choice:
+    benchmarks/results/config_choices.md."""
     return TrackerConfig(
         name="cpu",
-        # ours, not the release's, for items 1, 2, 3, 5 and 7 of issue 11: together the
-        # release's ways measured 56.31 AJ on the 10 dev clips at 2,400 steps, ours 59.18
+        # ours, not the release's, for items 1, 2, 3, 5 and 7 of issue 11
+        # (benchmarks/results/config_choices.md)
         prep=PrepConfig(video=VideoConfig(max_side=854),
                         flow=FlowConfig(max_gap=8, min_height=480),
                         chain=ChainConfig(max_gap=12, restart=False, rgb_metric="mean-abs"),
@@ -555,10 +550,8 @@ def cpu() -> TrackerConfig:
                           lr_step=1600, pair_max_gap=12, curriculum_every=24,
                           checkpoint_every=200, budget_frames=32),
         # occluded only where the point lies behind its pixel's surface (by 5% of that
-        # surface's depth: the motion prior has no scale) and that surface maps elsewhere.
-        # On the 10 dev clips at 2,400 steps (issue 11), OA 82.0 -> 88.5 against 87.7 for
-        # always-visible, AJ 59.18 -> 58.13; the most AJ (cycle test at 16 px with a
-        # 3-frame median, 59.36) stays below always-visible on OA (84.2)
+        # surface's depth: the motion prior has no scale) and that surface maps elsewhere
+        # (why: benchmarks/results/config_choices.md)
         inference=InferenceConfig(occlusion="depth&cycle", depth_test="relative",
                                   eps_rel=0.05, cycle_threshold_px=16.0),
         # a snapshot every 200 steps: 12 in a fit, which keeps a 32-frame recording within
