@@ -169,3 +169,20 @@ def test_low_modules_import_nothing_above(module):
     recorder protocol nothing from the viewer's side."""
     deps = module_imports()[module]
     assert all(stage_of(d) <= stage_of(module) for d in deps), deps
+
+
+def test_readme_table_names_every_module():
+    """README's "Where things are" lists every module (a sub-package's ``__init__`` only
+    where it holds code: ``ompp`` and ``ompp.cli``), by its path or under its folder."""
+    text = (ROOT / "README.md").read_text()
+    table = text.split("## Where things are", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in table.splitlines() if line.startswith("|")]
+    missing = []
+    for name, path in package_modules().items():
+        rel = path.relative_to(ROOT).as_posix()
+        if path.name == "__init__.py" and name not in ("ompp", "ompp.cli"):
+            continue
+        folder, _, file = rel.rpartition("/")
+        if not any(f"`{rel}`" in r or (f"`{folder}/`" in r and f"`{file}`" in r) for r in rows):
+            missing.append(rel)
+    assert not missing, f"README's table lacks {missing}"
