@@ -129,13 +129,13 @@ def test_reidentification_aj_scores_only_points_back_from_an_occlusion():
     video = Annotated("v", None, gt, occ, 256, 256)
     pred = gt.copy()
     good = score(video, q, gt, occ, pred, occ, "first")
-    assert good["AJ_reid"] == pytest.approx(100.0) and good["n_reid"] == 2
+    assert good.AJ_reid == pytest.approx(100.0) and good.get("n_reid") == 2
     lost = pred.copy()
     lost[0, 4:] += 100.0                      # the point is not found again
     bad = score(video, q, gt, occ, lost, occ, "first")
-    assert bad["AJ_reid"] == pytest.approx(0.0) and bad["AJ"] > 50
+    assert bad.AJ_reid == pytest.approx(0.0) and bad.AJ > 50
     never = score(video, q, gt, np.zeros_like(occ), pred, np.zeros_like(occ), "first")
-    assert np.isnan(never["AJ_reid"])
+    assert np.isnan(never.AJ_reid)
     table = format_table({"a": {"ompp": good}, "b": {"ompp": never}})
     mean = [line for line in table.splitlines() if line.startswith("MEAN")][0]
     assert "AJ_reid" in table.splitlines()[0] and "100.00" in mean and "nan" not in table

@@ -8,8 +8,8 @@ import numpy as np
 from ompp.fit.records import StepRecord
 
 
-def metric_bars(results: dict[str, dict[str, dict]], metric: str = "AJ", title: str = ""):
-    """results[video][variant] = metrics -> grouped bars of ``metric``, with the mean over
+def metric_bars(results: dict, metric: str = "AJ", title: str = ""):
+    """results[video][variant] = ``Scores`` -> grouped bars of ``metric``, with the mean over
     the videos as the last group."""
     import matplotlib.pyplot as plt
     videos = list(results)
@@ -18,7 +18,8 @@ def metric_bars(results: dict[str, dict[str, dict]], metric: str = "AJ", title: 
     width = 0.8 / max(len(variants), 1)
     fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(groups) + 2), 3.5))
     for k, var in enumerate(variants):
-        vals = [results[v][var][metric] if var in results[v] else np.nan for v in videos]
+        vals = [results[v][var].get(metric, np.nan) if var in results[v] else np.nan
+                for v in videos]
         vals.append(float(np.nanmean(vals)))
         ax.bar(np.arange(len(groups)) + (k - (len(variants) - 1) / 2) * width, vals, width,
                label=var)
