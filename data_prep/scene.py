@@ -1,22 +1,6 @@
 """Reading a prepared scene folder (``Scene``); ``data_prep.prepare`` makes it.
 
-Layout (documented in data_prep/README.md)::
-
-    scene/
-      stages.json            fingerprint of the settings each finished stage was made with
-      meta.json              frame count, working and input size, the frame pairs
-      frames.npy             (T, H, W, 3) uint8 RGB at the working size
-      flows/I_J*.npy         consecutive frames only: (H, W, 2) int16 flow in 1/16 px and
-                             its bit-packed consistent (and reliable) masks
-      pools/I_J.npy          (K, 4) int16 correspondence pool of every frame pair (x, y, dx,
-                             dy), see data_prep/correspondences.py; pools/index.json
-      counts.npy             (T, H, W) uint8, partners with a consistent flow per pixel
-      features/NNNNN.npy     (h, w, C) float16 dense feature map per frame (DINOv2 or dense
-                             SIFT), for the long-term matches and the flow appearance checks
-      depth.npy              (T, H, W) float16 depth prior
-      depth_valid.npy        (T, H, W) bool depth validity (learned depth only)
-      matches.npz            long-term matches (data_prep.matches.Matches)
-
+The folder's layout and file formats are ``data_prep.scene_files``' (and data_prep/README.md).
 Pools and flows are memory-mapped and read as needed.
 """
 
