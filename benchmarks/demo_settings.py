@@ -17,12 +17,12 @@ import time
 import torch
 
 from data_prep.synthetic import SyntheticSpec, make_video
+from ompp.common.progress import progress_mode
 from ompp.config import preset, with_fields, with_iterations
 from ompp.evaluation.datasets import load_annotated
 from ompp.evaluation.evaluate import score
 from ompp.evaluation.metrics import strided_queries
 from ompp.run.pipeline import run_tracker
-from ompp.common.progress import progress_mode
 
 
 def main(argv=None):

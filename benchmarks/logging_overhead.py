@@ -20,8 +20,8 @@ import torch
 from data_prep.prepare import prepare_scene
 from data_prep.synthetic import SyntheticSpec, make_video
 from ompp.config import preset
-from ompp.viz.recording import Recorder
 from ompp.fit.training import fit
+from ompp.viz.recording import Recorder
 
 
 def main() -> None:

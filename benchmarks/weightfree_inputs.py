@@ -23,16 +23,16 @@ import numpy as np
 
 from data_prep.descriptors import dense_sift
 from data_prep.flow import dis_flow, to_gray
-from ompp.common.units import scaled_threshold
 from data_prep.match_filters import feature_map_matches
 from data_prep.matches import long_range_pairs, sift_matches
 from data_prep.video import read_video
-from ompp.evaluation.baseline import chain_flow
+from ompp.common.units import scaled_threshold
 from ompp.config import preset
+from ompp.evaluation.baseline import chain_flow
 from ompp.evaluation.datasets import data_root, list_videos, load_annotated
 from ompp.evaluation.evaluate import score
-from ompp.evaluation.scores import HEADLINE
 from ompp.evaluation.metrics import strided_queries
+from ompp.evaluation.scores import HEADLINE
 
 
 def farneback(a, b):

@@ -32,12 +32,12 @@ from typing import Callable
 import numpy as np
 
 from data_prep.config import PrepConfig
+from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
+                            feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
 from data_prep.scene_files import (COUNTS, FLOWS, FRAMES, POOL_INDEX, POOL_SETTINGS, POOLS,
                                    DirectFlow, Pool, frame_file, load_consecutive, pair_file,
                                    pair_name, quantise_flow, save_atomic, save_consecutive,
                                    save_json_atomic)
-from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
-                            feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
 from ompp.common.progress import Progress
 from ompp.common.units import scaled_threshold
 

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from data_prep.matches import Matches
 from data_prep.scene_files import (COUNTS, DEPTH, DEPTH_VALID, FEATURES, FRAMES, MATCHES,
                                    META, POOL_INDEX, POOLS, STAGES, Pool, frame_file,
                                    load_consecutive, pair_file, pair_name)
-from data_prep.matches import Matches
 
 
 def settings_hash(obj) -> str:

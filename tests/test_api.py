@@ -15,8 +15,8 @@ from ompp.api import Tracks, as_video
 from ompp.cli import main, parser
 from ompp.common.errors import OmppInputError
 from ompp.common.indices import evenly_spaced
-from ompp.viz.overlay import OVERLAY_MAX_TRACKS, pick_tracks, write_overlay
 from ompp.tracking.queries import GRID_MARGIN, square_grid
+from ompp.viz.overlay import OVERLAY_MAX_TRACKS, pick_tracks, write_overlay
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,8 @@
 import pytest
 import torch
 
-from ompp.model.bijections import Deformation, coupling_masks
 from ompp.config import DeformConfig, GridConfig
+from ompp.model.bijections import Deformation, coupling_masks
 
 
 def perturbed(net: Deformation, scale: float = 0.2, seed: int = 0) -> Deformation:

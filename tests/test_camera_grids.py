@@ -7,8 +7,8 @@ import torch
 from ompp.common.camera import Pinhole, project, scene_bound, unproject
 from ompp.config import GridConfig
 from ompp.model.depth_maps import DepthMaps
-from ompp.model.grids import lookup_1d, lookup_2d, temporal_resolutions
 from ompp.model.fast.sampling_ops import sample_frames
+from ompp.model.grids import lookup_1d, lookup_2d, temporal_resolutions
 
 
 def test_project_unproject_round_trip():

@@ -2,8 +2,8 @@ import dataclasses
 
 import pytest
 
-from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields
 from ompp.common.errors import OmppInputError
+from ompp.config import ABLATIONS, PRESETS, preset, with_ablation, with_fields
 
 
 def test_presets_are_frozen_and_named():

@@ -8,8 +8,8 @@ import data_prep.config as prep_config
 import ompp.config as config
 from data_prep.ranges import describe, numeric_fields
 from ompp.cli import main
-from ompp.config import PRESETS, TrainConfig, preset, with_fields, with_iterations
 from ompp.common.errors import OmppInputError
+from ompp.config import PRESETS, TrainConfig, preset, with_fields, with_iterations
 
 
 def config_classes():

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from data_prep.flow import cycle_error, cycle_mask, dis_flow, to_gray
-from ompp.common.units import scaled_threshold
 from data_prep.matches import Matches, long_range_pairs, mutual_ratio_matches, thin_by_spacing
 from data_prep.prepare import prepare_scene, source_fingerprint
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import read_video, working_size
-from ompp.config import with_fields
 from ompp.common.errors import OmppInputError
+from ompp.common.units import scaled_threshold
+from ompp.config import with_fields
 
 
 def test_cycle_error_of_consistent_and_inconsistent_flows():

@@ -3,8 +3,8 @@ import pytest
 
 from data_prep.descriptors import dense_sift, grid_shape
 from data_prep.match_filters import filtered_matches
-from ompp.config import MatchFilterConfig
 from ompp.common.errors import OmppInputError
+from ompp.config import MatchFilterConfig
 
 
 def test_dense_sift_grid_and_validation():

@@ -5,9 +5,9 @@ import torch
 
 from ompp.config import with_fields
 from ompp.fit.divergence import DivergenceWatch
+from ompp.fit.training import fit
 from ompp.tracking.inference import track
 from ompp.tracking.queries import grid_queries
-from ompp.fit.training import fit
 
 
 def test_watch_tells_a_rise_from_noise():

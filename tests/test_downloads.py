@@ -9,8 +9,8 @@ import zipfile
 import pytest
 
 from ompp.cli import main
-from ompp.evaluation.downloads import ARCHIVES, download, locate
 from ompp.common.errors import OmppInputError
+from ompp.evaluation.downloads import ARCHIVES, download, locate
 from tests.test_tapvid_pickle import entry
 
 

@@ -4,10 +4,10 @@
 import numpy as np
 import pytest
 
-from ompp.config import with_ablation
 from ompp.common.errors import OmppInputError
-from ompp.evaluation.evaluate import evaluate_variants, evaluate_video, summarise
+from ompp.config import with_ablation
 from ompp.config import with_seed
+from ompp.evaluation.evaluate import evaluate_variants, evaluate_video, summarise
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ compiled kernels and with the torch operations that stand in for them."""
 import pytest
 import torch
 
-from ompp.model.fast import kernels
-from ompp.model.bijections import Deformation
 from ompp.config import DeformConfig, GridConfig
+from ompp.model.bijections import Deformation
+from ompp.model.fast import kernels
 from ompp.model.fast.fused_ops import grid_rows, piecewise_linear_fused
 from ompp.model.grids import lookup_2d
 from ompp.model.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse

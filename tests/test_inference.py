@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from ompp.config import InferenceConfig, tiny
 from ompp.common.errors import OmppInputError
-from ompp.tracking.inference import track, track_dense, validate_queries
+from ompp.config import InferenceConfig, tiny
 from ompp.model.tracker import TrackerModel
+from ompp.tracking.inference import track, track_dense, validate_queries
 
 
 @pytest.fixture

@@ -5,8 +5,8 @@ import pytest
 
 from data_prep.match_filters import (background_mask, local_noise_mask, local_similarity,
                                      mutual_max_matches, sample_mask, sparsity_filter)
-from ompp.config import MatchFilterConfig
 from ompp.common.errors import OmppInputError
+from ompp.config import MatchFilterConfig
 
 CFG = MatchFilterConfig()
 

@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ompp.config import LogConfig, with_fields
 from ompp.common.errors import OmppInputError
-from ompp.run.pipeline import run_tracker
+from ompp.config import LogConfig, with_fields
 from ompp.fit.records import StepRecord
+from ompp.run.pipeline import run_tracker
+from ompp.tracking.queries import grid_queries
 from ompp.viz.recording import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOG_LOSS,
                             LOSS, MATCHES, METRICS, OCCLUSION, RESIDUAL_BY_FRAME, RESIDUALS,
                             RGB, TRACKS, TRUTH, NullRecorder, Recorder, recording_summary)
-from ompp.tracking.queries import grid_queries
 
 pytest.importorskip("rerun", reason="rerun-sdk is a dependency: pip install -e .")
 

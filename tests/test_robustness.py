@@ -14,13 +14,14 @@ import torch
 
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import list_frames, read_video
-from ompp.fit.checkpoint import previous_path
 from ompp.cli import main
 from ompp.common.errors import FitError, FitInterrupted, OmppInputError
 from ompp.common.outputs import atomic_output, check_output
-from ompp.tracking.queries import load_queries
-from ompp.fit.training import fit, fit_fingerprint
+from ompp.fit.checkpoint import previous_path
+from ompp.fit.resume import fit_fingerprint
+from ompp.fit.training import fit
 from ompp.run.workdir import LOCK_NAME, work_folder
+from ompp.tracking.queries import load_queries
 
 
 def short(cfg, iterations, **train):

@@ -8,12 +8,12 @@ import torch
 
 from ompp.api import Tracks
 from ompp.common.errors import OmppInputError
-from ompp.tracking.inference import track
-from ompp.fit.losses import split_mean
 from ompp.evaluation.metrics import strided_queries, tapvid_metrics
-from ompp.run.pipeline import run_tracker
+from ompp.fit.losses import split_mean
 from ompp.fit.supervision import draw_supervised, supervision_from_tracks
 from ompp.fit.training import fit
+from ompp.run.pipeline import run_tracker
+from ompp.tracking.inference import track
 
 
 def test_tracks_become_working_pixel_correspondences_where_visible():

@@ -11,8 +11,8 @@ import pytest
 
 from data_prep.synthetic import SyntheticSpec, make_video
 from ompp.cli import main
-from ompp.evaluation.datasets import list_videos, load_annotated
 from ompp.common.errors import OmppInputError
+from ompp.evaluation.datasets import list_videos, load_annotated
 from ompp.evaluation.tapvid_pickle import read_tapvid_pickle, to_pixels, unpack
 
 

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from ompp.config import with_ablation
-from ompp.tracking.inference import track
-from ompp.evaluation.metrics import strided_queries, tapvid_metrics
 from ompp.common.errors import FitError
+from ompp.config import with_ablation
+from ompp.evaluation.metrics import strided_queries, tapvid_metrics
 from ompp.fit.training import fit
+from ompp.tracking.inference import track
 
 
 def short(cfg, iterations):

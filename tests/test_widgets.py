@@ -2,8 +2,8 @@
 
 import pytest
 
-from ompp.config import preset
 from ompp.common.errors import OmppInputError
+from ompp.config import preset
 
 pytest.importorskip("ipywidgets", reason="the notebooks extra: pip install -e '.[notebooks]'")
 

@@ -21,8 +21,8 @@ import numpy as np
 
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import probe_video
-from ompp.evaluation.badja import is_joint_video
 from ompp.common.errors import OmppInputError
+from ompp.evaluation.badja import is_joint_video
 from ompp.evaluation.metrics import first_queries, strided_queries
 
 DATA_ENV = "OMPP_DATA"

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from ompp.evaluation.datasets import DATA_ENV, data_root, user_data
 from ompp.common.errors import OmppInputError
 from ompp.common.progress import Progress
+from ompp.evaluation.datasets import DATA_ENV, data_root, user_data
 
 
 @dataclass(frozen=True)

@@ -18,15 +18,16 @@ from typing import Callable
 import numpy as np
 
 from data_prep.video import read_video
+from ompp.common.errors import OmppInputError
+from ompp.config import TrackerConfig
 from ompp.evaluation.badja import is_joint_video, joint_queries, joint_scores, load_joint_video
 from ompp.evaluation.baseline import chain_flow
-from ompp.config import TrackerConfig
 from ompp.evaluation.datasets import Annotated, load_annotated, sample_queries
-from ompp.common.errors import OmppInputError
-from ompp.evaluation.scores import COLUMNS, Scores
 from ompp.evaluation.metrics import reappearance_mask, tapvid_metrics, temporal_coherence
+from ompp.evaluation.scores import COLUMNS, Scores
+from ompp.fit.resume import fit_fingerprint
 from ompp.run.pipeline import run_tracker, track_input
-from ompp.fit.training import fit_fingerprint
+
 
 def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> Scores:
     """TAP-Vid metrics and TC of one video, plus ``AJ_reid``: AJ on the frames beyond a

@@ -38,32 +38,29 @@ class Scores:
     detail: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name == "detail":
-                named = {f.name for f in fields(self)}
-                clash = sorted(set(v) & named)
-                if clash:
-                    raise ValueError(f"Scores.detail: expected other names than the fields, "
-                                     f"found {clash}")
-                object.__setattr__(self, "detail", {k: _number(f"detail[{k!r}]", x)
-                                                    for k, x in v.items()})
-            elif v is not None or f.name == "delta_avg":
-                object.__setattr__(self, f.name, _number(f.name, v))
+        for name in _METRIC_FIELDS:
+            v = getattr(self, name)
+            if v is not None or name == "delta_avg":
+                object.__setattr__(self, name, _number(name, v))
+        clash = sorted(set(self.detail) & set(_METRIC_FIELDS))
+        if clash:
+            raise ValueError(f"Scores.detail: expected other names than the fields, found "
+                             f"{clash}")
+        object.__setattr__(self, "detail", {k: _number(f"detail[{k!r}]", x)
+                                            for k, x in self.detail.items()})
 
     @classmethod
     def from_dict(cls, values: Mapping[str, float]) -> "Scores":
         """Scores from a flat {metric: value} (``tapvid_metrics``' or ``as_dict``'s)."""
-        named = {f.name for f in fields(cls)} - {"detail"}
-        return cls(**{k: v for k, v in values.items() if k in named},
-                   detail={k: v for k, v in values.items() if k not in named})
+        return cls(**{k: v for k, v in values.items() if k in _METRIC_FIELDS},
+                   detail={k: v for k, v in values.items() if k not in _METRIC_FIELDS})
 
     def get(self, name: str, default: float | None = None) -> float | None:
         """The metric ``name``: a field or a ``detail`` entry; ``default`` where this row
         has none."""
         if name in self.detail:
             return self.detail[name]
-        v = getattr(self, name, None) if name != "detail" else None
+        v = getattr(self, name) if name in _METRIC_FIELDS else None
         return default if v is None else v
 
     def headline(self) -> dict[str, float]:
@@ -72,15 +69,18 @@ class Scores:
 
     def with_values(self, **values: float) -> "Scores":
         """A copy with ``values`` set: fields by name, other names into ``detail``."""
-        named = {f.name for f in fields(self)} - {"detail"}
-        detail = dict(self.detail, **{k: v for k, v in values.items() if k not in named})
-        return replace(self, detail=detail, **{k: v for k, v in values.items() if k in named})
+        detail = dict(self.detail, **{k: v for k, v in values.items()
+                                      if k not in _METRIC_FIELDS})
+        return replace(self, detail=detail,
+                       **{k: v for k, v in values.items() if k in _METRIC_FIELDS})
 
     def as_dict(self) -> dict[str, float]:
         """Every metric as a flat {name: value} (the eval JSON's layout)."""
-        out = {f.name: getattr(self, f.name) for f in fields(self)
-               if f.name != "detail" and getattr(self, f.name) is not None}
+        out = {k: getattr(self, k) for k in _METRIC_FIELDS if getattr(self, k) is not None}
         return {**out, **self.detail}
+
+
+_METRIC_FIELDS = tuple(f.name for f in fields(Scores) if f.name != "detail")
 
 
 def _number(name: str, v) -> float:

@@ -12,8 +12,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from data_prep.scene_files import FLOW_UNITS
 from data_prep.scene import Scene
+from data_prep.scene_files import FLOW_UNITS
 from ompp.config import TrainConfig
 from ompp.fit.supervision import SupervisionTracks, draw_supervised
 

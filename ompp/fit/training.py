@@ -69,19 +69,20 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     fp = fit_fingerprint(cfg) + ":" + scene.fingerprint()
     if supervision is not None:
         fp += ":supervised-" + supervision.fingerprint()
-    saver = Checkpointer(Path(work_dir) / "checkpoint.pt" if work_dir else None, fp,
-                         tc.checkpoint_every, tc.checkpoint_seconds, log)
-    start, history = resume(saver.path, fp, model, opt, sched, sampler, log)
+    ckpt = Path(work_dir) / "checkpoint.pt" if work_dir else None
+    start, history = resume(ckpt, fp, model, opt, sched, sampler, log)
     if history and not isinstance(recorder, NullRecorder):
         recorder.replay_history(history)
         log(f"[fit] {len(history)} logged steps of the earlier run replayed into the "
             "recording")
 
+    t0 = time.perf_counter()
+    # made after resuming, so that its clock for checkpoint_seconds starts with the steps
+    saver = Checkpointer(ckpt, fp, tc.checkpoint_every, tc.checkpoint_seconds, log)
+
     def save(steps_done: int) -> bool:
         return saver.save(steps_done, model, opt, sched, sampler, history)
 
-    t0 = time.perf_counter()
-    saver.last = time.monotonic()
     recovery = Recovery(model, opt, cfg, scene.size[1], start, log)
     depth_params = [model.depth.maps] if cfg.depth.optimise else []
     probe = None   # the residual probe, drawn at the first snapshot
@@ -130,4 +131,4 @@ def _sampler(scene: Scene, cfg: TrackerConfig, supervision: SupervisionTracks | 
     return CorrespondenceSampler(scene, tc, seed=tc.seed, supervision=merge(supervision, chained))
 
 
-__all__ = ["FitResult", "fit", "fit_fingerprint"]
+__all__ = ["FitResult", "fit"]

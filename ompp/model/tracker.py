@@ -5,9 +5,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from ompp.model.bijections import Deformation
 from ompp.common.camera import Pinhole, SceneBound, project, scene_bound, unproject
 from ompp.config import TrackerConfig
+from ompp.model.bijections import Deformation
 from ompp.model.depth_maps import DepthMaps
 
 

@@ -14,15 +14,15 @@ import torch
 from data_prep.prepare import check_working_size, prepare_scene
 from data_prep.scene import Scene
 from data_prep.video import probe_video
-from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.common.errors import OmppInputError
-from ompp.tracking.inference import track, validate_queries
 from ompp.common.indices import evenly_spaced
-from ompp.tracking.queries import dense_queries
-from ompp.fit.supervision import supervision_from_tracks
+from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.fit.recorder import NullRecorder
+from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
 from ompp.run.workdir import work_folder
+from ompp.tracking.inference import track, validate_queries
+from ompp.tracking.queries import dense_queries
 
 
 @dataclass(frozen=True)

@@ -21,11 +21,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ompp.config import InferenceConfig
 from ompp.common.errors import OmppInputError
-from ompp.model.tracker import TrackerModel
 from ompp.common.progress import Progress
 from ompp.common.units import scaled_threshold
+from ompp.config import InferenceConfig
+from ompp.model.tracker import TrackerModel
 from ompp.tracking.queries import dense_queries, grid_queries, occlusion_grid, occlusion_grid_shape
 
 

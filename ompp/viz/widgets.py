@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from typing import Callable
 
-from ompp.config import TrackerConfig, field_value, with_fields
 from ompp.common.errors import OmppInputError
+from ompp.config import TrackerConfig, field_value, with_fields
 
 LABELS = {
     "train.iterations": "fitting steps",

@@ -13,11 +13,11 @@ import torch
 
 from typing import TYPE_CHECKING
 
-from ompp.config import LogConfig
 from ompp.common.errors import OmppInputError
 from ompp.common.indices import evenly_spaced
-from ompp.fit.records import StepRecord
 from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
+from ompp.config import LogConfig
+from ompp.fit.records import StepRecord
 from ompp.viz.recording.blueprint import default_blueprint
 from ompp.viz.recording.entities import (
     APP_ID, ITERATION, FRAME, LOSS, LOG_LOSS, LR, GRAD_NORM, CORRESPONDENCES, RGB, TRACKS,
