@@ -31,6 +31,11 @@ class SyntheticSpec:
     fast_speed: float = 0.0
     """Speed of a small extra object that darts diagonally across the frame above all the
     others, in pixels per frame (0: none): fast motion that optical flow finds hard."""
+    background_depth: float = 10.0
+    """Depth of the background layer in ``exact_depth`` (camera depth units)."""
+    layer_depth_ratio: float = 0.8
+    """Each layer above lies at this fraction of the depth of the one below it: the drawing
+    order is the depth order, so a depth test sees every occlusion."""
 
 
 @dataclass(frozen=True)
@@ -182,3 +187,42 @@ def make_video(spec: SyntheticSpec = SyntheticSpec()) -> SyntheticVideo:
         points[row] = traj
         occluded[row] = ~(inside & (tops == owner[k]))
     return SyntheticVideo(frames, points, occluded)
+
+
+def layers_of(spec: SyntheticSpec) -> list[Layer]:
+    """The layers ``make_video(spec)`` draws (the same random stream, so the same layers)."""
+    return make_layers(spec, np.random.default_rng(spec.seed))
+
+
+def _pixels(w: int, h: int) -> np.ndarray:
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    return np.stack([xs, ys], -1)
+
+
+def exact_flow(spec: SyntheticSpec, i: int, j: int, layers: list[Layer] | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The true motion of every pixel of frame i to frame j: flow (H, W, 2) float32 (dx, dy)
+    and (H, W) bool where the point is visible in frame j too (the same layer on top there,
+    inside the frame): what a perfect optical flow with a perfect cycle check gives."""
+    layers = layers if layers is not None else layers_of(spec)
+    w, h = spec.width, spec.height
+    p = _pixels(w, h)
+    top = top_layer(layers, p, i)
+    dst = np.zeros_like(p)
+    for k, lay in enumerate(layers):
+        on = top == k
+        if on.any():
+            dst[on] = lay.to_frame(lay.to_layer(p[on], i), j)
+    inside = (dst[..., 0] >= 0) & (dst[..., 0] <= w - 1) & (dst[..., 1] >= 0) & (
+        dst[..., 1] <= h - 1)
+    visible = inside & (top_layer(layers, dst, j) == top)
+    return (dst - p).astype(np.float32), visible
+
+
+def exact_depth(spec: SyntheticSpec, layers: list[Layer] | None = None) -> np.ndarray:
+    """(T, H, W) float32 depth of the top layer at every pixel of every frame: the
+    background at ``background_depth``, each layer above ``layer_depth_ratio`` nearer."""
+    layers = layers if layers is not None else layers_of(spec)
+    p = _pixels(spec.width, spec.height)
+    return np.stack([spec.background_depth * spec.layer_depth_ratio ** top_layer(layers, p, t)
+                     for t in range(spec.n_frames)]).astype(np.float32)

@@ -114,4 +114,4 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     gs = None
     if isinstance(q, DenseQueries):
         gs = q.grid_shape(*res.scene.input_size)
-    return Tracks(res.tracks, res.occluded, res.queries, gs)
+    return Tracks(res.tracks, res.occluded, res.queries, gs, res.confidence)

@@ -44,6 +44,11 @@ class GridConfig:
     """Temporal base resolution is ``T // temporal_divisor`` (at least 1)."""
     temporal_multipliers: tuple[int, ...] = (1, 5, 13)
     """Temporal resolutions are the base times these (release: T//20, 5*(T//20), 13*(T//20))."""
+    temporal_per_frame: bool = False
+    """Add a finest temporal grid with one node per frame (resolution T). The release's
+    finest grid has 13 * (T // 20) nodes: 0.65 per frame on long videos, 0.41 on a 32-frame
+    clip (the floor), so the code of a frame between two nodes is their mix and motion that
+    changes within two or three frames is out of reach."""
     temporal_channels: int = 16
     """Channels of each temporal grid."""
     spatial_resolutions: tuple[int, ...] = (12, 96)
@@ -383,7 +388,8 @@ class InferenceConfig:
         cycle_threshold_px=above(0.0, PIXELS_MAX), reference_height=at_least(1, PIXELS_MAX),
         cycle_median_frames=odd(1, 1001), min_depth=above(0.0, WEIGHT_MAX),
         max_off_frame=at_least(0.0, 1000.0), batch_points=at_least(1, COUNT_MAX),
-        stream_queries=at_least(1, COUNT_MAX))
+        stream_queries=at_least(1, COUNT_MAX), confidence_px=above(0.0, PIXELS_MAX),
+        min_confidence=fraction())
     """Valid values of the numeric fields (``data_prep/ranges.py``)."""
 
     def __post_init__(self):
@@ -424,6 +430,13 @@ class InferenceConfig:
     stream_queries: int = 16_384
     """When tracks stream to a file (``ompp track --dense``): queries tracked, then written,
     at a time, so that memory holds one such chunk of tracks, not all of them."""
+    confidence_px: float = 8.0
+    """Scale of the confidence (``ompp.tracking.confidence``), pixels at ``reference_height``
+    rows: a point whose fitted position strays this far from its consistent chain (or
+    from one step of flow) has confidence exp(-1)."""
+    min_confidence: float = 0.0
+    """A point whose confidence is below this is not visible (0: the confidence only
+    reports, it hides nothing)."""
 
 
 @dataclass(frozen=True)

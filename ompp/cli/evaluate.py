@@ -37,6 +37,9 @@ def cmd_eval(args) -> int:
     from ompp.evaluation.tapvid_pickle import is_tapvid_pickle, unpack
     from ompp.run.jobs import PrefixLog, Task, run_tasks
     cfg = build_config(args)
+    if args.against_chain and args.no_baseline:
+        raise OmppInputError("--against-chain compares with chained flow: expected it "
+                             "without --no-baseline")
     work = Path(args.work)
     dataset = args.dataset
     if dataset in ARCHIVES and not Path(dataset).exists():
@@ -89,6 +92,11 @@ def cmd_eval(args) -> int:
     log("\n" + head)
     if results:
         log(format_table(results))
+    if results and args.against_chain:
+        from ompp.evaluation.against_chain import format_comparison
+        log("\nthe fit against chained flow, point by point (% within N px at 256x256; "
+            "median px)\n" + format_comparison({v: r["ompp"].detail for v, r in
+                                                  results.items()}))
     for o in failed:
         log(f"failed: {o.name}: {o.error}")
     if args.out:

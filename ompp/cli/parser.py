@@ -151,7 +151,8 @@ def add_overlay_options(sp):
     sp.add_argument("--colour-by", default="auto", choices=list(COLOUR_BY),
                     help="overlay colours: one hue per track (index), by where a track "
                     f"starts as TAP-Vid draws dense tracks (position), or position from "
-                    f"{POSITION_COLOURS_FROM} tracks on (auto)")
+                    f"{POSITION_COLOURS_FROM} tracks on (auto); confidence: every point by "
+                    "the fit's confidence, red 0 to green 1")
     sp.add_argument("--fps", type=positive("--fps"), default=None,
                     help="overlay frame rate (default: the input video's; 24 for a "
                     "frame folder)")
@@ -201,6 +202,10 @@ def add_eval(sub) -> None:
     e.add_argument("--ablation", default="full", choices=ABLATIONS,
                    help="the paper's ablations")
     e.add_argument("--no-baseline", action="store_true", help="skip the chained-flow rows")
+    e.add_argument("--against-chain", action="store_true",
+                   help="also print the fit against chained flow point by point: within "
+                   "1/2/4/8 px and median error where the chain's checks pass (by frames "
+                   "from the query) and fail, and what positions and visibility cost in AJ")
     e.add_argument("--truth", default=None, metavar="DIR",
                    help="score each video's first frames against the annotations of the "
                    "clip of the same name in DIR (e.g. davis_full against tapvid_davis_32f)")

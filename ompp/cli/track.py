@@ -45,7 +45,7 @@ def cmd_demo(args) -> int:
     if rec is not None:
         rec.metrics(m.headline())
         rec.close()
-    Tracks(res.tracks, res.occluded, q).save(out / "tracks.npz")
+    Tracks(res.tracks, res.occluded, q, confidence=res.confidence).save(out / "tracks.npz")
     write_overlay(out / "overlay.mp4", video.frames, res.tracks, res.occluded, DEFAULT_FPS)
     log(f"[demo] strided, {len(q)} queries: AJ {m.AJ:.1f}  delta_avg {m.delta_avg:.1f}  "
         f"OA {m.OA:.1f}  TC {m.TC:.2f}")
@@ -85,19 +85,21 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
             writer.abort()
             raise
         tracks, occluded, n_all = writer.kept, writer.occluded[writer.keep], rows * cols
+        conf = writer.confidence[writer.keep].astype(np.float32)
     else:
         res = run_tracker(source, queries, cfg, work, device=device, log=log,
                           recorder=recorder, supervise=supervise)
-        Tracks(res.tracks, res.occluded, res.queries).save(out)
+        Tracks(res.tracks, res.occluded, res.queries, confidence=res.confidence).save(out)
         drawn = pick_tracks(len(res.tracks), overlay_tracks, res.scene.input_size[::-1])
         tracks, occluded, n_all = res.tracks[drawn], res.occluded[drawn], len(res.tracks)
+        conf = res.confidence[drawn]
     log(f"[track] wrote {out}")
     if overlay:
         from data_prep.video import read_video, video_fps
         from ompp.viz.overlay import write_overlay
         rate = fps or video_fps(source)
         n = write_overlay(Path(overlay), read_video(source), tracks, occluded, rate, 0,
-                          trail=trail, colour_by=colour_by)
+                          trail=trail, colour_by=colour_by, confidence=conf)
         log(f"[track] wrote {overlay}: {n} of {n_all} tracks at {rate:g} fps"
             + ("" if n == n_all else " (--overlay-tracks 0 draws every one)"))
     return res.seconds

@@ -167,6 +167,8 @@ class TracksWriter:
         self.tmp = temporary_beside(self.path)
         self.shape = (n_queries, n_frames, 2)
         self.occluded = np.zeros((n_queries, n_frames), bool)
+        # float16: two bytes per point and frame, a quarter of the tracks' size
+        self.confidence = np.ones((n_queries, n_frames), np.float16)
         self.done = 0
         self.zip = zipfile.ZipFile(self.tmp, "w", zipfile.ZIP_STORED, allowZip64=True)
         self.member = self.zip.open("tracks.npy", "w", force_zip64=True)
@@ -174,8 +176,9 @@ class TracksWriter:
             descr=np.lib.format.dtype_to_descr(np.dtype(np.float32)), fortran_order=False,
             shape=self.shape))
 
-    def add(self, tracks, occluded) -> None:
-        """The next (q, T, 2) tracks and (q, T) occlusion, in query order."""
+    def add(self, tracks, occluded, confidence=None) -> None:
+        """The next (q, T, 2) tracks, (q, T) occlusion and (q, T) confidence (None: 1), in
+        query order."""
         import numpy as np
         q = len(tracks)
         if tuple(np.shape(tracks))[1:] != self.shape[1:] or self.done + q > self.shape[0]:
@@ -183,6 +186,8 @@ class TracksWriter:
                              f"{self.shape} after {self.done} queries")
         self.member.write(np.ascontiguousarray(tracks, np.float32).tobytes())
         self.occluded[self.done:self.done + q] = occluded
+        if confidence is not None:
+            self.confidence[self.done:self.done + q] = confidence
         mine = (self.keep >= self.done) & (self.keep < self.done + q)
         self.kept[mine] = np.asarray(tracks)[self.keep[mine] - self.done]
         self.done += q
@@ -195,6 +200,7 @@ class TracksWriter:
             raise ValueError(f"{self.done} of {self.shape[0]} queries' tracks were written")
         self.member.close()
         for name, value in dict(occluded=self.occluded, queries=np.asarray(queries),
+                                confidence=self.confidence,
                                 **extra).items():
             with self.zip.open(f"{name}.npy", "w", force_zip64=True) as f:
                 np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)

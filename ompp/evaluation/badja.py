@@ -85,6 +85,20 @@ def joint_queries(v: JointVideo) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(rows, np.float64), np.asarray(joints, np.int64)
 
 
+def joint_truth(v: JointVideo, queries: np.ndarray, joints: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The annotations as TAP-Vid-style truth for the queries of ``joint_queries``: (Q, T, 2)
+    (x, y) pixels and (Q, T) bool "not scored" (True where the joint is not annotated as
+    visible), so that per-point comparisons read joints and TAP-Vid tracks alike."""
+    gt = np.zeros((len(queries), v.n_frames, 2), np.float64)
+    hidden = np.ones((len(queries), v.n_frames), bool)
+    for k, j in enumerate(joints):
+        seen = v.visible[:, j]
+        gt[k, v.frame_idx[seen]] = v.joints[seen, j]
+        hidden[k, v.frame_idx[seen]] = False
+    return gt, hidden
+
+
 def joint_scores(v: JointVideo, queries: np.ndarray, joints: np.ndarray,
                  tracks: np.ndarray) -> dict[str, float]:
     """delta_seg (BADJA's PCK at 0.2 sqrt(area)) and delta_avg (TAP-Vid's thresholds at

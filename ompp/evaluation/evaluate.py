@@ -20,7 +20,9 @@ import numpy as np
 from data_prep.video import read_video
 from ompp.common.errors import OmppInputError
 from ompp.config import TrackerConfig
-from ompp.evaluation.badja import is_joint_video, joint_queries, joint_scores, load_joint_video
+from ompp.evaluation.against_chain import PREFIX, aj_split, chain_comparison
+from ompp.evaluation.badja import (is_joint_video, joint_queries, joint_scores, joint_truth,
+                                   load_joint_video)
 from ompp.evaluation.baseline import chain_flow
 from ompp.evaluation.datasets import Annotated, load_annotated, sample_queries
 from ompp.evaluation.metrics import reappearance_mask, tapvid_metrics, temporal_coherence
@@ -55,10 +57,32 @@ def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path
         seconds=res.seconds.total)}
     if baseline:
         t0 = time.perf_counter()
-        bt, _ = chain_flow(read_video(video.frames_dir), q)
+        bt, bo = chain_flow(read_video(video.frames_dir), q)
         rows["chained-flow"] = Scores.from_dict(joint_scores(video, q, joints, bt)).with_values(
             seconds=time.perf_counter() - t0)
+        gt, hidden = joint_truth(video, q, joints)
+        rows["ompp"] = rows["ompp"].with_values(**chain_comparison(
+            q, gt, hidden, res.tracks, bt, bo, video.width, video.height, "strided"))
+        save_tracks(work_dir, q, gt, hidden, res.tracks, res.occluded, bt, bo, res.confidence)
     return rows
+
+
+TRACKS_FILE = "eval_tracks.npz"
+"""What an evaluation leaves in each video's work folder besides the fit: the queries, the
+truth and both methods' tracks (``queries``, ``gt``, ``gt_occluded``, ``fit_tracks``,
+``fit_occluded``, ``fit_confidence``, ``chain_tracks``, ``chain_occluded``, in input
+pixels), so that a
+point-by-point study needs no second fit."""
+
+
+def save_tracks(work_dir, q, gt, gt_occ, tracks, occ, chain_tracks, chain_occ,
+                confidence=None) -> None:
+    from ompp.common.outputs import atomic_output
+    extra = {} if confidence is None else dict(fit_confidence=confidence)
+    with atomic_output(Path(work_dir) / TRACKS_FILE) as tmp:
+        np.savez(tmp, queries=q, gt=gt, gt_occluded=gt_occ, fit_tracks=tracks,
+                 fit_occluded=occ, chain_tracks=chain_tracks, chain_occluded=chain_occ,
+                 **extra)
 
 
 def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: str | Path,
@@ -94,7 +118,7 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
                                       if k != "total"})
     for occ in occlusion_variants:
         t0 = time.perf_counter()
-        tracks, occluded, _ = track_input(res.fit.model, res.scene, q,
+        tracks, occluded, _, _ = track_input(res.fit.model, res.scene, q,
                                        dataclasses.replace(cfg.inference, occlusion=occ))
         tracks, occluded = tracks[:, :n_ann], occluded[:, :n_ann]
         rows[f"ompp/occ={occ}"] = score(video, q, gt, gt_occ, tracks, occluded, mode
@@ -105,6 +129,15 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
         bt, bo = chain_flow(read_video(video.frames_dir)[:n_ann], q)
         rows["chained-flow"] = score(video, q, gt, gt_occ, bt, bo, mode).with_values(
             seconds=time.perf_counter() - t0)
+        split = {m: aj_split(q, gt, gt_occ, t, o, video.width, video.height, mode)
+                 for m, t, o in (("fit", res.tracks, res.occluded), ("chain", bt, bo))}
+        rows["ompp"] = rows["ompp"].with_values(
+            **chain_comparison(q, gt, gt_occ, res.tracks, bt, bo, video.width, video.height,
+                               mode),
+            **{f"{PREFIX}/aj/{m}/{k}": v for m, sp in split.items()
+               for k, v in dict(AJ=sp.AJ, **sp.as_dict()).items()})
+        save_tracks(work_dir, q, gt, gt_occ, res.tracks, res.occluded, bt, bo,
+                    res.confidence[:, :n_ann] if res.confidence is not None else None)
     return rows
 
 

@@ -17,13 +17,17 @@ def temporal_resolutions(n_frames: int, cfg: GridConfig) -> list[int]:
     """Temporal grid resolutions for a video of ``n_frames`` (>= 2).
 
     The release uses ``[T//20, 5*(T//20), 13*(T//20)]``, which is 0 below 20 frames; we keep
-    its ratios, floor the base at 1 and clamp every resolution to ``[min_resolution, T]``.
+    its ratios, floor the base at 1 and clamp every resolution to ``[min_resolution, T]``;
+    ``temporal_per_frame`` adds a grid of T nodes, one per frame.
     """
     if n_frames < 2:
         raise ValueError(f"temporal grids need at least 2 frames, got {n_frames}")
     base = max(1, n_frames // cfg.temporal_divisor)
-    return [int(min(max(m * base, cfg.min_resolution), max(n_frames, cfg.min_resolution)))
-            for m in cfg.temporal_multipliers]
+    out = [int(min(max(m * base, cfg.min_resolution), max(n_frames, cfg.min_resolution)))
+           for m in cfg.temporal_multipliers]
+    if cfg.temporal_per_frame:
+        out.append(max(n_frames, cfg.min_resolution))
+    return out
 
 
 def lookup_1d(grid: Tensor, s: Tensor) -> Tensor:

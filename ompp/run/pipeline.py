@@ -21,6 +21,8 @@ from ompp.fit.recorder import NullRecorder
 from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
 from ompp.run.workdir import work_folder
+from ompp.common.units import scaled_threshold
+from ompp.tracking.confidence import confidence, flow_disagreements
 from ompp.tracking.inference import track, validate_queries
 from ompp.tracking.queries import dense_queries
 
@@ -69,6 +71,7 @@ class TrackResult:
     fit: FitResult
     seconds: Timings
     queries: np.ndarray   # (Q, 3) t, x, y in input pixels
+    confidence: np.ndarray | None = None   # (Q, T) float32 in [0, 1]
 
 
 def to_working(queries: np.ndarray, scene: Scene) -> np.ndarray:
@@ -88,15 +91,31 @@ def to_input(tracks: np.ndarray, scene: Scene) -> np.ndarray:
 
 def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig,
                 log: Callable[[str], None] | None = None
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Track (Q, 3) queries given in input pixels. Returns tracks in input pixels, occluded,
-    and the same tracks in working pixels (what the recorder draws over working frames)."""
-    working, occ = track(model, to_working(queries, scene), cfg, log=log)
+    the same tracks in working pixels (what the recorder draws over working frames) and
+    the (Q, T) confidence (``ompp.tracking.confidence``); a point whose confidence is below
+    ``cfg.min_confidence`` is not visible."""
+    q_work = to_working(queries, scene)
+    working, occ = track(model, q_work, cfg, log=log)
+    conf = track_confidence(working, q_work, scene, cfg)
+    q = np.asarray(queries)
+    rows, qt = np.arange(len(q)), q[:, 0].astype(int)
+    occ = occ | (conf < cfg.min_confidence)
+    occ[rows, qt] = False
     tracks = to_input(working, scene)
     # the query frame keeps the exact query position (no round-off from the rescaling)
-    q = np.asarray(queries)
-    tracks[np.arange(len(q)), q[:, 0].astype(int)] = q[:, 1:]
-    return tracks, occ, working
+    tracks[rows, qt] = q[:, 1:]
+    return tracks, occ, working, conf
+
+
+def track_confidence(working: np.ndarray, q_work: np.ndarray, scene: Scene,
+                     cfg: InferenceConfig) -> np.ndarray:
+    """(Q, T) confidence of (Q, T, 2) tracks of (Q, 3) queries, both in working pixels, from
+    the scene's consecutive flows (``ompp.tracking.confidence``)."""
+    chain_err, step_err = flow_disagreements(working, q_work, scene.flow, scene.mask)
+    scale = scaled_threshold(cfg.confidence_px, cfg.reference_height, scene.size[1])
+    return confidence(chain_err, step_err, scale)
 
 
 def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
@@ -162,10 +181,11 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log,
                  recorder=recorder, supervision=sup)
     t2 = time.perf_counter()
     if sink is None:
-        tracks, occ, working = track_input(result.model, scene, queries, cfg.inference, log)
-        recorder.tracks(working, occ, scene.size, final=True)
+        tracks, occ, working, conf = track_input(result.model, scene, queries, cfg.inference,
+                                                 log)
+        recorder.tracks(working, occ, scene.size, final=True, confidence=conf)
     else:
-        tracks = occ = None
+        tracks = occ = conf = None
         _stream_tracks(result.model, scene, queries, cfg.inference, sink, recorder, log)
     t3 = time.perf_counter()
     if truth is not None:
@@ -177,7 +197,7 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log,
     seconds = Timings(prep=t1 - t0, fit=t2 - t1, track=t3 - t2)
     log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds.prep:.0f} s,"
         f" fit {seconds.fit:.0f} s, track {seconds.track:.1f} s")
-    return TrackResult(tracks, occ, scene, result, seconds, np.asarray(queries))
+    return TrackResult(tracks, occ, scene, result, seconds, np.asarray(queries), conf)
 
 
 def _stream_tracks(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig, sink,
@@ -188,14 +208,16 @@ def _stream_tracks(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfi
     n, per = len(queries), max(1, cfg.stream_queries)
     limit = getattr(getattr(recorder, "cfg", None), "final_tracks", 0)
     shown = evenly_spaced(n, limit) if limit else np.zeros(0, int)
-    drawn_t, drawn_o = [], []
+    drawn_t, drawn_o, drawn_c = [], [], []
     with Progress(n, "track", log, "queries") as bar:
         for a in range(0, n, per):
-            tracks, occ, working = track_input(model, scene, queries[a:a + per], cfg)
-            sink.add(tracks, occ)
+            tracks, occ, working, conf = track_input(model, scene, queries[a:a + per], cfg)
+            sink.add(tracks, occ, conf)
             pick = shown[(shown >= a) & (shown < a + per)] - a
             drawn_t.append(working[pick])
             drawn_o.append(occ[pick])
+            drawn_c.append(conf[pick])
             bar.update(len(tracks))
     if len(shown):
-        recorder.tracks(np.concatenate(drawn_t), np.concatenate(drawn_o), scene.size, final=True)
+        recorder.tracks(np.concatenate(drawn_t), np.concatenate(drawn_o), scene.size, final=True,
+                        confidence=np.concatenate(drawn_c))

@@ -15,14 +15,17 @@ from ompp.common.errors import OmppInputError
 @dataclass(frozen=True)
 class Tracks:
     """What a run gives: ``tracks`` (Q, T, 2) float32 (x, y) in input pixels, ``occluded``
-    (Q, T) bool (True where not visible), ``queries`` (Q, 3) (t, x, y), and for dense
+    (Q, T) bool (True where not visible), ``queries`` (Q, 3) (t, x, y), for dense
     tracking ``grid_shape`` (rows, columns): query ``r * columns + c`` is grid row r,
-    column c. The ``.npz`` of ``ompp track`` holds the same arrays."""
+    column c, and ``confidence`` (Q, T) float32 in [0, 1], the fit's own estimate that the
+    position is right (``ompp.tracking.confidence``; None for tracks of a tracker that gives
+    none). The ``.npz`` of ``ompp track`` holds the same arrays."""
 
     tracks: np.ndarray
     occluded: np.ndarray
     queries: np.ndarray
     grid_shape: tuple[int, int] | None = None
+    confidence: np.ndarray | None = None
 
     def __post_init__(self):
         q, t = self.occluded.shape if self.occluded.ndim == 2 else (None, None)
@@ -31,6 +34,13 @@ class Tracks:
             raise OmppInputError(f"tracks: expected tracks (Q, T, 2), occluded (Q, T) and "
                                  f"queries (Q, 3), found {self.tracks.shape}, "
                                  f"{self.occluded.shape} and {self.queries.shape}")
+        c = self.confidence
+        if c is not None and (np.shape(c) != (q, t) or not np.all(np.isfinite(c))
+                              or np.any((np.asarray(c) < 0) | (np.asarray(c) > 1))):
+            raise OmppInputError(f"tracks: expected confidence (Q, T) = ({q}, {t}) in [0, 1], "
+                                 f"found shape {np.shape(c)}"
+                                 + ("" if np.shape(c) != (q, t) else
+                                    f" with values in [{np.min(c):g}, {np.max(c):g}]"))
 
     @property
     def visible(self) -> np.ndarray:
@@ -42,13 +52,20 @@ class Tracks:
         """``visible`` under CoTracker's name."""
         return self.visible
 
-    def to_cotracker(self):
+    def to_cotracker(self, confidence: bool = False):
         """CoTracker's output layout: ``(pred_tracks, pred_visibility)``, torch tensors of
-        shape (1, T, Q, 2) float32 (x, y in input pixels) and (1, T, Q) bool."""
+        shape (1, T, Q, 2) float32 (x, y in input pixels) and (1, T, Q) bool; with
+        ``confidence``, also ``pred_confidence`` (1, T, Q) float32 as CoTracker3 returns it
+        (ones where these tracks have none)."""
         import torch
         tracks = torch.from_numpy(np.ascontiguousarray(self.tracks.transpose(1, 0, 2)))
         vis = torch.from_numpy(np.ascontiguousarray(self.visible.T))
-        return tracks.float()[None], vis[None]
+        if not confidence:
+            return tracks.float()[None], vis[None]
+        conf = (np.ones(self.occluded.shape, np.float32) if self.confidence is None
+                else np.asarray(self.confidence, np.float32))
+        return tracks.float()[None], vis[None], torch.from_numpy(
+            np.ascontiguousarray(conf.T))[None]
 
     def __repr__(self) -> str:
         q, t = self.occluded.shape
@@ -61,6 +78,8 @@ class Tracks:
         """Write the ``.npz`` of ``ompp track`` (whole or not at all)."""
         from ompp.common.outputs import atomic_output
         extra = {} if self.grid_shape is None else dict(grid_shape=np.array(self.grid_shape))
+        if self.confidence is not None:
+            extra["confidence"] = np.asarray(self.confidence, np.float16)
         with atomic_output(path) as tmp:
             np.savez(tmp, tracks=self.tracks.astype(np.float32),
                      occluded=self.occluded.astype(bool), queries=np.asarray(self.queries),
@@ -79,8 +98,10 @@ class Tracks:
                     raise OmppInputError(f"tracks file {str(p)!r}: expected arrays tracks, "
                                          f"occluded and queries, found {sorted(z.files)}")
                 gs = tuple(int(v) for v in z["grid_shape"]) if "grid_shape" in z.files else None
+                conf = (np.asarray(z["confidence"], np.float32) if "confidence" in z.files
+                        else None)
                 return cls(np.asarray(z["tracks"], np.float32), np.asarray(z["occluded"], bool),
-                           np.asarray(z["queries"], np.float64), gs)
+                           np.asarray(z["queries"], np.float64), gs, conf)
         except OmppInputError:
             raise
         except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:

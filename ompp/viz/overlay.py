@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ompp.common.errors import OmppInputError
 from ompp.common.indices import evenly_spaced
 
 OVERLAY_MAX_TRACKS = 1000
@@ -44,10 +45,20 @@ def position_colours(xy: np.ndarray, width: int, height: int) -> np.ndarray:
     return cv2.cvtColor(hsv.astype(np.uint8)[None], cv2.COLOR_HSV2RGB)[0]
 
 
-COLOUR_BY = ("auto", "index", "position")
+def confidence_colours(conf: np.ndarray) -> np.ndarray:
+    """(...,) confidence in [0, 1] -> (..., 3) uint8 RGB from red (0) through yellow to
+    green (1), the colours of the overlay and the recording alike."""
+    c = np.clip(np.nan_to_num(np.asarray(conf, np.float64)), 0, 1)
+    r = np.where(c < 0.5, 230, 230 - (c - 0.5) * 2 * 190)
+    g = np.where(c < 0.5, 40 + c * 2 * 180, 220)
+    return np.stack([r, g, np.full_like(c, 40)], -1).astype(np.uint8)
+
+
+COLOUR_BY = ("auto", "index", "position", "confidence")
 """How an overlay colours its tracks: ``index`` gives each its own hue, ``position`` colours
 by where it starts (``position_colours``), ``auto`` picks ``position`` beyond
-``POSITION_COLOURS_FROM`` tracks."""
+``POSITION_COLOURS_FROM`` tracks; ``confidence`` colours every point in every frame by its
+confidence (``confidence_colours``: red 0, green 1)."""
 POSITION_COLOURS_FROM = 64
 
 
@@ -95,7 +106,8 @@ def draw_tracks(frames: np.ndarray, tracks: np.ndarray, occluded: np.ndarray,
     Returns new frames with each point drawn (filled where visible, hollow where occluded,
     or not at all with ``hide_occluded``: annotations give occluded points no position)
     and the last ``trail`` steps of its visible path; ``radius`` defaults to
-    ``marker_radius``; ``colours`` (Q, 3) RGB to ``track_colours``."""
+    ``marker_radius``; ``colours`` (Q, 3) RGB, or (Q, T, 3) for a colour per frame, to
+    ``track_colours``."""
     import cv2
     out = np.array(frames, copy=True)
     if radius is None:
@@ -106,7 +118,7 @@ def draw_tracks(frames: np.ndarray, tracks: np.ndarray, occluded: np.ndarray,
     for t in range(len(out)):
         img = out[t]
         for q in range(len(tracks)):
-            c = tuple(int(v) for v in cols[q])
+            c = tuple(int(v) for v in (cols[q, t] if cols.ndim == 3 else cols[q]))
             for s in range(max(0, t - trail), t):
                 if not occluded[q, s] and not occluded[q, s + 1]:
                     p0 = tuple(int(round(v)) for v in tracks[q, s])
@@ -161,15 +173,24 @@ def pick_tracks(n: int, max_tracks: int | None = None,
 
 def write_overlay(path: str | Path, frames: np.ndarray, tracks: np.ndarray,
                   occluded: np.ndarray, fps: float, max_tracks: int | None = None,
-                  trail: int = TRAIL, colour_by: str = "auto") -> int:
+                  trail: int = TRAIL, colour_by: str = "auto",
+                  confidence: np.ndarray | None = None) -> int:
     """Draw tracks (Q, T, 2) over frames (T, H, W, 3) and write them to ``path`` (H.264 mp4 at
     ``fps``), whole or not at all: each point with the last ``trail`` frames of its path,
-    coloured as ``colour_by`` says (``COLOUR_BY``). Returns how many tracks were drawn."""
+    coloured as ``colour_by`` says (``COLOUR_BY``; ``confidence`` needs the (Q, T)
+    ``confidence``). Returns how many tracks were drawn."""
     from data_prep.video import write_video
     from ompp.common.outputs import atomic_output
     h, w = frames.shape[1:3]
     keep = pick_tracks(len(tracks), max_tracks, (h, w))
-    cols = overlay_colours(tracks[keep], occluded[keep], w, h, colour_by)
+    if colour_by == "confidence":
+        if confidence is None:
+            raise OmppInputError("colour by confidence: these tracks have no confidence "
+                                 "(tracks of another tracker, or an older file); expected "
+                                 "tracks written by this version of ompp")
+        cols = confidence_colours(np.asarray(confidence)[keep])
+    else:
+        cols = overlay_colours(tracks[keep], occluded[keep], w, h, colour_by)
     with atomic_output(path) as tmp:
         write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep], trail,
                                      colours=cols), fps)

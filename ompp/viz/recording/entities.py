@@ -18,6 +18,7 @@ TRACKS = "video/rgb/tracks"       # current (or final) track points over the fra
 TRAILS = "video/rgb/trails"       # their recent path
 FINAL_TRACKS = "video/rgb/final_tracks"  # tracks of the finished fit (frame timeline only)
 FINAL_TRAILS = "video/rgb/final_trails"
+FINAL_CONFIDENCE = "video/rgb/final_confidence"  # the final tracks coloured by confidence
 DEPTH = "depth/optimised"         # current depth maps (mm)
 DEPTH_PRIOR = "depth/prior"       # the prior they started from (mm)
 OCCLUSION = "occlusion/predicted"  # predicted occlusion of a grid of points, per frame

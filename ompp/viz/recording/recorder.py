@@ -21,7 +21,7 @@ from ompp.fit.records import StepRecord
 from ompp.viz.recording.blueprint import default_blueprint
 from ompp.viz.recording.entities import (
     APP_ID, ITERATION, FRAME, LOSS, LOG_LOSS, LR, GRAD_NORM, CORRESPONDENCES, RGB, TRACKS,
-    TRAILS, FINAL_TRACKS, FINAL_TRAILS, DEPTH, DEPTH_PRIOR, OCCLUSION, MATCHES, FLOW, QUERIES,
+    TRAILS, FINAL_TRACKS, FINAL_TRAILS, FINAL_CONFIDENCE, DEPTH, DEPTH_PRIOR, OCCLUSION, MATCHES, FLOW, QUERIES,
     TRUTH, RESIDUALS, RESIDUAL_BY_FRAME, CONFIG, COMMAND, METRICS, VISIBLE_RGB, OCCLUDED_RGB,
     TRUTH_RGB, QUERY_RGB)
 
@@ -343,14 +343,18 @@ class Recorder:
                                                    radii=1.5))
 
     def tracks(self, tracks: np.ndarray, occluded: np.ndarray, size: tuple[int, int],
-               iteration: int | None = None, final: bool = False) -> None:
+               iteration: int | None = None, final: bool = False,
+               confidence: np.ndarray | None = None) -> None:
         """(Q, T, 2) working-pixel tracks and (Q, T) occlusion as points over the frames
         (green visible, red occluded) with trails of the last ``cfg.trail_frames`` frames;
-        ``final`` ones go to ``FINAL_TRACKS`` on the frame timeline alone."""
+        ``final`` ones go to ``FINAL_TRACKS`` on the frame timeline alone, and their (Q, T)
+        ``confidence`` where given to ``FINAL_CONFIDENCE`` (the overlay's colours)."""
         points, trails = (FINAL_TRACKS, FINAL_TRAILS) if final else (TRACKS, TRAILS)
         if final:
             keep = evenly_spaced(len(tracks), self.cfg.final_tracks)
             tracks, occluded = tracks[keep], occluded[keep]
+            if confidence is not None:
+                self._confidence(tracks, confidence[keep], size)
         rr = self.rr
         s = _scale(size, self.cfg.max_side)
         vis = np.array(VISIBLE_RGB, np.uint8)
@@ -364,6 +368,15 @@ class Recorder:
             if t > lo:
                 self.stream.log(trails, rr.LineStrips2D(tracks[:, lo:t + 1] * s, colors=cols,
                                                         radii=0.7))
+
+    def _confidence(self, tracks: np.ndarray, confidence: np.ndarray,
+                    size: tuple[int, int]) -> None:
+        from ompp.viz.overlay import confidence_colours
+        s = _scale(size, self.cfg.max_side)
+        for t in range(tracks.shape[1]):
+            self._at(None, t)
+            self.stream.log(FINAL_CONFIDENCE, self.rr.Points2D(
+                tracks[:, t] * s, colors=confidence_colours(confidence[:, t]), radii=3.0))
 
     def queries(self, queries: np.ndarray, size: tuple[int, int]) -> None:
         """(Q, 3) queries (t, x, y) in pixels of ``size`` (w, h) frames, each drawn on its own
