@@ -12,7 +12,8 @@ from ompp.fit.recorder import NullRecorder
 from ompp.viz.recording.blueprint import default_blueprint
 from ompp.viz.recording.entities import (
     APP_ID, ITERATION, FRAME, LOSS, LOG_LOSS, LR, GRAD_NORM, CORRESPONDENCES, VIDEO, RGB,
-    TRACKS, TRAILS, FINAL_TRACKS, FINAL_TRAILS, FINAL_CONFIDENCE, DEPTH, DEPTH_PRIOR, OCCLUSION, MATCHES, FLOW,
+    TRACKS, TRAILS, FINAL_TRACKS, FINAL_TRAILS, FINAL_CONFIDENCE, DEPTH, DEPTH_PRIOR,
+    OCCLUSION, MATCHES, FLOW,
     QUERIES, TRUTH, RESIDUALS, RESIDUAL_BY_FRAME, CONFIG, COMMAND, METRICS, NOTEBOOK,
     VISIBLE_RGB, OCCLUDED_RGB, TRUTH_RGB, QUERY_RGB)
 from ompp.viz.recording.read import recording_summary
@@ -22,6 +23,7 @@ __all__ = ["NullRecorder", "Recorder", "Tee", "default_blueprint", "partial_path
            "recording_name", "recording_summary",
            "APP_ID", "ITERATION", "FRAME", "LOSS", "LOG_LOSS", "LR", "GRAD_NORM",
            "CORRESPONDENCES", "VIDEO", "RGB", "TRACKS", "TRAILS", "FINAL_TRACKS",
-           "FINAL_TRAILS", "FINAL_CONFIDENCE", "DEPTH", "DEPTH_PRIOR", "OCCLUSION", "MATCHES", "FLOW", "QUERIES",
+           "FINAL_TRAILS", "FINAL_CONFIDENCE", "DEPTH", "DEPTH_PRIOR", "OCCLUSION", "MATCHES",
+           "FLOW", "QUERIES",
            "TRUTH", "RESIDUALS", "RESIDUAL_BY_FRAME", "CONFIG", "COMMAND", "METRICS",
            "NOTEBOOK", "VISIBLE_RGB", "OCCLUDED_RGB", "TRUTH_RGB", "QUERY_RGB"]
