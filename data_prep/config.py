@@ -202,7 +202,8 @@ class ChainConfig:
 
     SECTION = "prep.chain"
     RANGES = dict(max_gap=at_least(0, 10_000),
-                  rgb_threshold=at_least(0.0, 10.0), min_cos=at_least(-1.0, 1.0))
+                  rgb_threshold=at_least(0.0, 10.0), min_cos=at_least(-1.0, 1.0),
+                  agree_px=at_least(0.0, PIXELS_MAX))
     """Valid values of the numeric fields (``data_prep/ranges.py``)."""
 
     def __post_init__(self):
@@ -225,6 +226,13 @@ class ChainConfig:
     min_cos: float = 0.5
     """Chained flows stop where the feature cosine to the source pixel falls to this (release
     0.5; with feature maps only)."""
+    agree_px: float = 0.0
+    """Above 0: where a direct flow over more than one frame and the living chain of
+    consecutive flows both reach a pixel but land more than this far apart (pixels at
+    ``REFERENCE_HEIGHT`` rows), the pair is settled by ``on_disagree``; 0: the direct flow
+    wins wherever it is valid (its own cycle check is then its only test)."""
+    on_disagree: Literal["chain", "drop"] = "chain"
+    """Where the two disagree (``agree_px``): take the chain's answer, or neither."""
 
 
 @dataclass(frozen=True)

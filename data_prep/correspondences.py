@@ -39,7 +39,7 @@ from data_prep.scene_files import (COUNTS, FLOWS, FRAMES, POOL_INDEX, POOL_SETTI
                                    pair_name, quantise_flow, save_atomic, save_consecutive,
                                    save_json_atomic)
 from ompp.common.progress import Progress
-from ompp.common.units import scaled_threshold
+from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
 
 Log = Callable[[str], None]
 
@@ -171,6 +171,22 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
         f"{'all' if cfg.flow.pool_points is None else cfg.flow.pool_points} correspondences")
 
 
+def settle_disagreements(direct_ok: np.ndarray, direct_flow: np.ndarray,
+                         chain_ok: np.ndarray, chain_flow: np.ndarray, threshold_px: float,
+                         on_disagree: str) -> tuple[np.ndarray, np.ndarray]:
+    """Two answers for the same frame pair: the direct flow (H, W, 2) valid where
+    ``direct_ok`` (H, W), and the chain of consecutive flows (H, W, 2) alive where
+    ``chain_ok``. Where both speak but land more than ``threshold_px`` apart, the direct
+    flow (a consistent but wrong match, common on fast motion) is no longer trusted, and
+    with ``on_disagree="drop"`` neither is the chain. Returns the direct flow's trusted
+    mask and the chain's (both (H, W) bool)."""
+    apart = np.linalg.norm(chain_flow - direct_flow, axis=-1) > threshold_px
+    disagree = direct_ok & chain_ok & apart
+    if on_disagree not in ("chain", "drop"):
+        raise ValueError(f"on_disagree: expected 'chain' or 'drop', found {on_disagree!r}")
+    return direct_ok & ~disagree, (chain_ok & ~disagree if on_disagree == "drop" else chain_ok)
+
+
 def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, consecutive,
                         direct: "DirectPairs", feature, grid: np.ndarray, counts: np.ndarray,
                         index: dict) -> int:
@@ -208,15 +224,21 @@ def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, con
             pair = None
         if pair is not None:
             consistent, flow = pair.mask, pair.flow
-            if chaining:   # the direct flow wins where it is valid
-                take = ok & ~pair.mask
+            if chaining and cfg.chain.agree_px > 0:
+                consistent, ok = settle_disagreements(
+                    pair.mask, pair.flow, ok, pos - grid,
+                    scaled_threshold(cfg.chain.agree_px, REFERENCE_HEIGHT, h),
+                    cfg.chain.on_disagree)
+            trusted = consistent
+            if chaining:   # the direct flow wins where it is trusted
+                take = ok & ~consistent
                 filled += int(take.sum())
-                consistent = pair.mask | take
+                consistent = consistent | take
                 flow = np.where(take[..., None], pos - grid, pair.flow)
             if walking and cfg.chain.restart and k > 1:
                 # the chain goes on from the direct flow where that is valid
-                pos = np.where(pair.mask[..., None], grid + pair.flow, pos)
-                ok = ok | pair.mask
+                pos = np.where(trusted[..., None], grid + pair.flow, pos)
+                ok = ok | trusted
             reliable = None if pair.reliable is None else pair.reliable & ~consistent
         elif chaining:
             consistent, flow, reliable = ok, pos - grid, None

@@ -130,3 +130,4 @@ def test_exact_flow_agrees_with_the_true_tracks():
     depth = exact_depth(spec)
     assert depth.shape == (6, 72, 96) and depth.max() == spec.background_depth
     assert depth.min() < spec.background_depth * spec.layer_depth_ratio ** 2
+

@@ -113,3 +113,19 @@ def test_chain_colour_check_is_the_l2_norm_of_the_rgb_difference():
     one = src.copy()
     one[..., 0] += 64                 # 0.25 on one channel: L2 0.25 < 0.3
     assert colour_consistent(src, one, grid, 0.3).all()
+
+
+def test_a_direct_flow_far_from_the_living_chain_is_settled_by_the_chain_or_dropped():
+    from data_prep.correspondences import settle_disagreements
+    direct = np.zeros((2, 3, 2), np.float32)
+    chain = np.zeros((2, 3, 2), np.float32)
+    chain[0, 0] = [10.0, 0.0]        # far apart
+    chain[0, 1] = [3.0, 0.0]         # within the threshold
+    chain[1, 0] = [10.0, 0.0]        # far apart, but the direct flow failed its check there
+    d_ok = np.array([[True, True, True], [False, True, True]])
+    c_ok = np.array([[True, True, False], [True, True, True]])
+    trusted, alive = settle_disagreements(d_ok, direct, c_ok, chain, 4.0, "chain")
+    assert trusted.tolist() == [[False, True, True], [False, True, True]]
+    assert alive.tolist() == c_ok.tolist()
+    trusted, alive = settle_disagreements(d_ok, direct, c_ok, chain, 4.0, "drop")
+    assert alive.tolist() == [[False, True, False], [True, True, True]]
