@@ -116,6 +116,19 @@ def test_eval_on_a_synthetic_dataset(tmp_path, capsys):
     saved = json.loads((tmp_path / "t" / "eval.json").read_text())
     assert set(saved["results"]) == {"v0", "v1"} and "AJ" in saved["results"]["v0"]["ompp"]
     assert "preset tiny" in saved["settings"]
+    # the comparison's figures are in the JSON, and each video's tracks in its work folder
+    assert "vs_chain/pass:1-3/fit/within_4" in saved["results"]["v0"]["ompp"]
+    z = np.load(tmp_path / "w" / "v0" / "eval_tracks.npz")
+    assert z["fit_confidence"].shape == z["fit_occluded"].shape
+    # --against-chain prints it, from the same fits (resumed)
+    rc, out, err = run_cli(["eval", str(tmp_path / "data"), "--preset", "tiny", "--work",
+                            str(tmp_path / "w"), "--against-chain"], capsys)
+    assert rc == 0, err
+    assert "point by point" in out and out.count("pass:1-3") == 3     # two videos, the mean
+    assert "positions cost" in out and "visibility costs" in out
+    rc, out, err = run_cli(["eval", str(tmp_path / "data"), "--preset", "tiny", "--work",
+                            str(tmp_path / "w"), "--against-chain", "--no-baseline"], capsys)
+    assert rc == 2 and "without --no-baseline" in err
 
 
 def test_entry_point_runs_as_a_module():

@@ -198,10 +198,11 @@ def write_overlay(path: str | Path, frames: np.ndarray, tracks: np.ndarray,
 
 
 def show(tracks, video, fps: float | None = None, max_tracks: int | None = None,
-         width: int = 640):
+         width: int = 640, colour_by: str = "auto"):
     """Play tracks over a video inline in a notebook (an HTML5 ``<video>`` of the H.264
     overlay), for users outside Rerun. ``tracks`` is an ``ompp.Tracks`` or an ``.npz`` path
-    written by ``ompp track``; ``video`` a (T, H, W, 3) array, video file or frame folder.
+    written by ``ompp track``; ``video`` a (T, H, W, 3) array, video file or frame folder;
+    ``colour_by`` as ``write_overlay`` (``"confidence"``: each point by its confidence).
     Returns an ``IPython.display.HTML`` (the last line of a cell shows it)."""
     import base64
     import tempfile
@@ -218,7 +219,8 @@ def show(tracks, video, fps: float | None = None, max_tracks: int | None = None,
                          f"{frames.shape[0]}")
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "overlay.mp4"
-        write_overlay(path, frames, t.tracks, t.occluded, fps or video_fps(src), max_tracks)
+        write_overlay(path, frames, t.tracks, t.occluded, fps or video_fps(src), max_tracks,
+                      colour_by=colour_by, confidence=t.confidence)
         data = base64.b64encode(path.read_bytes()).decode("ascii")
     return HTML(f'<video width="{width}" controls autoplay loop muted playsinline '
                 f'src="data:video/mp4;base64,{data}"></video>')
