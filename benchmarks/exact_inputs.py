@@ -37,10 +37,14 @@ MATCHES_PER_PAIR = 200
 """True long-term matches drawn per pair of the prepared scene's match pairs."""
 
 
+EXACT_PARTS = ("flow", "depth", "matches")
+
+
 def exact_scene(prepared: Path, out: Path, spec: SyntheticSpec, pool_points: int | None,
-                seed: int = 0) -> Path:
-    """A copy of the ``prepared`` scene folder whose flows, pools, counts, depth and
-    matches are the generator's exact ones, for the same frame pairs."""
+                seed: int = 0, parts: tuple[str, ...] = EXACT_PARTS) -> Path:
+    """A copy of the ``prepared`` scene folder whose flows (with pools and counts), depth
+    and matches, those named in ``parts``, are the generator's exact ones, for the same
+    frame pairs."""
     if Scene(prepared).size != (spec.width, spec.height):
         raise SystemExit(f"the prepared scene is {Scene(prepared).size}, the video "
                          f"{(spec.width, spec.height)}: exact inputs need the video at its own "
@@ -52,7 +56,7 @@ def exact_scene(prepared: Path, out: Path, spec: SyntheticSpec, pool_points: int
     n = spec.n_frames
     counts = np.zeros((n, spec.height, spec.width), np.uint8)
     index = json.loads((out / POOL_INDEX).read_text())
-    for name in index:
+    for name in index if "flow" in parts else ():
         i, j = int(name[:5]), int(name[6:])
         flow, vis = exact_flow(spec, i, j, layers)
         if abs(i - j) == 1:
@@ -61,9 +65,13 @@ def exact_scene(prepared: Path, out: Path, spec: SyntheticSpec, pool_points: int
         save_atomic(pair_file(out / POOLS, i, j, ".npy"), pool.rows)
         index[name] = [len(pool), pool.n_consistent, int(vis.sum())]
         counts[i] += vis
-    save_json_atomic(out / POOL_INDEX, index)
-    save_atomic(out / COUNTS, counts)
-    save_atomic(out / DEPTH, exact_depth(spec, layers).astype(np.float16))
+    if "flow" in parts:
+        save_json_atomic(out / POOL_INDEX, index)
+        save_atomic(out / COUNTS, counts)
+    if "depth" in parts:
+        save_atomic(out / DEPTH, exact_depth(spec, layers).astype(np.float16))
+    if "matches" not in parts:
+        return out
     rng = np.random.default_rng(seed)
     pairs, per_pair, scores = [], [], []
     for i, j in Scene(prepared).matches().pairs:
@@ -127,6 +135,9 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=32)
     ap.add_argument("--batches", type=int, default=40)
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
+    ap.add_argument("--variants", default="dis,exact",
+                    help="inputs to fit: dis (its own), exact (all exact), exact-flow, "
+                    "exact-depth, exact-matches (one part exact, the rest its own)")
     ap.add_argument("--out", type=Path, default=None, help="JSON of every figure")
     a = ap.parse_args(argv)
     cfg = preset(a.preset)
@@ -138,10 +149,15 @@ def main(argv=None) -> int:
     spec = SyntheticSpec(n_frames=a.frames, fast_speed=a.fast_speed, n_tracks=400)
     folder = make_video(spec).save(a.work / "video" / "synthetic")
     results, detail = {}, {}
-    for name in ("dis", "exact"):
+    variants = a.variants.split(",")
+    if variants[0] != "dis":
+        variants = ["dis"] + variants       # the others are made from its scene
+    for name in variants:
         scene_dir = a.work / f"scene-{name}"
-        if name == "exact":
-            exact_scene(a.work / "scene-dis", scene_dir, spec, cfg.prep.flow.pool_points)
+        if name != "dis":
+            parts = EXACT_PARTS if name == "exact" else (name.split("-", 1)[1],)
+            exact_scene(a.work / "scene-dis", scene_dir, spec, cfg.prep.flow.pool_points,
+                        parts=parts)
         rows = evaluate_video(folder, cfg, "strided", a.work / f"fit-{name}", log=lambda m: None,
                               scene_dir=scene_dir, baseline=True)
         results[f"ompp ({name} inputs)"] = rows["ompp"]
@@ -153,18 +169,18 @@ def main(argv=None) -> int:
           f"{spec.fast_speed:g} px/frame; preset {cfg.name}, {cfg.train.iterations} steps")
     for k, r in results.items():
         print(f"  {k:<22} AJ {r.AJ:6.2f}  delta_avg {r.delta_avg:6.2f}  OA {r.OA:6.2f}")
-    for name in ("dis", "exact"):
+    for name in variants:
         c = detail[name + "/fast_object"]
         print(f"  fast object, {name} inputs: {c['fast_pixels_per_frame']:.0f} px per frame "
               f"({100 * c['share_of_frame']:.1f}% of it); kept by the check "
               f"{100 * c['kept_by_dis_check']:.1f}% (truly visible next frame "
               f"{100 * c['truly_visible_next']:.1f}%); {100 * c['share_of_pools']:.2f}% of the "
               f"pools, {100 * c['share_of_batches']:.2f}% of the batches' flow points")
-    print(format_comparison({f"{k} inputs": detail[k] for k in ("dis", "exact")}))
+    print(format_comparison({f"{k} inputs": detail[k] for k in variants}))
     if a.out:
         a.out.write_text(json.dumps(dict(results={k: v.as_dict() for k, v in results.items()},
                                          fast_object={k: detail[k + "/fast_object"]
-                                                      for k in ("dis", "exact")}), indent=1))
+                                                      for k in variants}), indent=1))
     return 0
 
 

@@ -15,9 +15,10 @@ from ompp.config import LogConfig, with_fields
 from ompp.fit.records import StepRecord
 from ompp.run.pipeline import run_tracker
 from ompp.tracking.queries import grid_queries
-from ompp.viz.recording import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_TRACKS, FLOW, LOG_LOSS,
-                            LOSS, MATCHES, METRICS, OCCLUSION, RESIDUAL_BY_FRAME, RESIDUALS,
-                            RGB, TRACKS, TRUTH, NullRecorder, Recorder, recording_summary)
+from ompp.viz.recording import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_CONFIDENCE,
+                                FINAL_TRACKS, FLOW, LOG_LOSS, LOSS, MATCHES, METRICS, OCCLUSION,
+                                RESIDUAL_BY_FRAME, RESIDUALS, RGB, TRACKS, TRUTH, NullRecorder,
+                                Recorder, recording_summary)
 
 pytest.importorskip("rerun", reason="rerun-sdk is a dependency: pip install -e .")
 
@@ -59,6 +60,8 @@ def test_recording_holds_every_part_of_the_run(recorded):
     assert s[f"/{RESIDUAL_BY_FRAME}"]["rows"] == snapshots
     assert s[f"/{FINAL_TRACKS}"]["rows"] == n_frames
     assert "iteration" not in s[f"/{FINAL_TRACKS}"]["timelines"]
+    # the final tracks coloured by confidence, a frame at a time like them
+    assert s[f"/{FINAL_CONFIDENCE}"]["rows"] == n_frames
     assert s[f"/{FLOW}/cycle_mask"]["rows"] == s[f"/{FLOW}/colour"]["rows"] == n_frames - 1
     assert s[f"/{MATCHES}/frames"]["rows"] == 1
     assert any(k.startswith(f"/{MATCHES}/") and k.endswith("/kept") for k in s)
