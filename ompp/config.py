@@ -430,13 +430,13 @@ class InferenceConfig:
     stream_queries: int = 16_384
     """When tracks stream to a file (``ompp track --dense``): queries tracked, then written,
     at a time, so that memory holds one such chunk of tracks, not all of them."""
-    confidence_px: float = 8.0
+    confidence_px: float = 16.0
     """Scale of the confidence (``ompp.tracking.confidence``), pixels at ``reference_height``
     rows: a point whose fitted position strays this far from its consistent chain (or
     from one step of flow) has confidence exp(-1)."""
     min_confidence: float = 0.0
     """A point whose confidence is below this is not visible (0: the confidence only
-    reports, it hides nothing)."""
+    reports, it hides nothing). Why 0 in every preset: benchmarks/results/config_choices.md."""
 
 
 @dataclass(frozen=True)
