@@ -16,12 +16,12 @@ from data_prep.scene import Scene
 from data_prep.video import probe_video
 from ompp.common.errors import OmppInputError
 from ompp.common.indices import evenly_spaced
+from ompp.common.units import scaled_threshold
 from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.fit.recorder import NullRecorder
 from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
 from ompp.run.workdir import work_folder
-from ompp.common.units import scaled_threshold
 from ompp.tracking.confidence import confidence, flow_disagreements
 from ompp.tracking.inference import track, validate_queries
 from ompp.tracking.queries import dense_queries
