@@ -230,7 +230,8 @@ class ChainConfig:
     """Above 0: where a direct flow over more than one frame and the living chain of
     consecutive flows both reach a pixel but land more than this far apart (pixels at
     ``REFERENCE_HEIGHT`` rows), the pair is settled by ``on_disagree``; 0: the direct flow
-    wins wherever it is valid (its own cycle check is then its only test)."""
+    wins wherever it is valid (its own cycle check is then its only test). Off: the chain
+    is wrong where the direct flow is (benchmarks/results/config_choices.md)."""
     on_disagree: Literal["chain", "drop"] = "chain"
     """Where the two disagree (``agree_px``): take the chain's answer, or neither."""
 

@@ -48,7 +48,8 @@ class GridConfig:
     """Add a finest temporal grid with one node per frame (resolution T). The release's
     finest grid has 13 * (T // 20) nodes: 0.65 per frame on long videos, 0.41 on a 32-frame
     clip (the floor), so the code of a frame between two nodes is their mix and motion that
-    changes within two or three frames is out of reach."""
+    changes within two or three frames is out of reach. Off: it helped a 600-step fit,
+    not a full one (benchmarks/results/config_choices.md)."""
     temporal_channels: int = 16
     """Channels of each temporal grid."""
     spatial_resolutions: tuple[int, ...] = (12, 96)
