@@ -390,7 +390,8 @@ class InferenceConfig:
         cycle_median_frames=odd(1, 1001), min_depth=above(0.0, WEIGHT_MAX),
         max_off_frame=at_least(0.0, 1000.0), batch_points=at_least(1, COUNT_MAX),
         stream_queries=at_least(1, COUNT_MAX), confidence_px=above(0.0, PIXELS_MAX),
-        min_confidence=fraction())
+        min_confidence=fraction(), refine_decay=fraction(),
+        refine_radius_px=above(0.0, PIXELS_MAX))
     """Valid values of the numeric fields (``data_prep/ranges.py``)."""
 
     def __post_init__(self):
@@ -438,6 +439,16 @@ class InferenceConfig:
     min_confidence: float = 0.0
     """A point whose confidence is below this is not visible (0: the confidence only
     reports, it hides nothing). Why 0 in every preset: benchmarks/results/config_choices.md."""
+    refine_decay: float = 0.9
+    """Flow-anchored refinement (``ompp.tracking.refine``): the share of the consecutive
+    flow's offset from the fitted track kept per frame (0: the fit's positions unchanged; 1:
+    the chain of flows, re-anchored on the fit where its check fails). The flow is more
+    precise than the fit near the query, the fit does not drift: 0.9 hands a step of flow
+    back to the fit over about ten frames. Measured: benchmarks/results/config_choices.md."""
+    refine_radius_px: float = 16.0
+    """The refinement follows the flow only while it lands within this many pixels (at
+    ``reference_height`` rows) of the fitted position; farther, the point is back on its
+    fitted track (a flow that strays that far has most likely slid onto another surface)."""
 
 
 @dataclass(frozen=True)

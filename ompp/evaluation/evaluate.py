@@ -55,6 +55,9 @@ def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path
                       recorder=recorder, scene_dir=scene_dir)
     rows = {"ompp": Scores.from_dict(joint_scores(video, q, joints, res.tracks)).with_values(
         seconds=res.seconds.total)}
+    fitted = unrefined_tracks(res, q, cfg)
+    if fitted is not None:
+        rows[UNREFINED] = Scores.from_dict(joint_scores(video, q, joints, fitted[0]))
     if baseline:
         t0 = time.perf_counter()
         bt, bo = chain_flow(read_video(video.frames_dir), q)
@@ -63,22 +66,41 @@ def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path
         gt, hidden = joint_truth(video, q, joints)
         rows["ompp"] = rows["ompp"].with_values(**chain_comparison(
             q, gt, hidden, res.tracks, bt, bo, video.width, video.height, "strided"))
-        save_tracks(work_dir, q, gt, hidden, res.tracks, res.occluded, bt, bo, res.confidence)
+        save_tracks(work_dir, q, gt, hidden, res.tracks, res.occluded, bt, bo, res.confidence,
+                    fitted[0] if fitted is not None else None)
     return rows
+
+
+UNREFINED = "ompp/unrefined"
+"""The eval row of the fit's own positions, before the flow-anchored refinement
+(``ompp.tracking.refine``): what the refinement buys, on every evaluation."""
+
+
+def unrefined_tracks(res, q: np.ndarray, cfg: TrackerConfig
+                     ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(tracks, occluded) of ``res``'s fitted model without the refinement, in input pixels;
+    None where the config does not refine."""
+    if cfg.inference.refine_decay == 0:
+        return None
+    tracks, occ, _, _ = track_input(res.fit.model, res.scene, q,
+                                    dataclasses.replace(cfg.inference, refine_decay=0.0))
+    return tracks, occ
 
 
 TRACKS_FILE = "eval_tracks.npz"
 """What an evaluation leaves in each video's work folder besides the fit: the queries, the
 truth and both methods' tracks (``queries``, ``gt``, ``gt_occluded``, ``fit_tracks``,
-``fit_occluded``, ``fit_confidence``, ``chain_tracks``, ``chain_occluded``, in input
-pixels), so that a
-point-by-point study needs no second fit."""
+``fit_occluded``, ``fit_confidence``, ``chain_tracks``, ``chain_occluded``, and
+``fit_unrefined_tracks``, the fit's positions before the refinement, in input pixels), so
+that a point-by-point study needs no second fit."""
 
 
 def save_tracks(work_dir, q, gt, gt_occ, tracks, occ, chain_tracks, chain_occ,
-                confidence=None) -> None:
+                confidence=None, unrefined=None) -> None:
     from ompp.common.outputs import atomic_output
     extra = {} if confidence is None else dict(fit_confidence=confidence)
+    if unrefined is not None:
+        extra["fit_unrefined_tracks"] = unrefined
     with atomic_output(Path(work_dir) / TRACKS_FILE) as tmp:
         np.savez(tmp, queries=q, gt=gt, gt_occluded=gt_occ, fit_tracks=tracks,
                  fit_occluded=occ, chain_tracks=chain_tracks, chain_occluded=chain_occ,
@@ -116,6 +138,12 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
     rows["ompp"] = rows["ompp"].with_values(
         seconds=res.seconds.total, **{f"{k}_seconds": v for k, v in res.seconds.as_dict().items()
                                       if k != "total"})
+    t0 = time.perf_counter()
+    fitted = unrefined_tracks(res, q, cfg)
+    if fitted is not None:
+        fitted = fitted[0][:, :n_ann], fitted[1][:, :n_ann]
+        rows[UNREFINED] = score(video, q, gt, gt_occ, *fitted, mode).with_values(
+            seconds=time.perf_counter() - t0)
     for occ in occlusion_variants:
         t0 = time.perf_counter()
         tracks, occluded, _, _ = track_input(res.fit.model, res.scene, q,
@@ -137,7 +165,8 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
             **{f"{PREFIX}/aj/{m}/{k}": v for m, sp in split.items()
                for k, v in dict(AJ=sp.AJ, **sp.as_dict()).items()})
         save_tracks(work_dir, q, gt, gt_occ, res.tracks, res.occluded, bt, bo,
-                    res.confidence[:, :n_ann] if res.confidence is not None else None)
+                    res.confidence[:, :n_ann] if res.confidence is not None else None,
+                    fitted[0] if fitted is not None else None)
     return rows
 
 

@@ -23,6 +23,7 @@ from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
 from ompp.run.workdir import work_folder
 from ompp.tracking.confidence import confidence, flow_disagreements
+from ompp.tracking.refine import refine_with_flow
 from ompp.tracking.inference import track, validate_queries
 from ompp.tracking.queries import dense_queries
 
@@ -94,10 +95,12 @@ def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Track (Q, 3) queries given in input pixels. Returns tracks in input pixels, occluded,
     the same tracks in working pixels (what the recorder draws over working frames) and
-    the (Q, T) confidence (``ompp.tracking.confidence``); a point whose confidence is below
-    ``cfg.min_confidence`` is not visible."""
+    the (Q, T) confidence (``ompp.tracking.confidence``), taken of the fitted positions once
+    refined by the scene's flows (``ompp.tracking.refine``); a point whose confidence is
+    below ``cfg.min_confidence`` is not visible."""
     q_work = to_working(queries, scene)
     working, occ = track(model, q_work, cfg, log=log)
+    working = refine_tracks(working, occ, q_work, scene, cfg)
     conf = track_confidence(working, q_work, scene, cfg)
     q = np.asarray(queries)
     rows, qt = np.arange(len(q)), q[:, 0].astype(int)
@@ -107,6 +110,17 @@ def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig,
     # the query frame keeps the exact query position (no round-off from the rescaling)
     tracks[rows, qt] = q[:, 1:]
     return tracks, occ, working, conf
+
+
+def refine_tracks(working: np.ndarray, occ: np.ndarray, q_work: np.ndarray, scene: Scene,
+                  cfg: InferenceConfig) -> np.ndarray:
+    """(Q, T, 2) tracks refined by the scene's consecutive flows (``ompp.tracking.refine``),
+    all in working pixels; the fitted ones where ``cfg.refine_decay`` is 0."""
+    if cfg.refine_decay == 0:
+        return working
+    radius = scaled_threshold(cfg.refine_radius_px, cfg.reference_height, scene.size[1])
+    return refine_with_flow(working, occ, q_work, scene.flow, scene.mask, cfg.refine_decay,
+                            radius)
 
 
 def track_confidence(working: np.ndarray, q_work: np.ndarray, scene: Scene,
