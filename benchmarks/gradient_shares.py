@@ -9,11 +9,11 @@ For batches drawn as the fit draws them in its last steps, the correspondences
 are split by what their source pixel shows (the fast object, the rest) and by kind (flow,
 long-term). The gradient of each loss term (pixel, depth, depth prior, depth gradient,
 outlier), weighted as in the total, is taken over every optimised parameter (the
-deformation's network and grids, the depth maps) for each part alone, scaled by the part's share of the batch's
-weight (so that the parts' gradients sum to about the batch's own: the outlier rule
-and the medians are taken within each part). It prints the norm of each
-(mean over the batches), the fast object's share of each term, and each term's share of
-what the fast object receives.
+deformation's network and grids, the depth maps) for each part alone, scaled by the
+part's share of the batch's weight (so that the parts' gradients sum to about the batch's
+own: the outlier rule and the medians are taken within each part). It prints the norm of
+each (mean over the batches), the fast object's share of each term, and each term's share
+of what the fast object receives.
 """
 
 from __future__ import annotations
