@@ -57,7 +57,8 @@ def test_eval_in_worker_processes_equals_the_serial_run(two_videos, tmp_path, ca
     serial = eval_table(common + ["--work", str(tmp_path / "s")], capfd)
     parallel = eval_table(common + ["--work", str(tmp_path / "p"), "--jobs", "2"], capfd)
     strip = [ln.rsplit(maxsplit=1)[0] for ln in serial]   # all but the seconds column
-    assert len(serial) == 6 and [ln.rsplit(maxsplit=1)[0] for ln in parallel] == strip
+    # two clips and the mean, each with ompp, ompp/unrefined and chained-flow
+    assert len(serial) == 9 and [ln.rsplit(maxsplit=1)[0] for ln in parallel] == strip
     # a rerun resumes each video from its own work folder
     rc = main(common + ["--work", str(tmp_path / "p"), "--jobs", "2"])
     assert rc == 0 and "resumed" in capfd.readouterr().out
