@@ -14,6 +14,7 @@ the confident and the unconfident ones.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,10 @@ from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
 from ompp.evaluation.evaluate import TRACKS_FILE
 from ompp.evaluation.metrics import tapvid_metrics, to_tapvid_raster
 from ompp.tracking.confidence import confidence, flow_disagreements
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # the sibling benchmarks
+
+from refine_study import videos_under  # noqa: E402
 
 
 def video_errors(folder: Path):
@@ -55,14 +60,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     scales = [float(v) for v in a.scales.split(",")]
     mins = [float(v) for v in a.mins.split(",")]
-    videos = {}
-    for folder in sorted(p for p in a.work.iterdir() if p.is_dir()):
-        got = video_errors(folder)
-        if got is not None:
-            videos[folder.name] = got
-    if not videos:
-        raise SystemExit(f"no {TRACKS_FILE} under {a.work}: run ompp eval there first")
-    print(f"{len(videos)} videos: {', '.join(videos)}")
+    videos = videos_under([a.work], video_errors)
     for scale in scales:
         for m in mins:
             rows = {}

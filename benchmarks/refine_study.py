@@ -48,6 +48,23 @@ def load(folder: Path):
     return z, scene, q, (fitted / s).astype(np.float32), s
 
 
+def videos_under(works: list[Path], loader) -> dict:
+    """{video: loader(folder)} for every folder of the ``works`` that holds an eval's saved
+    tracks and that ``loader`` does not turn down (None); printed, and refused when empty."""
+    videos = {}
+    for work in works:
+        for folder in sorted(p for p in work.iterdir()
+                             if p.is_dir() and (p / TRACKS_FILE).exists()):
+            got = loader(folder)
+            if got is not None:
+                videos[folder.name] = got
+    if not videos:
+        raise SystemExit(f"no usable {TRACKS_FILE} under {', '.join(map(str, works))}: run "
+                         "ompp eval there first")
+    print(f"{len(videos)} videos: {', '.join(videos)}")
+    return videos
+
+
 def scores(z, tracks, occ, mode, in_size):
     w, h = in_size
     return tapvid_metrics(z["queries"], z["gt"], z["gt_occluded"], tracks, occ, mode, w, h)
@@ -85,16 +102,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     decays = [float(v) for v in a.decays.split(",")]
     radii = [float(v) for v in a.radii.split(",")]
-    videos = {}
-    for work in a.work:
-        for folder in sorted(p for p in work.iterdir()
-                             if p.is_dir() and (p / TRACKS_FILE).exists()):
-            got = load(folder)
-            if got is not None:
-                videos[folder.name] = got
-    if not videos:
-        raise SystemExit(f"no {TRACKS_FILE} covering every frame under {a.work}")
-    print(f"{len(videos)} videos: {', '.join(videos)}")
+    videos = videos_under(a.work, load)
     chain = {n: scores(z, z["chain_tracks"], z["chain_occluded"], a.mode, sc.input_size)
              for n, (z, sc, *_ ) in videos.items()}
     mc = {k: np.mean([r[k] for r in chain.values()]) for k in ("AJ", "delta_avg", "OA")}
