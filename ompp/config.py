@@ -165,7 +165,8 @@ class LossConfig:
         longterm_outlier_step=at_least(0, COUNT_MAX),
         longterm_outlier_factor=above(0.0, WEIGHT_MAX), min_depth=above(0.0, WEIGHT_MAX),
         mask_padding_px=at_least(0.0, PIXELS_MAX), w_supervise=at_least(0.0, WEIGHT_MAX),
-        w_outlier=at_least(0.0, WEIGHT_MAX), hard_weight_max=at_least(0.0, WEIGHT_MAX))
+        w_outlier=at_least(0.0, WEIGHT_MAX), hard_weight_max=at_least(0.0, WEIGHT_MAX),
+        flow_outlier_factor=at_least(0.0, WEIGHT_MAX), flow_outlier_min_gap=at_least(1, COUNT_MAX))
     """Valid values of the numeric fields (``data_prep/ranges.py``)."""
 
     def __post_init__(self):
@@ -221,6 +222,14 @@ class LossConfig:
     """0: plain L1 (the paper). Above 0, each correspondence is weighted by its own error over
     the batch's median error, clipped to [1 / hard_weight_max, hard_weight_max]: a minority
     motion (a foreground object) then pulls as hard as the dominant one."""
+    flow_outlier_factor: float = 0.0
+    """0: off. Above 0, from ``longterm_outlier_step`` on, a flow correspondence at least
+    ``flow_outlier_min_gap`` frames apart whose error exceeds this x the median error of
+    the batch's flow correspondences is dropped, as long-term matches are: the wrong rows
+    of long gaps (a quarter to a third at the points of fast clips) stop pulling. Measured:
+    benchmarks/results/issue30_round2.md."""
+    flow_outlier_min_gap: int = 2
+    """Smallest gap whose flow correspondences ``flow_outlier_factor`` may drop."""
 
 
 @dataclass(frozen=True)

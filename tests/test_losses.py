@@ -77,3 +77,17 @@ def test_flow_and_longterm_terms_are_averaged_apart():
     # no long-term correspondence: the flow mean alone
     none = torch.zeros(10, dtype=torch.bool)
     assert split_mean(torch.full((10,), 3.0), w, none, 0.5, True).item() == pytest.approx(3.0)
+
+
+def test_long_gap_flow_outliers_are_dropped_by_hand():
+    from ompp.fit.losses import flow_inlier_mask
+    cfg = LossConfig(flow_outlier_factor=2.0, flow_outlier_min_gap=2, longterm_outlier_step=10)
+    err = torch.tensor([1.0, 1.0, 1.0, 5.0, 5.0, 5.0])
+    flow = torch.tensor([True, True, True, True, True, False])
+    gap = torch.tensor([1, 2, 3, 1, 2, 3])
+    # the flow rows' median error is 1: only the 2-frame row at 5 px goes; the 1-frame row
+    # at 5 px is below the smallest gap, and the last row is not flow
+    assert flow_inlier_mask(err, flow, gap, 20, cfg).tolist() == [True] * 4 + [False, True]
+    assert bool(flow_inlier_mask(err, flow, gap, 5, cfg).all())           # before the step
+    off = LossConfig(longterm_outlier_step=10)                            # the default: off
+    assert bool(flow_inlier_mask(err, flow, gap, 20, off).all())

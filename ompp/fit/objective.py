@@ -10,7 +10,8 @@ import torch
 
 from ompp.config import LossConfig
 from ompp.fit.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, hard_weights,
-                             inlier_mask, longterm_weight, outlier_l1, pixel_l1,
+                             flow_inlier_mask, inlier_mask, longterm_weight, outlier_l1,
+                             pixel_l1,
                              project_for_loss, split_mean, weighted_mean)
 from ompp.fit.sampler import Batch
 from ompp.model.tracker import TrackerModel
@@ -73,6 +74,8 @@ def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int) -> 
     xy_pred, z_pred, valid, z_ok = project_for_loss(points, cam, lc)
     err = torch.where(valid, pixel_l1(xy_pred, batch.xy_dst), 0.0)
     keep = inlier_mask(err, batch.longterm & valid, step, lc) & valid
+    keep = keep & flow_inlier_mask(err, batch.flow & valid, (batch.t_dst - batch.t_src).abs(),
+                                   step, lc)
     w_long = longterm_weight(step, lc)
     weights = batch.weight * keep.float() * hard_weights(err, lc.hard_weight_max, valid)
 
