@@ -225,9 +225,8 @@ class LossConfig:
     flow_outlier_factor: float = 0.0
     """0: off. Above 0, from ``longterm_outlier_step`` on, a flow correspondence at least
     ``flow_outlier_min_gap`` frames apart whose error exceeds this x the median error of
-    the batch's flow correspondences is dropped, as long-term matches are: the wrong rows
-    of long gaps (a quarter to a third at the points of fast clips) stop pulling. Measured:
-    benchmarks/results/issue30_round2.md."""
+    the batch's flow correspondences is dropped, as long-term matches are. Off in every
+    preset: it lost 4.3 AJ on the ten clips (benchmarks/results/config_choices.md)."""
     flow_outlier_min_gap: int = 2
     """Smallest gap whose flow correspondences ``flow_outlier_factor`` may drop."""
 
