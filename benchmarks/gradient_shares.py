@@ -50,14 +50,14 @@ def term_gradients(model, b: Batch, cfg, step: int) -> dict[str, float]:
     lc = cfg.loss
     weight = dict(pixel=lc.w_pixel, depth=lc.w_depth, depth_prior=lc.w_depth_prior,
                   depth_grad=lc.w_depth_grad, outlier=lc.w_outlier)
+    terms = loss_terms(model, b, lc, step)   # one forward pass, a backward pass per term
     out = {}
     for name in TERMS:
-        terms = loss_terms(model, b, lc, step)
         v = getattr(terms, name)
         if v is None or not v.requires_grad or weight[name] == 0:
             out[name] = 0.0
             continue
-        g = torch.autograd.grad(weight[name] * v, params, allow_unused=True)
+        g = torch.autograd.grad(weight[name] * v, params, allow_unused=True, retain_graph=True)
         out[name] = float(sum(float((x * x).sum()) for x in g if x is not None) ** 0.5)
     return out
 
@@ -72,38 +72,32 @@ def shares(work: Path, variant: str, cfg, batches: int, spec: SyntheticSpec) -> 
     fast = len(layers) - 1
     sampler = CorrespondenceSampler(scene, cfg.train, seed=cfg.train.seed + 1)
     n = cfg.train.iterations
-    rows = {}
-    for when, steps in (("end", range(n - batches, n)),):
-        acc: dict[str, list[float]] = {}
-        for step in steps:
-            b = sampler.sample(step)
-            xy, t = b.xy_src.numpy().astype(np.float64), b.t_src.numpy()
-            on = np.zeros(len(b), bool)
-            for frame in np.unique(t):
-                sel = t == frame
-                on[sel] = top_layer(layers, xy[sel], int(frame)) == fast
-            on = torch.from_numpy(on)
-            total = float(b.weight.sum())
-            kinds = dict(flow=b.flow, longterm=b.longterm)
-            for obj_name, obj in (("fast", on), ("rest", ~on)):
-                for kind, k in kinds.items():
-                    keep = obj & k
-                    if int(keep.sum()) < 2:
-                        continue
-                    part = subset(b, keep)
-                    # a part's mean times its share of the batch's weight: its part of the
-                    # batch's mean (the long-term part scaled by its schedule weight)
-                    scale = float(part.weight.sum()) / total
-                    if kind == "longterm":
-                        scale *= longterm_weight(step, cfg.loss)
-                        part = dataclasses.replace(part, longterm=torch.zeros_like(
-                            part.longterm))
-                    g = term_gradients(model, part, cfg, step)
-                    for term, v in g.items():
-                        acc.setdefault(f"{obj_name}/{kind}/{term}", []).append(scale * v)
-                    acc.setdefault(f"{obj_name}/{kind}/points", []).append(int(keep.sum()))
-        rows[when] = {k: float(np.mean(v)) for k, v in acc.items()}
-    return rows
+    acc: dict[str, list[float]] = {}
+    for step in range(n - batches, n):
+        b = sampler.sample(step)
+        xy, t = b.xy_src.numpy().astype(np.float64), b.t_src.numpy()
+        on = np.zeros(len(b), bool)
+        for frame in np.unique(t):
+            sel = t == frame
+            on[sel] = top_layer(layers, xy[sel], int(frame)) == fast
+        on = torch.from_numpy(on)
+        total = float(b.weight.sum())
+        for obj_name, obj in (("fast", on), ("rest", ~on)):
+            for kind, k in (("flow", b.flow), ("longterm", b.longterm)):
+                keep = obj & k
+                if int(keep.sum()) < 2:
+                    continue
+                part = subset(b, keep)
+                # a part's mean times its share of the batch's weight: its part of the
+                # batch's mean (the long-term part scaled by its schedule weight)
+                scale = float(part.weight.sum()) / total
+                if kind == "longterm":
+                    scale *= longterm_weight(step, cfg.loss)
+                    part = dataclasses.replace(part, longterm=torch.zeros_like(part.longterm))
+                for term, v in term_gradients(model, part, cfg, step).items():
+                    acc.setdefault(f"{obj_name}/{kind}/{term}", []).append(scale * v)
+                acc.setdefault(f"{obj_name}/{kind}/points", []).append(int(keep.sum()))
+    return {k: float(np.mean(v)) for k, v in acc.items()}
 
 
 def main(argv=None) -> int:
@@ -117,14 +111,13 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=32)
     ap.add_argument("--out", type=Path)
     a = ap.parse_args(argv)
-    torch.set_grad_enabled(True)
     cfg = preset(a.preset)
     if a.iterations:
         cfg = with_iterations(cfg, a.iterations)
     spec = SyntheticSpec(n_frames=a.frames, fast_speed=a.fast_speed, n_tracks=400)
     got = {}
     for variant in a.variant.split(","):
-        got[variant] = rows = shares(a.work, variant, cfg, a.batches, spec)["end"]
+        got[variant] = rows = shares(a.work, variant, cfg, a.batches, spec)
         print(f"{variant} inputs, the last {a.batches} steps' batches "
               f"({cfg.train.iterations} steps): gradient norm per term, scaled to its part")
         print(f"  {'part':<16}{'points':>8}" + "".join(f"{t:>12}" for t in TERMS))

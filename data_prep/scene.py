@@ -15,7 +15,7 @@ import numpy as np
 
 from data_prep.matches import Matches
 from data_prep.scene_files import (COUNTS, DEPTH, DEPTH_VALID, FEATURES, FRAMES, MATCHES,
-                                   META, POOL_INDEX, POOLS, STAGES, Pool, frame_file,
+                                   META, POOL_INDEX, POOLS, STAGES, DirectFlow, Pool, frame_file,
                                    load_consecutive, pair_file, pair_name)
 
 
@@ -31,6 +31,9 @@ class Scene:
         self.root = Path(root)
         self.meta = json.loads((self.root / META).read_text())
         self._frames = None
+        # the last consecutive pair read: flow(i, j) and mask(i, j) are read one after the
+        # other by every walk through the frames, and one file load serves both
+        self._last_pair: tuple[tuple[int, int], DirectFlow] | None = None
 
     def fingerprint(self) -> str:
         """Identity of the prepared inputs (their stage fingerprints)."""
@@ -88,7 +91,13 @@ class Scene:
         if abs(i - j) != 1:
             raise ValueError(f"dense flow is kept for consecutive frames only, asked for "
                              f"{i} -> {j}: use Scene.pool for other pairs")
-        return load_consecutive(self.root, i, j, self.size[0])
+        if self._last_pair is None or self._last_pair[0] != (i, j):
+            pair = load_consecutive(self.root, i, j, self.size[0])
+            for a in (pair.flow, pair.mask, pair.reliable):
+                if a is not None:
+                    a.setflags(write=False)   # shared by the callers of this pair
+            self._last_pair = ((i, j), pair)
+        return self._last_pair[1]
 
     def flow(self, i: int, j: int) -> np.ndarray:
         """(H, W, 2) float32 flow from frame i to frame j = i +- 1."""

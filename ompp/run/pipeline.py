@@ -23,9 +23,9 @@ from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
 from ompp.run.workdir import work_folder
 from ompp.tracking.confidence import confidence, flow_disagreements
-from ompp.tracking.refine import refine_with_flow
 from ompp.tracking.inference import track, validate_queries
 from ompp.tracking.queries import dense_queries
+from ompp.tracking.refine import refine_with_flow
 
 
 @dataclass(frozen=True)
