@@ -1,7 +1,8 @@
 """How fast ompp fits and tracks on this machine: prints the figures and writes them to JSON.
 
     python benchmarks/fit_speed.py
-        [--parts step,fixed,changes,threads,clip,curve,dense,scene,length]
+        [--parts step,fixed,changes,threads,roofline,clip,explore,prefetch,curve,dense,
+                 scene,length]
         [--out FILE] [--device cpu|cuda] [--data DIR]
 
 Parts (each adds its entry to the JSON; run them together or one at a time):
@@ -19,6 +20,13 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
 - ``changes``: each of issue 23's changes to the fast path off and on, side by side.
 - ``threads``: what two threads speed up: the 16k step profiled at 1 and 2 threads,
   each operation's time at both.
+- ``roofline``: ``benchmarks/roofline.py``'s table: each part of the 16k step against the
+  machine's limit that binds it.
+- ``explore``: the ``explore`` preset on ``CLIP`` as notebook 06's controls use it: the
+  first run (prepare, fit, track) and refits on the prepared scene, each in a fresh
+  one-thread process.
+- ``prefetch``: the batch draw's time, and short fits with ``train.prefetch`` off and on
+  taken in turn.
 - ``clip``: prepare, fit and track one 32-frame 480p TAP-Vid-DAVIS clip with the ``cpu``
   preset on one core (a fresh process, so its peak memory is its own): seconds per stage,
   AJ, peak resident memory and the scene folder's size.
@@ -276,8 +284,8 @@ import torch
 torch.set_num_threads(1)
 from ompp.config import preset
 from ompp.evaluation.evaluate import evaluate_video
-rows = evaluate_video(sys.argv[1], preset("cpu"), "strided", sys.argv[2], log=lambda m: None,
-                      baseline=False)
+rows = evaluate_video(sys.argv[1], preset(sys.argv[3]), "strided", sys.argv[2],
+                      log=lambda m: None, baseline=False)
 r = rows["ompp"].as_dict()
 r["peak_rss_mb"] = peak_mb()
 print("RESULT", json.dumps(r))
@@ -288,15 +296,17 @@ def disk_mb(folder: Path) -> float:
     return sum(f.stat().st_size for f in folder.rglob("*") if f.is_file()) / 2 ** 20
 
 
-def clip_time(data: Path, work: Path) -> dict:
-    folder = data / "tapvid_davis_32f" / CLIP
+def clip_time(data: Path, work: Path, name: str = "cpu", folder: str = "clip") -> dict:
+    """Prepare, fit and track ``CLIP`` with preset ``name`` in a fresh one-thread process,
+    in ``work / folder`` (a scene already prepared there is reused: prep 0 s)."""
+    clip = data / "tapvid_davis_32f" / CLIP
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, "-c", CLIP_RUN, str(folder), str(work / "clip")],
+    out = subprocess.run([sys.executable, "-c", CLIP_RUN, str(clip), str(work / folder), name],
                          capture_output=True, text=True, env=env, cwd=REPO, check=True).stdout
     r = json.loads(out.split("RESULT", 1)[1])
-    r["scene_mb"] = disk_mb(work / "clip" / "scene")
-    r["clip"] = CLIP
-    print(f"[clip] {CLIP}, cpu preset, one core: prep {r['prep_seconds']:.0f} s, fit "
+    r["scene_mb"] = disk_mb(work / folder / "scene")
+    r["clip"], r["preset"] = CLIP, name
+    print(f"[{folder}] {CLIP}, {name} preset, one core: prep {r['prep_seconds']:.0f} s, fit "
           f"{r['fit_seconds']:.0f} s, track {r['track_seconds']:.1f} s, total "
           f"{r['seconds']:.0f} s; AJ {r['AJ']:.1f}; peak memory {r['peak_rss_mb']:.0f} MB; "
           f"scene {r['scene_mb']:.0f} MB")
@@ -305,6 +315,54 @@ def clip_time(data: Path, work: Path) -> dict:
 
 CURVE_CLIPS = ("blackswan", "soapbox", "dogs-jump")
 """The curve's clips: two the fit gets right and one with fast motion."""
+
+
+def explore_time(data: Path, work: Path, rounds: int = 2) -> dict:
+    """The ``explore`` preset as notebook 06's controls use it: its first fit of ``CLIP``
+    (prepare included), then a refit with the scene prepared (a tweak: the fit's
+    checkpoint removed, the scene kept), ``rounds`` times; each a fresh one-thread
+    process."""
+    import shutil
+    first = clip_time(data, work, "explore", "explore")
+    tweaks = []
+    for _ in range(rounds):
+        shutil.rmtree(work / "explore" / "fit", ignore_errors=True)
+        tweaks.append(clip_time(data, work, "explore", "explore"))
+    return dict(first=first, tweaks=tweaks)
+
+
+def prefetch_speed(data: Path, work: Path, steps: int = 40, rounds: int = 3) -> dict:
+    """What drawing the next batch during the step saves: the ``cpu`` preset's batch draw
+    on ``CLIP``'s prepared scene (median of 30), and fits of ``steps`` steps with
+    ``train.prefetch`` on and off, taken in turn ``rounds`` times, one torch thread."""
+    import numpy as np
+    from data_prep.scene import Scene
+    from ompp.fit.sampler import CorrespondenceSampler
+    from ompp.fit.training import fit
+    torch.set_num_threads(1)
+    # the cpu preset's scene (explore prepares the same one)
+    found = [work / f / "scene" for f in ("clip", "explore") if (work / f / "scene").exists()]
+    if not found:
+        clip_time(data, work, "explore", "explore")
+    scene = Scene(found[0] if found else work / "explore" / "scene")
+    cfg = preset("cpu")
+    sampler = CorrespondenceSampler(scene, cfg.train, seed=0)
+    draws = []
+    for k in range(32):
+        t0 = time.perf_counter()
+        sampler.sample(cfg.train.iterations // 2 + k)   # past the curriculum's start
+        draws.append(time.perf_counter() - t0)
+    draw_ms = 1e3 * float(np.median(draws[2:]))
+    seconds = {False: [], True: []}
+    for _ in range(rounds):
+        for on in (False, True):
+            c = with_fields(with_iterations(cfg, steps), {"train.prefetch": on})
+            res = fit(scene, c, None, log=lambda m: None)
+            seconds[on].append(res.seconds)
+    off, on = (float(np.median(seconds[k])) for k in (False, True))
+    print(f"[prefetch] {CLIP}, cpu batch: draw {draw_ms:.1f} ms; {steps} steps without the "
+          f"draw ahead {off:.1f} s, with it {on:.1f} s (x{off / on:.2f})")
+    return dict(draw_ms=draw_ms, steps=steps, off_s=off, on_s=on, speedup=off / on)
 
 
 def curve_series() -> dict[str, tuple]:
@@ -582,7 +640,7 @@ def main() -> None:
     results = json.loads(out_path.read_text()) if out_path.exists() else {}
     results["machine"] = dict(cpu=os.cpu_count(), torch=torch.__version__,
                               date=time.strftime("%Y-%m-%d"))
-    needs_data = {"clip", "curve", "scene", "length"} & set(parts)
+    needs_data = {"clip", "curve", "scene", "length", "explore", "prefetch"} & set(parts)
     if needs_data and not (data / "tapvid_davis_32f").is_dir():
         print(f"skipping {sorted(needs_data)}: no TAP-Vid-DAVIS clips under {data}")
         parts = [x for x in parts if x not in needs_data]
@@ -596,8 +654,16 @@ def main() -> None:
         results[f"fixed_{args.device}"] = fixed_cost(args.device)
     if "length" in parts:
         results["length"] = length_cost(data, work)
+    if "roofline" in parts:
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from roofline import roofline
+        results["roofline"] = roofline()
     if "clip" in parts:
         results["clip"] = clip_time(data, work)
+    if "explore" in parts:
+        results["explore"] = explore_time(data, work)
+    if "prefetch" in parts:
+        results["prefetch"] = prefetch_speed(data, work)
     if "curve" in parts:
         results["curve"] = aj_curve(data, work)
     elif "plot" in parts and "curve" in results:   # redraw from the JSON

@@ -379,10 +379,15 @@ class TrainConfig:
     diverge_max_returns: int = 6
     """A divergence after this many returns stops the fit early at its best state, with a
     warning."""
+    prefetch: bool = True
+    """Draw the next batch in a background thread while the step runs
+    (``ompp.fit.prefetch``): the same batches in the same order, so the fit is unchanged and
+    resumes as before. It runs on the other core; where there is none to spare (one core,
+    or every core busy), False spares the thread switching."""
 
 
 RUN_CONTROL_FIELDS = ("checkpoint_every", "checkpoint_seconds", "max_bad_steps",
-                      "rollback_after", "rollback_every")
+                      "rollback_after", "rollback_every", "prefetch")
 """TrainConfig fields that steer how a fit is run and saved, not what it computes: they
 are left out of the fit's fingerprint, so changing them keeps its checkpoints."""
 
@@ -602,6 +607,21 @@ def demo() -> TrackerConfig:
     return with_fields(cfg, {"prep.flow.dis_finest_scale": 0})
 
 
+EXPLORE_STEPS = 300
+"""Steps of the ``explore`` preset."""
+EXPLORE_POINTS_PER_PAIR = 256
+"""Points per pair of the ``explore`` preset (half of ``cpu``'s)."""
+
+
+def explore() -> TrackerConfig:
+    """The notebooks' setting for trying hyperparameters: ``cpu`` at 300 steps (its
+    schedules scaled) of half the points. It fits a 32-frame clip in under a minute on one
+    core once the clip is prepared. On the 10 dev clips its AJ is 4.4 below ``cpu`` at
+    600 steps: 49.2 against 53.5. Figures: benchmarks/results/issue31.md."""
+    cfg = with_iterations(dataclasses.replace(cpu(), name="explore"), EXPLORE_STEPS)
+    return with_fields(cfg, {"train.points_per_pair": EXPLORE_POINTS_PER_PAIR})
+
+
 def tiny() -> TrackerConfig:
     """Seconds-long settings for tests and smoke runs; not for accuracy."""
     # its schedules are set as they are, not scaled from cpu's (``_with_fields``)
@@ -613,13 +633,13 @@ def tiny() -> TrackerConfig:
         "train.checkpoint_every": 20, "train.lr_step": 1000, "train.curriculum_every": 10}, "")
 
 
-PRESETS = {"paper": paper, "cpu": cpu, "demo": demo, "tiny": tiny}
+PRESETS = {"paper": paper, "cpu": cpu, "demo": demo, "explore": explore, "tiny": tiny}
 
 ABLATIONS = ("full", "no-depth", "no-longterm", "no-cadex")
 
 
 def preset(name: str) -> TrackerConfig:
-    """The named preset (``paper``, ``cpu``, ``demo`` or ``tiny``)."""
+    """The named preset (``paper``, ``cpu``, ``demo``, ``explore`` or ``tiny``)."""
     if name not in PRESETS:
         raise OmppInputError(f"unknown preset {name!r}: expected one of {sorted(PRESETS)}")
     return PRESETS[name]()

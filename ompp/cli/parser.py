@@ -77,7 +77,8 @@ def add_common_options(sp):
     sp.add_argument("--preset", default="cpu", choices=sorted(PRESETS),
                     help="named configuration: cpu (about 10 min per 32-frame clip on "
                     "one core), paper (the release's values, GPU-sized), demo (600 steps, "
-                    "the demo's default), tiny (seconds)")
+                    "the demo's default), explore (under a minute's fit, for trying "
+                    "settings), tiny (seconds)")
     sp.add_argument("--seed", type=seed_value, default=None,
                     help="random seed (default: the preset's, 1234)")
     sp.add_argument("--device", default="auto", help="auto, cpu or cuda[:k]")

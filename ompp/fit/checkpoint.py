@@ -152,7 +152,7 @@ class Checkpointer:
             return False
         try:
             save_checkpoint(self.path, steps_done, self.fingerprint, model, optimiser,
-                            scheduler, sampler.rng.bit_generator.state,
+                            scheduler, sampler.generator_state(),
                             [r.as_row() for r in history])
             return True
         except OSError as e:

@@ -32,6 +32,6 @@ def resume(path: Path | None, fingerprint: str, model, optimiser, scheduler, sam
     model.load_state_dict(state["model"])
     optimiser.load_state_dict(state["optimiser"])
     scheduler.load_state_dict(state["scheduler"])
-    sampler.rng.bit_generator.state = state["rng"]
+    sampler.set_generator_state(state["rng"])
     log(f"[fit] resumed from step {state['step']}")
     return state["step"], [StepRecord.from_row(r) for r in state["history"]]

@@ -97,6 +97,13 @@ class CorrespondenceSampler:
         self._pools: dict[tuple[int, int], object] = {}
         self._cached_bytes = 0
 
+    def generator_state(self) -> dict:
+        """The random generator's state (what a checkpoint keeps)."""
+        return self.rng.bit_generator.state
+
+    def set_generator_state(self, state: dict) -> None:
+        self.rng.bit_generator.state = state
+
     def _pool(self, i: int, j: int):
         """The pair's pool and its rows' (n,) sampling weights 1 / sqrt(count + 1)."""
         cached = self._pools.get((i, j))

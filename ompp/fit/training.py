@@ -23,6 +23,7 @@ from ompp.fit.recorder import NullRecorder
 from ompp.fit.records import StepRecord
 from ompp.fit.recovery import Recovery
 from ompp.fit.resume import fit_fingerprint, resume
+from ompp.fit.prefetch import PrefetchingSampler
 from ompp.fit.sampler import CorrespondenceSampler, residual_probe
 from ompp.fit.step import take_step
 from ompp.fit.stop import stop_requests
@@ -80,38 +81,45 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     # made after resuming, so that its clock for checkpoint_seconds starts with the steps
     saver = Checkpointer(ckpt, fp, tc.checkpoint_every, tc.checkpoint_seconds, log)
 
+    # made after resuming: the draws ahead start from the resumed generator
+    source = PrefetchingSampler(sampler, tc.iterations) if tc.prefetch else sampler
+
     def save(steps_done: int) -> bool:
-        return saver.save(steps_done, model, opt, sched, sampler, history)
+        return saver.save(steps_done, model, opt, sched, source, history)
 
     recovery = Recovery(model, opt, cfg, scene.size[1], start, log)
     depth_params = [model.depth.maps] if cfg.depth.optimise else []
     probe = None   # the residual probe, drawn at the first snapshot
-    with stop_requests() as stop, Progress(tc.iterations, "fit", log, "step", start) as bar:
-        for step in range(start, tc.iterations):
-            row = take_step(model, opt, sched, sampler.sample(step).to(device), cfg, step,
-                            depth_params)
-            if row is None:
-                recovery.bad_step(step)
-                continue
-            history.append(row)
-            if recovery.good_step(row):
-                break
-            recorder.fit_step(row)
-            if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
-                if probe is None:
-                    probe = residual_probe(scene, recorder.cfg.residual_points, tc.seed)
-                recorder.snapshot_model(step + 1, model, cfg.inference, probe)
-            if on_step is not None:
-                on_step(step, row, model)
-            bar.update(1, loss=row.total, flow_px=row.pixel_flow)
-            if stop["stop"] is not None:
-                saved = save(step + 1)
-                raise FitInterrupted(
-                    f"{stop['stop']} at step {step + 1}/{tc.iterations}; " +
-                    ("checkpoint saved: rerun the same command to resume" if saved else
-                     "no checkpoint (no work folder, or it could not be written)"))
-            if saver.due(step + 1) and step + 1 < tc.iterations:
-                save(step + 1)
+    try:
+        with stop_requests() as stop, Progress(tc.iterations, "fit", log, "step", start) as bar:
+            for step in range(start, tc.iterations):
+                row = take_step(model, opt, sched, source.sample(step).to(device), cfg, step,
+                                depth_params)
+                if row is None:
+                    recovery.bad_step(step)
+                    continue
+                history.append(row)
+                if recovery.good_step(row):
+                    break
+                recorder.fit_step(row)
+                if recorder.snapshot_due(step + 1, last=step == tc.iterations - 1):
+                    if probe is None:
+                        probe = residual_probe(scene, recorder.cfg.residual_points, tc.seed)
+                    recorder.snapshot_model(step + 1, model, cfg.inference, probe)
+                if on_step is not None:
+                    on_step(step, row, model)
+                bar.update(1, loss=row.total, flow_px=row.pixel_flow)
+                if stop["stop"] is not None:
+                    saved = save(step + 1)
+                    raise FitInterrupted(
+                        f"{stop['stop']} at step {step + 1}/{tc.iterations}; " +
+                        ("checkpoint saved: rerun the same command to resume" if saved else
+                         "no checkpoint (no work folder, or it could not be written)"))
+                if saver.due(step + 1) and step + 1 < tc.iterations:
+                    save(step + 1)
+    finally:
+        if source is not sampler:
+            source.close()
     if (line := recovery.summary()) is not None:
         log(line)
     save(tc.iterations)
