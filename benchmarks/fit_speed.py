@@ -21,7 +21,8 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
 - ``threads``: what two threads speed up: the 16k step profiled at 1 and 2 threads,
   each operation's time at both.
 - ``roofline``: ``benchmarks/roofline.py``'s table: each part of the 16k step against the
-  machine's limit that binds it.
+  machine's limit that binds it; and the block MLP's arithmetic as a compiled loop over
+  points against batched products (what a fused coupling-block kernel would run at).
 - ``explore``: the ``explore`` preset on ``CLIP`` as notebook 06's controls use it: the
   first run (prepare, fit, track) and refits on the prepared scene, each in a fresh
   one-thread process.
@@ -323,6 +324,7 @@ def explore_time(data: Path, work: Path, rounds: int = 2) -> dict:
     checkpoint removed, the scene kept), ``rounds`` times; each a fresh one-thread
     process."""
     import shutil
+    shutil.rmtree(work / "explore", ignore_errors=True)   # the first run prepares too
     first = clip_time(data, work, "explore", "explore")
     tweaks = []
     for _ in range(rounds):
@@ -656,8 +658,9 @@ def main() -> None:
         results["length"] = length_cost(data, work)
     if "roofline" in parts:
         sys.path.insert(0, str(REPO / "benchmarks"))
-        from roofline import roofline
+        from roofline import loop_mlp, roofline
         results["roofline"] = roofline()
+        results["loop_mlp"] = loop_mlp()
     if "clip" in parts:
         results["clip"] = clip_time(data, work)
     if "explore" in parts:

@@ -1,7 +1,7 @@
 """A roofline of the training step: what each part of it must compute and move, what this
 machine's one core can do, and how close the step comes.
 
-    python benchmarks/roofline.py [--batch 16384] [--out FILE]
+    python benchmarks/roofline.py [--batch 16384] [--out FILE] [--touched VIDEO_WORK]
 
 (also ``python benchmarks/fit_speed.py --parts roofline``, which adds the result to the
 fit-speed JSON.)
@@ -21,7 +21,9 @@ Three things are measured, all in this one process on one thread:
    - per step: the table projection and Adam over every parameter.
    Each correspondence passes every block twice, ``T_i`` and ``T_j^-1``.
 3. **The time of each part**, from a profile of the fast path's step at the batch, by
-   operation (self time); mm/addmm calls are split by shape into MLP and table.
+   operation (self time); mm/addmm calls are split by shape into MLP and table. Times
+   and limits are the best of repeated rounds: on a shared machine the best is the
+   nearest to what the code and the core can do.
 
 For each part, its bound is ``max(FLOPs / compute limit, bytes / memory limit)``, with the
 limit that applies to it. Its fraction is that bound over the measured time; 1 would be
@@ -129,29 +131,35 @@ GROUPS = {
 }
 
 
-def profile_parts(step, n: int, n_points: int, steps: int = 4) -> tuple[dict, float]:
+def profile_parts(step, n: int, n_points: int, steps: int = 3, rounds: int = 3
+                  ) -> tuple[dict, float]:
     """{part: ms per step} of the fast step at batch n by self time, mm/addmm split by
-    shape (a first dimension of ``n_points``, the points through the blocks, is the MLP),
-    and the step's wall ms (outside the profiler, same steps)."""
+    shape (a dimension of ``n_points``, the points through the blocks, or of n is the MLP),
+    and the step's wall ms (outside the profiler). Each is the least of ``rounds`` rounds:
+    on a shared machine the least is the nearest to what the code itself costs."""
     from torch.profiler import profile
     for k in range(2):
         step(n, k)
-    wall = sum(step(n, k) for k in range(steps)) / steps
-    with profile(record_shapes=True) as prof:
-        for k in range(steps):
-            step(n, k)
-    parts: dict[str, float] = {}
-    for e in prof.key_averages(group_by_input_shape=True):
-        ms = e.self_cpu_time_total / (1e3 * steps)
-        name = e.key
-        if name in ("aten::mm", "aten::addmm"):
-            dims = [s for s in e.input_shapes if s]
-            mlp = any(n_points in s or n in s for s in dims if len(s) == 2)
-            part = "MLP forward+backward" if mlp else "table projection"
-        else:
-            part = next((g for g, keys in GROUPS.items() if name in keys), "other")
-        parts[part] = parts.get(part, 0.0) + ms
-    return parts, 1e3 * wall
+    best: dict[str, float] = {}
+    wall = float("inf")
+    for _ in range(rounds):
+        wall = min(wall, min(step(n, k) for k in range(steps)))
+        with profile(record_shapes=True) as prof:
+            for k in range(steps):
+                step(n, k)
+        parts: dict[str, float] = {}
+        for e in prof.key_averages(group_by_input_shape=True):
+            ms = e.self_cpu_time_total / (1e3 * steps)
+            name = e.key
+            if name in ("aten::mm", "aten::addmm"):
+                dims = [s for s in e.input_shapes if s]
+                mlp = any(n_points in s or n in s for s in dims if len(s) == 2)
+                part = "MLP forward+backward" if mlp else "table projection"
+            else:
+                part = next((g for g, keys in GROUPS.items() if name in keys), "other")
+            parts[part] = parts.get(part, 0.0) + ms
+        best = {k: min(v, best.get(k, float("inf"))) for k, v in parts.items()}
+    return best, 1e3 * wall
 
 
 def roofline(batch: int = 16384) -> dict:
@@ -220,12 +228,143 @@ def roofline(batch: int = 16384) -> dict:
                 fraction=bound_total / wall_ms)
 
 
+def loop_mlp(n: int = 32768, h1: int = 56, h2: int = 28, out: int = 10) -> dict:
+    """What a fused coupling-block kernel's arithmetic would run at: the block's MLP
+    (h1 -> h2 -> out, leaky ReLU between) forward and its backward (input and weight
+    gradients) written as one loop over points and compiled by numba, against the same
+    arithmetic as batched torch products over the n points, in FLOP/s."""
+    import numba
+    import numpy as np
+
+    @numba.njit(cache=False, fastmath=True, nogil=True)
+    def mlp_loop(a1, w2, b2, w3, b3, g, gw2, gw3, ga1):
+        m, k1 = a1.shape
+        k2 = w2.shape[0]
+        k3 = w3.shape[0]
+        h = np.empty(k2, np.float32)
+        o = np.empty(k3, np.float32)
+        dh = np.empty(k2, np.float32)
+        for i in range(m):
+            for j in range(k2):
+                acc = b2[j]
+                for c in range(k1):
+                    acc += w2[j, c] * a1[i, c]
+                h[j] = acc if acc > 0 else np.float32(0.01) * acc
+            for j in range(k3):
+                acc = b3[j]
+                for c in range(k2):
+                    acc += w3[j, c] * h[c]
+                o[j] = acc
+            # backward, with g standing for the logits' gradient
+            for c in range(k2):
+                dh[c] = 0
+            for j in range(k3):
+                gj = g[i, j]
+                for c in range(k2):
+                    gw3[j, c] += gj * h[c]
+                    dh[c] += gj * w3[j, c]
+            for j in range(k2):
+                d = dh[j] if h[j] > 0 else np.float32(0.01) * dh[j]
+                for c in range(k1):
+                    gw2[j, c] += d * a1[i, c]
+                    ga1[i, c] += d * w2[j, c]
+        return o
+
+    rng = np.random.default_rng(0)
+    a1 = rng.standard_normal((n, h1), np.float32)
+    w2 = rng.standard_normal((h2, h1), np.float32)
+    b2 = rng.standard_normal(h2, np.float32)
+    w3 = rng.standard_normal((out, h2), np.float32)
+    b3 = rng.standard_normal(out, np.float32)
+    g = rng.standard_normal((n, out), np.float32)
+    flops = 3 * 2 * n * (h1 * h2 + h2 * out)     # forward, input and weight gradients
+
+    def loop():
+        mlp_loop(a1, w2, b2, w3, b3, g, np.zeros_like(w2), np.zeros_like(w3),
+                 np.zeros_like(a1))
+
+    ta1, tw2, tb2, tw3, tb3, tg = (torch.from_numpy(x) for x in (a1, w2, b2, w3, b3, g))
+
+    def batched():
+        h = torch.nn.functional.leaky_relu(torch.addmm(tb2, ta1, tw2.t()), 0.01)
+        torch.addmm(tb3, h, tw3.t())
+        dh = tg @ tw3
+        tg.t() @ h
+        dh = dh * torch.where(h > 0, 1.0, 0.01)
+        dh.t() @ ta1
+        dh @ tw2
+
+    th = torch.randn(n, h2)
+
+    def products_only():
+        torch.addmm(tb2, ta1, tw2.t())
+        torch.addmm(tb3, th, tw3.t())
+        dh = tg @ tw3
+        tg.t() @ th
+        dh.t() @ ta1
+        dh @ tw2
+
+    rates = {"numba loop over points": _rate(loop, flops),
+             "torch batched, with the activations": _rate(batched, flops),
+             "torch batched, products only": _rate(products_only, flops)}
+    for k, v in rates.items():
+        print(f"[loop-mlp] {n} points, MLP {h1}->{h2}->{out} forward+backward: {k} "
+              f"{v / 1e9:.1f} GFLOP/s")
+    return rates
+
+
+def touched(fit_dir: Path, steps: int = 8) -> dict:
+    """What a lazy Adam could skip: for a fitted model (``fit_dir``: an eval's video
+    folder, with ``scene`` and ``fit/checkpoint.pt``) and ``steps`` of the ``cpu`` preset's
+    batches drawn from its scene, the share of each parameter's elements that get a
+    nonzero gradient per step, and the share of Adam's bytes that a lazy update would
+    still touch (the other parameters are dense: every element moves)."""
+    import numpy as np
+    from data_prep.scene import Scene
+    from ompp.config import preset
+    from ompp.fit.objective import loss_terms
+    from ompp.fit.sampler import CorrespondenceSampler
+    from ompp.model.tracker import TrackerModel
+    cfg = preset("cpu")
+    scene = Scene(fit_dir / "scene")
+    model = TrackerModel(torch.from_numpy(np.asarray(scene.depth())), cfg, seed=0)
+    state = torch.load(fit_dir / "fit" / "checkpoint.pt", weights_only=False)
+    model.load_state_dict(state["model"])
+    sampler = CorrespondenceSampler(scene, cfg.train, seed=0)
+    share: dict[str, list[float]] = {}
+    sizes = {n: p.numel() for n, p in model.named_parameters() if p.requires_grad}
+    for k in range(steps):
+        model.zero_grad(set_to_none=True)
+        loss_terms(model, sampler.sample(cfg.train.iterations - 1 - k), cfg.loss,
+                   cfg.train.iterations).total.backward()
+        for n, p in model.named_parameters():
+            if p.grad is not None:
+                share.setdefault(n, []).append(float((p.grad != 0).float().mean()))
+    mean = {n: float(np.mean(v)) for n, v in share.items()}
+    total = sum(sizes.values())
+    lazy = sum(sizes[n] * mean.get(n, 0.0) for n in sizes) / total
+    big = sorted(sizes, key=lambda n: -sizes[n])[:6]
+    for n in big:
+        print(f"[touched] {n:40s} {sizes[n] / 1e6:6.3f}M elements, "
+              f"{100 * mean.get(n, 0.0):5.1f}% with a gradient per step")
+    print(f"[touched] a lazy Adam would still update {100 * lazy:.1f}% of the "
+          f"{total / 1e6:.2f}M parameters per step")
+    return dict(per_parameter={n: dict(elements=sizes[n], share=mean.get(n, 0.0))
+                               for n in sizes}, lazy_share=lazy)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=16384)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--touched", type=Path, default=None, metavar="VIDEO_WORK",
+                    help="also measure the share of parameters a batch touches, for the "
+                    "fitted model in this eval video folder (scene/ and fit/)")
     a = ap.parse_args(argv)
     res = roofline(a.batch)
+    res["loop_mlp"] = loop_mlp(2 * a.batch)
+    if a.touched:
+        res["touched"] = touched(a.touched)
     if a.out:
         a.out.write_text(json.dumps(res, indent=1))
     return 0
