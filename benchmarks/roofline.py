@@ -46,6 +46,8 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 F32 = 4
 """Bytes of a float32."""
+TILE_POINTS = 16
+"""Points per tile of ``loop_mlp``'s tiled variant (the points innermost, for SIMD)."""
 L1_BYTES = 48 * 1024
 """A table up to this size is taken to stay in the L1 data cache during a pass."""
 
@@ -270,6 +272,57 @@ def loop_mlp(n: int = 32768, h1: int = 56, h2: int = 28, out: int = 10) -> dict:
                     ga1[i, c] += d * w2[j, c]
         return o
 
+    @numba.njit(cache=False, fastmath=True, nogil=True)
+    def mlp_tiles(a1t, w2, b2, w3, b3, gt, gw2, gw3, ga1t):
+        """The same on tiles of points, the points innermost: a1t (tiles, h1, P),
+        gt (tiles, out, P), ga1t like a1t."""
+        n_tiles, k1, p = a1t.shape
+        k2, k3 = w2.shape[0], w3.shape[0]
+        slope = np.float32(0.01)
+        h = np.empty((k2, p), np.float32)
+        o = np.empty((k3, p), np.float32)
+        dh = np.empty((k2, p), np.float32)
+        for t in range(n_tiles):
+            a, g, ga = a1t[t], gt[t], ga1t[t]
+            for j in range(k2):
+                for q in range(p):
+                    h[j, q] = b2[j]
+                for c in range(k1):
+                    w = w2[j, c]
+                    for q in range(p):
+                        h[j, q] += w * a[c, q]
+                for q in range(p):
+                    if h[j, q] < 0:
+                        h[j, q] *= slope
+            for j in range(k3):
+                for q in range(p):
+                    o[j, q] = b3[j]
+                for c in range(k2):
+                    w = w3[j, c]
+                    for q in range(p):
+                        o[j, q] += w * h[c, q]
+            dh[:] = 0
+            for j in range(k3):
+                for c in range(k2):
+                    acc = np.float32(0)
+                    w = w3[j, c]
+                    for q in range(p):
+                        acc += g[j, q] * h[c, q]
+                        dh[c, q] += g[j, q] * w
+                    gw3[j, c] += acc
+            for j in range(k2):
+                for q in range(p):
+                    if h[j, q] < 0:
+                        dh[j, q] *= slope
+                for c in range(k1):
+                    acc = np.float32(0)
+                    w = w2[j, c]
+                    for q in range(p):
+                        acc += dh[j, q] * a[c, q]
+                        ga[c, q] += dh[j, q] * w
+                    gw2[j, c] += acc
+        return o
+
     rng = np.random.default_rng(0)
     a1 = rng.standard_normal((n, h1), np.float32)
     w2 = rng.standard_normal((h2, h1), np.float32)
@@ -304,7 +357,16 @@ def loop_mlp(n: int = 32768, h1: int = 56, h2: int = 28, out: int = 10) -> dict:
         dh.t() @ ta1
         dh @ tw2
 
+    tile = TILE_POINTS
+    a1t = np.ascontiguousarray(a1[: n // tile * tile].reshape(-1, tile, h1).transpose(0, 2, 1))
+    gt = np.ascontiguousarray(g[: n // tile * tile].reshape(-1, tile, out).transpose(0, 2, 1))
+
+    def tiles():
+        mlp_tiles(a1t, w2, b2, w3, b3, gt, np.zeros_like(w2), np.zeros_like(w3),
+                  np.zeros_like(a1t))
+
     rates = {"numba loop over points": _rate(loop, flops),
+             f"numba, tiles of {tile} points innermost": _rate(tiles, flops),
              "torch batched, with the activations": _rate(batched, flops),
              "torch batched, products only": _rate(products_only, flops)}
     for k, v in rates.items():
