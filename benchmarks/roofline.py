@@ -323,6 +323,80 @@ def loop_mlp(n: int = 32768, h1: int = 56, h2: int = 28, out: int = 10) -> dict:
                     gw2[j, c] += acc
         return o
 
+    @numba.njit(cache=False, fastmath=True, nogil=True)
+    def mlp_block4(a1, w2, b2, w3, b3, g, gw2, gw3, ga1):
+        """The same, 4 points at a time: each weight loaded once for the 4 (register
+        blocking over points, the channels innermost)."""
+        slope = np.float32(0.01)
+        n, k1 = a1.shape
+        k2 = w2.shape[0]
+        k3 = w3.shape[0]
+        h = np.empty((4, k2), np.float32)
+        dh = np.empty((4, k2), np.float32)
+        o = np.empty((4, k3), np.float32)
+        for i in range(0, n - 3, 4):
+            x0 = a1[i]
+            x1 = a1[i + 1]
+            x2 = a1[i + 2]
+            x3 = a1[i + 3]
+            for j in range(k2):
+                w = w2[j]
+                s0 = b2[j]
+                s1 = b2[j]
+                s2 = b2[j]
+                s3 = b2[j]
+                for c in range(k1):
+                    wc = w[c]
+                    s0 += wc * x0[c]
+                    s1 += wc * x1[c]
+                    s2 += wc * x2[c]
+                    s3 += wc * x3[c]
+                h[0, j] = s0 if s0 > 0 else slope * s0
+                h[1, j] = s1 if s1 > 0 else slope * s1
+                h[2, j] = s2 if s2 > 0 else slope * s2
+                h[3, j] = s3 if s3 > 0 else slope * s3
+            for j in range(k3):
+                w = w3[j]
+                for r in range(4):
+                    s = b3[j]
+                    for c in range(k2):
+                        s += w[c] * h[r, c]
+                    o[r, j] = s
+            for r in range(4):
+                for c in range(k2):
+                    dh[r, c] = 0
+            for j in range(k3):
+                w = w3[j]
+                gw = gw3[j]
+                g0 = g[i, j]
+                g1 = g[i + 1, j]
+                g2 = g[i + 2, j]
+                g3 = g[i + 3, j]
+                for c in range(k2):
+                    gw[c] += g0 * h[0, c] + g1 * h[1, c] + g2 * h[2, c] + g3 * h[3, c]
+                    dh[0, c] += g0 * w[c]
+                    dh[1, c] += g1 * w[c]
+                    dh[2, c] += g2 * w[c]
+                    dh[3, c] += g3 * w[c]
+            y0 = ga1[i]
+            y1 = ga1[i + 1]
+            y2 = ga1[i + 2]
+            y3 = ga1[i + 3]
+            for j in range(k2):
+                d0 = dh[0, j] if h[0, j] > 0 else slope * dh[0, j]
+                d1 = dh[1, j] if h[1, j] > 0 else slope * dh[1, j]
+                d2 = dh[2, j] if h[2, j] > 0 else slope * dh[2, j]
+                d3 = dh[3, j] if h[3, j] > 0 else slope * dh[3, j]
+                w = w2[j]
+                gw = gw2[j]
+                for c in range(k1):
+                    gw[c] += d0 * x0[c] + d1 * x1[c] + d2 * x2[c] + d3 * x3[c]
+                    y0[c] += d0 * w[c]
+                    y1[c] += d1 * w[c]
+                    y2[c] += d2 * w[c]
+                    y3[c] += d3 * w[c]
+        return o
+
     rng = np.random.default_rng(0)
     a1 = rng.standard_normal((n, h1), np.float32)
     w2 = rng.standard_normal((h2, h1), np.float32)
@@ -365,8 +439,13 @@ def loop_mlp(n: int = 32768, h1: int = 56, h2: int = 28, out: int = 10) -> dict:
         mlp_tiles(a1t, w2, b2, w3, b3, gt, np.zeros_like(w2), np.zeros_like(w3),
                   np.zeros_like(a1t))
 
+    def block4():
+        mlp_block4(a1, w2, b2, w3, b3, g, np.zeros_like(w2), np.zeros_like(w3),
+                   np.zeros_like(a1))
+
     rates = {"numba loop over points": _rate(loop, flops),
              f"numba, tiles of {tile} points innermost": _rate(tiles, flops),
+             "numba, blocks of 4 points": _rate(block4, flops),
              "torch batched, with the activations": _rate(batched, flops),
              "torch batched, products only": _rate(products_only, flops)}
     for k, v in rates.items():
