@@ -1,8 +1,8 @@
 """How fast ompp fits and tracks on this machine: prints the figures and writes them to JSON.
 
     python benchmarks/fit_speed.py
-        [--parts step,fixed,changes,threads,roofline,clip,explore,prefetch,curve,dense,
-                 scene,length]
+        [--parts step,fixed,changes,threads,roofline,loop-mlp,touched,clip,explore,
+                 prefetch,curve,dense,scene,length]
         [--out FILE] [--device cpu|cuda] [--data DIR]
 
 Parts (each adds its entry to the JSON; run them together or one at a time):
@@ -21,8 +21,12 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
 - ``threads``: what two threads speed up: the 16k step profiled at 1 and 2 threads,
   each operation's time at both.
 - ``roofline``: ``benchmarks/roofline.py``'s table: each part of the 16k step against the
-  machine's limit that binds it; and the block MLP's arithmetic as a compiled loop over
-  points against batched products (what a fused coupling-block kernel would run at).
+  machine's limit that binds it.
+- ``loop-mlp``: the block MLP's arithmetic as compiled loops over points (plain, tiled,
+  in blocks of 4 points) against batched products: what a fused coupling-block kernel
+  would run at.
+- ``touched``: the share of parameters a ``cpu`` batch gives a gradient, on the model the
+  ``explore`` part fitted (what a lazy Adam could skip).
 - ``explore``: the ``explore`` preset on ``CLIP`` as notebook 06's controls use it: the
   first run (prepare, fit, track) and refits on the prepared scene, each in a fresh
   one-thread process.
@@ -642,7 +646,8 @@ def main() -> None:
     results = json.loads(out_path.read_text()) if out_path.exists() else {}
     results["machine"] = dict(cpu=os.cpu_count(), torch=torch.__version__,
                               date=time.strftime("%Y-%m-%d"))
-    needs_data = {"clip", "curve", "scene", "length", "explore", "prefetch"} & set(parts)
+    needs_data = {"clip", "curve", "scene", "length", "explore", "prefetch",
+                  "touched"} & set(parts)
     if needs_data and not (data / "tapvid_davis_32f").is_dir():
         print(f"skipping {sorted(needs_data)}: no TAP-Vid-DAVIS clips under {data}")
         parts = [x for x in parts if x not in needs_data]
@@ -658,9 +663,18 @@ def main() -> None:
         results["length"] = length_cost(data, work)
     if "roofline" in parts:
         sys.path.insert(0, str(REPO / "benchmarks"))
-        from roofline import loop_mlp, roofline
+        from roofline import roofline
         results["roofline"] = roofline()
-        results["loop_mlp"] = loop_mlp()
+    if "loop-mlp" in parts:
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from roofline import loop_mlp
+        results["loop_mlp"] = {str(n): loop_mlp(n) for n in (16384, 32768)}
+    if "touched" in parts:
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from roofline import touched
+        if not (work / "explore" / "fit" / "checkpoint.pt").exists():
+            explore_time(data, work, rounds=0)
+        results["touched"] = touched(work / "explore")
     if "clip" in parts:
         results["clip"] = clip_time(data, work)
     if "explore" in parts:
