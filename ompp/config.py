@@ -382,8 +382,7 @@ class TrainConfig:
     prefetch: bool = True
     """Draw the next batch in a background thread while the step runs
     (``ompp.fit.prefetch``): the same batches in the same order, so the fit is unchanged and
-    resumes as before. It runs on the other core; where there is none to spare (one core,
-    or every core busy), False spares the thread switching."""
+    resumes as before (measured gain: benchmarks/results/config_choices.md)."""
 
 
 RUN_CONTROL_FIELDS = ("checkpoint_every", "checkpoint_seconds", "max_bad_steps",
@@ -615,9 +614,9 @@ EXPLORE_POINTS_PER_PAIR = 256
 
 def explore() -> TrackerConfig:
     """The notebooks' setting for trying hyperparameters: ``cpu`` at 300 steps (its
-    schedules scaled) of half the points. It fits a 32-frame clip in under a minute on one
-    core once the clip is prepared. On the 10 dev clips its AJ is 4.4 below ``cpu`` at
-    600 steps: 49.2 against 53.5. Figures: benchmarks/results/issue31.md."""
+    schedules scaled) of half the points, with ``cpu``'s preparation, so a prepared clip
+    refits in under a minute on one core. What it costs in accuracy:
+    benchmarks/results/config_choices.md."""
     cfg = with_iterations(dataclasses.replace(cpu(), name="explore"), EXPLORE_STEPS)
     return with_fields(cfg, {"train.points_per_pair": EXPLORE_POINTS_PER_PAIR})
 
