@@ -86,7 +86,8 @@ CLIP = "blackswan"
 
 def _step_timer(cfg, device: str, n_frames: int = 32):
     """A fresh model of ``cfg`` and a function that runs one full training step on a batch
-    of n random correspondences (two batches alternate) and returns its seconds."""
+    of n random correspondences (two batches alternate) and returns its seconds; the
+    model is the function's ``model``."""
     from ompp.model.tracker import TrackerModel
     from ompp.fit.sampler import Batch
     from ompp.fit.objective import loss_terms
@@ -115,6 +116,7 @@ def _step_timer(cfg, device: str, n_frames: int = 32):
         if device != "cpu":
             torch.cuda.synchronize()
         return time.perf_counter() - t0
+    step.model = model   # for the roofline's work counts
     return step
 
 

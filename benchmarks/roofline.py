@@ -86,7 +86,7 @@ def machine_limits(shapes: dict[str, tuple[int, int, int]]) -> dict:
     return out
 
 
-def work_counts(model, cfg) -> dict:
+def work_counts(model) -> dict:
     """{part: (FLOPs, bytes, per)}: per ``"corr"`` (one correspondence) or ``"step"``."""
     blocks = model.deform.blocks
     n_blocks = len(blocks)
@@ -170,10 +170,8 @@ def roofline(batch: int = 16384) -> dict:
     torch.set_num_threads(1)
     cfg = preset("cpu")
     step = _step_timer(cfg, "cpu")
-    from ompp.model.tracker import TrackerModel
-    prior = torch.ones(32, 480, 854)
-    model = TrackerModel(prior, cfg, seed=cfg.train.seed)
-    work = work_counts(model, cfg)
+    model = step.model
+    work = work_counts(model)
     n_params = work.pop("_params")
     blk = model.deform.blocks[0]
     h1 = blk.net[0].out_features

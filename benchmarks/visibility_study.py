@@ -29,14 +29,12 @@ from pathlib import Path
 import numpy as np
 
 from data_prep.flow import warp_sample
-from data_prep.scene import Scene
 from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
-from ompp.evaluation.evaluate import TRACKS_FILE
 from ompp.evaluation.metrics import tapvid_metrics, to_tapvid_raster
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # the sibling benchmarks
 
-from refine_study import videos_under  # noqa: E402
+from refine_study import load as refine_study_load, videos_under  # noqa: E402
 
 PATCH_RADIUS_PX = 8.0
 """Half the side of the appearance patch, pixels at ``REFERENCE_HEIGHT`` rows."""
@@ -71,19 +69,15 @@ def patch_ncc(frames: np.ndarray, tracks: np.ndarray, queries: np.ndarray,
 
 
 def load(folder: Path):
-    f = folder / TRACKS_FILE
-    if not f.exists():
+    """(saved tracks, (Q, T) appearance NCC of the scored positions, input size), or None
+    where ``refine_study.load`` turns the folder down."""
+    got = refine_study_load(folder)
+    if got is None:
         return None
-    z = dict(np.load(f))
-    scene = Scene(folder / "scene")
-    sx, sy = scene.to_input_scale
-    s = np.array([sx, sy])
-    q = z["queries"].astype(np.float64).copy()
-    q[:, 1:] /= s
-    tracks = (z["fit_tracks"] / s).astype(np.float32)
-    n = tracks.shape[1]
+    z, scene, q, _, s = got
+    tracks = (z["fit_tracks"] / s).astype(np.float32)   # the scored (refined) positions
     radius = max(1, round(scaled_threshold(PATCH_RADIUS_PX, REFERENCE_HEIGHT, scene.size[1])))
-    ncc = patch_ncc(np.asarray(scene.frames()[:n]), tracks, q, radius)
+    ncc = patch_ncc(np.asarray(scene.frames()), tracks, q, radius)
     return z, ncc, scene.input_size
 
 
