@@ -1,8 +1,8 @@
 """How fast ompp fits and tracks on this machine: prints the figures and writes them to JSON.
 
     python benchmarks/fit_speed.py
-        [--parts step,fixed,changes,threads,roofline,loop-mlp,touched,clip,explore,
-                 prefetch,curve,dense,scene,length]
+        [--parts step,fixed,changes,block,threads,roofline,loop-mlp,sparse-adam,touched,
+                 clip,explore,prefetch,curve,dense,scene,length]
         [--out FILE] [--device cpu|cuda] [--data DIR]
 
 Parts (each adds its entry to the JSON; run them together or one at a time):
@@ -18,6 +18,11 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   a profile of the 256-point step (its operations by self time), which shows what the
   fixed cost is made of.
 - ``changes``: each of issue 23's changes to the fast path off and on, side by side.
+- ``block``: each coupling block in one compiled pass forward and one backward
+  (``ompp.model.fast.kernels.block_forward``, on with ``OMPP_BLOCK_KERNEL=1``) against the
+  per-operation fast path, at 16k and 98k, 1 and 2 threads, taken in turn.
+- ``sparse-adam``: ``roofline.sparse_adam``: ``torch.optim.SparseAdam`` over the grids' and
+  depth maps' touched rows against the fused dense Adam, for one real step's gradients.
 - ``threads``: what two threads speed up: the 16k step profiled at 1 and 2 threads,
   each operation's time at both.
 - ``roofline``: ``benchmarks/roofline.py``'s table: each part of the 16k step against the
@@ -199,6 +204,39 @@ def change_ratios(rounds: int = 14) -> list[dict]:
                             speedup=off_ms / on_ms))
     finally:
         bij.DIRECT_LOOKUPS_PER_NODE, dm.sample_maps = on_direct, on_sample
+    return out
+
+
+def block_ratio(sizes=(16384, 98304), threads=(1, 2), rounds: int = 6) -> list[dict]:
+    """The coupling block in one compiled pass each way (``kernels.block_forward``, switched
+    by ``OMPP_BLOCK_KERNEL``) against the per-operation fast path, two models of the same
+    parameters stepped in turn in this process: seconds per step either way."""
+    from ompp.model.fast import kernels
+    before = os.environ.get(kernels.BLOCK_ENV)
+    out = []
+    try:
+        for th in threads:
+            torch.set_num_threads(th)
+            for n in sizes:
+                steps = {on: _step_timer(preset("cpu"), "cpu") for on in (False, True)}
+
+                def timed(on, k, n=n, steps=steps):
+                    os.environ[kernels.BLOCK_ENV] = "1" if on else "0"
+                    return steps[on](n, k)
+                med = _medians_in_turn({on: functools.partial(timed, on) for on in (False, True)},
+                                       rounds if n <= 16384 else max(2, rounds // 2))
+                ops_ms, block_ms = 1e3 * med[False], 1e3 * med[True]
+                print(f"[block] threads {th} batch {n}: per operation {ops_ms:.1f} ms, one pass "
+                      f"per block {block_ms:.1f} ms per step (x{ops_ms / block_ms:.2f})",
+                      flush=True)
+                out.append(dict(threads=th, batch=n, ops_ms=ops_ms, block_ms=block_ms,
+                                speedup=ops_ms / block_ms))
+    finally:
+        if before is None:
+            os.environ.pop(kernels.BLOCK_ENV, None)
+        else:
+            os.environ[kernels.BLOCK_ENV] = before
+        torch.set_num_threads(1)
     return out
 
 
@@ -657,6 +695,11 @@ def main() -> None:
         results[f"step_{args.device}"] = step_speed(args.device)
     if "changes" in parts:
         results["changes"] = change_ratios()
+    if "block" in parts:
+        results["block_cpu"] = block_ratio()
+    if "sparse-adam" in parts:
+        from roofline import sparse_adam
+        results["sparse_adam"] = sparse_adam()
     if "threads" in parts:
         results["thread_profile"] = thread_profile()
     if "fixed" in parts:

@@ -492,6 +492,73 @@ def touched(fit_dir: Path, steps: int = 8) -> dict:
                                for n in sizes}, lazy_share=lazy)
 
 
+def sparse_adam(batch: int = 16384, rounds: int = 20) -> dict:
+    """``_sparse_adam`` over the grids and depth maps, and over the grids alone (a depth
+    map's rows are single pixels, the worst case for sparse rows)."""
+    return {which: _sparse_adam(batch, rounds, which) for which in ("grids+depth", "grids")}
+
+
+def _sparse_adam(batch: int, rounds: int, which: str) -> dict:
+    """What the ready-made lazy Adam buys: one ``cpu`` step's real gradients at ``batch``
+    (``fit_speed._step_timer``), the grid and depth-map parameters laid out node-major
+    (rows of channels, as a sparse-row gradient needs), then, best of ``rounds``:
+
+    - the fused dense Adam over them (as ``ompp.fit.optimiser`` runs it);
+    - ``torch.optim.SparseAdam`` over the same, each gradient first converted to rows
+      (``to_sparse(sparse_dim=1)``, the nonzero rows only), the conversion timed apart.
+
+    ``which``: "grids+depth" or "grids". Returns the parameters' size, the share of rows
+    touched and the milliseconds."""
+    from fit_speed import _step_timer
+    from ompp.config import preset
+    torch.set_num_threads(1)
+    step = _step_timer(preset("cpu"), "cpu")
+    step(batch, 0)
+    params, grads = [], []
+    for name, p in step.model.named_parameters():
+        if p.grad is None or not ("grids" in name or ("depth" in name and "depth" in which)):
+            continue
+        rows = p.detach().reshape(p.shape[0], -1).t() if p.dim() == 3 and "grids" in name \
+            else p.detach().reshape(-1, 1)
+        g = p.grad.reshape(p.shape[0], -1).t() if rows.shape[1] > 1 else p.grad.reshape(-1, 1)
+        params.append(rows.contiguous().clone().requires_grad_())
+        grads.append(g.contiguous().clone())
+    n_el = sum(p.numel() for p in params)
+    n_rows = sum(p.shape[0] for p in params)
+    touched = sum(int((g != 0).any(1).sum()) for g in grads)
+
+    def best(fn) -> float:
+        times = []
+        for _ in range(rounds):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        return 1e3 * min(times[2:])
+    dense = torch.optim.Adam(params, lr=1e-3, fused=True)
+    sparse = torch.optim.SparseAdam(params, lr=1e-3)
+
+    def dense_step():
+        for p, g in zip(params, grads):
+            p.grad = g
+        dense.step()
+
+    def convert():
+        for p, g in zip(params, grads):
+            p.grad = g.to_sparse(sparse_dim=1)
+
+    def sparse_step():
+        convert()
+        sparse.step()
+    out = dict(batch=batch, elements=n_el, rows=n_rows, rows_touched=touched / n_rows,
+               dense_ms=best(dense_step), convert_ms=best(convert),
+               sparse_ms=best(sparse_step))
+    print(f"[sparse-adam] {which}: {n_el / 1e6:.2f}M elements in {n_rows} rows, "
+          f"{100 * out['rows_touched']:.1f}% of the rows touched by a {batch} batch; fused "
+          f"Adam {out['dense_ms']:.2f} ms, SparseAdam {out['sparse_ms']:.2f} ms (of which the "
+          f"conversion to sparse rows {out['convert_ms']:.2f} ms)")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=16384)

@@ -13,14 +13,17 @@ from ompp.model.grids import lookup_2d
 from ompp.model.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
 from tests.test_bijections import perturbed
 
-BACKENDS = ["torch"] + (["numba"] if kernels._compiled() is not None else [])
+BACKENDS = ["torch"] + (["numba", "numba-ops"] if kernels._compiled() is not None else [])
+"""torch operations; the compiled kernels with each coupling block in one pass
+(``kernels.block_forward``); the compiled kernels one operation at a time."""
 
 
 @pytest.fixture(params=BACKENDS)
 def backend(request, monkeypatch):
-    """Runs a test once with the torch operations and once with the compiled kernels."""
+    """Runs a test once per backend of ``BACKENDS``."""
     if request.param == "torch":
         monkeypatch.setattr(kernels, "available", lambda t: False)
+    monkeypatch.setenv(kernels.BLOCK_ENV, "0" if request.param == "numba-ops" else "1")
     return request.param
 
 
@@ -122,6 +125,10 @@ def test_fast_deformation_equals_the_reference(backend, threads, n, monkeypatch)
         direct = [len(w.direct) for w in fast._tables(x.device, 2 * n)]
         assert direct == [0 if n == 2000 else 1] * len(direct)
         assert all(len(w.levels) == 2 - d for w, d in zip(fast._tables(x.device, 2 * n), direct))
+        # the numba backend runs each block in one pass where every level is in the table
+        one_pass = [b._one_pass(w.table, w) for b, w in zip(fast.blocks,
+                                                             fast._tables(x.device, 2 * n))]
+        assert one_pass == [backend == "numba" and n == 2000] * len(one_pass)
         outs = []
         for net in (ref, fast):
             # the reference on one thread: with two, its sums ran in another order from

@@ -37,7 +37,9 @@ import torch
 from torch import Tensor, nn
 
 from ompp.config import DeformConfig, GridConfig
-from ompp.model.fast.fused_ops import grid_rows, piecewise_linear_fused
+from ompp.model.fast import kernels
+from ompp.model.fast.fused_ops import (coupling_block, grid_rows,
+                                       piecewise_linear_fused)
 from ompp.model.grids import SpatialGrids, TemporalGrids, lookup_2d
 from ompp.model.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
 
@@ -173,6 +175,15 @@ class CadexCoupling(nn.Module):
         table = weights.table
         n_rows = table.shape[0]
         slope = self.cfg.leaky_slope
+        pwl = (self.cfg.n_control, self.cfg.min_increment, self.cfg.max_slope)
+        out = list(cols)
+        if self._one_pass(table, weights):
+            hidden, last = self.net[2], self.net[4]
+            out[self.dim] = coupling_block(
+                table, u, v, t + weights.frame_offset, cols[self.dim],
+                (hidden.weight, hidden.bias, last.weight, last.bias), weights.levels,
+                (n_rows - 2, n_rows - 1), slope, pwl, inverse)
+            return out
         # the first layer and its activation in one operation (the activation after the
         # direct levels' share where there are any)
         h = grid_rows(table, u, v, t + weights.frame_offset, weights.levels,
@@ -187,11 +198,15 @@ class CadexCoupling(nn.Module):
             h = torch.nn.functional.leaky_relu(h, slope)
         for layer in list(self.net)[2:]:
             h = layer(h)
-        out = list(cols)
-        out[self.dim] = piecewise_linear_fused(cols[self.dim], h, self.cfg.n_control,
-                                               self.cfg.min_increment, self.cfg.max_slope,
-                                               inverse)
+        out[self.dim] = piecewise_linear_fused(cols[self.dim], h, *pwl, inverse)
         return out
+
+    def _one_pass(self, table: Tensor, weights: FusedWeights) -> bool:
+        """Whether the whole block runs as one compiled pass (``coupling_block``): on a CPU
+        with the kernels, two hidden layers (the first is the table's), and every grid level
+        in the table."""
+        return (len(self.cfg.hidden) == 2 and not weights.direct
+                and kernels.block_available(table))
 
 
 class AffineCoupling(nn.Module):

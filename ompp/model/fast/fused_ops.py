@@ -12,6 +12,9 @@ piece is one ``torch.autograd.Function`` that saves only its inputs and recomput
   yields the gradient of the coordinates.
 - ``piecewise_linear_fused``: sigmoid, knots and the monotonic piecewise-linear map (or its
   inverse) of ``ompp.model.piecewise``, evaluated exactly as there, with the gradient written out.
+- ``coupling_block``: the whole block (grid rows, both small layers, the map) in one compiled
+  pass each way, on a CPU with numba only and only when turned on
+  (``ompp.model.fast.kernels.BLOCK_ENV``): measured slower than the pieces above here.
 
 Both compute the same functions as the reference, up to floating-point rounding. On a CPU
 with numba they run the compiled loops of ``ompp.model.fast.kernels``; elsewhere the torch
@@ -231,3 +234,40 @@ def piecewise_linear_fused(z: Tensor, logits: Tensor, n_control: int, min_increm
     with a backward pass that recomputes the knots instead of storing them.
     """
     return _PiecewiseLinear.apply(z, logits, n_control, min_increment, max_slope, inverse)
+
+
+class _CouplingBlock(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, table, u, v, extra, z, w2, b2, w3, b3, levels, linear, slope, pwl,
+                inverse):
+        ctx.args = (levels, linear, slope)
+        ctx.pwl = (*pwl, inverse)
+        y, kept = kernels.block_forward(table, u, v, extra, levels, linear, slope, w2, b2, w3,
+                                        b3, z, *ctx.pwl)
+        ctx.save_for_backward(table, u, v, extra, w2, b2, w3, b3, z, *kept)
+        return y
+
+    @staticmethod
+    def backward(ctx, g):
+        table, u, v, extra, w2, b2, w3, b3, z, *kept = ctx.saved_tensors
+        g_table, g_u, g_v, g_z, g_w2, g_b2, g_w3, g_b3 = kernels.block_backward(
+            table, u, v, extra, *ctx.args, w2, b2, w3, b3, z, g, *ctx.pwl, kept)
+        return (g_table, g_u, g_v, None, g_z, g_w2, g_b2, g_w3, g_b3) + (None,) * 5
+
+
+def coupling_block(table: Tensor, u: Tensor, v: Tensor, extra: Tensor, z: Tensor,
+                   layers: tuple[Tensor, Tensor, Tensor, Tensor],
+                   levels: tuple[tuple[int, int], ...], linear: tuple[int, int], slope: float,
+                   pwl: tuple[int, float, float], inverse: bool = False) -> Tensor:
+    """A whole CaDeX++ block of two hidden layers in one compiled pass each way:
+    ``piecewise_linear_fused(z, mlp(leaky(grid_rows(table, u, v, extra, levels, linear))))``
+    with ``mlp`` the hidden layer (leaky ReLU of negative slope ``slope``) and the output
+    layer, ``layers`` = (w2 (H2, H1), b2 (H2,), w3 (K, H2), b3 (K,)) as ``nn.Linear`` keeps
+    them, ``pwl`` = (n_control, min_increment, max_slope).
+
+    z, u, v: (N,); extra: (N,) long. Returns (N,), equal to the per-operation path up to
+    float32 rounding; gradients reach table, u, v, z and the four weights. Only where
+    ``kernels.block_available(table)``: the caller keeps the per-operation path elsewhere.
+    """
+    return _CouplingBlock.apply(table, u, v, extra, z, *layers, levels, linear, slope, pwl,
+                                inverse)

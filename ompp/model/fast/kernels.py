@@ -167,3 +167,89 @@ def map_backward(maps: Tensor, t: Tensor, px: Tensor, py: Tensor, g: Tensor
     grad = _run_scattering(k, len(tn), mn.shape, lambda s, grad: (
         mn, tn[s], xn[s], yn[s], gn[s], grad, gx[s], gy[s]))
     return torch.from_numpy(grad), torch.from_numpy(gx), torch.from_numpy(gy)
+
+
+BLOCK_ENV = "OMPP_BLOCK_KERNEL"
+"""Set to 1 to run each coupling block as one compiled pass forward and one backward
+(``block_forward``) instead of separate operations. Off by default: on the 2-core AVX2
+development machine its loops ran the block's two small layers at 25 GFLOP/s against
+MKL's 37, which cost more than the passes over memory it saves (the step x0.82-0.86 of the
+per-operation path at 16k and 98k; ``benchmarks/fit_speed.py --parts block``)."""
+
+
+def block_available(t: Tensor) -> bool:
+    """Whether ``block_forward`` serves tensors like ``t``: the compiled kernels are
+    available and the block kernel is turned on (read at every call, so that a benchmark
+    can switch it)."""
+    return available(t) and os.environ.get(BLOCK_ENV, "0") == "1"
+
+
+@functools.lru_cache(maxsize=1)
+def _block():
+    from ompp.model.fast import _numba_block
+    return _numba_block
+
+
+def _block_args(table, u, v, extra, levels, linear, slope):
+    sides, offsets = _levels(levels)
+    lu, lv = linear
+    return (_np(table), _np(u), _np(v), _np(extra), sides, offsets, lu, lv, np.float32(slope))
+
+
+def _tile_chunks(n: int, tile: int) -> list[slice]:
+    """``_chunks`` with every boundary on a whole tile, so that a chunk's tiles are the
+    whole call's."""
+    return [slice(min(n, tile * -(-c.start // tile)), min(n, tile * -(-c.stop // tile)))
+            for c in _chunks(n)]
+
+
+def block_forward(table, u, v, extra, levels, linear, slope, w2, b2, w3, b3, z, n_control,
+                  min_increment, max_slope, inverse) -> tuple[Tensor, tuple[Tensor, ...]]:
+    """See ``ompp.model.fast.fused_ops.coupling_block``: y (N,) and what ``block_backward``
+    reads instead of computing it again (the three layers' activations)."""
+    kb = _block()
+    tn, un, vn, en, *rest = _block_args(table, u, v, extra, levels, linear, slope)
+    weights = tuple(_np(w) for w in (w2, b2, w3, b3))
+    zn = _np(z)
+    n = len(zn)
+    y = np.empty_like(zn)
+    a1 = np.empty((n, tn.shape[1]), np.float32)
+    a2 = np.empty((-(-n // kb.TILE), w2.shape[0], kb.TILE), np.float32)
+    r = np.empty((n, w3.shape[0]), np.float32)
+    pwl = (n_control, np.float32(min_increment), np.float32(max_slope), inverse)
+
+    def args(s):
+        tiles = slice(s.start // kb.TILE, -(-s.stop // kb.TILE))
+        return (tn, un[s], vn[s], en[s], *rest, *weights, zn[s], *pwl, a1[s], a2[tiles], r[s],
+                y[s])
+    _run(kb.block_forward, [c for c in _tile_chunks(n, kb.TILE) if c.stop > c.start], args)
+    return torch.from_numpy(y), tuple(torch.from_numpy(x) for x in (a1, a2, r))
+
+
+def block_backward(table, u, v, extra, levels, linear, slope, w2, b2, w3, b3, z, g, n_control,
+                   min_increment, max_slope, inverse, kept) -> tuple[Tensor, ...]:
+    """Gradients of ``block_forward`` (``kept``: its activations) with respect to table, u,
+    v, z, w2, b2, w3, b3."""
+    kb = _block()
+    tn, un, vn, en, *rest = _block_args(table, u, v, extra, levels, linear, slope)
+    w2n, w3n = _np(w2), _np(w3)
+    a1, a2, r = (_np(x) for x in kept)
+    zn, gn = _np(z), _np(g)
+    n = len(zn)
+    gu, gv, gz = np.empty_like(un), np.empty_like(vn), np.empty_like(zn)
+    pwl = (n_control, np.float32(min_increment), np.float32(max_slope), inverse)
+    chunks = [c for c in _tile_chunks(n, kb.TILE) if c.stop > c.start]
+    shapes = [tn.shape] + [tuple(w.shape) for w in (w2, b2, w3, b3)]
+    # one zeroed set of sums per chunk: threads never add into one array
+    grads = [[np.zeros(shape, np.float32) for shape in shapes] for _ in chunks]
+    index = {s.start: c for c, s in enumerate(chunks)}
+
+    def args(s):
+        tiles = slice(s.start // kb.TILE, -(-s.stop // kb.TILE))
+        return (tn, un[s], vn[s], en[s], *rest, w2n, w3n, zn[s], gn[s], *pwl, a1[s],
+                a2[tiles], r[s], *grads[index[s.start]], gu[s], gv[s], gz[s])
+    _run(kb.block_backward, chunks, args)
+    sums = [sum((g[j] for g in grads[1:]), grads[0][j]) for j in range(len(shapes))]
+    g_table, g_w2, g_b2, g_w3, g_b3 = (torch.from_numpy(x) for x in sums)
+    return (g_table, torch.from_numpy(gu), torch.from_numpy(gv), torch.from_numpy(gz),
+            g_w2, g_b2, g_w3, g_b3)
