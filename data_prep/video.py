@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ompp.common.checks import existing_path, frame_count
 from ompp.common.errors import OmppInputError
 
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v"}
@@ -16,11 +17,7 @@ FRAME_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp"}
 
 def existing_input(path: str | Path) -> Path:
     """``path`` as a Path, or OmppInputError when nothing is there."""
-    p = Path(path)
-    if not p.exists():
-        raise OmppInputError(f"input {str(p)!r} does not exist: expected a video file or a "
-                             "folder of frames")
-    return p
+    return existing_path(path, "input", expected="a video file or a folder of frames")
 
 
 def read_video(path: str | Path) -> np.ndarray:
@@ -31,9 +28,7 @@ def read_video(path: str | Path) -> np.ndarray:
     """
     p = existing_input(path)
     frames = _read_folder(p) if p.is_dir() else _read_file(p)
-    if len(frames) < 2:
-        raise OmppInputError(f"input {str(p)!r} has {len(frames)} frame(s): tracking needs at "
-                             "least 2")
+    frame_count(len(frames), f"input {str(p)!r}")
     shapes = {f.shape for f in frames}
     if len(shapes) > 1:
         raise OmppInputError(f"frames of {str(p)!r} differ in size: found {sorted(shapes)}")
@@ -112,6 +107,7 @@ def probe_video(source: str | Path | np.ndarray) -> tuple[int, int, int]:
         if source.ndim != 4 or source.shape[-1] != 3:
             raise OmppInputError(f"video array: expected shape (T, H, W, 3), found "
                                  f"{source.shape}")
+        frame_count(source.shape[0], f"video array of shape {source.shape}")
         return source.shape[0], source.shape[2], source.shape[1]
     p = existing_input(source)
     if p.is_dir():
@@ -235,6 +231,7 @@ def as_video(video) -> str | Path | np.ndarray:
     if a.ndim != 4 or a.shape[-1] != 3:
         raise OmppInputError(f"video: expected a path or frames (T, H, W, 3) / (T, 3, H, W), "
                              f"found shape {a.shape}")
+    frame_count(a.shape[0], f"video array of shape {a.shape}")
     if a.dtype == np.uint8:
         return a
     if not np.issubdtype(a.dtype, np.number) or a.dtype == bool:

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import importlib
 import json
-import os
 from pathlib import Path
 
+from ompp.common.checks import env_flag
 from ompp.common.errors import OmppInputError
 
 
@@ -71,8 +71,7 @@ OFFLINE_ENV = ("OMPP_OFFLINE", "HF_HUB_OFFLINE", "TRANSFORMERS_OFFLINE")
 
 
 def offline() -> bool:
-    return any(os.environ.get(k, "").strip().lower() in ("1", "true", "yes", "on")
-               for k in OFFLINE_ENV)
+    return any(env_flag(k, False) for k in OFFLINE_ENV)
 
 
 def transformers_module():

@@ -16,7 +16,15 @@ Conversions to other conventions (TAP-Vid's ``(t, y, x)`` at 256x256, ``grid_sam
 
 __version__ = "0.1.0"
 
-__all__ = ["track", "Tracks", "show", "preset", "TrackerConfig", "__version__"]
+__all__ = ["track", "Tracks", "show", "preset", "TrackerConfig", "InputError", "FitError",
+           "FitInterrupted", "__version__"]
+
+from ompp import _moved  # noqa: E402  (imports nothing else)
+from ompp.common.errors import FitError, FitInterrupted, InputError  # noqa: E402
+
+# the one thing importing ompp does: old module paths (ompp.badja, ompp.errors, ...) stay
+# importable, with a DeprecationWarning naming the new one
+_moved.install()
 
 
 def __getattr__(name):

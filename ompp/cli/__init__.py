@@ -12,6 +12,7 @@ from ompp.cli.parser import parser
 from ompp.cli.settings import build_config, parse_settings
 from ompp.cli.track import cmd_demo, cmd_track, cmd_track_many
 from ompp.cli.view import cmd_view
+from ompp.common.checks import resource_count
 from ompp.common.errors import FitError, FitInterrupted, OmppInputError
 
 __all__ = ["main", "parser", "build_config", "parse_settings", "os_error_advice"]
@@ -31,10 +32,8 @@ def main(argv: list[str] | None = None) -> int:
         args = parser().parse_args(argv)
     except SystemExit as e:   # bad arguments (one line printed) or --help
         return int(e.code or 0)
-    if getattr(args, "threads", None):
-        import torch
-        torch.set_num_threads(args.threads)
     try:
+        _check_resources(args)
         return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval, "data": cmd_data,
                 "settings": cmd_settings,
                 "track-many": cmd_track_many, "view": cmd_view}[args.command](args)
@@ -55,6 +54,19 @@ def main(argv: list[str] | None = None) -> int:
         # disk full, a folder gone, permissions changed while running
         print(f"ompp: error: {os_error_advice(e)}", file=sys.stderr)
         return 1
+
+
+def _check_resources(args) -> None:
+    """--threads and --jobs against this machine (``ompp.common.checks.resource_count``:
+    far more than its cores is cut to them, in one line), then torch's thread count."""
+    def warn(message: str) -> None:
+        print(message, file=sys.stderr)
+    for flag in ("threads", "jobs"):
+        if getattr(args, flag, None):
+            setattr(args, flag, resource_count(getattr(args, flag), f"--{flag}", say=warn))
+    if getattr(args, "threads", None):
+        import torch
+        torch.set_num_threads(args.threads)
 
 
 def os_error_advice(e: OSError) -> str:

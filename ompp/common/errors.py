@@ -9,7 +9,13 @@ from pathlib import Path
 
 
 class OmppInputError(ValueError):
-    """Raised when a public input is not what was expected; the message names both."""
+    """Raised when a public input is not what was expected; the message names both. Public
+    as ``ompp.InputError``; the command line prints it as one line, ``ompp: error: ...``,
+    and exits with status 2."""
+
+
+InputError = OmppInputError
+"""The public name of ``OmppInputError`` (``ompp.InputError``): one class, two names."""
 
 
 class FitError(RuntimeError):

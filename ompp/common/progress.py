@@ -15,15 +15,16 @@ import sys
 import time
 from typing import Callable, Iterator
 
+from ompp.common.checks import env_choice
+from ompp.common.errors import OmppInputError
+
 MODES = ("auto", "bar", "lines", "off")
 
 _mode: contextvars.ContextVar[str | None] = contextvars.ContextVar("ompp_progress", default=None)
 
 
 def _chosen() -> str:
-    mode = _mode.get() or os.environ.get("OMPP_PROGRESS", "auto")
-    if mode not in MODES:
-        raise ValueError(f"OMPP_PROGRESS: expected one of {MODES}, found {mode!r}")
+    mode = _mode.get() or env_choice("OMPP_PROGRESS", "auto", MODES)
     if mode != "auto":
         return mode
     interactive = getattr(sys.stderr, "isatty", lambda: False)() or "ipykernel" in sys.modules
@@ -34,7 +35,7 @@ def _chosen() -> str:
 def progress_mode(mode: str) -> Iterator[None]:
     """Within this block, progress is shown as ``mode`` (one of ``MODES``)."""
     if mode not in MODES:
-        raise ValueError(f"progress mode: expected one of {MODES}, found {mode!r}")
+        raise OmppInputError(f"progress mode: expected one of {MODES}, found {mode!r}")
     token = _mode.set(mode)
     try:
         yield
@@ -50,7 +51,9 @@ def _terminal_width() -> int:
     try:
         return os.get_terminal_size(sys.stderr.fileno()).columns
     except (OSError, ValueError, AttributeError):
-        return int(os.environ.get("COLUMNS", "0") or 0)
+        # a display hint the shell sets, not an input of ours: a bad value is no width
+        columns = os.environ.get("COLUMNS", "").strip()
+        return int(columns) if columns.isdigit() else 0
 
 
 class Progress:

@@ -21,6 +21,7 @@ import numpy as np
 
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import probe_video
+from ompp.common.checks import existing_path
 from ompp.common.errors import OmppInputError
 from ompp.evaluation.badja import is_joint_video
 from ompp.evaluation.metrics import first_queries, strided_queries
@@ -41,13 +42,23 @@ def user_data() -> Path:
     return Path(cache) / "ompp" / "data"
 
 
+def _data_env(value: str) -> Path:
+    """``$OMPP_DATA`` as a folder: it may not exist yet (``ompp data`` makes it), but it may
+    not be a file."""
+    p = Path(value).expanduser()
+    if p.exists() and not p.is_dir():
+        raise OmppInputError(f"environment variable {DATA_ENV}: expected a folder for the data "
+                             f"sets, found the file {str(p)!r}")
+    return p
+
+
 def data_root() -> Path:
     """The folder holding the data sets (``tapvid_davis_32f``, ``badja_dev``,
     ``tapvid_davis``, ...): ``$OMPP_DATA`` when set, else ``DEFAULT_DATA`` where it exists
     (the development layout), else ``user_data()``."""
-    env = os.environ.get(DATA_ENV)
+    env = os.environ.get(DATA_ENV, "").strip()
     if env:
-        return Path(env)
+        return _data_env(env)
     return DEFAULT_DATA if DEFAULT_DATA.is_dir() else user_data()
 
 
@@ -99,11 +110,9 @@ def load_annotated(folder: str | Path, truth: str | Path | None = None) -> Annot
 def list_videos(dataset: str | Path, truth: str | Path | None = None) -> list[Path]:
     """The video folders of ``dataset``: those with ``annotations.npz`` or ``badja.npz``,
     or (``truth``) those with frames whose name has annotations in ``truth``."""
-    d = Path(dataset)
-    if not d.is_dir():
-        raise OmppInputError(f"dataset folder {str(d)!r} does not exist")
-    if truth is not None and not Path(truth).is_dir():
-        raise OmppInputError(f"truth folder {str(truth)!r} does not exist")
+    d = existing_path(dataset, "dataset folder", "folder")
+    if truth is not None:
+        existing_path(truth, "truth folder", "folder")
 
     def scored(p: Path) -> bool:
         if truth is not None:

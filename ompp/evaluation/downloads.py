@@ -23,7 +23,7 @@ from typing import Callable
 
 from ompp.common.errors import OmppInputError
 from ompp.common.progress import Progress
-from ompp.evaluation.datasets import DATA_ENV, data_root, user_data
+from ompp.evaluation.datasets import DATA_ENV, _data_env, data_root, user_data
 
 
 @dataclass(frozen=True)
@@ -70,8 +70,8 @@ def dataset_file(name: str, root: Path) -> Path:
 def download_root() -> Path:
     """Where ``ompp data`` unpacks by default: ``$OMPP_DATA``, else the user cache folder
     (never the development machine's read-only shared folder)."""
-    env = os.environ.get(DATA_ENV)
-    return Path(env) if env else user_data()
+    env = os.environ.get(DATA_ENV, "").strip()
+    return _data_env(env) if env else user_data()
 
 
 def locate(name: str) -> Path:

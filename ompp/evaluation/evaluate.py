@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 
 from data_prep.video import read_video
+from ompp.common.checks import resource_count
 from ompp.common.errors import OmppInputError
 from ompp.config import TrackerConfig
 from ompp.evaluation.against_chain import PREFIX, aj_split, chain_comparison
@@ -251,9 +252,8 @@ def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConf
     (named, with its config, ground truth and metrics): open them together with ``ompp view``
     to compare the variants in the viewer's recording list."""
     from concurrent.futures import ProcessPoolExecutor
-    if workers < 1 or threads < 1:
-        raise OmppInputError(f"workers and threads: expected at least 1, found {workers} "
-                             f"and {threads}")
+    workers = resource_count(workers, "workers", say=log)
+    threads = resource_count(threads, "threads", say=log)
     names = {str(f): load_annotated(f).name for f in folders}
     groups: dict[str, list] = {}   # preparation fingerprint -> the variants that share it
     for variant, cfg in variants.items():

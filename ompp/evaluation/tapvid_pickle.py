@@ -26,6 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ompp.common.checks import existing_path
 from ompp.common.errors import OmppInputError
 
 TAPVID_SIZE = 256
@@ -103,9 +104,7 @@ def _video(name: str, entry, where: str) -> TapVidVideo:
 def read_tapvid_pickle(path: str | Path) -> list[TapVidVideo]:
     """The videos of an official TAP-Vid pickle, in file order (names: the DAVIS keys, or
     ``<file stem>_0000``, ... for a list)."""
-    p = Path(path)
-    if not p.is_file():
-        raise OmppInputError(f"TAP-Vid file {str(p)!r} does not exist")
+    p = existing_path(path, "TAP-Vid file", "file")
     try:
         with open(p, "rb") as f:
             data = SafeUnpickler(io.BufferedReader(f)).load()

@@ -24,6 +24,7 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from ompp.common.checks import resource_count
 from ompp.common.errors import OmppInputError
 
 
@@ -111,10 +112,9 @@ def run_tasks(tasks: list[Task], jobs: int = 1, threads: int | None = 1,
     jobs: worker processes (1: in this process, one after another); threads: torch threads
     per task (None: leave the process's setting); ray_address: run the tasks on Ray instead.
     """
-    if jobs < 1:
-        raise OmppInputError(f"--jobs: expected at least 1, found {jobs}")
-    if threads is not None and threads < 1:
-        raise OmppInputError(f"--threads: expected at least 1, found {threads}")
+    jobs = resource_count(jobs, "--jobs", say=log)
+    if threads is not None:
+        threads = resource_count(threads, "--threads", say=log)
     names = [t.name for t in tasks]
     if len(set(names)) != len(names):
         raise OmppInputError(f"two videos share a name (their work folders would collide): "

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ompp.common.checks import existing_path
 from ompp.common.errors import OmppInputError
 
 
@@ -45,9 +46,7 @@ def _header_order(path: Path, line: str) -> list[int]:
 
 def load_queries(path: str | Path) -> np.ndarray:
     """(Q, 3) float64 rows (t, x, y); t zero-based frame index, x, y input pixels."""
-    p = Path(path)
-    if not p.exists():
-        raise OmppInputError(f"queries file {str(p)!r} does not exist")
+    p = existing_path(path, "queries file", "file")
     try:
         if p.suffix == ".npy":
             q = np.load(p)

@@ -75,16 +75,19 @@ class Tracks:
         return f"Tracks({q} queries x {t} frames, {share:.0%} visible{grid})"
 
     def save(self, path: str | Path) -> Path:
-        """Write the ``.npz`` of ``ompp track`` (whole or not at all)."""
-        from ompp.common.outputs import atomic_output
+        """Write the ``.npz`` of ``ompp track`` (whole or not at all). ``path`` is checked
+        as ``ompp track --out`` checks it: a writable file path ending in ``.npz``."""
+        from ompp.common.outputs import atomic_output, check_output
+        p = check_output(path, "tracks file", ".npz")
         extra = {} if self.grid_shape is None else dict(grid_shape=np.array(self.grid_shape))
         if self.confidence is not None:
             extra["confidence"] = np.asarray(self.confidence, np.float16)
-        with atomic_output(path) as tmp:
-            np.savez(tmp, tracks=self.tracks.astype(np.float32),
+        with atomic_output(p) as tmp, open(tmp, "wb") as f:
+            # a file object: given a name, numpy appends ".npz" to the temporary one
+            np.savez(f, tracks=self.tracks.astype(np.float32),
                      occluded=self.occluded.astype(bool), queries=np.asarray(self.queries),
                      **extra)
-        return Path(path)
+        return p
 
     @classmethod
     def load(cls, path: str | Path) -> "Tracks":

@@ -18,19 +18,21 @@ Values agree with the torch operations up to float32 rounding (sums are reassoci
 from __future__ import annotations
 
 import functools
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
 from torch import Tensor
 
+from ompp.common.checks import env_flag, env_int
+
 NUMBA_ENV = "OMPP_NUMBA"
 """Set to 0 to use torch operations even where numba is installed."""
 
-MIN_CHUNK = int(os.environ.get("OMPP_MIN_CHUNK", 4096))
+MIN_CHUNK_ENV = "OMPP_MIN_CHUNK"
+MIN_CHUNK = 4096
 """Fewer points than this per thread run in one chunk (threads would cost more than they
-save)."""
+save); ``OMPP_MIN_CHUNK`` overrides it, read at each call."""
 
 
 @functools.lru_cache(maxsize=1)
@@ -38,7 +40,7 @@ def _compiled():
     """The compiled kernels (``ompp.model.fast._numba_kernels``), or None where numba is missing or
     turned off. numba compiles them on first use and caches them on disk, so only a first
     run pays a few seconds."""
-    if os.environ.get(NUMBA_ENV, "1") == "0":
+    if not env_flag(NUMBA_ENV, True):
         return None
     try:
         from ompp.model.fast import _numba_kernels
@@ -59,7 +61,7 @@ def _pool(workers: int) -> ThreadPoolExecutor:
 
 
 def _chunks(n: int) -> list[slice]:
-    k = max(1, min(torch.get_num_threads(), n // MIN_CHUNK))
+    k = max(1, min(torch.get_num_threads(), n // env_int(MIN_CHUNK_ENV, MIN_CHUNK, 1)))
     bounds = np.linspace(0, n, k + 1).round().astype(int)
     return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
 
@@ -181,7 +183,7 @@ def block_available(t: Tensor) -> bool:
     """Whether ``block_forward`` serves tensors like ``t``: the compiled kernels are
     available and the block kernel is turned on (read at every call, so that a benchmark
     can switch it)."""
-    return available(t) and os.environ.get(BLOCK_ENV, "0") == "1"
+    return available(t) and env_flag(BLOCK_ENV, False)
 
 
 @functools.lru_cache(maxsize=1)

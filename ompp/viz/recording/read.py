@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ompp.common.checks import existing_path
 from ompp.common.errors import OmppInputError
 
 
@@ -13,8 +14,7 @@ def recording_summary(path: str | Path) -> dict[str, dict]:
     import warnings
 
     import rerun.chunk as chunk
-    if not Path(path).is_file():
-        raise OmppInputError(f"recording {str(path)!r} does not exist")
+    existing_path(path, "recording", "file")
     try:
         with warnings.catch_warnings():
             # a stream still open (or a viewer's byte stream) has no footer: read it whole

@@ -1,0 +1,143 @@
+"""The one checking layer for values that come in from outside: environment variables,
+paths, counts and machine resources. Each check names what was expected and what was
+found, raises ``OmppInputError`` (``ompp.InputError``), and is the same function whichever
+entry point called it (the command line, ``ompp.track``, a notebook), so that one bad input
+gets one message everywhere.
+
+Config fields are checked by ``ompp.config``'s ranges and flags by ``ompp.cli.parser``; both
+raise the same error type. Files are checked by their readers (``data_prep.video``,
+``ompp.tracking.queries``, ``ompp.tracking.tracks``, ``ompp.evaluation.datasets``), which
+use ``existing_path`` here for the path itself.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Callable, TypeVar
+
+from ompp.common.errors import OmppInputError
+
+T = TypeVar("T")
+
+TRUE_WORDS = ("1", "true", "yes", "on")
+FALSE_WORDS = ("0", "false", "no", "off", "")
+
+
+def _shown(value: str, limit: int = 40) -> str:
+    return repr(value if len(value) <= limit else value[:limit] + "...")
+
+
+def env_value(name: str, default: T, parse: Callable[[str], T], expected: str) -> T:
+    """Environment variable ``name`` parsed by ``parse`` (which raises ValueError on a bad
+    value), ``default`` where it is unset or empty. Read at the time of the call, never at
+    import."""
+    raw = os.environ.get(name)
+    if raw is None or raw.strip() == "":
+        return default
+    try:
+        return parse(raw.strip())
+    except (ValueError, TypeError):
+        raise OmppInputError(f"environment variable {name}: expected {expected}, found "
+                             f"{_shown(raw)}") from None
+
+
+def env_int(name: str, default: int, lo: int, hi: int | None = None) -> int:
+    """A whole number in [lo, hi] from environment variable ``name``."""
+    expected = f"a whole number >= {lo}" + ("" if hi is None else f" and <= {hi}")
+
+    def parse(s: str) -> int:
+        v = int(s)
+        if v < lo or (hi is not None and v > hi):
+            raise ValueError(s)
+        return v
+    return env_value(name, default, parse, expected)
+
+
+def env_flag(name: str, default: bool) -> bool:
+    """An on/off switch: 1, true, yes, on or 0, false, no, off (any case)."""
+    def parse(s: str) -> bool:
+        if s.lower() in TRUE_WORDS:
+            return True
+        if s.lower() in FALSE_WORDS:
+            return False
+        raise ValueError(s)
+    return env_value(name, default, parse, f"one of {TRUE_WORDS + FALSE_WORDS[:-1]}")
+
+
+def env_choice(name: str, default: str, choices: tuple[str, ...]) -> str:
+    """One of ``choices`` from environment variable ``name``."""
+    def parse(s: str) -> str:
+        if s not in choices:
+            raise ValueError(s)
+        return s
+    return env_value(name, default, parse, f"one of {choices}")
+
+
+def existing_path(path: str | Path, what: str, kind: str = "any", expected: str = "") -> Path:
+    """``path`` as a Path where something of ``kind`` ("file", "folder" or "any") is there.
+    A missing path and a path of the other kind get different messages: "is a file" is not
+    "does not exist". ``expected`` ends the message where the path is missing ("a video
+    file or a folder of frames")."""
+    if kind not in ("file", "folder", "any"):
+        raise ValueError(f"kind: expected 'file', 'folder' or 'any', found {kind!r}")
+    p = Path(path)
+    if not p.exists():
+        parent = next((a for a in p.parents if a.exists()), None)
+        hint = ""
+        if parent is not None and parent != p.parent and parent.is_file():
+            hint = f" ({str(parent)!r} is a file, not a folder)"
+        raise OmppInputError(f"{what} {str(p)!r} does not exist{hint}"
+                             + (f": expected {expected}" if expected else ""))
+    if kind == "folder" and not p.is_dir():
+        raise OmppInputError(f"{what} {str(p)!r} is a file: expected a folder")
+    if kind == "file" and p.is_dir():
+        raise OmppInputError(f"{what} {str(p)!r} is a folder: expected a file")
+    return p
+
+
+def machine_cores() -> int:
+    """CPU cores this process may run on (its affinity where the system tells it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+OVERSUBSCRIBE = 4
+"""A thread or worker count up to this many times the cores is taken as asked (a user may
+mean to share cores); beyond it the count is cut to the cores. torch's thread pool died
+with SIGSEGV at a million threads."""
+
+
+def resource_count(n, what: str, per_core: int = OVERSUBSCRIBE,
+                   say: Callable[[str], None] | None = None) -> int:
+    """A thread, job or worker count: a whole number >= 1, refused otherwise; above
+    ``per_core`` x the machine's cores cut to the cores, said in one line through ``say``."""
+    if isinstance(n, bool) or not isinstance(n, (int, float, str)):
+        raise OmppInputError(f"{what}: expected a whole number >= 1, found "
+                             f"{type(n).__name__}")
+    try:
+        v = int(n)
+        ok = float(n) == v
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok or v < 1:
+        raise OmppInputError(f"{what}: expected a whole number >= 1, found {n!r}")
+    cores = machine_cores()
+    if v > per_core * cores:
+        (say or (lambda m: None))(f"ompp: warning: {what} {v} is more than {per_core} x this "
+                                  f"machine's {cores} core(s); using {cores}")
+        return cores
+    return v
+
+
+MIN_FRAMES = 2
+"""Frames a video needs: tracking is between frames."""
+
+
+def frame_count(n: int, what: str) -> None:
+    """Refuse a video of fewer than ``MIN_FRAMES`` frames, with the same words wherever it
+    came from (a file, a folder, an array)."""
+    if n < MIN_FRAMES:
+        raise OmppInputError(f"{what} has {n} frame(s): tracking needs at least {MIN_FRAMES}")
