@@ -35,7 +35,8 @@ from data_prep.config import PrepConfig
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
                             feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
 from data_prep.scene_files import (COUNTS, FLOWS, FRAMES, POOL_INDEX, POOL_SETTINGS, POOLS,
-                                   DirectFlow, Pool, frame_file, load_consecutive, pair_file,
+                                   DirectFlow, Pool, consecutive_saved, frame_file,
+                                   load_consecutive, pair_file,
                                    pair_name, quantise_flow, save_atomic, save_consecutive,
                                    save_json_atomic)
 from ompp.common.progress import Progress
@@ -128,7 +129,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
     # 1. consecutive flows, kept dense
     with Progress(n - 1, "prep", log, "flow pairs", tenths=False) as bar:
         for i in range(n - 1):
-            if not pair_file(root / FLOWS, i + 1, i, ".mask.npy").exists():
+            if not consecutive_saved(root, i, i + 1):
                 save_consecutive(root, i, i + 1, direct.get(i, i + 1))
                 save_consecutive(root, i + 1, i, direct.get(i + 1, i))
             bar.update(1)

@@ -162,6 +162,27 @@ def save_consecutive(root: Path, i: int, j: int, d: DirectFlow) -> None:
         save_atomic(pair_file(flows, i, j, ".reliable.npy"), np.packbits(d.reliable, axis=1))
 
 
+def npy_whole(path: Path) -> bool:
+    """Whether ``path`` is an .npy whose header reads and whose size matches it (cheap: the
+    data is mapped, not read)."""
+    try:
+        np.load(path, mmap_mode="r")
+    except Exception:  # noqa: BLE001 - missing, cut short, a bad header: not whole
+        return False
+    return True
+
+
+def consecutive_saved(root: Path, i: int, j: int) -> bool:
+    """Whether the flows of the consecutive pair (i, j), both directions, are saved whole
+    (a run killed while saving, or a damaged file, leaves one to make again)."""
+    flows = root / FLOWS
+    pairs = ((i, j), (j, i))
+    return (all(npy_whole(pair_file(flows, a, b, s)) for a, b in pairs
+                for s in (".npy", ".mask.npy"))
+            and all(npy_whole(p) for a, b in pairs
+                    if (p := pair_file(flows, a, b, ".reliable.npy")).exists()))
+
+
 def load_consecutive(root: Path, i: int, j: int, width: int) -> DirectFlow:
     flows = root / FLOWS
     rel = pair_file(flows, i, j, ".reliable.npy")

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import re
+import warnings
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from data_prep.decoding import DecoderLog, DecoderWarning, summary
 from ompp.common.checks import existing_path, frame_count
 from ompp.common.errors import OmppInputError
 
@@ -85,17 +88,27 @@ def _complete(data: bytes, suffix: str) -> bool:
     return True
 
 
-def read_frame(path: str | Path) -> np.ndarray:
-    """One frame file as (H, W, 3) uint8 RGB; OmppInputError when it does not decode whole."""
+def read_frame(path: str | Path, log: DecoderLog | None = None) -> np.ndarray:
+    """One frame file as (H, W, 3) uint8 RGB; OmppInputError when it does not decode whole:
+    cut short, or damaged by the decoder's own report (``data_prep.decoding``; ``log``: a
+    capture already open, as ``_read_folder`` keeps one for all frames)."""
     f = Path(path)
     data = f.read_bytes()
     if not _complete(data, f.suffix.lower()):
         raise OmppInputError(f"frame {str(f)!r} is truncated or damaged ({len(data)} bytes, "
                              f"no end-of-image marker): expected a complete "
                              f"{f.suffix.lstrip('.').upper()} file")
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    with contextlib.ExitStack() as stack:
+        log = log or stack.enter_context(DecoderLog())
+        log.take()
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        report = log.take()
     if img is None:
         raise OmppInputError(f"frame {str(f)!r} could not be read as an image")
+    if report:
+        raise OmppInputError(f"frame {str(f)!r} is damaged: its decoder reported "
+                             f"{report.splitlines()[0][:100]!r} and filled the damage in; "
+                             "expected an intact image (export or copy the frame again)")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
@@ -119,7 +132,9 @@ def probe_video(source: str | Path | np.ndarray) -> tuple[int, int, int]:
 
 
 def _read_folder(p: Path) -> list[np.ndarray]:
-    return [read_frame(f) for f in list_frames(p)]
+    files = list_frames(p)
+    with DecoderLog() as log:
+        return [read_frame(f, log) for f in files]
 
 
 FRAME_COUNT_SLACK = 2
@@ -131,17 +146,29 @@ def _read_file(p: Path) -> list[np.ndarray]:
     if p.suffix.lower() not in VIDEO_SUFFIXES:
         raise OmppInputError(f"input {str(p)!r} is not a video: expected a folder of frames or "
                              f"a file ending in {sorted(VIDEO_SUFFIXES)}")
-    cap = cv2.VideoCapture(str(p))
     out = []
-    try:
-        stated = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
-        while cap.isOpened():
-            ok, img = cap.read()
-            if not ok:
-                break
-            out.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
-    finally:
-        cap.release()
+    reports: dict[int, str] = {}
+    with DecoderLog() as log:
+        cap = cv2.VideoCapture(str(p))
+        try:
+            log.take()   # what opening the container said is not a frame's damage
+            stated = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+            while cap.isOpened():
+                ok, img = cap.read()
+                said = log.take()
+                if not ok:
+                    break
+                if said:
+                    reports[len(out)] = said
+                out.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+        finally:
+            cap.release()
+    if reports:
+        # a video is many frames: a few damaged ones are said, not refused
+        warnings.warn(DecoderWarning(
+            f"video {str(p)!r}: the decoder reported damage in {summary(reports)} of "
+            f"{len(out)}; those frames are used as decoded (re-encode the video to repair "
+            "it, or cut those frames)"), stacklevel=3)
     if not out:
         raise OmppInputError(f"video {str(p)!r} could not be read: no frame decoded (a file "
                              "cut short or damaged, or not a video)")

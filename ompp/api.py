@@ -14,9 +14,9 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 
 from data_prep.video import as_video
+from ompp.common.checks import real_array, whole_number
 from ompp.common.errors import OmppInputError
 from ompp.tracking.tracks import Tracks
 
@@ -31,7 +31,8 @@ def _queries(queries, grid_size, grid_frame, dense_frame, dense_stride, size_of)
         raise OmppInputError("track: expected exactly one of queries, grid_size or "
                              f"dense_frame, found {sum(given)}")
     if dense_frame is not None:
-        return DenseQueries(int(dense_frame), int(dense_stride))
+        return DenseQueries(whole_number(dense_frame, "dense_frame", 0),
+                            whole_number(dense_stride, "dense_stride", 1))
     if grid_size is not None:
         _, w, h = size_of()
         return square_grid(grid_size, w, h, grid_frame)
@@ -43,11 +44,7 @@ def _queries(queries, grid_size, grid_frame, dense_frame, dense_stride, size_of)
         queries = load_queries(queries)   # the file a command line would take
     if type(queries).__module__.startswith("torch"):
         queries = queries.detach().cpu().numpy()
-    try:
-        q = np.asarray(queries, np.float64)
-    except (TypeError, ValueError) as e:
-        raise OmppInputError(f"queries: expected rows (t, x, y) of numbers, found "
-                             f"{type(queries).__name__} ({e})") from None
+    q = real_array(queries, "queries: rows (t, x, y)")
     if q.ndim == 1 and q.size == 3:
         q = q[None]
     if q.ndim == 3 and q.shape[0] == 1:   # CoTracker's batch of one, (1, Q, 3)

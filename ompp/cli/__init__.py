@@ -3,9 +3,11 @@ input ends with a one-line error; ``main`` maps each kind of failure to its exit
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import sys
+import warnings
 
 from ompp.cli.evaluate import cmd_data, cmd_eval, cmd_settings
 from ompp.cli.parser import parser
@@ -34,9 +36,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(e.code or 0)
     try:
         _check_resources(args)
-        return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval, "data": cmd_data,
-                "settings": cmd_settings,
-                "track-many": cmd_track_many, "view": cmd_view}[args.command](args)
+        with _one_line_warnings():
+            return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval, "data": cmd_data,
+                    "settings": cmd_settings,
+                    "track-many": cmd_track_many, "view": cmd_view}[args.command](args)
     except OmppInputError as e:
         print(f"ompp: error: {e}", file=sys.stderr)
         return 2
@@ -54,6 +57,17 @@ def main(argv: list[str] | None = None) -> int:
         # disk full, a folder gone, permissions changed while running
         print(f"ompp: error: {os_error_advice(e)}", file=sys.stderr)
         return 1
+
+
+@contextlib.contextmanager
+def _one_line_warnings():
+    """Warnings for the user (a damaged frame the decoder filled in, say) as one line,
+    ``ompp: warning: ...``, instead of Python's file, line and source."""
+    with warnings.catch_warnings():
+        def show(message, category, filename, lineno, file=None, line=None):
+            print(f"ompp: warning: {message}", file=sys.stderr)
+        warnings.showwarning = show
+        yield
 
 
 def _check_resources(args) -> None:

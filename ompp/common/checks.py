@@ -16,6 +16,8 @@ import os
 from pathlib import Path
 from typing import Callable, TypeVar
 
+import numpy as np
+
 from ompp.common.errors import OmppInputError
 
 T = TypeVar("T")
@@ -81,6 +83,8 @@ def existing_path(path: str | Path, what: str, kind: str = "any", expected: str 
     file or a folder of frames")."""
     if kind not in ("file", "folder", "any"):
         raise ValueError(f"kind: expected 'file', 'folder' or 'any', found {kind!r}")
+    if not isinstance(path, (str, os.PathLike)) or str(path) == "":
+        raise OmppInputError(f"{what}: expected a path, found {path!r}")
     p = Path(path)
     if not p.exists():
         parent = next((a for a in p.parents if a.exists()), None)
@@ -130,6 +134,33 @@ def resource_count(n, what: str, per_core: int = OVERSUBSCRIBE,
                                   f"machine's {cores} core(s); using {cores}")
         return cores
     return v
+
+
+def whole_number(value, what: str, lo: int | None = None) -> int:
+    """``value`` as an int when it is one (an int, or a float or NumPy number with no
+    fraction), at least ``lo``; else InputError. ``2.5`` is not taken as 2."""
+    ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer,
+                                                              np.floating))
+    if ok:
+        ok = bool(np.isfinite(value)) and float(value) == int(value)
+    if not ok or (lo is not None and int(value) < lo):
+        raise OmppInputError(f"{what}: expected a whole number"
+                             + ("" if lo is None else f" >= {lo}") + f", found {value!r}")
+    return int(value)
+
+
+def real_array(value, what: str) -> np.ndarray:
+    """``value`` as a float64 array where it holds real numbers (bool, int, unsigned or
+    float); else InputError naming what it holds. Complex values would lose their imaginary
+    part without a word; text, bytes and objects do not convert."""
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError) as e:   # ragged nested lists
+        raise OmppInputError(f"{what}: expected an array of numbers, found "
+                             f"{type(value).__name__} ({str(e)[:60]})") from None
+    if a.dtype.kind not in "biuf":
+        raise OmppInputError(f"{what}: expected real numbers, found {a.dtype} values")
+    return a.astype(np.float64)
 
 
 MIN_FRAMES = 2

@@ -9,7 +9,6 @@ that is not annotated is not necessarily hidden.
 
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,7 +53,7 @@ def load_joint_video(folder: str | Path) -> JointVideo:
                            z["joints_xy"].astype(np.float64), z["visible"].astype(bool),
                            z["seg_area"].astype(np.float64), int(z["n_frames"]),
                            first.shape[1], first.shape[0])
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+    except Exception as e:  # noqa: BLE001 - a damaged .npz raises many kinds
         raise OmppInputError(f"{str(folder / BADJA_FILE)!r} does not load ({type(e).__name__}: "
                              f"{str(e)[:80]}): expected an .npz with frame_idx, joints_xy, "
                              "visible, seg_area and n_frames") from None

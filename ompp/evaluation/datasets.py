@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,7 +85,7 @@ def load_annotated(folder: str | Path, truth: str | Path | None = None) -> Annot
         with np.load(ann) as z:
             video = Annotated(folder.name, folder / "frames", z["points"].astype(np.float64),
                               z["occluded"].astype(bool), int(z["width"]), int(z["height"]))
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+    except Exception as e:  # noqa: BLE001 - a damaged .npz raises many kinds
         raise OmppInputError(f"annotations {str(ann)!r} do not load ({type(e).__name__}: "
                              f"{str(e)[:80]}): expected an .npz with points (N, T, 2), "
                              "occluded (N, T), width and height") from None

@@ -26,7 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ompp.common.checks import existing_path
+from ompp.common.checks import existing_path, real_array
 from ompp.common.errors import OmppInputError
 
 TAPVID_SIZE = 256
@@ -83,7 +83,7 @@ def _video(name: str, entry, where: str) -> TapVidVideo:
         raise OmppInputError(f"{where}: expected a dict with 'video', 'points' and "
                              f"'occluded', found {found}")
     frames = _frames(entry["video"], where)
-    points = np.asarray(entry["points"], np.float64)
+    points = real_array(entry["points"], f"{where}: 'points'")
     occluded = np.asarray(entry["occluded"]).astype(bool)
     t = frames.shape[0]
     if points.ndim != 3 or points.shape[1:] != (t, 2):

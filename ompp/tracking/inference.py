@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ompp.common.checks import real_array
 from ompp.common.errors import OmppInputError
 from ompp.common.progress import Progress
 from ompp.common.units import scaled_threshold
@@ -31,7 +32,7 @@ from ompp.tracking.queries import dense_queries, grid_queries, occlusion_grid, o
 
 def validate_queries(queries: np.ndarray, n_frames: int, width: int, height: int) -> np.ndarray:
     """(Q, 3) rows (t, x, y) inside the video, else OmppInputError naming the first bad row."""
-    q = np.asarray(queries, dtype=np.float64)
+    q = real_array(queries, "queries")
     if q.ndim != 2 or q.shape[1] != 3 or len(q) == 0:
         raise OmppInputError(f"expected queries of shape (Q>0, 3) as rows t, x, y; got {q.shape}")
     if not np.isfinite(q).all():

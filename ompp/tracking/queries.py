@@ -6,12 +6,11 @@ on a grid of one frame (every pixel, an even grid of about n points, or CoTracke
 from __future__ import annotations
 
 import math
-import pickle
 from pathlib import Path
 
 import numpy as np
 
-from ompp.common.checks import existing_path
+from ompp.common.checks import existing_path, real_array
 from ompp.common.errors import OmppInputError
 
 
@@ -63,12 +62,12 @@ def load_queries(path: str | Path) -> np.ndarray:
                 q = q[:, order]
         else:
             raise OmppInputError(f"queries file {str(p)!r}: expected .npy, .txt or .csv")
-    except (ValueError, EOFError, OSError, pickle.UnpicklingError) as e:
-        # np.load of a zero-byte or damaged .npy raises any of these
-        if isinstance(e, OmppInputError):
-            raise
+    except OmppInputError:
+        raise
+    except Exception as e:  # noqa: BLE001 - a damaged .npy raises many kinds (even
+        # tokenize's TokenError from its header)
         raise OmppInputError(f"queries file {str(p)!r} could not be parsed as rows t, x, y: {e}")
-    q = np.asarray(q, np.float64)
+    q = real_array(q, f"queries file {str(p)!r}")
     if q.ndim == 1 and q.size == 3:
         q = q[None]
     if q.ndim != 2 or q.shape[1] != 3 or len(q) == 0:
@@ -107,6 +106,10 @@ def square_grid(grid_size: int, width: int, height: int, t: int = 0) -> np.ndarr
             or grid_size < 1:
         raise OmppInputError(f"grid size: expected a whole number of at least 1, found "
                              f"{grid_size!r}")
+    if grid_size > max(width, height):
+        # more grid columns than pixels only repeats points (and a million squared is 7 TiB)
+        raise OmppInputError(f"grid size {grid_size}: expected at most {max(width, height)}, "
+                             f"the {width}x{height} frame's longer side in pixels")
     mx, my = GRID_MARGIN * width, GRID_MARGIN * height
     if grid_size > 1:
         xs = np.linspace(mx, width - 1 - mx, grid_size)

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ompp.common.checks import existing_path
 from ompp.common.errors import OmppInputError
 
 
@@ -93,7 +92,7 @@ class Tracks:
     def load(cls, path: str | Path) -> "Tracks":
         """Read an ``.npz`` written by ``ompp track``, ``Tracks.save`` or any tracker that
         writes the same three arrays."""
-        p = Path(path)
+        p = existing_path(path, "tracks file", "file")
         try:
             with np.load(p) as z:
                 missing = {"tracks", "occluded", "queries"} - set(z.files)
@@ -107,8 +106,7 @@ class Tracks:
                            np.asarray(z["queries"], np.float64), gs, conf)
         except OmppInputError:
             raise
-        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:
-            # a cut-off or damaged .npz raises any of these
+        except Exception as e:  # noqa: BLE001 - a damaged .npz raises many kinds
             raise OmppInputError(f"tracks file {str(p)!r} could not be read as .npz "
                                  f"({type(e).__name__}: {str(e)[:80]}): expected arrays "
                                  "tracks, occluded and queries") from None
