@@ -1,6 +1,7 @@
 """Hostile cases against the command line, run on any checkout: what a user sees.
 
     python benchmarks/robustness_cases.py [--code DIR] [--only NAME,...] [--out FILE.md]
+    python benchmarks/robustness_cases.py --fuzz N [--seed S] [--out FILE.md]
 
 Each case builds its inputs in a temporary folder, runs ``ompp`` (the code in ``--code``,
 default this checkout, via ``PYTHONPATH``) in a subprocess on one thread, and judges what
@@ -21,122 +22,14 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
-import cv2
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-TINY = ["--preset", "tiny", "--set", "train.iterations=30"]
-MAIN = "import sys; from ompp.cli import main; sys.exit(main(sys.argv[1:]))"
-SHELL_OMPP = f"{sys.executable} -P -c '{MAIN}'"
-
-
-@dataclass
-class Run:
-    rc: int
-    out: str
-    err: str
-    seconds: float
-
-    @property
-    def traceback(self) -> bool:
-        return "Traceback (most recent call last)" in self.err
-
-    @property
-    def one_line_error(self) -> bool:
-        lines = [ln for ln in self.err.strip().splitlines() if ln.startswith("ompp: error")]
-        return self.rc != 0 and len(lines) == 1 and not self.traceback
-
-    def last(self) -> str:
-        lines = self.err.strip().splitlines() or self.out.strip().splitlines() or [""]
-        return lines[-1][:150]
-
-
-class Env:
-    def __init__(self, code: Path, root: Path):
-        self.code, self.root = code, root
-
-    def ompp(self, *args, timeout=600, prefix=()) -> Run:
-        env = dict(os.environ, PYTHONPATH=str(self.code), OMP_NUM_THREADS="1",
-                   PYTHONWARNINGS="ignore")
-        # -P: "python -c" would put the current folder ahead of PYTHONPATH
-        cmd = [*prefix, sys.executable, "-P", "-c", MAIN, *map(str, args)]
-        t0 = time.perf_counter()
-        p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout,
-                           cwd=self.root)
-        return Run(p.returncode, p.stdout, p.stderr, time.perf_counter() - t0)
-
-    def python(self, code: str) -> Run:
-        env = dict(os.environ, PYTHONPATH=str(self.code), OMP_NUM_THREADS="1")
-        p = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True,
-                           env=env, cwd=self.root, timeout=300)
-        return Run(p.returncode, p.stdout, p.stderr, 0.0)
-
-
-def video_file(path: Path, n=8, w=64, h=48, four="MJPG") -> Path:
-    rng = np.random.default_rng(0)
-    base = (rng.random((h + 40, w + 40, 3)) * 255).astype(np.uint8)
-    base = cv2.GaussianBlur(base, (5, 5), 0)
-    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*four), 24, (w, h))
-    for t in range(n):
-        wr.write(np.ascontiguousarray(base[t:t + h, 2 * t:2 * t + w]))
-    wr.release()
-    return path
-
-
-def frames_folder(path: Path, n=8, w=64, h=48) -> Path:
-    path.mkdir(parents=True)
-    rng = np.random.default_rng(1)
-    base = cv2.GaussianBlur((rng.random((h + 40, w + 40, 3)) * 255).astype(np.uint8), (5, 5), 0)
-    for t in range(n):
-        crop = np.ascontiguousarray(base[t:t + h, 2 * t:2 * t + w])
-        cv2.imwrite(str(path / f"{t:05d}.png"), crop)
-    return path
-
-
-def queries(path: Path, text="0 10 10\n2 30 20\n") -> Path:
-    path.write_text(text)
-    return path
-
-
-def annotated_dataset(root: Path, width=64, height=48, name="clip") -> Path:
-    d = root / "ds" / name
-    frames_folder(d / "frames", n=8)
-    pts = np.tile(np.array([[10.0, 10.0], [30.0, 20.0]])[:, None], (1, 8, 1))
-    pts[:, :, 0] += 2 * np.arange(8)
-    np.savez(d / "annotations.npz", points=pts, occluded=np.zeros((2, 8), bool),
-             width=width, height=height)
-    return root / "ds"
-
-
-@dataclass
-class Case:
-    name: str
-    issue_class: str
-    run: Callable[[Env, Path], tuple[str, str]]   # (verdict, detail)
-
-
-def refused(r: Run, words: str = "") -> tuple[str, str]:
-    if r.traceback:
-        return "traceback", r.last()
-    if r.one_line_error and words.lower() in r.err.lower():
-        return "refused", r.last()
-    if r.rc == 0:
-        return "silently wrong", "exit 0: " + r.last()
-    return "misleading", r.last()
-
-
-CASES: list[Case] = []
-
-
-def case(name: str, issue_class: str):
-    def wrap(fn):
-        CASES.append(Case(name, issue_class, fn))
-        return fn
-    return wrap
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from robustness_kit import (CASES, REPO, SHELL_OMPP, TINY, Env, Run,  # noqa: E402
+                            annotated_dataset, case, frames_folder, queries, refused,
+                            video_file)
 
 
 # ---- data lost ---------------------------------------------------------------------------
@@ -485,13 +378,74 @@ def _(e: Env, d: Path):
     return refused(r, "clip")
 
 
+import robustness_round3  # noqa: E402,F401  (registers issue 32's cases after these)
+
+
+def fuzz(n: int, seed: int) -> tuple[list[str], int]:
+    """``n`` generated inputs over every target of ``tests/fuzz_targets.py``, shared by
+    their weights: the table of verdicts per target, the classes of failures found (each
+    with its first example), and the number of failed examples."""
+    import collections
+
+    sys.path.insert(0, str(REPO))
+    from tests import fuzz_targets as ft
+    total = sum(w for _, w in ft.TARGETS.values())
+    counts: collections.Counter = collections.Counter()
+    first: dict = {}
+
+    def record(name: str, o) -> None:
+        counts[name, o.kind] += 1
+        first.setdefault((name, o.kind), o.detail)
+    root = Path(tempfile.mkdtemp(prefix="ompp-fuzz-"))
+    try:
+        for name, (_, w) in ft.TARGETS.items():
+            t0 = time.perf_counter()
+            ft.run(name, max(1, round(n * w / total)), seed, root, record)
+            done = sum(c for (t, _), c in counts.items() if t == name)
+            print(f"[fuzz] {name}: {done} examples in {time.perf_counter() - t0:.0f} s",
+                  flush=True)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    verdicts = ["ok", "refused", "warned", "undetectable"]
+    table = ["| target | examples | " + " | ".join(verdicts) + " | failures |",
+             "|---" * (len(verdicts) + 3) + "|"]
+    failed = 0
+    for name in ft.TARGETS:
+        row = {k: c for (t, k), c in counts.items() if t == name}
+        bad = {k: c for k, c in row.items() if k not in verdicts}
+        failed += sum(bad.values())
+        table.append(f"| {name} | {sum(row.values())} | "
+                     + " | ".join(str(row.get(v, 0)) for v in verdicts)
+                     + f" | {sum(bad.values())} |")
+    table.append("")
+    table.append("| target | class | examples | first example |")
+    table.append("|---|---|---|---|")
+    for (name, kind), c in sorted(counts.items()):
+        if kind not in ("ok", "refused"):
+            table.append(f"| {name} | {kind} | {c} | "
+                         f"{first[name, kind][:140].replace('|', '/')} |")
+    return table, failed
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--fuzz", type=int, default=0, metavar="N",
+                    help="instead of the hand-written cases, N generated inputs over every "
+                    "file type and entry point (tests/fuzz_targets.py)")
+    ap.add_argument("--seed", type=int, default=0, help="the fuzzer's seed")
     ap.add_argument("--code", type=Path, default=REPO)
     ap.add_argument("--only", default=None, help="comma-separated words: cases whose name "
                     "holds one")
     ap.add_argument("--out", type=Path, default=None, help="also write the table here")
     args = ap.parse_args(argv)
+    if args.fuzz:
+        os.environ.setdefault("OMPP_PROGRESS", "off")
+        table, failed = fuzz(args.fuzz, args.seed)
+        print("\n".join(table))
+        if args.out:
+            args.out.write_text("\n".join(table) + "\n")
+        print(f"[fuzz] {failed} failed examples")
+        return 1 if failed else 0
     env_root = Path(tempfile.mkdtemp(prefix="ompp-cases-"))
     rows = []
     try:

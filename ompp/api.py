@@ -38,10 +38,7 @@ def _queries(queries, grid_size, grid_frame, dense_frame, dense_stride, size_of)
         return square_grid(grid_size, w, h, grid_frame)
     if isinstance(queries, (str, Path)):
         from ompp.tracking.queries import load_queries
-        if not Path(queries).exists():
-            raise OmppInputError(f"queries {str(queries)[:60]!r}: expected rows (t, x, y) or "
-                                 "the path of a .npy, .txt or .csv file of them; no such file")
-        queries = load_queries(queries)   # the file a command line would take
+        queries = load_queries(queries)   # the file a command line takes, checked as there
     if type(queries).__module__.startswith("torch"):
         queries = queries.detach().cpu().numpy()
     q = real_array(queries, "queries: rows (t, x, y)")

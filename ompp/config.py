@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -841,7 +842,7 @@ def _checked(cfg, key: str, value, full: str):
         raise OmppInputError(f"config field {full!r}: expected a value like {old!r}, "
                              f"found {value!r}")
     if isinstance(old, int) and not isinstance(old, bool) and isinstance(value, float):
-        if value != int(value):
+        if not math.isfinite(value) or value != int(value):
             raise OmppInputError(f"config field {full!r}: expected an integer, found "
                                  f"{value!r}")
         value = int(value)

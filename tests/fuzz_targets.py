@@ -39,7 +39,7 @@ from ompp.common.errors import OmppInputError
 HANG_S = 60
 """An example that runs longer than this is a hang."""
 
-FAILURES = ("traceback", "bad message", "hang", "silently wrong")
+FAILURES = ("traceback", "bad message", "hang", "silently wrong", "signal")
 
 N_FRAMES, WIDTH, HEIGHT = 8, 64, 48
 """The small video the targets pair their inputs with."""
@@ -545,8 +545,28 @@ def api_arguments(data, tmp: Path) -> Outcome:
     (tmp / "afile").write_text("x")
     if which == "preset" and args["preset"] is None:
         args["preset"] = "none"
+    if which in ("video", "queries") and _acceptable(args["video"], args.get("queries")):
+        return Outcome("ok", "a drawn array that is a valid input: not fitted")
     return judge(lambda: ompp.track(**args), lambda r: f"{which}={args[which]!r} was "
                  "accepted: a fit ran")
+
+
+def _acceptable(video, queries) -> bool:
+    """Whether a drawn video array and queries are valid inputs after all (a fit would
+    rightly run): uint8 or [0, 1] / [0, 255] frames of at least 2, queries inside them."""
+    v, q = np.asarray(video) if not isinstance(video, (str, Path)) else None, queries
+    if v is None or v.dtype.kind not in "biuf" or v.ndim != 4 or v.shape[-1] != 3 \
+            or len(v) < 2 or not np.isfinite(v).all() or v.min() < 0 or v.max() > 255:
+        return False
+    try:
+        q = np.asarray(q, np.float64)
+    except (TypeError, ValueError):
+        return False
+    return bool(q.ndim == 2 and q.shape[1] == 3 and len(q) and np.isfinite(q).all()
+                and (q[:, 0] == np.round(q[:, 0])).all() and (q[:, 0] >= 0).all()
+                and (q[:, 0] < len(v)).all() and (q[:, 1] >= -0.5).all()
+                and (q[:, 1] <= v.shape[2] - 0.5).all() and (q[:, 2] >= -0.5).all()
+                and (q[:, 2] <= v.shape[1] - 0.5).all())
 
 
 _SCENE_CACHE: dict[str, Path] = {}
@@ -612,6 +632,55 @@ def checkpoint(data, tmp: Path, cache: Path) -> Outcome:
     return judge(lambda: load_checkpoint(path, "f", log=lambda m: None), check)
 
 
+CLI_FLAGS = {
+    "--threads": ["0", "-1", "1", "2", "1000000", "abc", "1.5", ""],
+    "--grid": ["0", "1", "3", "100000", "-2", "x"], "--grid-frame": ["0", "7", "8", "-1", "q"],
+    "--iterations": ["0", "1", "-5", "1e3", "99999999999"], "--seed": ["-1", "0", "2**64", "x"],
+    "--fps": ["0", "-3", "nan", "inf", "25"], "--trail": ["-1", "0", "5", "x"],
+    "--overlay-tracks": ["-1", "0", "3", "a"], "--device": ["cpu", "gpu", "cuda:7", ""],
+    "--preset": ["tiny", "nope", ""], "--set": ["train.iterations=1", "train.x=1", "=", "a"],
+}
+"""``ompp track`` flags and values to draw from: hostile ones beside valid ones."""
+
+
+def cli_flags(data, tmp: Path) -> Outcome:
+    """``ompp track`` in a fresh process with one or two drawn flag values: a one-line
+    refusal or a finished run, never a traceback or a signal (a thread count in the
+    millions once ended in SIGSEGV)."""
+    import subprocess
+    import sys
+    from data_prep.video import write_video
+    video = tmp / "in.avi"
+    write_video(video, _small_frames(), 10)
+    flags = data.draw(st.lists(st.sampled_from(sorted(CLI_FLAGS)), min_size=1, max_size=2,
+                               unique=True))
+    args = ["track", str(video), "--out", str(tmp / "t.npz"), "--preset", "tiny", "--set",
+            "train.iterations=2"]
+    if "--grid" not in flags:
+        args += ["--grid", "2"]
+    for f in flags:
+        args += [f, data.draw(st.sampled_from(CLI_FLAGS[f]))]
+    main = "import sys; from ompp.cli import main; sys.exit(main(sys.argv[1:]))"
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONWARNINGS="ignore")
+    try:
+        p = subprocess.run([sys.executable, "-P", "-c", main, *args], capture_output=True,
+                           text=True, timeout=HANG_S * 3, env=env, cwd=tmp)
+    except subprocess.TimeoutExpired:
+        return Outcome("hang", " ".join(args[6:]))
+    shown = " ".join(args[7:])
+    if p.returncode < 0:
+        return Outcome("signal", f"signal {-p.returncode}: {shown}")
+    if "Traceback (most recent call last)" in p.stderr:
+        return Outcome("traceback", p.stderr.strip().splitlines()[-1][:100] + f" ({shown})")
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("ompp: error")]
+    if p.returncode == 0:
+        ok = (tmp / "t.npz").exists()
+        return Outcome("ok" if ok else "silently wrong", shown)
+    if len(errors) == 1:
+        return Outcome("refused", errors[0][:120])
+    return Outcome("bad message", f"exit {p.returncode}, {len(errors)} error lines ({shown})")
+
+
 TARGETS: dict[str, tuple[Callable, int]] = {
     "queries text": (queries_text, 8), "queries .npy": (queries_npy, 8),
     "tracks .npz": (tracks_npz, 8), "frame files": (frames_folder, 8),
@@ -620,6 +689,7 @@ TARGETS: dict[str, tuple[Callable, int]] = {
     "--set / with_fields": (settings, 8), "environment": (environment, 6),
     "--threads / --jobs": (resources, 4), "ompp.track arguments": (api_arguments, 3),
     "work folder files": (scene_files, 1), "checkpoint": (checkpoint, 4),
+    "ompp track flags (a process each)": (cli_flags, 1),
 }
 """name -> (target, weight): a fuzz run of N examples gives each its share of N."""
 

@@ -78,7 +78,7 @@ def test_python_api_tracks_a_grid_and_given_queries(clip, tmp_path):
         ompp.track(clip.frames, [[0, 1, 1]], grid_size=3, preset="tiny")
     with pytest.raises(OmppInputError, match=r"rows \(t, x, y\)"):
         ompp.track(clip.frames, [[0, 1]], preset="tiny")
-    with pytest.raises(OmppInputError, match="no such file"):
+    with pytest.raises(OmppInputError, match="queries file .0 10 10. does not exist"):
         ompp.track(clip.frames, "0 10 10", preset="tiny")
     # a queries file, as ompp track --queries takes it
     (tmp_path / "q.csv").write_text("x,y,t\n30,20,2\n")

@@ -89,7 +89,7 @@ def existing_path(path: str | Path, what: str, kind: str = "any", expected: str 
     if not p.exists():
         parent = next((a for a in p.parents if a.exists()), None)
         hint = ""
-        if parent is not None and parent != p.parent and parent.is_file():
+        if parent is not None and parent.is_file():
             hint = f" ({str(parent)!r} is a file, not a folder)"
         raise OmppInputError(f"{what} {str(p)!r} does not exist{hint}"
                              + (f": expected {expected}" if expected else ""))
