@@ -128,8 +128,9 @@ def judge(call: Callable[[], object], check: Callable[[object], str | None] | No
 def mutate(data: st.DataObject, raw: bytes) -> tuple[bytes, str]:
     """A damaged copy of ``raw`` and what was done: cut, flipped bytes, a new header, an
     inserted or zeroed range, or nothing."""
-    how = data.draw(st.sampled_from(["none", "truncate", "flip", "header", "insert", "zero",
-                                     "empty"]))
+    # untouched half the time: the intact input's result is checked as well
+    how = data.draw(st.sampled_from(["none"] * 6 + ["truncate", "flip", "header", "insert",
+                                                    "zero", "empty"]))
     b = bytearray(raw)
     if how == "truncate" and len(b) > 1:
         b = b[:data.draw(st.integers(0, len(b) - 1))]
@@ -160,7 +161,7 @@ NUMBERS = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
 def hostile_array(data: st.DataObject, shape_hint: tuple[int, ...]) -> np.ndarray:
     """An array near ``shape_hint`` (right, one axis off, other rank, empty) of any dtype,
     with hostile values."""
-    kind = data.draw(st.sampled_from(["right", "axis", "rank", "empty", "scalar"]))
+    kind = data.draw(st.sampled_from(["right"] * 4 + ["axis", "rank", "empty", "scalar"]))
     shape = list(shape_hint)
     if kind == "axis" and shape:
         k = data.draw(st.integers(0, len(shape) - 1))
@@ -171,9 +172,11 @@ def hostile_array(data: st.DataObject, shape_hint: tuple[int, ...]) -> np.ndarra
         shape = [0] + shape[1:]
     elif kind == "scalar":
         shape = []
-    dtype = data.draw(st.sampled_from(DTYPES + ["float64"] * 4))
+    dtype = data.draw(st.sampled_from(DTYPES + ["float64"] * 12))
     n = int(np.prod(shape)) if shape else 1
-    values = data.draw(st.lists(NUMBERS, min_size=n, max_size=n)) if n <= 64 else None
+    tame = data.draw(st.booleans())   # half the arrays hold ordinary small values
+    values = (data.draw(st.lists(st.integers(0, 7) if tame else NUMBERS, min_size=n,
+                                 max_size=n)) if n <= 64 else None)
     if values is None:
         a = np.random.default_rng(data.draw(st.integers(0, 99))).normal(size=shape) * 40
     else:
@@ -209,9 +212,11 @@ def _queries_check(q) -> str | None:
 def queries_text(data, tmp: Path) -> Outcome:
     from ompp.tracking.inference import validate_queries
     from ompp.tracking.queries import load_queries
-    tokens = st.one_of(NUMBERS.map(str), st.sampled_from(["", "nan", "inf", "-", "1e309",
-                                                          "t", "x", "0x1f", "٣", "1,5"]))
-    rows = data.draw(st.lists(st.lists(tokens, min_size=1, max_size=5), max_size=6))
+    hostile = st.one_of(NUMBERS.map(str), st.sampled_from(["", "nan", "inf", "-", "1e309",
+                                                           "t", "x", "0x1f", "٣", "1,5"]))
+    tame = st.lists(st.integers(0, 9).map(str), min_size=3, max_size=3)
+    rows = data.draw(st.lists(st.one_of(tame, tame, st.lists(hostile, min_size=1,
+                                                                 max_size=5)), max_size=6))
     sep = data.draw(st.sampled_from([" ", ",", "\t", ";", ", "]))
     head = data.draw(st.one_of(st.none(), st.permutations(["t", "x", "y"]).map(list),
                                st.lists(st.sampled_from(["t", "x", "y", "frame", "u", "time",
@@ -240,7 +245,9 @@ def tracks_npz(data, tmp: Path) -> Outcome:
     from ompp.tracking.tracks import Tracks
     shapes = {"tracks": (2, 5, 2), "occluded": (2, 5), "queries": (2, 3),
               "confidence": (2, 5), "grid_shape": (2,)}
-    keys = data.draw(st.lists(st.sampled_from(sorted(shapes)), unique=True, max_size=5))
+    keys = data.draw(st.one_of(
+        st.just(["tracks", "occluded", "queries"]),
+        st.lists(st.sampled_from(sorted(shapes)), unique=True, max_size=5)))
     arrays = {k: hostile_array(data, shapes[k]) for k in keys}
     buf = io.BytesIO()
     np.savez(buf, **arrays)
@@ -345,7 +352,8 @@ def annotations(data, tmp: Path) -> Outcome:
     folder = _frames_dir(tmp / "clip")
     shapes = {"points": (2, 3, 2), "occluded": (2, 3), "width": (), "height": ()}
     arrays = {}
-    for k in data.draw(st.lists(st.sampled_from(sorted(shapes)), unique=True, min_size=2)):
+    for k in data.draw(st.one_of(st.just(sorted(shapes)), st.lists(
+            st.sampled_from(sorted(shapes)), unique=True, min_size=2))):
         arrays[k] = (np.array(data.draw(st.sampled_from([WIDTH, HEIGHT, 0, -1, 1e12])))
                      if not shapes[k] and data.draw(st.booleans()) else
                      hostile_array(data, shapes[k]))
@@ -366,8 +374,11 @@ def badja(data, tmp: Path) -> Outcome:
     folder = _frames_dir(tmp / "dog")
     shapes = {"frame_idx": (2,), "joints_xy": (2, 4, 2), "visible": (2, 4), "seg_area": (2,),
               "n_frames": ()}
-    keys = data.draw(st.lists(st.sampled_from(sorted(shapes)), unique=True, min_size=3))
+    keys = data.draw(st.one_of(st.just(sorted(shapes)), st.lists(
+        st.sampled_from(sorted(shapes)), unique=True, min_size=3)))
     arrays = {k: hostile_array(data, shapes[k]) for k in keys}
+    if "n_frames" in arrays and data.draw(st.booleans()):
+        arrays["n_frames"] = np.array(3)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     raw, _ = mutate(data, buf.getvalue())
@@ -559,9 +570,12 @@ def _acceptable(video, queries) -> bool:
             or len(v) < 2 or not np.isfinite(v).all() or v.min() < 0 or v.max() > 255:
         return False
     try:
-        q = np.asarray(q, np.float64)
+        q = np.asarray(q)
     except (TypeError, ValueError):
         return False
+    if q.dtype.kind not in "biuf":
+        return False
+    q = q.astype(np.float64)
     return bool(q.ndim == 2 and q.shape[1] == 3 and len(q) and np.isfinite(q).all()
                 and (q[:, 0] == np.round(q[:, 0])).all() and (q[:, 0] >= 0).all()
                 and (q[:, 0] < len(v)).all() and (q[:, 1] >= -0.5).all()

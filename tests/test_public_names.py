@@ -81,7 +81,7 @@ def test_top_level_names(name):
 def test_the_error_types_are_the_ones_raised():
     from ompp.common.errors import OmppInputError
     assert ompp.InputError is OmppInputError and issubclass(ompp.InputError, ValueError)
-    with pytest.raises(ompp.InputError, match="expected"):
+    with pytest.raises(ompp.InputError, match="does not exist"):
         ompp.Tracks.load("/nonexistent/tracks.npz")
 
 

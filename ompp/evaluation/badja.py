@@ -57,6 +57,9 @@ def load_joint_video(folder: str | Path) -> JointVideo:
         raise OmppInputError(f"{str(folder / BADJA_FILE)!r} does not load ({type(e).__name__}: "
                              f"{str(e)[:80]}): expected an .npz with frame_idx, joints_xy, "
                              "visible, seg_area and n_frames") from None
+    if v.frame_idx.ndim != 1 or v.joints.ndim != 3:
+        raise OmppInputError(f"{v.name}: {BADJA_FILE}: expected frame_idx (F,) and joints_xy "
+                             f"(F, J, 2), found {v.frame_idx.shape} and {v.joints.shape}")
     f = len(v.frame_idx)
     if v.joints.shape[:1] != (f,) or v.joints.shape[2:] != (2,) or \
             v.visible.shape != v.joints.shape[:2] or v.seg_area.shape != (f,):
