@@ -333,3 +333,9 @@ def _(e: Env, d: Path):
         data[k] ^= 0x5A
     ck.write_bytes(bytes(data))
     return run_ok(track(e, d), "wrote")
+
+
+@case("a batch far larger than the machine's memory", "resources")
+def _(e: Env, d: Path):
+    return refused(track(e, d, "--set", "train.pairs_per_batch=1000000", "--set",
+                         "train.points_per_pair=100000"), "GiB")

@@ -163,6 +163,31 @@ def real_array(value, what: str) -> np.ndarray:
     return a.astype(np.float64)
 
 
+def memory_available() -> int | None:
+    """Bytes of memory this machine can still give (``MemAvailable``), None where unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def memory_need(nbytes: float, what: str) -> None:
+    """Refuse, in one line and before any work, a setting whose memory (``nbytes``, an
+    estimate) is more than this machine has available: the kernel would kill the run
+    instead, with no message."""
+    free = memory_available()
+    if free is not None and nbytes > free:
+        raise OmppInputError(f"{what} need about {nbytes / 2 ** 30:.1f} GiB; this machine has "
+                             f"{free / 2 ** 30:.1f} GiB available: lower it")
+
+
 MIN_FRAMES = 2
 """Frames a video needs: tracking is between frames."""
 

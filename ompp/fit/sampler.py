@@ -18,6 +18,23 @@ from ompp.config import TrainConfig
 from ompp.fit.supervision import SupervisionTracks, draw_supervised
 
 
+STEP_BYTES_PER_CORRESPONDENCE = 8 * 1024
+"""Memory a training step takes per correspondence of its batch (activations kept for the
+backward pass): the ``cpu`` model's peak resident memory grew by 7.6 KiB per
+correspondence from a batch of 16,384 to one of 131,072 (2 steps each, one thread)."""
+
+
+def max_batch(cfg: TrainConfig) -> int:
+    """The most correspondences a step of ``TrainConfig`` ``cfg`` can draw: every flow pair
+    full, every long-term pair full, the supervision points."""
+    if cfg.batch_layout == "stacked":
+        n = cfg.pairs_per_batch * cfg.points_per_pair + cfg.longterm_pairs * max(
+            cfg.longterm_max_points, cfg.points_per_pair)
+    else:
+        n = cfg.pairs_per_batch * cfg.points_per_pair
+    return n + cfg.supervise_points
+
+
 @dataclass(frozen=True)
 class Batch:
     """N correspondences: pixel (x, y) of frame t_src should map to (x, y) of frame t_dst."""

@@ -14,11 +14,13 @@ import torch
 from data_prep.prepare import check_working_size, prepare_scene
 from data_prep.scene import Scene
 from data_prep.video import probe_video
+from ompp.common.checks import memory_need
 from ompp.common.errors import OmppInputError
 from ompp.common.indices import evenly_spaced
 from ompp.common.units import scaled_threshold
 from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.fit.recorder import NullRecorder
+from ompp.fit.sampler import STEP_BYTES_PER_CORRESPONDENCE, max_batch
 from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
 from ompp.run.workdir import work_folder
@@ -150,6 +152,10 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
     ``sink``: an object with ``add(tracks, occluded)`` (``ompp.common.outputs.TracksWriter``) that
     gets the tracks ``inference.stream_queries`` queries at a time, in query order; the
     result then holds no tracks (``tracks`` and ``occluded`` are None)."""
+    batch = max_batch(cfg.train)
+    memory_need(batch * STEP_BYTES_PER_CORRESPONDENCE,
+                f"training batches of up to {batch:,} correspondences (train.pairs_per_batch x "
+                "train.points_per_pair and the long-term pairs)")
     if not isinstance(queries, DenseQueries) or supervise is not None:
         # bad queries or supervision fail now, not after minutes of preparation
         n, wi, hi = probe_video(source)
