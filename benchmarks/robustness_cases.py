@@ -440,6 +440,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.fuzz:
         os.environ.setdefault("OMPP_PROGRESS", "off")
+        os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY",
+                              os.path.join(tempfile.gettempdir(), "ompp-hypothesis"))
         table, failed = fuzz(args.fuzz, args.seed)
         print("\n".join(table))
         if args.out:

@@ -13,6 +13,9 @@ from ompp.config import tiny, with_fields
 torch.set_num_threads(1)
 # numba's compiled kernels are cached in a temporary folder, not beside the package
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(tempfile.gettempdir(), "ompp-numba"))
+# and hypothesis keeps its caches there too, not in the checkout (tests write only there)
+os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY",
+                      os.path.join(tempfile.gettempdir(), "ompp-hypothesis"))
 
 
 @pytest.fixture(scope="session")
