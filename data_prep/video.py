@@ -101,7 +101,10 @@ def read_frame(path: str | Path, log: DecoderLog | None = None) -> np.ndarray:
     with contextlib.ExitStack() as stack:
         log = log or stack.enter_context(DecoderLog())
         log.take()
-        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        try:
+            img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        except cv2.error:   # OpenCV asserts on some malformed buffers instead of failing
+            img = None
         report = log.take()
     if img is None:
         raise OmppInputError(f"frame {str(f)!r} could not be read as an image")

@@ -44,5 +44,5 @@ def test_spread_by_hand_and_bad_arguments(dataset, small_cfg, tmp_path):
     assert s == dict(min=1.0, max=6.0, mean=3.0, std=pytest.approx(np.sqrt(3.5)))
     with pytest.raises(OmppInputError, match="at least one value"):
         summarise([])
-    with pytest.raises(OmppInputError, match="workers and threads"):
+    with pytest.raises(OmppInputError, match="workers: expected a whole number >= 1, found 0"):
         evaluate_variants([dataset], {"full": small_cfg}, tmp_path, workers=0)

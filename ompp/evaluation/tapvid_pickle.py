@@ -64,9 +64,16 @@ def is_tapvid_pickle(path: str | Path) -> bool:
     return p.is_file() and p.suffix.lower() in (".pkl", ".pickle")
 
 
+def _decode(data: bytes) -> np.ndarray | None:
+    try:
+        return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    except cv2.error:   # OpenCV asserts on some malformed buffers instead of failing
+        return None
+
+
 def _frames(video, where: str) -> np.ndarray:
     if isinstance(video, (list, tuple)) and video and isinstance(video[0], (bytes, bytearray)):
-        decoded = [cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_COLOR) for b in video]
+        decoded = [_decode(b) for b in video]
         if any(f is None for f in decoded):
             raise OmppInputError(f"{where}: a JPEG frame in 'video' does not decode")
         video = np.stack([cv2.cvtColor(f, cv2.COLOR_BGR2RGB) for f in decoded])
