@@ -357,6 +357,9 @@ def annotations(data, tmp: Path) -> Outcome:
         arrays[k] = (np.array(data.draw(st.sampled_from([WIDTH, HEIGHT, 0, -1, 1e12])))
                      if not shapes[k] and data.draw(st.booleans()) else
                      hostile_array(data, shapes[k]))
+    if data.draw(st.booleans()):   # a whole, valid file half the time (then maybe damaged)
+        arrays = dict(points=np.full((2, 3, 2), 5.0), occluded=np.zeros((2, 3), bool),
+                      width=np.array(WIDTH), height=np.array(HEIGHT))
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     raw, _ = mutate(data, buf.getvalue())
@@ -379,6 +382,10 @@ def badja(data, tmp: Path) -> Outcome:
     arrays = {k: hostile_array(data, shapes[k]) for k in keys}
     if "n_frames" in arrays and data.draw(st.booleans()):
         arrays["n_frames"] = np.array(3)
+    if data.draw(st.booleans()):   # a whole, valid file half the time (then maybe damaged)
+        arrays = dict(frame_idx=np.array([0, 2]), joints_xy=np.full((2, 4, 2), 5.0),
+                      visible=np.ones((2, 4), bool), seg_area=np.ones(2),
+                      n_frames=np.array(3))
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     raw, _ = mutate(data, buf.getvalue())
