@@ -1,6 +1,6 @@
 """Valid values of the configuration's fields, checked whenever a config is built.
 
-Every numeric field of every config dataclass (``data_prep/config.py``, ``ompp/config.py``)
+Every numeric field of every config dataclass (``data_prep/config.py``, ``ompp/config/``)
 names its valid range in the class's ``RANGES``; choices (``Literal`` fields) are checked
 against their choices. The check runs in ``__post_init__``, so ``--set``, the presets, the
 notebooks' widgets and the Python API (``TrainConfig(iterations=0)``,

@@ -40,9 +40,10 @@ OLD_README_MODULES = [
     "ompp.model", "ompp.notebook_run", "ompp.outputs", "ompp.overlay", "ompp.piecewise",
     "ompp.plots", "ompp.progress", "ompp.queries", "ompp.records", "ompp.rerun_log",
     "ompp.sampler", "ompp.supervision", "ompp.tapvid_pickle", "ompp.training", "ompp.units",
-    "ompp.viz.rerun_log", "ompp.widgets", "ompp.workdir"]
+    "ompp.viz.rerun_log", "ompp.widgets", "ompp.workdir", "ompp.config"]
 """Module files that former README module tables listed and that have moved since
-(``ompp/model.py`` is now the package ``ompp.model``, which still gives its names)."""
+(``ompp/model.py`` is now the package ``ompp.model``, which still gives its names;
+``ompp/config.py`` the package ``ompp.config``, which gives every name it gave)."""
 
 FLAGS = ["--against-chain", "--colour-by", "--dense", "--dense-stride", "--depth",
          "--depth-weights", "--device", "--dino-weights", "--flow", "--flow-weights", "--fps",

@@ -120,7 +120,9 @@ def test_logging_does_not_change_the_fit(recorded, small_video, tmp_path):
 
 def test_null_recorder_has_the_recorders_methods_and_no_others():
     import inspect
-    public = lambda cls: {n: f for n, f in vars(cls).items()   # noqa: E731
+    # the recorder's methods come from its mixins too (log_inputs, log_fit, log_tracks)
+    public = lambda cls: {n: f for c in reversed(cls.__mro__[:-1])   # noqa: E731
+                          for n, f in vars(c).items()
                           if callable(f) and not n.startswith("_") and n[0].islower()}
     ours, null = public(Recorder), public(NullRecorder)
     assert set(ours) - {"to_file", "to_file_and_viewer"} == set(null)
