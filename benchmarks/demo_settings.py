@@ -22,6 +22,7 @@ from ompp.config import preset, with_fields, with_iterations
 from ompp.evaluation.datasets import load_annotated
 from ompp.evaluation.evaluate import score
 from ompp.evaluation.metrics import strided_queries
+from ompp.run.options import RunOptions
 from ompp.run.pipeline import run_tracker
 
 
@@ -37,7 +38,8 @@ def main(argv=None):
         q, gt, occ = strided_queries(ann.points, ann.occluded)
         cfg = with_fields(with_iterations(preset("cpu"), steps), settings)
         with progress_mode("off"):
-            res = run_tracker(folder / "frames", q, cfg, f"{d}/work", log=lambda m: None)
+            res = run_tracker(folder / "frames", q, cfg, f"{d}/work",
+                              RunOptions(log=lambda m: None))
     m = score(ann, q, gt, occ, res.tracks, res.occluded, "strided")
     print(name, frames, steps, settings,
           f"AJ {m.AJ:.1f} delta {m.delta_avg:.1f} OA {m.OA:.1f}",

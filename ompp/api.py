@@ -79,6 +79,7 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     from ompp.config import TrackerConfig, with_seed
     from ompp.config import preset as named
     from ompp.common.device import resolve_device
+    from ompp.run.options import RunOptions
     from ompp.run.pipeline import DenseQueries, run_tracker
     from ompp.common.progress import progress_mode
     from ompp.viz.recording import Recorder, recording_name
@@ -104,7 +105,8 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
         folder = Path(work) if work is not None else Path(
             stack.enter_context(tempfile.TemporaryDirectory(prefix="ompp-")))
         res = run_tracker(source, q, cfg, folder / "run" if work is None else folder,
-                          device=dev, log=say, recorder=recorder, supervise=supervise)
+                          RunOptions(device=dev, log=say, recorder=recorder,
+                                     supervise=supervise))
     gs = None
     if isinstance(q, DenseQueries):
         gs = q.grid_shape(*res.scene.input_size)

@@ -13,6 +13,7 @@ import pytest
 from ompp.common.errors import OmppInputError
 from ompp.config import LogConfig, with_fields
 from ompp.fit.records import StepRecord
+from ompp.run.options import RunOptions
 from ompp.run.pipeline import run_tracker
 from ompp.tracking.queries import grid_queries
 from ompp.viz.recording import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_CONFIDENCE,
@@ -32,8 +33,8 @@ def recorded(small_video, small_cfg, tmp_path_factory):
     rec.identify("small · tiny · seed 1", cfg, ["ompp", "track", "small"])
     q = np.array([[0, 10.0, 10.0], [5, 50.0, 30.0]])
     truth = (small_video.points[:3].astype(np.float32), small_video.occluded[:3])
-    res = run_tracker(small_video.frames, q, cfg, d / "work", log=lambda m: None, recorder=rec,
-                      truth=truth, close_recorder=False)
+    res = run_tracker(small_video.frames, q, cfg, d / "work", RunOptions(
+        log=lambda m: None, recorder=rec, truth=truth, close_recorder=False))
     rec.metrics({"AJ": 50.0, "OA": 90.0})
     rec.close()
     return d / "run.rrd", res, cfg, q
@@ -113,7 +114,9 @@ def test_recording_verifies(recorded):
 
 def test_logging_does_not_change_the_fit(recorded, small_video, tmp_path):
     _, res, cfg, q = recorded
-    plain = run_tracker(small_video.frames, q, cfg, tmp_path, log=lambda m: None)
+    # the keyword arguments of earlier releases still work, with a warning
+    with pytest.warns(DeprecationWarning, match="RunOptions"):
+        plain = run_tracker(small_video.frames, q, cfg, tmp_path, log=lambda m: None)
     assert np.array_equal(plain.tracks, res.tracks)
     assert [r.total for r in plain.fit.history] == [r.total for r in res.fit.history]
 

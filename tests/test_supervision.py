@@ -12,6 +12,7 @@ from ompp.evaluation.metrics import strided_queries, tapvid_metrics
 from ompp.fit.losses import split_mean
 from ompp.fit.supervision import draw_supervised, supervision_from_tracks
 from ompp.fit.training import fit
+from ompp.run.options import RunOptions
 from ompp.run.pipeline import run_tracker
 from ompp.tracking.inference import track
 
@@ -95,16 +96,16 @@ def test_true_tracks_as_supervision_improve_the_fit_and_noisy_ones_do_not_break_
 def test_ompps_own_tracks_supervise_a_second_run(small_video, small_cfg, tmp_path):
     cfg = short(small_cfg, 40)
     q = np.array([[0, 20.0, 20.0], [3, 50.0, 40.0]])
-    first = run_tracker(small_video.frames, q, cfg, tmp_path / "a", log=lambda m: None)
+    first = run_tracker(small_video.frames, q, cfg, tmp_path / "a", RunOptions(log=lambda m: None))
     grid = Tracks(first.tracks, first.occluded, first.queries)
     logs = []
-    second = run_tracker(small_video.frames, q, cfg, tmp_path / "b", log=logs.append,
-                         supervise=grid)
+    second = run_tracker(small_video.frames, q, cfg, tmp_path / "b",
+                         RunOptions(log=logs.append, supervise=grid))
     assert any("supervision: 2 tracks" in m for m in logs)
     assert second.tracks.shape == first.tracks.shape
     # another fit (the supervision is part of its fingerprint), not the first one resumed
-    again = run_tracker(small_video.frames, q, cfg, tmp_path / "a", log=logs.append,
-                        supervise=grid)
+    again = run_tracker(small_video.frames, q, cfg, tmp_path / "a",
+                        RunOptions(log=logs.append, supervise=grid))
     assert again.fit.resumed_from == 0
 
 
@@ -113,5 +114,5 @@ def test_supervision_of_the_wrong_length_fails_before_preparation(small_video, s
     t = Tracks(np.zeros((2, 5, 2), np.float32), np.zeros((2, 5), bool), np.zeros((2, 3)))
     with pytest.raises(OmppInputError, match="expected 12 frames"):
         run_tracker(small_video.frames, np.array([[0, 1.0, 1.0]]), small_cfg, tmp_path / "w",
-                    log=lambda m: None, supervise=t)
+                    RunOptions(log=lambda m: None, supervise=t))
     assert not (tmp_path / "w").exists()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ import numpy as np
 from ompp.cli.paths import check_outputs, queries_for, refuse, video_name
 from ompp.cli.settings import build_config, log, resolve_device
 from ompp.common.errors import OmppInputError
+from ompp.run.options import RunOptions
 from ompp.viz.overlay import TRAIL
 
 DEMO_FRAMES = 16
@@ -39,8 +41,9 @@ def cmd_demo(args) -> int:
     ann = load_annotated(folder)
     q, gt, gt_occ = strided_queries(ann.points, ann.occluded)
     rec = open_recorder(args.rrd, cfg, "synthetic demo")
-    res = run_tracker(folder / "frames", q, cfg, out / "work", device=resolve_device(args.device),
-                      log=log, recorder=rec, truth=(gt, gt_occ), close_recorder=False)
+    res = run_tracker(folder / "frames", q, cfg, out / "work", RunOptions(
+        device=resolve_device(args.device), log=log, recorder=rec, truth=(gt, gt_occ),
+        close_recorder=False))
     m = score(ann, q, gt, gt_occ, res.tracks, res.occluded, "strided")
     if rec is not None:
         rec.metrics(m.headline())
@@ -55,18 +58,30 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def track_to_files(source, queries, cfg, out: Path, work: Path, device,
-                   log=print, recorder=None, overlay: Path | None = None,
-                   overlay_tracks: int | None = None, fps: float | None = None,
-                   supervise=None, rrd: Path | None = None, trail: int = TRAIL,
-                   colour_by: str = "auto") -> dict:
+@dataclass(frozen=True)
+class TrackFiles:
+    """What ``track_to_files`` writes for one video: the tracks ``out`` (.npz), its work
+    folder, and where asked an overlay video (``overlay_tracks`` of them drawn, at ``fps``,
+    trails of ``trail`` frames, coloured by ``colour_by``) and a recording ``rrd`` (opened
+    in the worker process that runs the video)."""
+    out: Path
+    work: Path
+    overlay: Path | None = None
+    overlay_tracks: int | None = None
+    fps: float | None = None
+    rrd: Path | None = None
+    trail: int = TRAIL
+    colour_by: str = "auto"
+
+
+def track_to_files(source, queries, cfg, files: TrackFiles, options: RunOptions) -> dict:
     """Track ``queries`` ((Q, 3) rows t, x, y or ``DenseQueries``) through ``source`` and
-    write ``out`` (.npz) and, when asked, an overlay video; returns the run's timings. One
-    video of ``track`` and ``track-many``; ``rrd`` opens a recording there (in the worker
-    process that runs it) when no ``recorder`` is given."""
+    write ``files``; returns the run's timings. One video of ``track`` and ``track-many``."""
     from ompp.api import Tracks
-    if rrd is not None and recorder is None:
-        recorder = open_recorder(rrd, cfg, source)
+    out, work, log = files.out, files.work, options.log
+    overlay, overlay_tracks = files.overlay, files.overlay_tracks
+    if files.rrd is not None and options.recorder is None:
+        options = options.but(recorder=open_recorder(files.rrd, cfg, source))
     from ompp.run.pipeline import DenseQueries, run_tracker
     from ompp.viz.overlay import pick_tracks
     if isinstance(queries, DenseQueries):
@@ -78,8 +93,7 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
         drawn = pick_tracks(rows * cols, overlay_tracks, (hi, wi)) if overlay else ()
         writer = TracksWriter(out, rows * cols, n_frames, keep=drawn)
         try:
-            res = run_tracker(source, queries, cfg, work, device=device, log=log,
-                              recorder=recorder, supervise=supervise, sink=writer)
+            res = run_tracker(source, queries, cfg, work, options.but(sink=writer))
             writer.close(res.queries, grid_shape=np.array([rows, cols]))
         except BaseException:
             writer.abort()
@@ -87,8 +101,7 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
         tracks, occluded, n_all = writer.kept, writer.occluded[writer.keep], rows * cols
         conf = writer.confidence[writer.keep].astype(np.float32)
     else:
-        res = run_tracker(source, queries, cfg, work, device=device, log=log,
-                          recorder=recorder, supervise=supervise)
+        res = run_tracker(source, queries, cfg, work, options)
         Tracks(res.tracks, res.occluded, res.queries, confidence=res.confidence).save(out)
         drawn = pick_tracks(len(res.tracks), overlay_tracks, res.scene.input_size[::-1])
         tracks, occluded, n_all = res.tracks[drawn], res.occluded[drawn], len(res.tracks)
@@ -97,9 +110,9 @@ def track_to_files(source, queries, cfg, out: Path, work: Path, device,
     if overlay:
         from data_prep.video import read_video, video_fps
         from ompp.viz.overlay import write_overlay
-        rate = fps or video_fps(source)
+        rate = files.fps or video_fps(source)
         n = write_overlay(Path(overlay), read_video(source), tracks, occluded, rate, 0,
-                          trail=trail, colour_by=colour_by, confidence=conf)
+                          trail=files.trail, colour_by=files.colour_by, confidence=conf)
         log(f"[track] wrote {overlay}: {n} of {n_all} tracks at {rate:g} fps"
             + ("" if n == n_all else " (--overlay-tracks 0 draws every one)"))
     return res.seconds
@@ -144,11 +157,12 @@ def cmd_track(args) -> int:
     supervise = Tracks.load(args.supervise) if args.supervise else None
     queries, what = chosen_queries(args, args.input)
     log(f"[track] {what}, preset {cfg.name}, work folder {work}")
-    track_to_files(args.input, queries, cfg, out, work, resolve_device(args.device), log,
-                   recorder=open_recorder(args.rrd, cfg, args.input),
-                   overlay=Path(args.overlay) if args.overlay else None,
-                   overlay_tracks=args.overlay_tracks, fps=args.fps, supervise=supervise,
-                   trail=args.trail, colour_by=args.colour_by)
+    files = TrackFiles(out, work, Path(args.overlay) if args.overlay else None,
+                       args.overlay_tracks, args.fps, trail=args.trail,
+                       colour_by=args.colour_by)
+    track_to_files(args.input, queries, cfg, files, RunOptions(
+        device=resolve_device(args.device), log=log,
+        recorder=open_recorder(args.rrd, cfg, args.input), supervise=supervise))
     report_recording(args.rrd)
     return 0
 
@@ -176,12 +190,13 @@ def cmd_track_many(args) -> int:
                       out / f"{name}.rrd" if args.rrd else None, out / f"{name}_work",
                       inputs={f"the input video {inp}": Path(inp),
                               "its queries file": per_video})
-        tasks.append(Task(name, track_to_files, (inp, queries, cfg, out / f"{name}.npz",
-                                                 out / f"{name}_work", device, PrefixLog(name)),
-                          dict(overlay=out / f"{name}.mp4" if args.overlay else None,
-                               overlay_tracks=args.overlay_tracks, fps=args.fps,
-                               trail=args.trail, colour_by=args.colour_by,
-                               rrd=out / f"{name}.rrd" if args.rrd else None)))
+        files = TrackFiles(out / f"{name}.npz", out / f"{name}_work",
+                           out / f"{name}.mp4" if args.overlay else None, args.overlay_tracks,
+                           args.fps, out / f"{name}.rrd" if args.rrd else None, args.trail,
+                           args.colour_by)
+        tasks.append(Task(name, track_to_files, (inp, queries, cfg, files,
+                                                 RunOptions(device=device,
+                                                            log=PrefixLog(name)))))
     log(f"[track-many] {len(tasks)} videos, preset {cfg.name}, "
         + (f"Ray at {args.ray}" if args.ray else f"{args.jobs} worker process(es)")
         + f", {args.threads or 1} thread(s) each, outputs in {out}")

@@ -29,6 +29,7 @@ from ompp.evaluation.datasets import Annotated, load_annotated, sample_queries
 from ompp.evaluation.metrics import reappearance_mask, tapvid_metrics, temporal_coherence
 from ompp.evaluation.scores import COLUMNS, Scores
 from ompp.fit.resume import fit_fingerprint
+from ompp.run.options import RunOptions
 from ompp.run.pipeline import run_tracker, track_input
 
 
@@ -52,8 +53,8 @@ def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path
     (``ompp.evaluation.badja``)."""
     video = load_joint_video(folder)
     q, joints = joint_queries(video)
-    res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log,
-                      recorder=recorder, scene_dir=scene_dir)
+    res = run_tracker(video.frames_dir, q, cfg, work_dir, RunOptions(
+        device=device, log=log, recorder=recorder, scene_dir=scene_dir))
     rows = {"ompp": Scores.from_dict(joint_scores(video, q, joints, res.tracks)).with_values(
         seconds=res.seconds.total)}
     fitted = unrefined_tracks(res, q, cfg)
@@ -123,9 +124,9 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
                                scene_dir)
     video = load_annotated(folder, truth)
     q, gt, gt_occ = sample_queries(video, mode)
-    res = run_tracker(video.frames_dir, q, cfg, work_dir, device=device, log=log,
-                      recorder=recorder, scene_dir=scene_dir, close_recorder=False,
-                      truth=None if truth is not None else (gt, gt_occ))
+    res = run_tracker(video.frames_dir, q, cfg, work_dir, RunOptions(
+        device=device, log=log, recorder=recorder, scene_dir=scene_dir, close_recorder=False,
+        truth=None if truth is not None else (gt, gt_occ)))
     n_ann = gt.shape[1]
     if res.tracks.shape[1] < n_ann:
         raise OmppInputError(f"{video.name}: {res.tracks.shape[1]} frames, but the "

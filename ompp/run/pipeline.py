@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import torch
 
 from data_prep.prepare import check_working_size, prepare_scene
 from data_prep.scene import Scene
@@ -23,6 +22,7 @@ from ompp.fit.recorder import NullRecorder
 from ompp.fit.sampler import STEP_BYTES_PER_CORRESPONDENCE, max_batch
 from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
+from ompp.run.options import RunOptions, legacy_options
 from ompp.run.workdir import work_folder
 from ompp.tracking.confidence import confidence, flow_disagreements
 from ompp.tracking.inference import track, validate_queries
@@ -135,23 +135,16 @@ def track_confidence(working: np.ndarray, q_work: np.ndarray, scene: Scene,
 
 
 def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
-                work_dir: str | Path,
-                device: torch.device | str = "cpu", log: Callable[[str], None] = print,
-                on_step=None, recorder=None, scene_dir: str | Path | None = None,
-                truth: tuple[np.ndarray, np.ndarray] | None = None,
-                close_recorder: bool = True, supervise=None, sink=None) -> TrackResult:
+                work_dir: str | Path, options: RunOptions | None = None,
+                **legacy) -> TrackResult:
     """Track (Q, 3) queries (t, x, y) in pixels of the input frames of ``source`` (a path or a
     (T, H, W, 3) uint8 array), or every pixel of one frame (``DenseQueries``); caches and
-    checkpoints live in ``work_dir`` (the prepared inputs in ``scene_dir`` when given, so
-    runs that differ only in fitting share them). A ``recorder``
-    (``ompp.viz.recording.Recorder``) gets the inputs, the fit and the final tracks, and
-    ``truth`` ((Q, T, 2) input-pixel tracks and (Q, T) occlusion) where known; it is
-    closed at the end unless ``close_recorder`` is False (to log metrics after scoring).
-    ``supervise``: tracks of this video from another tracker (anything with ``tracks`` and
-    ``occluded`` in input pixels, such as ``ompp.Tracks``), fitted as extra correspondences.
-    ``sink``: an object with ``add(tracks, occluded)`` (``ompp.common.outputs.TracksWriter``) that
-    gets the tracks ``inference.stream_queries`` queries at a time, in query order; the
-    result then holds no tracks (``tracks`` and ``occluded`` are None)."""
+    checkpoints live in ``work_dir``. ``options`` (``RunOptions``): the device, the log,
+    the recorder, the prepared inputs' folder, the truth, supervision and a sink for the
+    tracks; the keyword arguments of earlier releases (``device=``, ``log=``, ...) still
+    work, with a DeprecationWarning."""
+    opts = legacy_options(options, legacy, "run_tracker")
+    log, supervise = opts.log, opts.supervise
     batch = max_batch(cfg.train)
     memory_need(batch * STEP_BYTES_PER_CORRESPONDENCE,
                 f"training batches of up to {batch:,} correspondences (train.pairs_per_batch x "
@@ -166,13 +159,13 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
         if supervise is not None:
             supervision_from_tracks(supervise.tracks, supervise.occluded, n, (wi, hi), (1, 1))
     with work_folder(work_dir, log):
-        return _run_in_folder(source, queries, cfg, Path(work_dir), device, log, on_step,
-                              recorder, scene_dir, truth, close_recorder, supervise, sink)
+        return _run_in_folder(source, queries, cfg, Path(work_dir), opts)
 
 
-def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log, on_step,
-                   recorder, scene_dir, truth, close_recorder, supervise, sink
+def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, opts: RunOptions
                    ) -> TrackResult:
+    log, device, recorder, supervise = opts.log, opts.device, opts.recorder, opts.supervise
+    scene_dir, sink, truth = opts.scene_dir, opts.sink, opts.truth
     cfg, note = occlusion_fallback(cfg)
     if note:
         log(note)
@@ -197,7 +190,7 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log,
                                       scene.input_size, scene.to_input_scale)
         log(f"[fit] supervision: {len(sup.xy)} tracks of another tracker, "
             f"{cfg.train.supervise_pairs} pairs per step at weight {cfg.loss.w_supervise:g}")
-    result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=on_step,
+    result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=opts.on_step,
                  recorder=recorder, supervision=sup)
     t2 = time.perf_counter()
     if sink is None:
@@ -212,7 +205,7 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, device, log,
         sx, sy = scene.to_input_scale
         recorder.truth(np.asarray(truth[0], np.float32) / np.array([sx, sy], np.float32),
                        np.asarray(truth[1], bool), scene.size)
-    if close_recorder:
+    if opts.close_recorder:
         recorder.close()
     seconds = Timings(prep=t1 - t0, fit=t2 - t1, track=t3 - t2)
     log(f"[track] {len(queries)} queries x {scene.n_frames} frames; prep {seconds.prep:.0f} s,"

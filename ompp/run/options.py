@@ -1,0 +1,59 @@
+"""``RunOptions``: how one video is run, beside what it is (the source and its queries), its
+settings (``TrackerConfig``) and its work folder. Built once at each entry point (the
+command line, ``ompp.track``, eval, the notebooks) and handed down whole, instead of the
+same nine arguments passed hand to hand through every layer."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How one video is run.
+
+    device: a torch device or its name (``ompp.common.device.resolve_device`` picks one).
+    log: where progress lines go. on_step: called after each fit step with its record.
+    recorder: an ``ompp.viz.recording.Recorder`` that gets the inputs, the fit and the
+    tracks (None: nothing recorded); close_recorder: close it at the end (False: the caller
+    logs metrics after scoring, then closes it). scene_dir: the prepared inputs' folder
+    (None: ``WORK/scene``), so that runs differing only in fitting share them. truth:
+    (Q, T, 2) input-pixel tracks and (Q, T) occlusion, where known, for the recording.
+    supervise: tracks of this video from another tracker (with ``tracks`` and
+    ``occluded``, such as ``ompp.Tracks``). sink: gets the tracks in query order
+    (``ompp.common.outputs.TracksWriter``) instead of the result holding them."""
+
+    device: object = "cpu"
+    log: Callable[[str], None] = print
+    on_step: Callable | None = None
+    recorder: object | None = None
+    close_recorder: bool = True
+    scene_dir: str | Path | None = None
+    truth: tuple | None = None
+    supervise: object | None = None
+    sink: object | None = None
+
+    def but(self, **changes) -> "RunOptions":
+        """These options with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+FIELDS = tuple(f.name for f in dataclasses.fields(RunOptions))
+
+
+def legacy_options(options: RunOptions | None, given: dict, where: str) -> RunOptions:
+    """``options`` with the keyword arguments ``given`` that earlier releases took one by one
+    (``run_tracker(..., device=..., log=...)``), with a DeprecationWarning naming the new
+    way; a keyword that is not a field is a TypeError, as Python would raise."""
+    unknown = sorted(set(given) - set(FIELDS))
+    if unknown:
+        raise TypeError(f"{where}() got unexpected keyword arguments {unknown}")
+    if given:
+        warnings.warn(f"{where}(..., {', '.join(sorted(given))}=...): pass "
+                      f"options=RunOptions({', '.join(sorted(given))}=...) instead "
+                      "(ompp.run.options)", DeprecationWarning, stacklevel=3)
+    return dataclasses.replace(options or RunOptions(), **given)
