@@ -22,7 +22,7 @@ from ompp.config import preset, with_fields, with_iterations
 from ompp.evaluation.datasets import load_annotated
 from ompp.evaluation.evaluate import score
 from ompp.evaluation.metrics import strided_queries
-from ompp.run.options import RunOptions
+from ompp.common.options import RunOptions
 from ompp.run.pipeline import run_tracker
 
 

@@ -79,7 +79,7 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     from ompp.config import TrackerConfig, with_seed
     from ompp.config import preset as named
     from ompp.common.device import resolve_device
-    from ompp.run.options import RunOptions
+    from ompp.common.options import RunOptions
     from ompp.run.pipeline import DenseQueries, run_tracker
     from ompp.common.progress import progress_mode
     from ompp.viz.recording import Recorder, recording_name

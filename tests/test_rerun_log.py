@@ -13,7 +13,7 @@ import pytest
 from ompp.common.errors import OmppInputError
 from ompp.config import LogConfig, with_fields
 from ompp.fit.records import StepRecord
-from ompp.run.options import RunOptions
+from ompp.common.options import RunOptions
 from ompp.run.pipeline import run_tracker
 from ompp.tracking.queries import grid_queries
 from ompp.viz.recording import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_CONFIDENCE,

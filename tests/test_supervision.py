@@ -12,7 +12,7 @@ from ompp.evaluation.metrics import strided_queries, tapvid_metrics
 from ompp.fit.losses import split_mean
 from ompp.fit.supervision import draw_supervised, supervision_from_tracks
 from ompp.fit.training import fit
-from ompp.run.options import RunOptions
+from ompp.common.options import RunOptions
 from ompp.run.pipeline import run_tracker
 from ompp.tracking.inference import track
 

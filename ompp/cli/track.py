@@ -13,7 +13,7 @@ import numpy as np
 from ompp.cli.paths import check_outputs, queries_for, refuse, video_name
 from ompp.cli.settings import build_config, log, resolve_device
 from ompp.common.errors import OmppInputError
-from ompp.run.options import RunOptions
+from ompp.common.options import RunOptions
 from ompp.viz.overlay import TRAIL
 
 DEMO_FRAMES = 16

@@ -29,7 +29,7 @@ from ompp.evaluation.datasets import Annotated, load_annotated, sample_queries
 from ompp.evaluation.metrics import reappearance_mask, tapvid_metrics, temporal_coherence
 from ompp.evaluation.scores import COLUMNS, Scores
 from ompp.fit.resume import fit_fingerprint
-from ompp.run.options import RunOptions
+from ompp.common.options import RunOptions
 from ompp.run.pipeline import run_tracker, track_input
 
 

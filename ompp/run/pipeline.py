@@ -22,7 +22,7 @@ from ompp.fit.recorder import NullRecorder
 from ompp.fit.sampler import STEP_BYTES_PER_CORRESPONDENCE, max_batch
 from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
-from ompp.run.options import RunOptions, legacy_options
+from ompp.common.options import RunOptions, legacy_options
 from ompp.run.workdir import work_folder
 from ompp.tracking.confidence import confidence, flow_disagreements
 from ompp.tracking.inference import track, validate_queries

@@ -55,5 +55,5 @@ def legacy_options(options: RunOptions | None, given: dict, where: str) -> RunOp
     if given:
         warnings.warn(f"{where}(..., {', '.join(sorted(given))}=...): pass "
                       f"options=RunOptions({', '.join(sorted(given))}=...) instead "
-                      "(ompp.run.options)", DeprecationWarning, stacklevel=3)
+                      "(ompp.common.options)", DeprecationWarning, stacklevel=3)
     return dataclasses.replace(options or RunOptions(), **given)
