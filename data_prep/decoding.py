@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import sys
 import tempfile
 
@@ -64,5 +65,7 @@ def summary(reports: dict[int, str], limit: int = 3) -> str:
     frames = sorted(reports)
     shown = ", ".join(str(f) for f in frames[:limit]) + (
         f" and {len(frames) - limit} more" if len(frames) > limit else "")
-    first = reports[frames[0]].splitlines()[0][:100]
+    # FFmpeg names its decoder with an address ("[mjpeg @ 0x55d1...]"): left out, so that
+    # the same damage read twice gives the same words (and Python shows the warning once)
+    first = re.sub(r" @ 0x[0-9a-fA-F]+", "", reports[frames[0]].splitlines()[0])[:100]
     return f"frame(s) {shown} ({first!r})"

@@ -171,7 +171,7 @@ def _read_file(p: Path) -> list[np.ndarray]:
         warnings.warn(DecoderWarning(
             f"video {str(p)!r}: the decoder reported damage in {summary(reports)} of "
             f"{len(out)}; those frames are used as decoded (re-encode the video to repair "
-            "it, or cut those frames)"), stacklevel=3)
+            "it, or cut those frames)"), stacklevel=2)
     if not out:
         raise OmppInputError(f"video {str(p)!r} could not be read: no frame decoded (a file "
                              "cut short or damaged, or not a video)")

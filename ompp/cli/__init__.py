@@ -3,11 +3,9 @@ input ends with a one-line error; ``main`` maps each kind of failure to its exit
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import os
 import sys
-import warnings
 
 from ompp.cli.evaluate import cmd_data, cmd_eval, cmd_settings
 from ompp.cli.parser import parser
@@ -15,7 +13,7 @@ from ompp.cli.settings import build_config, parse_settings
 from ompp.cli.track import cmd_demo, cmd_track, cmd_track_many
 from ompp.cli.view import cmd_view
 from ompp.common.checks import resource_count
-from ompp.common.errors import FitError, FitInterrupted, OmppInputError
+from ompp.common.errors import FitError, FitInterrupted, OmppInputError, one_line_warnings
 
 __all__ = ["main", "parser", "build_config", "parse_settings", "os_error_advice"]
 
@@ -36,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(e.code or 0)
     try:
         _check_resources(args)
-        with _one_line_warnings():
+        with one_line_warnings():
             return {"demo": cmd_demo, "track": cmd_track, "eval": cmd_eval, "data": cmd_data,
                     "settings": cmd_settings,
                     "track-many": cmd_track_many, "view": cmd_view}[args.command](args)
@@ -57,17 +55,6 @@ def main(argv: list[str] | None = None) -> int:
         # disk full, a folder gone, permissions changed while running
         print(f"ompp: error: {os_error_advice(e)}", file=sys.stderr)
         return 1
-
-
-@contextlib.contextmanager
-def _one_line_warnings():
-    """Warnings for the user (a damaged frame the decoder filled in, say) as one line,
-    ``ompp: warning: ...``, instead of Python's file, line and source."""
-    with warnings.catch_warnings():
-        def show(message, category, filename, lineno, file=None, line=None):
-            print(f"ompp: warning: {message}", file=sys.stderr)
-        warnings.showwarning = show
-        yield
 
 
 def _check_resources(args) -> None:

@@ -3,9 +3,13 @@ failed write really was."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import shutil
+import sys
+import warnings
 from pathlib import Path
+from typing import Iterator
 
 
 class OmppInputError(ValueError):
@@ -47,3 +51,15 @@ def failed_write(e: BaseException, path: str | Path) -> OSError:
                        str(p))
     first = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
     return OSError(errno.EIO, f"writing failed: {first[:160]}", str(p))
+
+
+@contextlib.contextmanager
+def one_line_warnings() -> Iterator[None]:
+    """Within this block, warnings for the user (a damaged frame the decoder filled in,
+    say) print as one line, ``ompp: warning: ...``, instead of Python's file, line and
+    source: the command line's form, in its own process and in each worker's."""
+    with warnings.catch_warnings():
+        def show(message, category, filename, lineno, file=None, line=None):
+            print(f"ompp: warning: {message}", file=sys.stderr)
+        warnings.showwarning = show
+        yield

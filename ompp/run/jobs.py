@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from ompp.common.checks import resource_count
-from ompp.common.errors import OmppInputError
+from ompp.common.errors import OmppInputError, one_line_warnings
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,8 @@ def _run_one(task: Task, threads: int | None) -> Outcome:
     from ompp.common.progress import progress_mode
     t0 = time.perf_counter()
     try:
-        with progress_mode("lines"):   # bars of tasks side by side would garble each other
+        # bars of tasks side by side would garble each other; warnings in the CLI's one line
+        with progress_mode("lines"), one_line_warnings():
             value = task.fn(*task.args, **task.kwargs)
     except KeyboardInterrupt:
         _INTERRUPTED.set()
