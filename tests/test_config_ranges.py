@@ -13,10 +13,13 @@ from ompp.config import PRESETS, TrainConfig, preset, with_fields, with_iteratio
 
 
 def config_classes():
+    # every dataclass defined in data_prep.config or in the ompp.config package's modules
     mods = (prep_config, config)
     return sorted({c for m in mods for c in vars(m).values()
                    if isinstance(c, type) and dataclasses.is_dataclass(c)
-                   and c.__module__ == m.__name__}, key=lambda c: c.__name__)
+                   and (c.__module__ == m.__name__
+                        or c.__module__.startswith(m.__name__ + "."))},  # ompp.config.*
+                  key=lambda c: c.__name__)
 
 
 @pytest.mark.parametrize("cls", config_classes(), ids=lambda c: c.__name__)
