@@ -1,8 +1,8 @@
 """How fast ompp fits and tracks on this machine: prints the figures and writes them to JSON.
 
     python benchmarks/fit_speed.py
-        [--parts step,fixed,changes,block,threads,roofline,loop-mlp,sparse-adam,touched,
-                 clip,explore,prefetch,curve,dense,scene,length]
+        [--parts step,fixed,changes,block,half-batch,threads,roofline,loop-mlp,sparse-adam,
+                 touched,clip,explore,prefetch,curve,dense,scene,length]
         [--out FILE] [--device cpu|cuda] [--data DIR]
 
 Parts (each adds its entry to the JSON; run them together or one at a time):
@@ -21,6 +21,8 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
 - ``block``: each coupling block in one compiled pass forward and one backward
   (``ompp.model.fast.kernels.block_forward``, on with ``OMPP_BLOCK_KERNEL=1``) against the
   per-operation fast path, at 16k and 98k, 1 and 2 threads, taken in turn.
+- ``half-batch``: the ``cpu`` step at its largest batch and at half the points per pair,
+  taken in turn (what halving ``train.points_per_pair`` saves a step).
 - ``sparse-adam``: ``roofline.sparse_adam``: ``torch.optim.SparseAdam`` over the grids' and
   depth maps' touched rows against the fused dense Adam, for one real step's gradients.
 - ``threads``: what two threads speed up: the 16k step profiled at 1 and 2 threads,
@@ -238,6 +240,23 @@ def block_ratio(sizes=(16384, 98304), threads=(1, 2), rounds: int = 6) -> list[d
             os.environ[kernels.BLOCK_ENV] = before
         torch.set_num_threads(1)
     return out
+
+
+def half_batch_step(rounds: int = 8) -> dict:
+    """The ``cpu`` step at its largest batch (``sampler.max_batch``) and at the batch with
+    half the points per pair, one model, the two taken in turn (one thread)."""
+    from ompp.fit.sampler import max_batch
+    torch.set_num_threads(1)
+    cpu = preset("cpu")
+    full = max_batch(cpu.train)
+    half = max_batch(with_fields(cpu, {"train.points_per_pair": cpu.train.points_per_pair // 2
+                                       }).train)
+    step = _step_timer(cpu, "cpu")
+    med = _medians_in_turn({n: functools.partial(step, n) for n in (full, half)}, rounds)
+    print(f"[half-batch] step at {full}: {1e3 * med[full]:.1f} ms, at {half}: "
+          f"{1e3 * med[half]:.1f} ms, x{med[full] / med[half]:.2f}")
+    return dict(full=full, half=half, full_ms=1e3 * med[full], half_ms=1e3 * med[half],
+                speedup=med[full] / med[half])
 
 
 def thread_profile(n: int = 16384, steps: int = 6) -> dict:
@@ -700,6 +719,8 @@ def main() -> None:
     if "sparse-adam" in parts:
         from roofline import sparse_adam
         results["sparse_adam"] = sparse_adam()
+    if "half-batch" in parts:
+        results["half_batch"] = half_batch_step()
     if "threads" in parts:
         results["thread_profile"] = thread_profile()
     if "fixed" in parts:

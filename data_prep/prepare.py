@@ -30,7 +30,7 @@ from data_prep.flow import DIS_MIN_SIDE, flow_size, to_gray
 from data_prep.match_filters import feature_map_matches, filter_stages, sample_mask
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.scene import Scene, settings_hash
-from data_prep.scene_files import (DEPTH, DEPTH_VALID, FEATURES, FRAMES, MATCHES,
+from data_prep.scene_files import (DEPTH, DEPTH_VALID, FEATURES, FRAMES, MATCHES, file_damage,
                                    META, POOL_INDEX, POOLS, STAGE_FILES, STAGES, frame_file,
                                    save_atomic, save_json_atomic)
 from data_prep.video import existing_input, list_frames, read_video, resize_frames, working_size
@@ -220,23 +220,6 @@ def _swap_scene(root: Path, frames_fp: str, log: Log) -> None:
 name ending in ``?`` for a file that only some settings make."""
 
 
-def _file_damage(p: Path) -> str | None:
-    try:
-        if p.stat().st_size == 0:
-            return "is empty"
-        if p.suffix == ".npy":
-            np.load(p, mmap_mode="r")   # reads the header, checks the size against it
-        elif p.suffix == ".json":
-            json.loads(p.read_text())
-        elif p.suffix == ".npz":
-            with np.load(p) as z:
-                for k in z.files:
-                    z[k]
-    except Exception as e:  # any damage: short files, bad headers, bad zips, bad JSON
-        return f"does not load ({type(e).__name__}: {str(e)[:60]})"
-    return None
-
-
 def stage_damage(root: Path, name: str) -> str | None:
     """Why the files of the finished stage ``name`` in ``root`` cannot be used (a file
     missing, empty, cut short or not what it claims to be), or None when they are whole.
@@ -250,7 +233,7 @@ def stage_damage(root: Path, name: str) -> str | None:
                 if optional:
                     continue
                 return f"file {f.name} is missing"
-            why = _file_damage(f)
+            why = file_damage(f)
             if why:
                 return f"file {f.relative_to(root)} {why}"
     if name == "flow":

@@ -162,14 +162,23 @@ def save_consecutive(root: Path, i: int, j: int, d: DirectFlow) -> None:
         save_atomic(pair_file(flows, i, j, ".reliable.npy"), np.packbits(d.reliable, axis=1))
 
 
-def npy_whole(path: Path) -> bool:
-    """Whether ``path`` is an .npy whose header reads and whose size matches it (cheap: the
-    data is mapped, not read)."""
+def file_damage(p: Path) -> str | None:
+    """Why a stage's file ``p`` cannot be used (empty, cut short, a bad header, bad JSON or
+    zip), or None when it loads. Cheap: an .npy is mapped, not read."""
     try:
-        np.load(path, mmap_mode="r")
-    except Exception:  # noqa: BLE001 - missing, cut short, a bad header: not whole
-        return False
-    return True
+        if p.stat().st_size == 0:
+            return "is empty"
+        if p.suffix == ".npy":
+            np.load(p, mmap_mode="r")   # reads the header, checks the size against it
+        elif p.suffix == ".json":
+            json.loads(p.read_text())
+        elif p.suffix == ".npz":
+            with np.load(p) as z:
+                for k in z.files:
+                    z[k]
+    except Exception as e:  # any damage: short files, bad headers, bad zips, bad JSON
+        return f"does not load ({type(e).__name__}: {str(e)[:60]})"
+    return None
 
 
 def consecutive_saved(root: Path, i: int, j: int) -> bool:
@@ -177,9 +186,10 @@ def consecutive_saved(root: Path, i: int, j: int) -> bool:
     (a run killed while saving, or a damaged file, leaves one to make again)."""
     flows = root / FLOWS
     pairs = ((i, j), (j, i))
-    return (all(npy_whole(pair_file(flows, a, b, s)) for a, b in pairs
+    # a missing file is damage too (file_damage cannot stat it)
+    return (all(file_damage(pair_file(flows, a, b, s)) is None for a, b in pairs
                 for s in (".npy", ".mask.npy"))
-            and all(npy_whole(p) for a, b in pairs
+            and all(file_damage(p) is None for a, b in pairs
                     if (p := pair_file(flows, a, b, ".reliable.npy")).exists()))
 
 

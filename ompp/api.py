@@ -14,7 +14,6 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
-
 from data_prep.video import as_video
 from ompp.common.checks import real_array, whole_number
 from ompp.common.errors import OmppInputError

@@ -180,8 +180,7 @@ def hostile_array(data: st.DataObject, shape_hint: tuple[int, ...]) -> np.ndarra
     if values is None:
         a = np.random.default_rng(data.draw(st.integers(0, 99))).normal(size=shape) * 40
     else:
-        a = np.array([complex(v).real if not isinstance(v, int) else float(v)
-                      for v in values], np.float64).reshape(shape)
+        a = np.array([float(v) for v in values], np.float64).reshape(shape)
     if dtype == "object":
         return a.astype(object)
     if dtype.startswith(("U", "S", "V")):
@@ -534,7 +533,7 @@ def api_arguments(data, tmp: Path) -> Outcome:
                                        "supervise"]))
     if which == "video":
         args["video"] = data.draw(st.one_of(
-            st.builds(lambda a: a, st.just(frames[:1])),
+            st.just(frames[:1]),
             st.sampled_from([str(tmp / "missing.mp4"), str(tmp / "afile"), "", 3, None]),
             st.just(None).map(lambda _: hostile_array(data, (2, HEIGHT, WIDTH, 3)))))
     elif which == "queries":
@@ -634,7 +633,7 @@ def scene_files(data, tmp: Path, cache: Path) -> Outcome:
     return judge(run, check)
 
 
-def checkpoint(data, tmp: Path, cache: Path) -> Outcome:
+def checkpoint(data, tmp: Path) -> Outcome:
     """A checkpoint file damaged: loading it moves it aside and gives None (a fresh fit),
     or gives the state; never raises."""
     import torch
@@ -714,7 +713,7 @@ TARGETS: dict[str, tuple[Callable, int]] = {
 }
 """name -> (target, weight): a fuzz run of N examples gives each its share of N."""
 
-NEEDS_CACHE = {scene_files, checkpoint}
+NEEDS_CACHE = {scene_files}
 """Targets that take a third argument: a folder kept for the whole run."""
 
 

@@ -12,6 +12,7 @@ use ``existing_path`` here for the path itself.
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Callable, TypeVar
@@ -22,8 +23,10 @@ from ompp.common.errors import OmppInputError
 
 T = TypeVar("T")
 
-TRUE_WORDS = ("1", "true", "yes", "on")
-FALSE_WORDS = ("0", "false", "no", "off", "")
+BOOL_WORDS = {"true": True, "yes": True, "on": True, "1": True,
+              "false": False, "no": False, "off": False, "0": False}
+"""How configuration files and shells write booleans: environment switches and bool config
+fields take any of them (any case)."""
 
 
 def _shown(value: str, limit: int = 40) -> str:
@@ -59,12 +62,10 @@ def env_int(name: str, default: int, lo: int, hi: int | None = None) -> int:
 def env_flag(name: str, default: bool) -> bool:
     """An on/off switch: 1, true, yes, on or 0, false, no, off (any case)."""
     def parse(s: str) -> bool:
-        if s.lower() in TRUE_WORDS:
-            return True
-        if s.lower() in FALSE_WORDS:
-            return False
-        raise ValueError(s)
-    return env_value(name, default, parse, f"one of {TRUE_WORDS + FALSE_WORDS[:-1]}")
+        if s.lower() not in BOOL_WORDS:
+            raise ValueError(s)
+        return BOOL_WORDS[s.lower()]
+    return env_value(name, default, parse, f"one of {tuple(BOOL_WORDS)}")
 
 
 def env_choice(name: str, default: str, choices: tuple[str, ...]) -> str:
@@ -118,16 +119,7 @@ def resource_count(n, what: str, per_core: int = OVERSUBSCRIBE,
                    say: Callable[[str], None] | None = None) -> int:
     """A thread, job or worker count: a whole number >= 1, refused otherwise; above
     ``per_core`` x the machine's cores cut to the cores, said in one line through ``say``."""
-    if isinstance(n, bool) or not isinstance(n, (int, float, str)):
-        raise OmppInputError(f"{what}: expected a whole number >= 1, found "
-                             f"{type(n).__name__}")
-    try:
-        v = int(n)
-        ok = float(n) == v
-    except (TypeError, ValueError, OverflowError):
-        ok = False
-    if not ok or v < 1:
-        raise OmppInputError(f"{what}: expected a whole number >= 1, found {n!r}")
+    v = whole_number(n, what, 1)
     cores = machine_cores()
     if v > per_core * cores:
         (say or (lambda m: None))(f"ompp: warning: {what} {v} is more than {per_core} x this "
@@ -141,8 +133,9 @@ def whole_number(value, what: str, lo: int | None = None) -> int:
     fraction), at least ``lo``; else InputError. ``2.5`` is not taken as 2."""
     ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer,
                                                               np.floating))
-    if ok:
-        ok = bool(np.isfinite(value)) and float(value) == int(value)
+    if ok and isinstance(value, (float, np.floating)):
+        # math, not numpy: an int beyond 64 bits is whole, and numpy cannot take it
+        ok = math.isfinite(value) and value == int(value)
     if not ok or (lo is not None and int(value) < lo):
         raise OmppInputError(f"{what}: expected a whole number"
                              + ("" if lo is None else f" >= {lo}") + f", found {value!r}")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from ompp.common.checks import BOOL_WORDS
 from ompp.common.errors import OmppInputError
 from ompp.config.tracker import TrackerConfig
 
@@ -95,11 +96,6 @@ def _with_fields(cfg, values: dict[str, object], prefix: str):
     for head, kv in nested.items():
         direct[head] = _with_fields(getattr(cfg, head), kv, f"{prefix}{head}.")
     return dataclasses.replace(cfg, **direct)
-
-
-BOOL_WORDS = {"true": True, "yes": True, "on": True, "1": True,
-              "false": False, "no": False, "off": False, "0": False}
-"""How configuration files and shells write booleans; any of them sets a bool field."""
 
 
 def _as_bool(value):

@@ -16,13 +16,13 @@ from data_prep.video import probe_video
 from ompp.common.checks import memory_need
 from ompp.common.errors import OmppInputError
 from ompp.common.indices import evenly_spaced
+from ompp.common.options import RunOptions, legacy_options
 from ompp.common.units import scaled_threshold
 from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
 from ompp.fit.recorder import NullRecorder
 from ompp.fit.sampler import STEP_BYTES_PER_CORRESPONDENCE, max_batch
 from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
-from ompp.common.options import RunOptions, legacy_options
 from ompp.run.workdir import work_folder
 from ompp.tracking.confidence import confidence, flow_disagreements
 from ompp.tracking.inference import track, validate_queries

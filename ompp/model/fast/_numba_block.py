@@ -8,8 +8,9 @@ the two small layers and the map in tiles of ``TILE`` whose activations stay in 
 first-level cache, and each tile's activations are kept for the backward pass.
 
 Inside a tile the activations are stored feature-major, (width, TILE): every loop of the
-two layers then runs over the tile's points, contiguous, in full vector registers. (Point-
-major rows of 28 or 56 features ran the forward layers 2.5x slower than torch's products.)
+two layers then runs over the tile's points, contiguous, in full vector registers. (With
+point-major rows of 28 or 56 features the two layers' forward took 6.1 ms for 16,384
+points; feature-major, 3.2 ms.)
 The grid rows and the piecewise map are the kernels of ``ompp.model.fast._numba_kernels``,
 called once per tile on point-major rows. Weights are laid out as ``torch.nn.Linear``
 keeps them: (out, in).

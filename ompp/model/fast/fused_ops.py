@@ -244,14 +244,14 @@ class _CouplingBlock(torch.autograd.Function):
         ctx.pwl = (*pwl, inverse)
         y, kept = kernels.block_forward(table, u, v, extra, levels, linear, slope, w2, b2, w3,
                                         b3, z, *ctx.pwl)
-        ctx.save_for_backward(table, u, v, extra, w2, b2, w3, b3, z, *kept)
+        ctx.save_for_backward(table, u, v, extra, w2, w3, z, *kept)
         return y
 
     @staticmethod
     def backward(ctx, g):
-        table, u, v, extra, w2, b2, w3, b3, z, *kept = ctx.saved_tensors
+        table, u, v, extra, w2, w3, z, *kept = ctx.saved_tensors
         g_table, g_u, g_v, g_z, g_w2, g_b2, g_w3, g_b3 = kernels.block_backward(
-            table, u, v, extra, *ctx.args, w2, b2, w3, b3, z, g, *ctx.pwl, kept)
+            table, u, v, extra, *ctx.args, w2, w3, z, g, *ctx.pwl, kept)
         return (g_table, g_u, g_v, None, g_z, g_w2, g_b2, g_w3, g_b3) + (None,) * 5
 
 

@@ -74,15 +74,20 @@ def _run(fn, chunks: list[slice], per_chunk) -> None:
     list(_pool(len(chunks)).map(lambda s: fn(*per_chunk(s)), chunks))
 
 
-def _run_scattering(fn, n: int, shape: tuple, per_chunk) -> np.ndarray:
-    """A backward kernel over n points that scatters into a gradient of ``shape``:
-    ``fn(*per_chunk(s, grad))`` for every chunk s, each chunk into a zeroed gradient of its
-    own (threads never write to one array), summed. Returns the (shape) float32 sum."""
-    chunks = _chunks(n)
-    grads = np.zeros((len(chunks),) + tuple(shape), np.float32)
+def _run_summed(fn, chunks: list[slice], shapes: list[tuple], per_chunk) -> list[np.ndarray]:
+    """A backward kernel that adds into gradients of ``shapes``: ``fn(*per_chunk(s, grads))``
+    for every chunk s, each chunk into zeroed gradients of its own (threads never write to
+    one array), summed over the chunks. Returns the float32 sums, one per shape."""
+    grads = [np.zeros((len(chunks),) + tuple(shape), np.float32) for shape in shapes]
     index = {s.start: c for c, s in enumerate(chunks)}
-    _run(fn, chunks, lambda s: per_chunk(s, grads[index[s.start]]))
-    return grads[0] if len(chunks) == 1 else grads.sum(0)
+    _run(fn, chunks, lambda s: per_chunk(s, [g[index[s.start]] for g in grads]))
+    return [g[0] if len(chunks) == 1 else g.sum(0) for g in grads]
+
+
+def _run_scattering(fn, n: int, shape: tuple, per_chunk) -> np.ndarray:
+    """``_run_summed`` over ``_chunks(n)`` into one gradient of ``shape``:
+    ``fn(*per_chunk(s, grad))``. Returns the (shape) float32 sum."""
+    return _run_summed(fn, _chunks(n), [shape], lambda s, g: per_chunk(s, g[0]))[0]
 
 
 def _np(t: Tensor) -> np.ndarray:
@@ -200,9 +205,10 @@ def _block_args(table, u, v, extra, levels, linear, slope):
 
 def _tile_chunks(n: int, tile: int) -> list[slice]:
     """``_chunks`` with every boundary on a whole tile, so that a chunk's tiles are the
-    whole call's."""
-    return [slice(min(n, tile * -(-c.start // tile)), min(n, tile * -(-c.stop // tile)))
-            for c in _chunks(n)]
+    whole call's; chunks left empty by the rounding dropped."""
+    bounds = [slice(min(n, tile * -(-c.start // tile)), min(n, tile * -(-c.stop // tile)))
+              for c in _chunks(n)]
+    return [c for c in bounds if c.stop > c.start]
 
 
 def block_forward(table, u, v, extra, levels, linear, slope, w2, b2, w3, b3, z, n_control,
@@ -224,34 +230,28 @@ def block_forward(table, u, v, extra, levels, linear, slope, w2, b2, w3, b3, z, 
         tiles = slice(s.start // kb.TILE, -(-s.stop // kb.TILE))
         return (tn, un[s], vn[s], en[s], *rest, *weights, zn[s], *pwl, a1[s], a2[tiles], r[s],
                 y[s])
-    _run(kb.block_forward, [c for c in _tile_chunks(n, kb.TILE) if c.stop > c.start], args)
+    _run(kb.block_forward, _tile_chunks(n, kb.TILE), args)
     return torch.from_numpy(y), tuple(torch.from_numpy(x) for x in (a1, a2, r))
 
 
-def block_backward(table, u, v, extra, levels, linear, slope, w2, b2, w3, b3, z, g, n_control,
+def block_backward(table, u, v, extra, levels, linear, slope, w2, w3, z, g, n_control,
                    min_increment, max_slope, inverse, kept) -> tuple[Tensor, ...]:
-    """Gradients of ``block_forward`` (``kept``: its activations) with respect to table, u,
-    v, z, w2, b2, w3, b3."""
+    """Gradients of ``block_forward`` (``kept``: its activations, so the biases are not
+    needed) with respect to table, u, v, z, w2, b2, w3, b3."""
     kb = _block()
     tn, un, vn, en, *rest = _block_args(table, u, v, extra, levels, linear, slope)
     w2n, w3n = _np(w2), _np(w3)
     a1, a2, r = (_np(x) for x in kept)
     zn, gn = _np(z), _np(g)
-    n = len(zn)
     gu, gv, gz = np.empty_like(un), np.empty_like(vn), np.empty_like(zn)
     pwl = (n_control, np.float32(min_increment), np.float32(max_slope), inverse)
-    chunks = [c for c in _tile_chunks(n, kb.TILE) if c.stop > c.start]
-    shapes = [tn.shape] + [tuple(w.shape) for w in (w2, b2, w3, b3)]
-    # one zeroed set of sums per chunk: threads never add into one array
-    grads = [[np.zeros(shape, np.float32) for shape in shapes] for _ in chunks]
-    index = {s.start: c for c, s in enumerate(chunks)}
+    shapes = [tn.shape, w2n.shape, w2n.shape[:1], w3n.shape, w3n.shape[:1]]
 
-    def args(s):
+    def args(s, grads):
         tiles = slice(s.start // kb.TILE, -(-s.stop // kb.TILE))
         return (tn, un[s], vn[s], en[s], *rest, w2n, w3n, zn[s], gn[s], *pwl, a1[s],
-                a2[tiles], r[s], *grads[index[s.start]], gu[s], gv[s], gz[s])
-    _run(kb.block_backward, chunks, args)
-    sums = [sum((g[j] for g in grads[1:]), grads[0][j]) for j in range(len(shapes))]
+                a2[tiles], r[s], *grads, gu[s], gv[s], gz[s])
+    sums = _run_summed(kb.block_backward, _tile_chunks(len(zn), kb.TILE), shapes, args)
     g_table, g_w2, g_b2, g_w3, g_b3 = (torch.from_numpy(x) for x in sums)
     return (g_table, torch.from_numpy(gu), torch.from_numpy(gv), torch.from_numpy(gz),
             g_w2, g_b2, g_w3, g_b3)
