@@ -22,7 +22,7 @@ import numpy as np
 from data_prep.scene import Scene
 from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
 from ompp.evaluation.evaluate import TRACKS_FILE
-from ompp.evaluation.metrics import tapvid_metrics, to_tapvid_raster
+from ompp.evaluation.metrics import Truth, tapvid_metrics, to_tapvid_raster
 from ompp.tracking.confidence import confidence, flow_disagreements
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # the sibling benchmarks
@@ -72,8 +72,8 @@ def main(argv=None) -> int:
                 qt = np.round(z["queries"][:, 0]).astype(int)
                 occ[np.arange(len(qt)), qt] = False
                 w, h = in_size
-                mt = tapvid_metrics(z["queries"], z["gt"], z["gt_occluded"], z["fit_tracks"],
-                                    occ, a.mode, w, h)
+                mt = tapvid_metrics(Truth(z["queries"], z["gt"], z["gt_occluded"], w, h),
+                                    z["fit_tracks"], occ, a.mode)
                 rows[name] = mt
                 vis = ~z["gt_occluded"]
                 vis[np.arange(len(qt)), qt] = False

@@ -21,7 +21,7 @@ from ompp.common.progress import progress_mode
 from ompp.config import preset, with_fields, with_iterations
 from ompp.evaluation.datasets import load_annotated
 from ompp.evaluation.evaluate import score
-from ompp.evaluation.metrics import strided_queries
+from ompp.evaluation.metrics import Truth, strided_queries
 from ompp.common.options import RunOptions
 from ompp.run.pipeline import run_tracker
 
@@ -40,7 +40,7 @@ def main(argv=None):
         with progress_mode("off"):
             res = run_tracker(folder / "frames", q, cfg, f"{d}/work",
                               RunOptions(log=lambda m: None))
-    m = score(ann, q, gt, occ, res.tracks, res.occluded, "strided")
+    m = score(Truth(q, gt, occ, ann.width, ann.height), res.tracks, res.occluded, "strided")
     print(name, frames, steps, settings,
           f"AJ {m.AJ:.1f} delta {m.delta_avg:.1f} OA {m.OA:.1f}",
           {k: round(v) for k, v in res.seconds.as_dict().items()},

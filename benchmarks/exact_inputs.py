@@ -30,7 +30,9 @@ from data_prep.synthetic import (SyntheticSpec, exact_depth, exact_flow, layers_
                                  top_layer)
 from ompp.config import preset, with_fields, with_iterations
 from ompp.evaluation.against_chain import format_comparison
+from ompp.common.options import RunOptions
 from ompp.evaluation.evaluate import evaluate_video
+from ompp.evaluation.options import EvalOptions
 from ompp.fit.sampler import CorrespondenceSampler
 
 MATCHES_PER_PAIR = 200
@@ -158,8 +160,8 @@ def main(argv=None) -> int:
             parts = EXACT_PARTS if name == "exact" else (name.split("-", 1)[1],)
             exact_scene(a.work / "scene-dis", scene_dir, spec, cfg.prep.flow.pool_points,
                         parts=parts)
-        rows = evaluate_video(folder, cfg, "strided", a.work / f"fit-{name}", log=lambda m: None,
-                              scene_dir=scene_dir, baseline=True)
+        rows = evaluate_video(folder, cfg, "strided", a.work / f"fit-{name}", EvalOptions(
+            run=RunOptions(log=lambda m: None, scene_dir=scene_dir)))
         results[f"ompp ({name} inputs)"] = rows["ompp"]
         results["chained DIS flow"] = rows["chained-flow"]
         detail[name] = rows["ompp"].detail

@@ -348,8 +348,10 @@ import torch
 torch.set_num_threads(1)
 from ompp.config import preset
 from ompp.evaluation.evaluate import evaluate_video
+from ompp.common.options import RunOptions
+from ompp.evaluation.options import EvalOptions
 rows = evaluate_video(sys.argv[1], preset(sys.argv[3]), "strided", sys.argv[2],
-                      log=lambda m: None, baseline=False)
+                      EvalOptions(baseline=False, run=RunOptions(log=lambda m: None)))
 r = rows["ompp"].as_dict()
 r["peak_rss_mb"] = peak_mb()
 print("RESULT", json.dumps(r))
@@ -403,6 +405,7 @@ def prefetch_speed(data: Path, work: Path, steps: int = 40, rounds: int = 3) -> 
     import numpy as np
     from data_prep.scene import Scene
     from ompp.fit.sampler import CorrespondenceSampler
+    from ompp.common.options import RunOptions
     from ompp.fit.training import fit
     torch.set_num_threads(1)
     # the cpu preset's scene (explore prepares the same one)
@@ -422,7 +425,7 @@ def prefetch_speed(data: Path, work: Path, steps: int = 40, rounds: int = 3) -> 
     for _ in range(rounds):
         for on in (False, True):
             c = with_fields(with_iterations(cfg, steps), {"train.prefetch": on})
-            res = fit(scene, c, None, log=lambda m: None)
+            res = fit(scene, c, None, RunOptions(log=lambda m: None))
             seconds[on].append(res.seconds)
     off, on = (float(np.median(seconds[k])) for k in (False, True))
     print(f"[prefetch] {CLIP}, cpu batch: draw {draw_ms:.1f} ms; {steps} steps without the "
@@ -445,13 +448,16 @@ def aj_curve(data: Path, work: Path, series: dict[str, tuple] | None = None) -> 
     """AJ against prepare + fit + track seconds for each series at each of its step counts
     on ``CURVE_CLIPS``, the clips in two worker processes of one thread each (so the
     seconds of one point are measured beside another's, as on any loaded machine)."""
+    from ompp.common.options import RunOptions
     from ompp.evaluation.evaluate import evaluate_variants
+    from ompp.evaluation.options import EvalOptions
     series = series or curve_series()
     variants = {f"{label} {n}": with_iterations(cfg, n)
                 for label, (cfg, steps) in series.items() for n in steps}
     folders = [data / "tapvid_davis_32f" / c for c in CURVE_CLIPS]
-    res = evaluate_variants(folders, variants, work / "curve", workers=2, threads=1,
-                            baseline=False, log=lambda m: print(m, flush=True))
+    res = evaluate_variants(folders, variants, work / "curve", "strided", EvalOptions(
+        workers=2, threads=1, baseline=False,
+        run=RunOptions(log=lambda m: print(m, flush=True))))
     out = {}
     for clip, rows in res.items():
         prep = {}   # preparation seconds of the run that prepared each scene
@@ -570,6 +576,7 @@ from data_prep.prepare import prepare_scene
 from ompp.config import for_frames, preset, with_iterations
 from ompp.tracking.inference import track
 from ompp.tracking.queries import grid_queries
+from ompp.common.options import RunOptions
 from ompp.fit.training import fit
 frames, work, probe = sys.argv[1], sys.argv[2], int(sys.argv[3])
 cfg = preset("cpu")
@@ -580,7 +587,7 @@ n = scene.n_frames
 short = with_iterations(cfg, probe)
 steps = for_frames(short, n).train.iterations
 t = time.perf_counter()
-result = fit(scene, short, work + "/fit", log=lambda m: None)
+result = fit(scene, short, work + "/fit", RunOptions(log=lambda m: None))
 fit_s = time.perf_counter() - t
 q = grid_queries(0, scene.size, 1000)
 t = time.perf_counter()

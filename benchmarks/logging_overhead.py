@@ -17,6 +17,7 @@ from pathlib import Path
 
 import torch
 
+from ompp.common.options import RunOptions
 from data_prep.prepare import prepare_scene
 from data_prep.synthetic import SyntheticSpec, make_video
 from ompp.config import preset
@@ -40,7 +41,7 @@ def main() -> None:
         for mode in ("off", "on", "off again"):
             rec = Recorder.to_file(Path(d) / "fit.rrd", cfg.log) if mode == "on" else None
             t0 = time.perf_counter()
-            fit(scene, cfg, None, log=lambda m: None, recorder=rec)
+            fit(scene, cfg, None, RunOptions(log=lambda m: None, recorder=rec))
             if rec is not None:
                 rec.close()
             times[mode] = time.perf_counter() - t0

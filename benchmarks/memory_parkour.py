@@ -20,6 +20,7 @@ from pathlib import Path
 STAGE = r"""
 import sys, torch
 torch.set_num_threads(1)
+from ompp.common.options import RunOptions
 from ompp.config import preset
 from data_prep.prepare import prepare_scene
 from data_prep.scene import Scene
@@ -28,7 +29,7 @@ if sys.argv[1] == "prep":
     prepare_scene(sys.argv[3], sys.argv[4] + "/scene", cfg.prep)
 else:
     from ompp.fit.training import fit
-    fit(Scene(sys.argv[4] + "/scene"), cfg, sys.argv[4] + "/fit", device="cpu")
+    fit(Scene(sys.argv[4] + "/scene"), cfg, sys.argv[4] + "/fit", RunOptions(device="cpu"))
 import resource
 print("PEAK_RSS_KB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """

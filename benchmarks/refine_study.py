@@ -22,7 +22,7 @@ from data_prep.scene import Scene
 from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
 from ompp.evaluation.against_chain import PREFIX, aj_split, chain_comparison, format_comparison
 from ompp.evaluation.evaluate import TRACKS_FILE
-from ompp.evaluation.metrics import tapvid_metrics
+from ompp.evaluation.metrics import Truth, tapvid_metrics
 from ompp.tracking.refine import refine_with_flow
 
 
@@ -67,7 +67,7 @@ def videos_under(works: list[Path], loader) -> dict:
 
 def scores(z, tracks, occ, mode, in_size):
     w, h = in_size
-    return tapvid_metrics(z["queries"], z["gt"], z["gt_occluded"], tracks, occ, mode, w, h)
+    return tapvid_metrics(Truth(z["queries"], z["gt"], z["gt_occluded"], w, h), tracks, occ, mode)
 
 
 def compare(videos, decay: float, radius: float, mode: str) -> str:
@@ -75,15 +75,14 @@ def compare(videos, decay: float, radius: float, mode: str) -> str:
     detail = {}
     for name, (z, scene, q, fit, s) in videos.items():
         px = scaled_threshold(radius, REFERENCE_HEIGHT, scene.size[1])
-        ref = refine_with_flow(fit, z["fit_occluded"], q, scene.flow, scene.mask, decay,
-                               px) * s
+        ref = refine_with_flow(fit, z["fit_occluded"], q, scene, decay, px) * s
         w, h = scene.input_size
-        args = (z["queries"], z["gt"], z["gt_occluded"])
-        split = {m: aj_split(*args, t, o, w, h, mode) for m, t, o in
+        truth = Truth(z["queries"], z["gt"], z["gt_occluded"], w, h)
+        split = {m: aj_split(truth, t, o, mode) for m, t, o in
                  (("fit", ref, z["fit_occluded"]),
                   ("chain", z["chain_tracks"], z["chain_occluded"]))}
         detail[name] = dict(
-            chain_comparison(*args, ref, z["chain_tracks"], z["chain_occluded"], w, h, mode),
+            chain_comparison(truth, ref, z["chain_tracks"], z["chain_occluded"], mode),
             **{f"{PREFIX}/aj/{m}/{k}": v for m, sp in split.items()
                for k, v in dict(AJ=sp.AJ, **sp.as_dict()).items()})
     return format_comparison(detail)
@@ -114,8 +113,7 @@ def main(argv=None) -> int:
             per = {}
             for name, (z, scene, q, fit, s) in videos.items():
                 px = scaled_threshold(radius, REFERENCE_HEIGHT, scene.size[1])
-                ref = refine_with_flow(fit, z["fit_occluded"], q, scene.flow, scene.mask,
-                                       decay, px)
+                ref = refine_with_flow(fit, z["fit_occluded"], q, scene, decay, px)
                 per[name] = scores(z, ref * s, z["fit_occluded"], a.mode, scene.input_size)
             mean = {k: float(np.mean([r[k] for r in per.values()]))
                     for k in ("AJ", "delta_avg", "OA")}

@@ -18,6 +18,7 @@ from pathlib import Path
 from ompp.config import preset, with_ablation, with_iterations, with_seed
 from ompp.evaluation.datasets import data_root
 from ompp.evaluation.evaluate import evaluate_variants, summarise
+from ompp.evaluation.options import EvalOptions
 
 
 def main() -> None:
@@ -42,7 +43,8 @@ def main() -> None:
         for s in range(args.seeds):
             variants[f"{prior}/seed{s}"] = with_seed(cfg, 1000 + s)
     folders = [data_root() / "tapvid_davis_32f" / c for c in args.clips.split(",")]
-    res = evaluate_variants(folders, variants, args.work, workers=args.jobs, baseline=False)
+    res = evaluate_variants(folders, variants, args.work, "strided",
+                            EvalOptions(workers=args.jobs, baseline=False))
     table = {}
     print(f"{'clip':<14}{'prior':<10}{'metric':<10}{'min':>8}{'max':>8}{'mean':>8}{'std':>8}")
     for clip, rows in res.items():

@@ -30,7 +30,7 @@ import numpy as np
 
 from data_prep.flow import warp_sample
 from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
-from ompp.evaluation.metrics import tapvid_metrics, to_tapvid_raster
+from ompp.evaluation.metrics import Truth, tapvid_metrics, to_tapvid_raster
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # the sibling benchmarks
 
@@ -115,8 +115,8 @@ def main(argv=None) -> int:
             else:
                 tracks, occ = z["fit_tracks"], rule(z, ncc, err).copy()
             occ[np.arange(len(qt)), qt] = False
-            per[name] = tapvid_metrics(z["queries"], z["gt"], z["gt_occluded"], tracks, occ,
-                                       a.mode, w, h)
+            per[name] = tapvid_metrics(Truth(z["queries"], z["gt"], z["gt_occluded"], w, h),
+                                       tracks, occ, a.mode)
         mean = {k: np.mean([r[k] for r in per.values()]) for k in ("AJ", "delta_avg", "OA")}
         line = " ".join(f"{n[:8]} {r['AJ']:.1f}" for n, r in per.items())
         print(f"{label:<28} AJ {mean['AJ']:6.2f}  delta_avg {mean['delta_avg']:6.2f}  OA "

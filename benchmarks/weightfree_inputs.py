@@ -31,7 +31,7 @@ from ompp.config import preset
 from ompp.evaluation.baseline import chain_flow
 from ompp.evaluation.datasets import data_root, list_videos, load_annotated
 from ompp.evaluation.evaluate import score
-from ompp.evaluation.metrics import strided_queries
+from ompp.evaluation.metrics import Truth, strided_queries
 from ompp.evaluation.scores import HEADLINE
 
 
@@ -58,7 +58,7 @@ def bench_flow(videos, methods):
         for m in methods:
             t0 = time.perf_counter()
             tracks, occ = chain_flow(frames, q, flow_fn=FLOWS[m])
-            r = score(ann, q, gt, gt_occ, tracks, occ, "strided").as_dict()
+            r = score(Truth(q, gt, gt_occ, ann.width, ann.height), tracks, occ, "strided").as_dict()
             r["s"] = time.perf_counter() - t0
             rows[m].append(r)
             print(f"{v.name:16s} {m:14s} AJ {r['AJ']:5.1f} d_avg {r['delta_avg']:5.1f} "

@@ -26,6 +26,7 @@ from __future__ import annotations
 import functools
 import json
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -138,6 +139,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
 
     # 2. per source frame: chains in both directions, direct flows, pools
     grid = pixel_grid(h, w)
+    sources = _Sources(root, cfg, frames, consecutive, direct, feature, grid)
     filled = 0
     bar = Progress(n, "prep", log, "frames of flow")
     for i in range(n):
@@ -147,8 +149,7 @@ def compute_correspondences(root: Path, cfg, fingerprint: str, log: Log, device=
         counts = np.zeros((h, w), np.uint8)
         index = {}
         for d in (-1, 1):   # backward first: it takes the flows held since earlier frames
-            filled += _pools_in_direction(root, cfg, frames, i, d, consecutive, direct,
-                                          feature, grid, counts, index)
+            filled += _pools_in_direction(sources, i, d, counts, index)
         save_atomic(frame_file(root / POOLS, i, ".counts.npy"), counts)
         save_json_atomic(frame_file(root / POOLS, i, ".json"), index)
         direct.drop_before(i + 1)
@@ -188,14 +189,31 @@ def settle_disagreements(direct_ok: np.ndarray, direct_flow: np.ndarray,
     return direct_ok & ~disagree, (chain_ok & ~disagree if on_disagree == "drop" else chain_ok)
 
 
-def _pools_in_direction(root: Path, cfg: PrepConfig, frames, i: int, d: int, consecutive,
-                        direct: "DirectPairs", feature, grid: np.ndarray, counts: np.ndarray,
+@dataclass(frozen=True)
+class _Sources:
+    """What every frame's pools are drawn from: the scene folder ``root``, the settings,
+    the frames (T, H, W, 3), ``consecutive(a, b)`` (the saved flow of neighbours), the
+    direct flows of farther pairs, ``feature(i)`` (appearance maps, or None) and the
+    (H, W, 2) (x, y) pixel grid."""
+
+    root: Path
+    cfg: PrepConfig
+    frames: np.ndarray
+    consecutive: Callable
+    direct: "DirectPairs"
+    feature: Callable | None
+    grid: np.ndarray
+
+
+def _pools_in_direction(sources: _Sources, i: int, d: int, counts: np.ndarray,
                         index: dict) -> int:
     """The pools of frame i with the frames after it (d = 1) or before it (d = -1): the
     direct flow up to ``flow.max_gap`` frames away, the chain of consecutive flows (checked
     for colour and, with feature maps, appearance) up to ``chain.max_gap``, and where both
     exist the direct flow with the chain filling its gaps. Each pool is saved, listed in
     ``index`` and added to ``counts`` (partners per pixel). Returns the pixels chains filled."""
+    root, cfg, frames, consecutive = sources.root, sources.cfg, sources.frames, sources.consecutive
+    direct, feature, grid = sources.direct, sources.feature, sources.grid
     n, h, w = frames.shape[:3]
     src = np.asarray(frames[i])
     feat_i = feature(i) if feature is not None else None

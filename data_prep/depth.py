@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import cv2
@@ -76,17 +77,34 @@ def epipolar_residual(flow: np.ndarray, valid: np.ndarray | None, step: int, ran
     return (num / np.maximum(den, 1e-12)).reshape(h, w).astype(np.float32)
 
 
-def motion_depth(n_frames: int, flow: Callable[[int, int], np.ndarray], far: float, near: float,
-                 residual_px: float, blur_px: float, step: int = 8,
-                 epipolar_px: float = 0.0, independent: float | None = None,
-                 mask: Callable[[int, int], np.ndarray] | None = None) -> np.ndarray:
-    """(T, H, W) float32 pseudo-depth from motion layers, smoothed by ``blur_px``.
+@dataclass(frozen=True)
+class MotionLayers:
+    """The motion-layer prior's depths and thresholds, in the frames' own pixels.
 
-    ``far`` for the dominant homography, ``near`` where the flow departs from it by more than
-    ``residual_px``. With the epipolar test (``epipolar_px`` > 0), flow that also departs from
-    the dominant epipolar geometry by more than ``epipolar_px`` goes to ``independent``
-    (default ``near``). ``mask(i, j)`` gives the reliable flow pixels for that RANSAC."""
-    independent = near if independent is None else independent
+    far: the depth of the dominant homography's layer; near: where the flow departs from
+    it by more than ``residual_px``; independent: where the flow also departs from the
+    dominant epipolar geometry by more than ``epipolar_px`` (the test is off at 0; None:
+    ``near``). blur_px: the Gaussian smoothing of the layer masks; step: the RANSAC fits'
+    pixel stride."""
+
+    far: float
+    near: float
+    residual_px: float
+    blur_px: float
+    step: int = 8
+    epipolar_px: float = 0.0
+    independent: float | None = None
+
+
+def motion_depth(n_frames: int, flow: Callable[[int, int], np.ndarray], layers: MotionLayers,
+                 mask: Callable[[int, int], np.ndarray] | None = None) -> np.ndarray:
+    """(T, H, W) float32 pseudo-depth from motion layers (``MotionLayers``): each frame's
+    ``flow(i, j)`` (H, W, 2) (dx, dy) to its neighbour split into the dominant
+    homography's layer, the departing one and, with the epipolar test, the independently
+    moving one. ``mask(i, j)`` gives the reliable flow pixels for the epipolar RANSAC."""
+    far, near, residual_px, blur_px = layers.far, layers.near, layers.residual_px, layers.blur_px
+    step, epipolar_px = layers.step, layers.epipolar_px
+    independent = near if layers.independent is None else layers.independent
     out = []
     k = int(2 * round(blur_px) + 1)
     blur = lambda m: cv2.GaussianBlur(m.astype(np.float32), (k, k), blur_px)

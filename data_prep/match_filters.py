@@ -8,6 +8,7 @@ cosines. Thresholds come from ``MatchFilterConfig``; the release's values are it
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
@@ -161,21 +162,35 @@ def distinctive_mask(feat: np.ndarray, cfg) -> np.ndarray:
     return keep
 
 
+@dataclass(frozen=True)
+class FrameMasks:
+    """What is known of one frame of a pair before matching: its (H, W) bool validity mask
+    in pixels (None: every pixel valid) and its (h, w) bool distinctive-patch mask
+    (``distinctive_mask``; None: computed when needed)."""
+
+    valid: np.ndarray | None = None
+    distinct: np.ndarray | None = None
+
+
+NO_MASKS = (FrameMasks(), FrameMasks())
+
+
 def filter_stages(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int, int],
-                  cfg, density_px: float, valid_a: np.ndarray | None = None,
-                  valid_b: np.ndarray | None = None, distinct_a: np.ndarray | None = None,
-                  distinct_b: np.ndarray | None = None
+                  cfg, density_px: float,
+                  masks: tuple[FrameMasks, FrameMasks] = NO_MASKS
                   ) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """The release's chain for one frame pair, in its order, as the matches left after each
     stage: ``mutual max`` (mutual nearest patches above ``cfg.mutual_min_cos``),
     ``background + local noise`` in both frames (``distinctive_mask``, computed here unless
-    given as ``distinct_a`` / ``distinct_b``), ``sparsity``, ``validity`` (the (H, W) masks
-    of the frames, when given) and ``density`` (the sparsity filter once more, in pixels: a
-    match stays when its nearest matches lie within ``density_px``; 0 skips it).
+    ``masks`` (``FrameMasks`` of frames a and b) hold it), ``sparsity``, ``validity`` (the
+    frames' (H, W) validity masks, when ``masks`` hold them) and ``density`` (the sparsity
+    filter once more, in pixels: a match stays when its nearest matches lie within
+    ``density_px``; 0 skips it).
 
     ``cfg`` is a ``MatchFilterConfig``; ``frame_size`` is (W, H) in pixels. Returns
     (stage name, matches (N, 4) float32 (x_a, y_a, x_b, y_b) in pixels, cosines (N,))."""
     size_a, size_b = feat_a.shape[1::-1], feat_b.shape[1::-1]
+    (valid_a, distinct_a), (valid_b, distinct_b) = ((m.valid, m.distinct) for m in masks)
 
     def stage(name, xa, xb, cos):
         xy = np.concatenate([patch_to_pixel(xa, size_a, frame_size),
@@ -213,13 +228,11 @@ def filter_stages(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int,
 
 
 def filtered_matches(feat_a: np.ndarray, feat_b: np.ndarray, frame_size: tuple[int, int],
-                     cfg, density_px: float, valid_a: np.ndarray | None = None,
-                     valid_b: np.ndarray | None = None, distinct_a: np.ndarray | None = None,
-                     distinct_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                     cfg, density_px: float, masks: tuple[FrameMasks, FrameMasks] = NO_MASKS
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """The matches that pass every stage of ``filter_stages``: (N, 4) float32 (x_a, y_a,
     x_b, y_b) in pixels and their cosines (N,)."""
-    _, xy, cos = filter_stages(feat_a, feat_b, frame_size, cfg, density_px, valid_a, valid_b,
-                               distinct_a, distinct_b)[-1]
+    _, xy, cos = filter_stages(feat_a, feat_b, frame_size, cfg, density_px, masks)[-1]
     return xy, cos
 
 
@@ -232,10 +245,9 @@ def feature_map_matches(feats: Mapping[int, np.ndarray], pairs: list[tuple[int, 
     distinct = {f: distinctive_mask(feats[f], cfg) for f in sorted({f for p in pairs for f in p})}
     per_pair, scores = [], []
     for i, j in pairs:
-        xy, sc = filtered_matches(feats[i], feats[j], frame_size, cfg, density_px,
-                                  valid_a=None if valid is None else valid[i],
-                                  valid_b=None if valid is None else valid[j],
-                                  distinct_a=distinct[i], distinct_b=distinct[j])
+        masks = tuple(FrameMasks(None if valid is None else valid[f], distinct[f])
+                      for f in (i, j))
+        xy, sc = filtered_matches(feats[i], feats[j], frame_size, cfg, density_px, masks)
         per_pair.append(xy)
         scores.append(sc)
     return Matches.from_lists(pairs, per_pair, scores)

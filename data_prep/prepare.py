@@ -23,11 +23,12 @@ import numpy as np
 
 from data_prep.config import PrepConfig
 from data_prep.correspondences import compute_correspondences
-from data_prep.depth import motion_depth
+from data_prep.depth import MotionLayers, motion_depth
 from data_prep.depth_validity import depth_validity, erode
 from data_prep.descriptors import dense_sift
 from data_prep.flow import DIS_MIN_SIDE, flow_size, to_gray
-from data_prep.match_filters import feature_map_matches, filter_stages, sample_mask
+from data_prep.match_filters import (FrameMasks, feature_map_matches, filter_stages,
+                                     sample_mask)
 from data_prep.matches import Matches, long_range_pairs, sift_matches
 from data_prep.scene import Scene, settings_hash
 from data_prep.scene_files import (DEPTH, DEPTH_VALID, FEATURES, FRAMES, MATCHES, file_damage,
@@ -272,12 +273,12 @@ def _compute_depth(root: Path, cfg: PrepConfig, log: Log, device, fov_deg: float
     elif dp.method == "motion":
         h = frames.shape[1]
         scene = Scene(root)
-        depth = motion_depth(frames.shape[0], scene.flow, dp.constant_depth,
-                             dp.motion_near_depth,
-                             scaled_threshold(dp.motion_residual_px, ref, h),
-                             scaled_threshold(dp.motion_blur_px, ref, h),
-                             epipolar_px=scaled_threshold(dp.motion_epipolar_px, ref, h),
-                             independent=dp.motion_independent_depth, mask=scene.mask)
+        layers = MotionLayers(dp.constant_depth, dp.motion_near_depth,
+                              scaled_threshold(dp.motion_residual_px, ref, h),
+                              scaled_threshold(dp.motion_blur_px, ref, h),
+                              epipolar_px=scaled_threshold(dp.motion_epipolar_px, ref, h),
+                              independent=dp.motion_independent_depth)
+        depth = motion_depth(frames.shape[0], scene.flow, layers, mask=scene.mask)
     elif dp.learned():
         from data_prep.learned_depth import DepthModel
         net = DepthModel(dp.method, dp.weights, device)
@@ -327,8 +328,8 @@ def match_stages(scene: Scene, cfg: PrepConfig, i: int, j: int
     masks = match_masks(scene, cfg, (i, j))
     filters, density = feature_filters(cfg, scene.size[1])
     return filter_stages(fa.astype(np.float32), fb.astype(np.float32), scene.size, filters,
-                         density, None if masks is None else masks[i],
-                         None if masks is None else masks[j])
+                         density, tuple(FrameMasks(None if masks is None else masks[f])
+                                        for f in (i, j)))
 
 
 def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:

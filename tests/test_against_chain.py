@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+from ompp.evaluation.metrics import Truth
+
 from ompp.evaluation.against_chain import aj_split, chain_comparison, format_comparison
 from ompp.evaluation.badja import JointVideo, joint_queries, joint_truth
 
@@ -25,7 +27,7 @@ def _case():
 
 def test_counts_and_fractions_by_hand():
     q, gt, gt_occ, fit, chain, lost = _case()
-    c = chain_comparison(q, gt, gt_occ, fit, chain, lost, 256, 256, "first")
+    c = chain_comparison(Truth(q, gt, gt_occ, 256, 256), fit, chain, lost, "first")
     # scored: frames 1-4 of query 0 and 1-3 of query 1 (frame 4 hidden) = 7
     assert c["vs_chain/all/n"] == 7
     # checks pass: query 0 frames 1, 2; query 1 frames 1, 2, 3
@@ -52,14 +54,14 @@ def test_scores_at_the_256_raster():
     q, gt, gt_occ, fit, chain, lost = _case()
     # twice as wide: x misses halve on the raster
     scale = np.array([2.0, 1.0])
-    c = chain_comparison(q * np.r_[1, scale], gt * scale, gt_occ, fit * scale, chain * scale,
-                         lost, 512, 256, "first")
+    c = chain_comparison(Truth(q * np.r_[1, scale], gt * scale, gt_occ, 512, 256),
+                         fit * scale, chain * scale, lost, "first")
     assert c["vs_chain/pass/chain/median_px"] == pytest.approx(1.5)
 
 
 def test_aj_split_exact_inputs_cost_nothing():
     q, gt, gt_occ, fit, chain, lost = _case()
-    exact = aj_split(q, gt, gt_occ, gt, gt_occ, 256, 256, "first")
+    exact = aj_split(Truth(q, gt, gt_occ, 256, 256), gt, gt_occ, "first")
     assert exact.AJ == pytest.approx(100.0)
     assert exact.visibility_cost == pytest.approx(0.0)
     assert exact.position_cost == pytest.approx(0.0)
@@ -68,19 +70,19 @@ def test_aj_split_exact_inputs_cost_nothing():
 def test_aj_split_names_what_costs():
     q, gt, gt_occ, fit, chain, lost = _case()
     # right positions, but every point called occluded: only visibility costs
-    s = aj_split(q, gt, gt_occ, gt, np.ones_like(gt_occ), 256, 256, "first")
+    s = aj_split(Truth(q, gt, gt_occ, 256, 256), gt, np.ones_like(gt_occ), "first")
     assert s.AJ == 0.0 and s.AJ_exact_visibility == pytest.approx(100.0)
     assert s.position_cost == pytest.approx(0.0)
     # exact visibility, 3 px off: within 4, 8 and 16 but not 1, 2 -> AJ 60
-    s = aj_split(q, gt, gt_occ, fit, gt_occ, 256, 256, "first")
+    s = aj_split(Truth(q, gt, gt_occ, 256, 256), fit, gt_occ, "first")
     assert s.AJ == pytest.approx(60.0)
     assert s.position_cost == pytest.approx(40.0) and s.visibility_cost == 0.0
 
 
 def test_table_has_a_block_per_video_and_the_mean():
     q, gt, gt_occ, fit, chain, lost = _case()
-    c = chain_comparison(q, gt, gt_occ, fit, chain, lost, 256, 256, "first")
-    sp = aj_split(q, gt, gt_occ, fit, gt_occ, 256, 256, "first")
+    c = chain_comparison(Truth(q, gt, gt_occ, 256, 256), fit, chain, lost, "first")
+    sp = aj_split(Truth(q, gt, gt_occ, 256, 256), fit, gt_occ, "first")
     c.update({"vs_chain/aj/fit/AJ": sp.AJ, **{f"vs_chain/aj/fit/{k}": v
                                               for k, v in sp.as_dict().items()}})
     text = format_comparison({"a": c, "b": c})

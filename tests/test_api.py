@@ -16,7 +16,7 @@ from ompp.cli import main, parser
 from ompp.common.errors import OmppInputError
 from ompp.common.indices import evenly_spaced
 from ompp.tracking.queries import GRID_MARGIN, square_grid
-from ompp.viz.overlay import OVERLAY_MAX_TRACKS, pick_tracks, write_overlay
+from ompp.viz.overlay import OVERLAY_MAX_TRACKS, OverlayStyle, pick_tracks, write_overlay
 
 
 @pytest.fixture(scope="module")
@@ -165,7 +165,8 @@ def test_overlay_draws_every_track_up_to_the_limit_and_says_how_many(clip, tmp_p
     assert len(pick_tracks(50, 7)) == 7 and len(pick_tracks(5000, 0)) == 5000
     tracks = clip.points.astype(np.float32)
     occ = clip.occluded
-    n = write_overlay(tmp_path / "o.mp4", clip.frames, tracks, occ, fps=8, max_tracks=5)
+    n = write_overlay(tmp_path / "o.mp4", clip.frames, tracks, occ,
+                      OverlayStyle(fps=8, max_tracks=5))
     assert n == 5 and fourcc(tmp_path / "o.mp4")[0] in ("h264", "avc1")
     drawn = read_video(tmp_path / "o.mp4")
     assert np.abs(drawn.astype(int) - clip.frames).max() > 100   # something is drawn

@@ -186,3 +186,60 @@ def test_readme_table_names_every_module():
         if not any(f"`{rel}`" in r or (f"`{folder}/`" in r and f"`{file}`" in r) for r in rows):
             missing.append(rel)
     assert not missing, f"README's table lacks {missing}"
+
+
+MAX_LINES = 400
+"""No module of the library is longer: a longer one holds more than one job."""
+MAX_PARAMETERS = 6
+"""No function takes more parameters: a longer list is a bundle of options that belongs in
+one object (``RunOptions``, ``EvalOptions``, ``OverlayStyle``, ``Truth``, ...)."""
+PARAMETER_EXEMPT = {
+    # the public call keeps its keyword arguments, as CoTracker's does
+    "ompp/api.py": {"track"},
+}
+KERNEL_FOLDER = "ompp/model/fast/"
+"""Compiled kernels (numba) and autograd Functions take their arrays one by one: a
+compiled kernel cannot take an object, and ``Function.forward`` gets what ``apply`` got.
+They are the model's inner loops, not a run's path."""
+
+
+def _parameters(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> list[str]:
+    a = fn.args
+    return [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs if x.arg not in ("self", "cls")]
+
+
+def long_parameter_lists(root: Path = ROOT) -> list[str]:
+    """``path:line name (n)`` of every function of the library with more than
+    ``MAX_PARAMETERS`` named parameters (``*args`` and ``**kwargs`` not counted)."""
+    found = []
+    for package in PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            rel = path.relative_to(root).as_posix()
+            if rel.startswith(KERNEL_FOLDER):
+                continue
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    n = len(_parameters(node))
+                    if n > MAX_PARAMETERS and node.name not in PARAMETER_EXEMPT.get(rel, ()):
+                        found.append(f"{rel}:{node.lineno} {node.name} ({n})")
+    return found
+
+
+def test_the_parameter_count_is_read_from_the_source(tmp_path):
+    (tmp_path / "ompp").mkdir()
+    (tmp_path / "ompp" / "m.py").write_text(
+        "def ok(a, b, c, d, e, f, *args, **kw): pass\n"
+        "class C:\n    def long(self, a, b, c, d, e, f, *, g=1): pass\n")
+    assert long_parameter_lists(tmp_path) == ["ompp/m.py:3 long (7)"]
+
+
+def test_no_function_takes_a_long_list_of_parameters():
+    found = long_parameter_lists()
+    assert not found, f"more than {MAX_PARAMETERS} parameters: {found}"
+
+
+def test_no_module_is_longer_than_the_limit():
+    long = {p.relative_to(ROOT).as_posix(): n for package in PACKAGES
+            for p in (ROOT / package).rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    assert not long, f"modules over {MAX_LINES} lines: {long}"

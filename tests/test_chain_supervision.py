@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ompp.common.options import RunOptions
 from data_prep.chain_tracks import chain_tracks, grid_points, start_frames
 from data_prep.prepare import prepare_scene
 from data_prep.synthetic import texture
@@ -71,12 +72,12 @@ def test_chain_supervision_is_fitted(translating_scene, small_cfg):
     cfg = with_fields(small_cfg, {"train.chain_supervision": True, "train.chain_grid_px": 40.0,
                                   "train.chain_every": 4, "train.iterations": 80})
     logs = []
-    res = fit(translating_scene, cfg, log=logs.append)
+    res = fit(translating_scene, cfg, None, RunOptions(log=logs.append))
     assert any("chained-flow supervision" in m for m in logs)
     sup_err = [r.losses["pixel_supervised"] for r in res.history if
                "pixel_supervised" in r.losses]
     assert len(sup_err) == len(res.history)
     assert np.mean(sup_err[-10:]) < 0.5 * np.mean(sup_err[:10])
     off = fit(translating_scene, dataclasses.replace(cfg, train=dataclasses.replace(
-        cfg.train, chain_supervision=False)), log=lambda m: None)
+        cfg.train, chain_supervision=False)), None, RunOptions(log=lambda m: None))
     assert not any("pixel_supervised" in r.losses for r in off.history)

@@ -10,7 +10,7 @@ from data_prep.synthetic import SyntheticSpec, exact_depth, exact_flow, make_vid
 from ompp.common.errors import OmppInputError
 from ompp.tracking.confidence import confidence, flow_disagreements
 from ompp.tracking.tracks import Tracks
-from ompp.viz.overlay import confidence_colours, draw_tracks, write_overlay
+from ompp.viz.overlay import OverlayStyle, confidence_colours, draw_tracks, write_overlay
 
 H, W, T = 40, 60, 6
 
@@ -105,12 +105,13 @@ def test_overlay_colours_each_point_by_its_confidence(tmp_path):
     frames = np.zeros((4, 40, 40, 3), np.uint8)
     tracks = np.array([[[20.0, 20.0]] * 4])
     per_frame = confidence_colours(np.array([[0.0, 0.0, 1.0, 1.0]]))
-    out = draw_tracks(frames, tracks, np.zeros((1, 4), bool), trail=0, colours=per_frame)
+    out = draw_tracks(frames, tracks, np.zeros((1, 4), bool), OverlayStyle(trail=0),
+                      colours=per_frame)
     assert out[0, 20, 20].tolist() == per_frame[0, 0].tolist()
     assert out[3, 20, 20].tolist() == per_frame[0, 3].tolist()
     with pytest.raises(OmppInputError, match="no confidence"):
-        write_overlay(tmp_path / "o.mp4", frames, tracks, np.zeros((1, 4), bool), 10,
-                      colour_by="confidence")
+        write_overlay(tmp_path / "o.mp4", frames, tracks, np.zeros((1, 4), bool),
+                      OverlayStyle(fps=10, colour_by="confidence"))
 
 
 def test_exact_flow_agrees_with_the_true_tracks():

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from data_prep.video import read_video
+from ompp.evaluation.metrics import Truth
 from ompp.evaluation.baseline import chain_flow
 from ompp.evaluation.datasets import data_root, list_videos, load_annotated, sample_queries
 from ompp.evaluation.evaluate import score
@@ -30,6 +31,7 @@ def test_chained_flow_beats_zero_motion_on_a_real_clip(tmp_path):
     keep = q[:, 0] < 12
     q, gt, go = q[keep], gt[keep, :12], go[keep, :12]
     bt, bo = chain_flow(frames, q, preset="ultrafast")
-    ours = score(a, q, gt, go, bt, bo, "strided")
-    zero = score(a, q, gt, go, np.repeat(q[:, None, 1:], 12, 1), np.zeros_like(go), "strided")
+    ours = score(Truth(q, gt, go, a.width, a.height), bt, bo, "strided")
+    zero = score(Truth(q, gt, go, a.width, a.height),
+                 np.repeat(q[:, None, 1:], 12, 1), np.zeros_like(go), "strided")
     assert ours.delta_avg > zero.delta_avg + 10

@@ -1,6 +1,7 @@
 import numpy as np
 
-from data_prep.depth import dominant_motion_residual, epipolar_residual, motion_depth
+from data_prep.depth import (MotionLayers, dominant_motion_residual, epipolar_residual,
+                             motion_depth)
 
 
 def layered_flow(h=60, w=80):
@@ -18,8 +19,8 @@ def test_residual_separates_the_moving_layer():
 
 
 def test_motion_depth_puts_the_moving_layer_nearer():
-    d = motion_depth(3, lambda i, j: layered_flow(), far=1.0, near=0.7, residual_px=1.0,
-                     blur_px=1.0)
+    d = motion_depth(3, lambda i, j: layered_flow(),
+                     MotionLayers(far=1.0, near=0.7, residual_px=1.0, blur_px=1.0))
     assert d.shape == (3, 60, 80) and d.dtype == np.float32
     assert np.allclose(d[:, :10], 1.0) and np.allclose(d[:, 28:32, 28:32], 0.7, atol=1e-3)
     assert ((d >= 0.7 - 1e-6) & (d <= 1.0 + 1e-6)).all()
@@ -27,7 +28,7 @@ def test_motion_depth_puts_the_moving_layer_nearer():
 
 def test_tiny_frames_still_get_a_prior():
     f = np.full((6, 5, 2), 1.0, np.float32)
-    d = motion_depth(2, lambda i, j: f, 1.0, 0.7, 1.0, 1.0)
+    d = motion_depth(2, lambda i, j: f, MotionLayers(1.0, 0.7, 1.0, 1.0))
     assert np.allclose(d, 1.0)
 
 
@@ -56,8 +57,9 @@ def test_epipolar_residual_accepts_parallax_and_rejects_independent_motion():
 
 def test_three_layer_prior_orders_plane_parallax_and_independent_motion():
     f = parallax_flow()
-    d = motion_depth(2, lambda i, j: f, far=1.0, near=0.7, residual_px=0.5, blur_px=1.0,
-                     step=2, epipolar_px=0.5, independent=0.5)
+    d = motion_depth(2, lambda i, j: f, MotionLayers(
+        far=1.0, near=0.7, residual_px=0.5, blur_px=1.0, step=2, epipolar_px=0.5,
+        independent=0.5))
     assert np.allclose(d[:, 26:30, 26:30], 0.5, atol=1e-3)
     assert ((d >= 0.5 - 1e-6) & (d <= 1.0 + 1e-6)).all()
     background = np.ones(f.shape[:2], bool)

@@ -3,6 +3,7 @@
 import numpy as np
 import torch
 
+from ompp.common.options import RunOptions
 from ompp.config import with_fields
 from ompp.fit.divergence import DivergenceWatch
 from ompp.fit.training import fit
@@ -62,21 +63,21 @@ def test_a_diverging_fit_returns_to_its_best_state(small_scene, small_cfg):
     # supervision holds it back: without it)
     cfg = with_fields(small_cfg, {"train.lr_deform": 0.04, "train.iterations": 300,
                                   "train.chain_supervision": False})
-    unwatched = fit(small_scene, with_fields(cfg, {"train.diverge_factor": 0.0}),
-                    log=lambda m: None)
+    unwatched = fit(small_scene, with_fields(cfg, {"train.diverge_factor": 0.0}), None,
+                    RunOptions(log=lambda m: None))
     r = _residuals(unwatched)
     assert r[-25:].mean() > 100 * r[:5].mean()
     _tracks_stay_bounded(unwatched.model, small_cfg)
     logs = []
-    watched = fit(small_scene, cfg, log=logs.append)
+    watched = fit(small_scene, cfg, None, RunOptions(log=logs.append))
     r = _residuals(watched)
     assert any("flow residual rose" in m for m in logs)
     assert r[-25:].mean() < r[:5].mean()
     assert watched.history[-1].total < watched.history[0].total
     # an ordinary fit is untouched by the watch
-    calm = fit(small_scene, with_fields(small_cfg, {"train.iterations": 100}),
-               log=logs.append)
+    calm = fit(small_scene, with_fields(small_cfg, {"train.iterations": 100}), None,
+               RunOptions(log=logs.append))
     off = fit(small_scene, with_fields(small_cfg, {"train.iterations": 100,
-                                                   "train.diverge_factor": 0.0}),
-              log=lambda m: None)
+                                                   "train.diverge_factor": 0.0}), None,
+              RunOptions(log=lambda m: None))
     assert [h.total for h in calm.history] == [h.total for h in off.history]

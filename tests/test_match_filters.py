@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from data_prep.match_filters import (background_mask, local_noise_mask, local_similarity,
-                                     mutual_max_matches, sample_mask, sparsity_filter)
+from data_prep.match_filters import (FrameMasks, background_mask, local_noise_mask,
+                                     local_similarity, mutual_max_matches, sample_mask,
+                                     sparsity_filter)
 from ompp.common.errors import OmppInputError
 from ompp.config import MatchFilterConfig
 
@@ -114,7 +115,7 @@ def test_density_stage_removes_isolated_matches_and_keeps_clusters_whole():
     valid = np.zeros((120, 160), bool)
     valid[:50, :50] = True
     valid[100:110, 120:130] = True
-    st = filter_stages(a, b, (160, 120), cfg, 32.0, valid_a=valid)
+    st = filter_stages(a, b, (160, 120), cfg, 32.0, (FrameMasks(valid), FrameMasks()))
     before, after = st[-2][1], st[-1][1]
     assert (before[:, 0] > 100).sum() == 1 and len(after) == len(before) - 1
     assert (after[:, 0] < 50).all()
@@ -154,7 +155,7 @@ def test_filtered_matches_chain_in_pixels():
     # a validity mask that drops the left half of frame a
     valid = np.ones((120, 160), bool)
     valid[:, :80] = False
-    xy2, _ = filtered_matches(a, b, (160, 120), cfg, 0.0, valid_a=valid)
+    xy2, _ = filtered_matches(a, b, (160, 120), cfg, 0.0, (FrameMasks(valid), FrameMasks()))
     assert len(xy2) < len(xy) and (xy2[:, 0] >= 80).all()
     assert np.allclose(patch_to_pixel(np.array([[0, 0]]), (16, 12), (160, 120)), [[4.5, 4.5]])
 
@@ -174,7 +175,7 @@ def test_filter_stages_only_remove_and_end_in_the_filtered_matches():
                             background_max_similar=1000)
     valid = np.ones((120, 160), bool)
     valid[:, :80] = False
-    stages = filter_stages(a, b, (160, 120), cfg, 40.0, valid_a=valid)
+    stages = filter_stages(a, b, (160, 120), cfg, 40.0, (FrameMasks(valid), FrameMasks()))
     assert [s[0] for s in stages] == ["mutual max", "background + local noise", "sparsity",
                                       "validity", "density"]
     for (_, before, _), (name, after, _) in zip(stages, stages[1:]):
@@ -183,5 +184,5 @@ def test_filter_stages_only_remove_and_end_in_the_filtered_matches():
     # the look-alike matches of the columns that leave the frame fall to the sparsity or
     # validity stages; the mask removes the left half of frame a
     assert len(stages[3][1]) < len(stages[2][1]) and (stages[3][1][:, 0] >= 80).all()
-    xy, cos = filtered_matches(a, b, (160, 120), cfg, 40.0, valid_a=valid)
+    xy, cos = filtered_matches(a, b, (160, 120), cfg, 40.0, (FrameMasks(valid), FrameMasks()))
     assert np.array_equal(xy, stages[-1][1]) and np.array_equal(cos, stages[-1][2])

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from ompp.common.errors import OmppInputError
-from ompp.evaluation.metrics import (evaluation_mask, first_queries, flow_disagreement,
+from ompp.evaluation.metrics import (Truth, evaluation_mask, first_queries, flow_disagreement,
     strided_queries,
                           tapvid_metrics, temporal_coherence)
 
@@ -17,7 +17,7 @@ def uniform_case(shift, w=256, h=256, n=10, t=8):
 
 def test_uniform_3px_shift_scores_60():
     q, gt, occ, pred = uniform_case(np.array([3.0, 0.0]))
-    m = tapvid_metrics(q, gt, occ, pred, occ, "strided", 256, 256)
+    m = tapvid_metrics(Truth(q, gt, occ, 256, 256), pred, occ, "strided")
     assert m["delta_avg"] == pytest.approx(60.0)
     assert m["AJ"] == pytest.approx(60.0)
     assert m["OA"] == pytest.approx(100.0)
@@ -28,13 +28,13 @@ def test_shift_is_measured_at_256():
     # 6 px at 512 wide is 3 px at 256: the same score
     q, gt, occ, _ = uniform_case(np.array([0.0, 0.0]))
     wide = gt * [2, 1]
-    m = tapvid_metrics(q, wide, occ, wide + [6.0, 0.0], occ, "strided", 512, 256)
+    m = tapvid_metrics(Truth(q, wide, occ, 512, 256), wide + [6.0, 0.0], occ, "strided")
     assert m["delta_avg"] == pytest.approx(60.0)
 
 
 def test_threshold_is_strict():
     q, gt, occ, pred = uniform_case(np.array([4.0, 0.0]))
-    m = tapvid_metrics(q, gt, occ, pred, occ, "strided", 256, 256)
+    m = tapvid_metrics(Truth(q, gt, occ, 256, 256), pred, occ, "strided")
     assert m["delta_4"] == 0 and m["delta_8"] == 100
 
 
@@ -45,12 +45,12 @@ def test_jaccard_counts_false_positives_and_occlusion_accuracy():
     gt_occ = np.array([[False, False, True]])
     pred = gt.copy()
     pred_occ = np.array([[False, False, False]])  # predicts frame 2 visible: a false positive
-    m = tapvid_metrics(q, gt, gt_occ, pred, pred_occ, "first", 256, 256)
+    m = tapvid_metrics(Truth(q, gt, gt_occ, 256, 256), pred, pred_occ, "first")
     assert m["delta_avg"] == pytest.approx(100.0)
     assert m["AJ"] == pytest.approx(50.0)  # TP 1 / (GT pos 1 + FP 1)
     assert m["OA"] == pytest.approx(50.0)
     pred_occ[0, 2] = True
-    m = tapvid_metrics(q, gt, gt_occ, pred, pred_occ, "first", 256, 256)
+    m = tapvid_metrics(Truth(q, gt, gt_occ, 256, 256), pred, pred_occ, "first")
     assert m["AJ"] == pytest.approx(100.0) and m["OA"] == pytest.approx(100.0)
 
 
@@ -65,18 +65,18 @@ def test_query_modes_score_the_right_frames():
 
 def test_no_score_on_empty_input():
     with pytest.raises(OmppInputError, match="empty"):
-        tapvid_metrics(np.zeros((0, 3)), np.zeros((0, 4, 2)), np.zeros((0, 4), bool),
-                       np.zeros((0, 4, 2)), np.zeros((0, 4), bool), "first", 256, 256)
+        tapvid_metrics(Truth(np.zeros((0, 3)), np.zeros((0, 4, 2)), np.zeros((0, 4), bool),
+                             256, 256), np.zeros((0, 4, 2)), np.zeros((0, 4), bool), "first")
     # a query in the last frame has nothing to score in "first" mode
     with pytest.raises(OmppInputError, match="no visible"):
-        tapvid_metrics(np.array([[3, 1.0, 1.0]]), np.ones((1, 4, 2)), np.zeros((1, 4), bool),
-                       np.ones((1, 4, 2)), np.zeros((1, 4), bool), "first", 256, 256)
+        tapvid_metrics(Truth(np.array([[3, 1.0, 1.0]]), np.ones((1, 4, 2)), np.zeros((1, 4), bool),
+                             256, 256), np.ones((1, 4, 2)), np.zeros((1, 4), bool), "first")
 
 
 def test_shape_mismatch_is_named():
     with pytest.raises(OmppInputError, match="do not match"):
-        tapvid_metrics(np.zeros((2, 3)), np.zeros((2, 4, 2)), np.zeros((2, 4), bool),
-                       np.zeros((2, 5, 2)), np.zeros((2, 5), bool), "first", 256, 256)
+        tapvid_metrics(Truth(np.zeros((2, 3)), np.zeros((2, 4, 2)), np.zeros((2, 4), bool),
+                             256, 256), np.zeros((2, 5, 2)), np.zeros((2, 5), bool), "first")
 
 
 def test_query_sampling():
@@ -128,13 +128,14 @@ def test_reidentification_aj_scores_only_points_back_from_an_occlusion():
     q = np.array([[0, 0.0, 0.0], [0, 0.0, 0.0]])
     video = Annotated("v", None, gt, occ, 256, 256)
     pred = gt.copy()
-    good = score(video, q, gt, occ, pred, occ, "first")
+    good = score(Truth(q, gt, occ, video.width, video.height), pred, occ, "first")
     assert good.AJ_reid == pytest.approx(100.0) and good.get("n_reid") == 2
     lost = pred.copy()
     lost[0, 4:] += 100.0                      # the point is not found again
-    bad = score(video, q, gt, occ, lost, occ, "first")
+    bad = score(Truth(q, gt, occ, video.width, video.height), lost, occ, "first")
     assert bad.AJ_reid == pytest.approx(0.0) and bad.AJ > 50
-    never = score(video, q, gt, np.zeros_like(occ), pred, np.zeros_like(occ), "first")
+    never = score(Truth(q, gt, np.zeros_like(occ), video.width, video.height),
+                  pred, np.zeros_like(occ), "first")
     assert np.isnan(never.AJ_reid)
     table = format_table({"a": {"ompp": good}, "b": {"ompp": never}})
     mean = [line for line in table.splitlines() if line.startswith("MEAN")][0]

@@ -4,7 +4,8 @@ tracks coloured by position."""
 import numpy as np
 import pytest
 
-from ompp.viz.overlay import draw_tracks, marker_radius, overlay_colours, position_colours
+from ompp.viz.overlay import (OverlayStyle, draw_tracks, marker_radius, overlay_colours,
+                              position_colours)
 
 
 def changed(a, b):
@@ -31,7 +32,8 @@ def test_the_trail_covers_the_last_n_frames_of_the_path():
     occ = np.zeros((1, t), bool)
     last = t - 1
     for trail in (0, 3, 8):
-        img = changed(draw_tracks(frames, tracks, occ, trail=trail)[last], frames[last])
+        drawn = draw_tracks(frames, tracks, occ, OverlayStyle(trail=trail))
+        img = changed(drawn[last], frames[last])
         cols = np.flatnonzero(img[60])
         # the path behind the point reaches back trail frames (15 px each), no further
         assert cols.min() <= xs[last - trail] + 1 and cols.min() >= xs[last - trail] - 4

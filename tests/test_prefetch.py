@@ -4,6 +4,7 @@ import dataclasses
 
 import torch
 
+from ompp.common.options import RunOptions
 from ompp.config import TrainConfig
 from ompp.fit.prefetch import PrefetchingSampler
 from ompp.fit.sampler import CorrespondenceSampler
@@ -48,7 +49,7 @@ def test_a_fit_with_and_without_the_draw_ahead_is_bit_identical(small_scene, sma
         cfg = dataclasses.replace(small_cfg, train=dataclasses.replace(
             small_cfg.train, iterations=25, pairs_per_batch=8, points_per_pair=64,
             curriculum_every=5, prefetch=prefetch))
-        runs.append(fit(small_scene, cfg, tmp_path / str(prefetch), log=lambda m: None))
+        runs.append(fit(small_scene, cfg, tmp_path / str(prefetch), RunOptions(log=lambda m: None)))
     for (n, p), (_, q) in zip(runs[0].model.named_parameters(),
                               runs[1].model.named_parameters()):
         assert torch.equal(p, q), n

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ompp.run.pipeline import refine_tracks
-from ompp.tracking.refine import refine_with_flow
+from ompp.tracking.refine import ConsecutiveFlows, refine_with_flow
 
 H, W, T = 60, 200, 8
 V = 3.0   # px per frame along x
@@ -19,7 +19,7 @@ def _flows(broken=None):
 
     def mask(i, j):
         return np.full((H, W), (i, j) != broken and (j, i) != broken)
-    return flow, mask
+    return ConsecutiveFlows(flow, mask)
 
 
 def _truth(q):
@@ -44,18 +44,18 @@ def _frames_from_query(q):
 
 @pytest.mark.parametrize("decay", [0.5, 0.9, 1.0])
 def test_a_biased_fit_is_carried_back_to_the_flow_by_hand(decay):
-    flow, mask = _flows()
+    flows = _flows()
     occ = np.zeros((len(Q), T), bool)
-    out = refine_with_flow(_biased(), occ, Q, flow, mask, decay, np.inf)
+    out = refine_with_flow(_biased(), occ, Q, flows, decay, np.inf)
     k = _frames_from_query(Q)
     expected = _truth(Q) + B * (1 - decay ** k)[..., None]
     assert np.allclose(out, expected, atol=1e-3)
 
 
 def test_decay_zero_keeps_the_fit_and_the_query():
-    flow, mask = _flows()
+    flows = _flows()
     fitted = _biased() + 0.5
-    out = refine_with_flow(fitted, np.zeros((2, T), bool), Q, flow, mask, 0.0, 16.0)
+    out = refine_with_flow(fitted, np.zeros((2, T), bool), Q, flows, 0.0, 16.0)
     rows = np.arange(2), Q[:, 0].astype(int)
     assert np.allclose(out[rows], Q[:, 1:])
     keep = np.ones((2, T), bool)
@@ -64,9 +64,9 @@ def test_decay_zero_keeps_the_fit_and_the_query():
 
 
 def test_a_failed_check_puts_the_point_back_on_its_fit():
-    flow, mask = _flows(broken=(2, 3))
+    flows = _flows(broken=(2, 3))
     occ = np.zeros((2, T), bool)
-    out = refine_with_flow(_biased(), occ, Q, flow, mask, 1.0, np.inf)
+    out = refine_with_flow(_biased(), occ, Q, flows, 1.0, np.inf)
     # query 0 at frame 0: exact up to frame 2, on the fit at 3, and exact offsets of the
     # fit from there on (the chain restarts from the fit's position)
     assert np.allclose(out[0, :3], _truth(Q)[0, :3], atol=1e-3)
@@ -77,31 +77,31 @@ def test_a_failed_check_puts_the_point_back_on_its_fit():
 
 
 def test_an_occluded_frame_and_a_far_flow_fall_back_on_the_fit():
-    flow, mask = _flows()
+    flows = _flows()
     occ = np.zeros((2, T), bool)
     occ[0, 5] = True
-    out = refine_with_flow(_biased(), occ, Q, flow, mask, 1.0, np.inf)
+    out = refine_with_flow(_biased(), occ, Q, flows, 1.0, np.inf)
     assert np.allclose(out[0, 5:], _biased()[0, 5:], atol=1e-3)
     # a radius below the fit's 2 px offset: the flow is never followed
-    out = refine_with_flow(_biased(), np.zeros((2, T), bool), Q, flow, mask, 1.0, 1.5)
+    out = refine_with_flow(_biased(), np.zeros((2, T), bool), Q, flows, 1.0, 1.5)
     assert np.allclose(out, _biased(), atol=1e-3)
 
 
 def test_a_point_carried_out_of_the_image_falls_back_on_the_fit():
-    flow, mask = _flows()
+    flows = _flows()
     q = np.array([[0, W - 5.0, 30.0]])
     fitted = _truth(q) + 1.0
     fitted[0, 0] = q[0, 1:]
-    out = refine_with_flow(fitted, np.zeros((1, T), bool), q, flow, mask, 1.0, np.inf)
+    out = refine_with_flow(fitted, np.zeros((1, T), bool), q, flows, 1.0, np.inf)
     assert np.allclose(out[0, 1], _truth(q)[0, 1], atol=1e-3)      # x = W - 2: inside
     assert np.allclose(out[0, 2:], fitted[0, 2:], atol=1e-3)       # past the edge
 
 
 @pytest.mark.parametrize("decay,radius", [(-0.1, 1.0), (1.5, 1.0), (0.5, 0.0)])
 def test_bad_settings_are_refused(decay, radius):
-    flow, mask = _flows()
+    flows = _flows()
     with pytest.raises(ValueError, match="refinement"):
-        refine_with_flow(_biased(), np.zeros((2, T), bool), Q, flow, mask, decay, radius)
+        refine_with_flow(_biased(), np.zeros((2, T), bool), Q, flows, decay, radius)
 
 
 def test_the_pipeline_scales_the_radius_to_the_working_height():

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from ompp.common.options import RunOptions
 from data_prep.synthetic import SyntheticSpec, make_video
 from data_prep.video import list_frames, read_video
 from ompp.cli import main
@@ -192,7 +193,7 @@ def test_broken_checkpoints_are_moved_aside(small_scene, small_cfg, tmp_path):
         d.mkdir()
         (d / "checkpoint.pt").write_bytes(content)
         logs = []
-        res = fit(small_scene, cfg, d, log=logs.append)
+        res = fit(small_scene, cfg, d, RunOptions(log=logs.append))
         assert res.resumed_from == 0 and len(res.history) == 20
         assert any("does not load" in m for m in logs), logs
         assert any(p.name.startswith("checkpoint.pt.broken-") for p in d.iterdir())
@@ -200,13 +201,13 @@ def test_broken_checkpoints_are_moved_aside(small_scene, small_cfg, tmp_path):
 
 def test_truncated_checkpoint_falls_back_to_the_previous_one(small_scene, small_cfg, tmp_path):
     cfg = short(small_cfg, 40)
-    fit(small_scene, short(small_cfg, 40), tmp_path, log=lambda m: None)
+    fit(small_scene, short(small_cfg, 40), tmp_path, RunOptions(log=lambda m: None))
     ck = tmp_path / "checkpoint.pt"
     assert previous_path(ck).exists()   # the checkpoint of step 20
     data = ck.read_bytes()
     ck.write_bytes(data[: len(data) // 2])
     logs = []
-    res = fit(small_scene, cfg, tmp_path, log=logs.append)
+    res = fit(small_scene, cfg, tmp_path, RunOptions(log=logs.append))
     assert res.resumed_from == 20 and any("previous checkpoint" in m for m in logs), logs
 
 
@@ -345,15 +346,15 @@ def test_failed_run_leaves_no_empty_work_folder(tmp_path):
 def test_sigint_saves_a_checkpoint_and_the_rerun_continues_identically(small_scene, small_cfg,
                                                                        tmp_path):
     cfg = short(small_cfg, 40, checkpoint_every=0)
-    ref = fit(small_scene, cfg, tmp_path / "ref", log=lambda m: None)
+    ref = fit(small_scene, cfg, tmp_path / "ref", RunOptions(log=lambda m: None))
 
     def interrupt(step, row, model):
         if step == 12:
             os.kill(os.getpid(), signal.SIGINT)
 
     with pytest.raises(FitInterrupted, match="SIGINT at step 13/40; checkpoint saved"):
-        fit(small_scene, cfg, tmp_path / "run", log=lambda m: None, on_step=interrupt)
-    res = fit(small_scene, cfg, tmp_path / "run", log=lambda m: None)
+        fit(small_scene, cfg, tmp_path / "run", RunOptions(log=lambda m: None, on_step=interrupt))
+    res = fit(small_scene, cfg, tmp_path / "run", RunOptions(log=lambda m: None))
     assert res.resumed_from == 13
     for (n, p), (_, p2) in zip(ref.model.named_parameters(), res.model.named_parameters()):
         assert torch.allclose(p, p2, atol=1e-6), n
@@ -366,7 +367,7 @@ def test_checkpoints_by_time(small_scene, small_cfg, tmp_path, monkeypatch):
     steps = []
     monkeypatch.setattr(tr, "save_checkpoint", lambda p, step, *a: steps.append(step))
     fit(small_scene, short(small_cfg, 30, checkpoint_every=0, checkpoint_seconds=60), tmp_path,
-        log=lambda m: None)
+        RunOptions(log=lambda m: None))
     assert steps[:2] == [9, 18] and steps[-1] == 30
 
 
@@ -392,7 +393,8 @@ def test_non_finite_steps_are_skipped_and_rolled_back(small_scene, small_cfg, mo
         return terms
     monkeypatch.setattr(tr, "loss_terms", flaky)
     logs = []
-    res = fit(small_scene, short(small_cfg, 30, rollback_every=5), None, log=logs.append)
+    res = fit(small_scene, short(small_cfg, 30, rollback_every=5), None,
+              RunOptions(log=logs.append))
     assert len(res.history) == 24   # 30 steps, 6 skipped
     assert all(np.isfinite(h.total) for h in res.history)
     assert any("back to the last good state" in m for m in logs)
@@ -528,18 +530,18 @@ def test_track_many_refuses_two_inputs_of_one_name(tiny_video, tmp_path, capsys)
 def test_a_fit_made_with_other_settings_is_kept_and_resumed(small_scene, small_cfg, tmp_path):
     logs = []
     a, b = short(small_cfg, 30), short(small_cfg, 20)
-    first = fit(small_scene, a, tmp_path, log=logs.append)
-    fit(small_scene, b, tmp_path, log=logs.append)
+    first = fit(small_scene, a, tmp_path, RunOptions(log=logs.append))
+    fit(small_scene, b, tmp_path, RunOptions(log=logs.append))
     assert any("was made with other settings: kept in kept/" in m for m in logs), logs
     logs.clear()
-    again = fit(small_scene, a, tmp_path, log=logs.append)
+    again = fit(small_scene, a, tmp_path, RunOptions(log=logs.append))
     assert again.resumed_from == 30 and any("resuming it" in m for m in logs), logs
     for k, v in first.model.state_dict().items():
         assert torch.equal(v, again.model.state_dict()[k])
     # the 20-step fit is the one kept now, and no more than KEEP_FITS are kept
     from ompp.fit.checkpoint import KEEP_FITS, KEPT
     for it in range(21, 21 + KEEP_FITS + 1):
-        fit(small_scene, short(small_cfg, it), tmp_path, log=logs.append)
+        fit(small_scene, short(small_cfg, it), tmp_path, RunOptions(log=logs.append))
     assert len(list((tmp_path / KEPT).iterdir())) == KEEP_FITS
     assert any("deleted the oldest kept fit" in m for m in logs)
 
@@ -637,7 +639,8 @@ def test_the_bad_step_count_survives_rollbacks(small_scene, small_cfg, monkeypat
     monkeypatch.setattr(tr, "loss_terms", flaky)
     logs = []
     with pytest.raises(FitError, match="not finite at 20 steps"):
-        fit(small_scene, short(small_cfg, 200, rollback_every=10), None, log=logs.append)
+        fit(small_scene, short(small_cfg, 200, rollback_every=10), None,
+            RunOptions(log=logs.append))
     assert sum("back to the last good state" in m for m in logs) == 3
 
 

@@ -8,7 +8,7 @@ import torch
 
 from ompp.api import Tracks
 from ompp.common.errors import OmppInputError
-from ompp.evaluation.metrics import strided_queries, tapvid_metrics
+from ompp.evaluation.metrics import Truth, strided_queries, tapvid_metrics
 from ompp.fit.losses import split_mean
 from ompp.fit.supervision import draw_supervised, supervision_from_tracks
 from ompp.fit.training import fit
@@ -53,10 +53,10 @@ def test_supervised_part_has_its_own_share():
     long = torch.tensor([False, False, True, False])
     sup = torch.tensor([False, False, False, True])
     # flow mean 2, long-term 10 x 0.5, supervised 20 x 0.1
-    assert float(split_mean(v, w, long, 0.5, True, sup, 0.1)) == pytest.approx(2 + 5 + 2)
-    assert float(split_mean(v, w, long, 0.5, True, None, 0.1)) == pytest.approx(
+    assert float(split_mean(v, w, long, 0.5, True, (sup, 0.1))) == pytest.approx(2 + 5 + 2)
+    assert float(split_mean(v, w, long, 0.5, True, (None, 0.1))) == pytest.approx(
         float(split_mean(v, w, long, 0.5, True)))
-    pooled = float(split_mean(v, w, long, 0.5, False, sup, 0.1))
+    pooled = float(split_mean(v, w, long, 0.5, False, (sup, 0.1)))
     assert pooled == pytest.approx((1 + 3 + 5 + 2) / (1 + 1 + 0.5 + 0.1))
 
 
@@ -73,9 +73,10 @@ def test_true_tracks_as_supervision_improve_the_fit_and_noisy_ones_do_not_break_
     q, gt, gt_occ = strided_queries(small_video.points, small_video.occluded)
 
     def score(sup):
-        res = fit(small_scene, cfg, None, log=lambda m: None, supervision=sup)
+        res = fit(small_scene, cfg, None, RunOptions(log=lambda m: None), sup)
         tracks, occ = track(res.model, q, cfg.inference)
-        return tapvid_metrics(q, gt, gt_occ, tracks, occ, "strided", 96, 72)["delta_avg"], res
+        return tapvid_metrics(Truth(q, gt, gt_occ, 96, 72),
+                              tracks, occ, "strided")["delta_avg"], res
 
     plain, _ = score(None)
     truth = supervision_from_tracks(small_video.points, small_video.occluded,

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 import torch
 
+from ompp.common.options import RunOptions
 from ompp.common.errors import FitError
 from ompp.config import with_ablation
-from ompp.evaluation.metrics import strided_queries, tapvid_metrics
+from ompp.evaluation.metrics import Truth, strided_queries, tapvid_metrics
 from ompp.fit.training import fit
 from ompp.tracking.inference import track
 
@@ -23,26 +24,26 @@ def zero_motion(q, n_frames):
 
 def test_short_fit_learns_and_beats_zero_motion(small_scene, small_video, small_cfg, tmp_path):
     cfg = short(small_cfg, 200)
-    res = fit(small_scene, cfg, tmp_path, log=lambda m: None)
+    res = fit(small_scene, cfg, tmp_path, RunOptions(log=lambda m: None))
     loss = [h.losses["pixel_flow"] for h in res.history]
     assert np.mean(loss[-20:]) < 0.5 * np.mean(loss[:20])
     q, gt, gt_occ = strided_queries(small_video.points, small_video.occluded)
     tracks, occ = track(res.model, q, cfg.inference)
-    ours = tapvid_metrics(q, gt, gt_occ, tracks, occ, "strided", 96, 72)
+    ours = tapvid_metrics(Truth(q, gt, gt_occ, 96, 72), tracks, occ, "strided")
     zt, zo = zero_motion(q, small_scene.n_frames)
-    base = tapvid_metrics(q, gt, gt_occ, zt, zo, "strided", 96, 72)
+    base = tapvid_metrics(Truth(q, gt, gt_occ, 96, 72), zt, zo, "strided")
     assert ours["delta_avg"] > base["delta_avg"] + 10, (ours, base)
 
 
 def test_fit_resumes_from_checkpoint(small_scene, small_cfg, tmp_path):
     cfg = short(small_cfg, 40)
-    full = fit(small_scene, cfg, tmp_path / "a", log=lambda m: None)
-    part = fit(small_scene, short(small_cfg, 40), tmp_path / "b", log=lambda m: None)
+    full = fit(small_scene, cfg, tmp_path / "a", RunOptions(log=lambda m: None))
+    part = fit(small_scene, short(small_cfg, 40), tmp_path / "b", RunOptions(log=lambda m: None))
     # a finished run leaves its last checkpoint; rerunning loads it instead of refitting
     ck = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
     assert ck["step"] == 40
     logs = []
-    again = fit(small_scene, cfg, tmp_path / "b", log=logs.append)
+    again = fit(small_scene, cfg, tmp_path / "b", RunOptions(log=logs.append))
     assert again.resumed_from == 40 and any("resumed" in m for m in logs)
     for (n, p), (_, p2) in zip(full.model.named_parameters(), part.model.named_parameters()):
         assert torch.allclose(p, p2), n  # same seed, same result
@@ -50,7 +51,7 @@ def test_fit_resumes_from_checkpoint(small_scene, small_cfg, tmp_path):
 
 def test_interrupted_fit_continues_identically(small_scene, small_cfg, tmp_path):
     cfg = short(small_cfg, 40)
-    ref = fit(small_scene, cfg, tmp_path / "ref", log=lambda m: None)
+    ref = fit(small_scene, cfg, tmp_path / "ref", RunOptions(log=lambda m: None))
 
     class Crash(Exception):
         pass
@@ -60,8 +61,8 @@ def test_interrupted_fit_continues_identically(small_scene, small_cfg, tmp_path)
             raise Crash
 
     with pytest.raises(Crash):
-        fit(small_scene, cfg, tmp_path / "run", log=lambda m: None, on_step=crash)
-    res = fit(small_scene, cfg, tmp_path / "run", log=lambda m: None)
+        fit(small_scene, cfg, tmp_path / "run", RunOptions(log=lambda m: None, on_step=crash))
+    res = fit(small_scene, cfg, tmp_path / "run", RunOptions(log=lambda m: None))
     assert res.resumed_from == 20
     for (n, p), (_, p2) in zip(ref.model.named_parameters(), res.model.named_parameters()):
         assert torch.allclose(p, p2, atol=1e-6), n
@@ -84,13 +85,13 @@ def test_non_finite_loss_stops_with_an_error(small_scene, small_cfg, tmp_path):
     cfg = dataclasses.replace(small_cfg, train=dataclasses.replace(
         small_cfg.train, max_bad_steps=3, iterations=20))
     with pytest.raises(FitError, match="not finite"):
-        fit(Scene(root), cfg, None, log=lambda m: None)
+        fit(Scene(root), cfg, None, RunOptions(log=lambda m: None))
 
 
 @pytest.mark.parametrize("ablation", ["no-depth", "no-longterm", "no-cadex"])
 def test_ablations_run(small_scene, small_cfg, ablation):
     cfg = short(with_ablation(small_cfg, ablation), 5)
-    res = fit(small_scene, cfg, None, log=lambda m: None)
+    res = fit(small_scene, cfg, None, RunOptions(log=lambda m: None))
     assert len(res.history) == 5
     if ablation == "no-depth":
         assert not res.model.depth.maps.requires_grad and "depth" not in res.history[0].losses
@@ -109,7 +110,7 @@ def test_deformation_gradients_are_clipped_when_asked(small_scene, small_cfg):
         seen.append((row.grad_norms["deform"], float(torch.linalg.vector_norm(
             torch.stack([torch.linalg.vector_norm(g) for g in grads])))))
 
-    fit(small_scene, cfg, None, log=lambda m: None, on_step=check)
+    fit(small_scene, cfg, None, RunOptions(log=lambda m: None, on_step=check))
     assert len(seen) == 3
     for before, after in seen:
         assert before > clip and after <= clip * 1.01, (before, after)

@@ -34,6 +34,8 @@ def cmd_eval(args) -> int:
     from ompp.evaluation.datasets import list_videos
     from ompp.evaluation.downloads import locate
     from ompp.evaluation.evaluate import evaluate_video, format_table
+    from ompp.common.options import RunOptions
+    from ompp.evaluation.options import EvalOptions
     from ompp.evaluation.tapvid_pickle import is_tapvid_pickle, unpack
     from ompp.run.jobs import PrefixLog, Task, run_tasks
     cfg = build_config(args)
@@ -74,11 +76,12 @@ def cmd_eval(args) -> int:
     check_outputs(work=work)
     device = resolve_device(args.device)
     parallel = args.jobs > 1 or args.ray
-    tasks = [Task(v.name, evaluate_video, (v, cfg, args.mode, work / v.name),
-                  dict(device=device, log=PrefixLog(v.name) if parallel else log,
-                       baseline=not args.no_baseline,
-                       occlusion_variants=tuple(args.also_occlusion),
-                       truth=args.truth)) for v in videos]
+    scoring = EvalOptions(baseline=not args.no_baseline,
+                          occlusion_variants=tuple(args.also_occlusion), truth=args.truth,
+                          run=RunOptions(device=device))
+    tasks = [Task(v.name, evaluate_video, (v, cfg, args.mode, work / v.name, scoring.but(
+                  run=scoring.run.but(log=PrefixLog(v.name) if parallel else log))))
+             for v in videos]
     # serial runs keep the process's threads (--threads); workers take one each by default
     outcomes = run_tasks(tasks, jobs=args.jobs, threads=(args.threads or 1) if parallel
                          else None, ray_address=args.ray, log=log)

@@ -28,9 +28,9 @@ def cmd_demo(args) -> int:
     from ompp.common.outputs import check_work_folder
     from ompp.evaluation.datasets import load_annotated
     from ompp.evaluation.evaluate import score
-    from ompp.evaluation.metrics import strided_queries
+    from ompp.evaluation.metrics import Truth, strided_queries
     from ompp.run.pipeline import run_tracker
-    from ompp.viz.overlay import write_overlay
+    from ompp.viz.overlay import OverlayStyle, write_overlay
     cfg = build_config(args)
     out = check_work_folder(args.out, "--out")
     t0 = time.perf_counter()
@@ -44,12 +44,13 @@ def cmd_demo(args) -> int:
     res = run_tracker(folder / "frames", q, cfg, out / "work", RunOptions(
         device=resolve_device(args.device), log=log, recorder=rec, truth=(gt, gt_occ),
         close_recorder=False))
-    m = score(ann, q, gt, gt_occ, res.tracks, res.occluded, "strided")
+    m = score(Truth(q, gt, gt_occ, ann.width, ann.height), res.tracks, res.occluded, "strided")
     if rec is not None:
         rec.metrics(m.headline())
         rec.close()
     Tracks(res.tracks, res.occluded, q, confidence=res.confidence).save(out / "tracks.npz")
-    write_overlay(out / "overlay.mp4", video.frames, res.tracks, res.occluded, DEFAULT_FPS)
+    write_overlay(out / "overlay.mp4", video.frames, res.tracks, res.occluded,
+                  OverlayStyle(fps=DEFAULT_FPS))
     log(f"[demo] strided, {len(q)} queries: AJ {m.AJ:.1f}  delta_avg {m.delta_avg:.1f}  "
         f"OA {m.OA:.1f}  TC {m.TC:.2f}")
     log(f"[demo] wrote {out / 'tracks.npz'} and {out / 'overlay.mp4'} "
@@ -109,10 +110,11 @@ def track_to_files(source, queries, cfg, files: TrackFiles, options: RunOptions)
     log(f"[track] wrote {out}")
     if overlay:
         from data_prep.video import read_video, video_fps
-        from ompp.viz.overlay import write_overlay
+        from ompp.viz.overlay import OverlayStyle, write_overlay
         rate = files.fps or video_fps(source)
-        n = write_overlay(Path(overlay), read_video(source), tracks, occluded, rate, 0,
-                          trail=files.trail, colour_by=files.colour_by, confidence=conf)
+        n = write_overlay(Path(overlay), read_video(source), tracks, occluded, OverlayStyle(
+            fps=rate, max_tracks=0, trail=files.trail, colour_by=files.colour_by),
+            confidence=conf)
         log(f"[track] wrote {overlay}: {n} of {n_all} tracks at {rate:g} fps"
             + ("" if n == n_all else " (--overlay-tracks 0 draws every one)"))
     return res.seconds

@@ -52,6 +52,9 @@ def legacy_options(options: RunOptions | None, given: dict, where: str) -> RunOp
     unknown = sorted(set(given) - set(FIELDS))
     if unknown:
         raise TypeError(f"{where}() got unexpected keyword arguments {unknown}")
+    if options is not None and not isinstance(options, RunOptions):
+        raise TypeError(f"{where}(): expected options=RunOptions(...), found "
+                        f"{type(options).__name__} {options!r:.60}")
     if given:
         warnings.warn(f"{where}(..., {', '.join(sorted(given))}=...): pass "
                       f"options=RunOptions({', '.join(sorted(given))}=...) instead "

@@ -24,8 +24,8 @@ from ompp.config.log import LogConfig
 from ompp.config.loss import LossConfig
 from ompp.config.model import DeformConfig, GridConfig
 from ompp.config.presets import (ABLATIONS, EXPLORE_POINTS_PER_PAIR, EXPLORE_STEPS, PRESETS,
-                                 choices, cpu, demo, explore, occlusion_fallback, paper,
-                                 preset, tiny, with_ablation, with_priors, with_seed)
+                                 Priors, choices, cpu, demo, explore, occlusion_fallback,
+                                 paper, preset, tiny, with_ablation, with_priors, with_seed)
 from ompp.config.tracker import TrackerConfig
 from ompp.config.train import RUN_CONTROL_FIELDS, TrainConfig
 
@@ -35,6 +35,7 @@ __all__ = [
     "GridConfig", "DeformConfig", "CameraConfig", "DepthConfig", "LossConfig", "TrainConfig",
     "RUN_CONTROL_FIELDS", "InferenceConfig", "LogConfig", "TrackerConfig",
     "paper", "cpu", "demo", "explore", "tiny", "EXPLORE_STEPS", "EXPLORE_POINTS_PER_PAIR",
-    "PRESETS", "ABLATIONS", "preset", "choices", "with_ablation", "with_priors", "with_seed",
+    "PRESETS", "ABLATIONS", "preset", "choices", "with_ablation", "Priors", "with_priors",
+    "with_seed",
     "occlusion_fallback", "with_iterations", "for_frames", "field_value", "with_fields",
     "BOOL_WORDS"]

@@ -4,6 +4,7 @@ that make variants of them: ablations, learned priors, the seed, the occlusion f
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 from typing import Literal
 
 from data_prep.config import (ChainConfig, DepthPriorConfig, FlowConfig, MatchConfig, PrepConfig,
@@ -142,14 +143,32 @@ def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
     return cfg
 
 
-def with_priors(cfg: TrackerConfig, flow: str | None = None, flow_weights: str | None = None,
-                depth: str | None = None, depth_weights: str | None = None,
-                matches: str | None = None, dino_weights: str | None = None) -> TrackerConfig:
-    """The config with the named inputs (None: keep the preset's); a weights path implies its
+@dataclass(frozen=True)
+class Priors:
+    """The inputs a run is prepared from, by name (None: the preset's): ``flow`` (a flow
+    method), ``flow_weights`` (RAFT weights), ``depth`` and ``depth_weights``, ``matches``
+    (a long-term matcher) and ``dino_weights``; the command line's ``--flow`` ...
+    ``--dino-weights``."""
+
+    flow: str | None = None
+    flow_weights: str | None = None
+    depth: str | None = None
+    depth_weights: str | None = None
+    matches: str | None = None
+    dino_weights: str | None = None
+
+
+def with_priors(cfg: TrackerConfig, priors: Priors | None = None, **named) -> TrackerConfig:
+    """The config with the inputs of ``priors`` (or the same fields given by name, as
+    ``with_priors(cfg, flow="raft")``; None: keep the preset's); a weights path implies its
     model (``flow_weights`` alone means RAFT). Paths are checked here, before any work; a
     learned model without weights loads its released ones through its library's cache, and
     ``depth_weights`` / ``dino_weights`` may also be Hugging Face model ids."""
     from data_prep.weights import model_reference, weights_file
+    pr = dataclasses.replace(priors or Priors(), **named)
+    flow, flow_weights, depth, depth_weights = (pr.flow, pr.flow_weights, pr.depth,
+                                                pr.depth_weights)
+    matches, dino_weights = pr.matches, pr.dino_weights
     r = dataclasses.replace
     p = cfg.prep
     fl = r(p.flow, method=flow or ("raft" if flow_weights else p.flow.method),

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ompp.evaluation.metrics import evaluation_mask, tapvid_metrics, to_tapvid_raster
+from ompp.evaluation.metrics import Truth, evaluation_mask, tapvid_metrics, to_tapvid_raster
 
 WITHIN_PX = (1, 2, 4, 8)
 """Distances (raster pixels, strict ``<``) at which "within" is counted."""
@@ -48,14 +48,15 @@ def _subsets(queries: np.ndarray, gt_occ: np.ndarray, chain_lost: np.ndarray, mo
     return out
 
 
-def chain_comparison(queries: np.ndarray, gt: np.ndarray, gt_occ: np.ndarray,
-                     fit_tracks: np.ndarray, chain_tracks: np.ndarray,
-                     chain_lost: np.ndarray, width: int, height: int, mode: str
-                     ) -> dict[str, float]:
+def chain_comparison(truth: Truth, fit_tracks: np.ndarray, chain_tracks: np.ndarray,
+                     chain_lost: np.ndarray, mode: str) -> dict[str, float]:
     """Flat {key: value} of the comparison (keys: ``PREFIX``): per subset, its size ``n``
     and for each method the percentage within each of ``WITHIN_PX`` and the median error
-    (raster pixels; NaN for an empty subset). ``chain_lost`` (Q, T) bool: the chain's
-    checks failed at or before this frame (its occlusion flag)."""
+    (raster pixels; NaN for an empty subset). Tracks (Q, T, 2) (x, y) in the truth's
+    pixels; ``chain_lost`` (Q, T) bool: the chain's checks failed at or before this frame
+    (its occlusion flag)."""
+    queries, gt, gt_occ = truth.queries, truth.tracks, truth.occluded
+    width, height = truth.width, truth.height
     g = to_tapvid_raster(np.asarray(gt, np.float64), width, height)
     err = {m: np.linalg.norm(to_tapvid_raster(np.asarray(t, np.float64), width, height) - g,
                              axis=-1)
@@ -96,12 +97,12 @@ class AJSplit:
                     AJ_exact_positions=self.AJ_exact_positions)
 
 
-def aj_split(queries: np.ndarray, gt: np.ndarray, gt_occ: np.ndarray, tracks: np.ndarray,
-             occluded: np.ndarray, width: int, height: int, mode: str) -> AJSplit:
+def aj_split(truth: Truth, tracks: np.ndarray, occluded: np.ndarray, mode: str) -> AJSplit:
     """``AJSplit`` of one method's (Q, T, 2) tracks and (Q, T) occlusion on one video."""
     def aj(t, o):
-        return tapvid_metrics(queries, gt, gt_occ, t, o, mode, width, height)["AJ"]
+        return tapvid_metrics(truth, t, o, mode)["AJ"]
 
+    gt, gt_occ = truth.tracks, truth.occluded
     exact = np.where(np.asarray(gt_occ, bool)[..., None], tracks, gt)
     return AJSplit(aj(tracks, occluded), aj(tracks, gt_occ), aj(exact, occluded))
 

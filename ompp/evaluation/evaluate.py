@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -25,53 +25,61 @@ from ompp.evaluation.against_chain import PREFIX, aj_split, chain_comparison
 from ompp.evaluation.badja import (is_joint_video, joint_queries, joint_scores, joint_truth,
                                    load_joint_video)
 from ompp.evaluation.baseline import chain_flow
-from ompp.evaluation.datasets import Annotated, load_annotated, sample_queries
-from ompp.evaluation.metrics import reappearance_mask, tapvid_metrics, temporal_coherence
+from ompp.evaluation.datasets import load_annotated, sample_queries
+from ompp.evaluation.metrics import (Truth, reappearance_mask, tapvid_metrics,
+                                     temporal_coherence)
 from ompp.evaluation.scores import COLUMNS, Scores
 from ompp.fit.resume import fit_fingerprint
 from ompp.common.options import RunOptions
+from ompp.evaluation.options import EvalOptions, legacy_eval_options
 from ompp.run.pipeline import run_tracker, track_input
 
 
-def score(video: Annotated, q, gt, gt_occ, tracks, occ, mode: str) -> Scores:
-    """TAP-Vid metrics and TC of one video, plus ``AJ_reid``: AJ on the frames beyond a
-    ground-truth occlusion (``reappearance_mask``; NaN where no point comes back)."""
-    m = tapvid_metrics(q, gt, gt_occ, tracks, occ, mode, video.width, video.height)
-    m["TC"] = temporal_coherence(gt, gt_occ, tracks, video.width, video.height)
-    back = reappearance_mask(q[:, 0], gt_occ)
-    m["n_reid"] = float((back & ~gt_occ).sum())
-    m["AJ_reid"] = (tapvid_metrics(q, gt, gt_occ, tracks, occ, mode, video.width,
-                                   video.height, subset=back)["AJ"]
+def score(truth: Truth, tracks: np.ndarray, occ: np.ndarray, mode: str) -> Scores:
+    """TAP-Vid metrics and TC of one video's tracks (Q, T, 2) and occlusion (Q, T) against
+    ``truth``, plus ``AJ_reid``: AJ on the frames beyond a ground-truth occlusion
+    (``reappearance_mask``; NaN where no point comes back)."""
+    m = tapvid_metrics(truth, tracks, occ, mode)
+    m["TC"] = temporal_coherence(truth.tracks, truth.occluded, tracks, truth.width,
+                                 truth.height)
+    back = reappearance_mask(truth.queries[:, 0], truth.occluded)
+    m["n_reid"] = float((back & ~truth.occluded).sum())
+    m["AJ_reid"] = (tapvid_metrics(truth, tracks, occ, mode, subset=back)["AJ"]
                     if m["n_reid"] else float("nan"))
     return Scores.from_dict(m)
 
 
 def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path,
-                    device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
-                    recorder=None, scene_dir: str | Path | None = None) -> dict[str, Scores]:
+                    options: EvalOptions | None = None, **legacy) -> dict[str, Scores]:
     """Rows {"ompp", "chained-flow"} of delta_seg and delta_avg for one BADJA-style clip
-    (``ompp.evaluation.badja``)."""
+    (``ompp.evaluation.badja``); of ``options`` it reads ``baseline`` and ``run``."""
+    opts = legacy_eval_options(options, legacy, "evaluate_joints", _JOINT_KEYWORDS)
     video = load_joint_video(folder)
     q, joints = joint_queries(video)
-    res = run_tracker(video.frames_dir, q, cfg, work_dir, RunOptions(
-        device=device, log=log, recorder=recorder, scene_dir=scene_dir))
+    res = run_tracker(video.frames_dir, q, cfg, work_dir, opts.run.but(close_recorder=True,
+                                                                      truth=None))
     rows = {"ompp": Scores.from_dict(joint_scores(video, q, joints, res.tracks)).with_values(
         seconds=res.seconds.total)}
     fitted = unrefined_tracks(res, q, cfg)
     if fitted is not None:
         rows[UNREFINED] = Scores.from_dict(joint_scores(video, q, joints, fitted[0]))
-    if baseline:
+    if opts.baseline:
         t0 = time.perf_counter()
         bt, bo = chain_flow(read_video(video.frames_dir), q)
         rows["chained-flow"] = Scores.from_dict(joint_scores(video, q, joints, bt)).with_values(
             seconds=time.perf_counter() - t0)
         gt, hidden = joint_truth(video, q, joints)
         rows["ompp"] = rows["ompp"].with_values(**chain_comparison(
-            q, gt, hidden, res.tracks, bt, bo, video.width, video.height, "strided"))
-        save_tracks(work_dir, q, gt, hidden, res.tracks, res.occluded, bt, bo, res.confidence,
-                    fitted[0] if fitted is not None else None)
+            Truth(q, gt, hidden, video.width, video.height), res.tracks, bt, bo, "strided"))
+        EvalTracks(q, gt, hidden, res.tracks, res.occluded, bt, bo, res.confidence,
+                   fitted[0] if fitted is not None else None).save(work_dir)
     return rows
 
+
+_JOINT_KEYWORDS = ("device", "log", "baseline", "recorder", "scene_dir")
+_VIDEO_KEYWORDS = _JOINT_KEYWORDS + ("occlusion_variants", "truth")
+_VARIANT_KEYWORDS = ("workers", "threads", "baseline", "log", "record_dir")
+"""The keywords each function took one by one before ``EvalOptions``."""
 
 UNREFINED = "ompp/unrefined"
 """The eval row of the fit's own positions, before the flow-anchored refinement
@@ -97,43 +105,55 @@ truth and both methods' tracks (``queries``, ``gt``, ``gt_occluded``, ``fit_trac
 that a point-by-point study needs no second fit."""
 
 
-def save_tracks(work_dir, q, gt, gt_occ, tracks, occ, chain_tracks, chain_occ,
-                confidence=None, unrefined=None) -> None:
-    from ompp.common.outputs import atomic_output
-    extra = {} if confidence is None else dict(fit_confidence=confidence)
-    if unrefined is not None:
-        extra["fit_unrefined_tracks"] = unrefined
-    with atomic_output(Path(work_dir) / TRACKS_FILE) as tmp:
-        np.savez(tmp, queries=q, gt=gt, gt_occluded=gt_occ, fit_tracks=tracks,
-                 fit_occluded=occ, chain_tracks=chain_tracks, chain_occluded=chain_occ,
-                 **extra)
+@dataclass(frozen=True)
+class EvalTracks:
+    """One video's queries (Q, 3) (t, x, y), truth and both methods' tracks (Q, T, 2) x, y
+    in input pixels with their occlusion (Q, T), as ``TRACKS_FILE`` keeps them (its keys
+    are these fields' names; the last two are left out when None)."""
+
+    queries: np.ndarray
+    gt: np.ndarray
+    gt_occluded: np.ndarray
+    fit_tracks: np.ndarray
+    fit_occluded: np.ndarray
+    chain_tracks: np.ndarray
+    chain_occluded: np.ndarray
+    fit_confidence: np.ndarray | None = None
+    fit_unrefined_tracks: np.ndarray | None = None
+
+    def save(self, work_dir: str | Path) -> None:
+        """Write ``work_dir/TRACKS_FILE`` (whole or not at all)."""
+        from ompp.common.outputs import atomic_output
+        arrays = {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+        with atomic_output(Path(work_dir) / TRACKS_FILE) as tmp:
+            np.savez(tmp, **arrays)
 
 
 def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: str | Path,
-                   device="cpu", log: Callable[[str], None] = print, baseline: bool = True,
-                   occlusion_variants: tuple[str, ...] = (), recorder=None,
-                   scene_dir: str | Path | None = None, truth: str | Path | None = None
-                   ) -> dict[str, Scores]:
+                   options: EvalOptions | None = None, **legacy) -> dict[str, Scores]:
     """Rows {"ompp": metrics, "chained-flow": metrics} for one annotated video, plus a row
-    "ompp/occ=NAME" per other occlusion test, scored on the same fitted model. ``recorder``
-    and ``scene_dir`` go to ``run_tracker``. A BADJA-style folder is scored by
-    ``evaluate_joints``. With ``truth`` the whole video in ``folder`` is fitted and its
-    first frames are scored against the annotations of the same clip in ``truth``."""
-    if truth is None and is_joint_video(folder):
-        return evaluate_joints(folder, cfg, work_dir, device, log, baseline, recorder,
-                               scene_dir)
-    video = load_annotated(folder, truth)
+    "ompp/occ=NAME" per other occlusion test (``options.occlusion_variants``), scored on
+    the same fitted model. ``options.run`` (device, log, recorder, scene_dir) goes to
+    ``run_tracker``. A BADJA-style folder is scored by ``evaluate_joints``. With
+    ``options.truth`` the whole video in ``folder`` is fitted and its first frames are
+    scored against the annotations of the same clip in ``truth``. The keywords that
+    earlier releases took one by one still work, with a DeprecationWarning."""
+    opts = legacy_eval_options(options, legacy, "evaluate_video", _VIDEO_KEYWORDS)
+    truth_dir, recorder = opts.truth, opts.run.recorder
+    if truth_dir is None and is_joint_video(folder):
+        return evaluate_joints(folder, cfg, work_dir, opts)
+    video = load_annotated(folder, truth_dir)
     q, gt, gt_occ = sample_queries(video, mode)
-    res = run_tracker(video.frames_dir, q, cfg, work_dir, RunOptions(
-        device=device, log=log, recorder=recorder, scene_dir=scene_dir, close_recorder=False,
-        truth=None if truth is not None else (gt, gt_occ)))
+    res = run_tracker(video.frames_dir, q, cfg, work_dir, opts.run.but(
+        close_recorder=False, truth=None if truth_dir is not None else (gt, gt_occ)))
     n_ann = gt.shape[1]
     if res.tracks.shape[1] < n_ann:
         raise OmppInputError(f"{video.name}: {res.tracks.shape[1]} frames, but the "
                              f"annotations cover {n_ann}")
     res = dataclasses.replace(res, tracks=res.tracks[:, :n_ann],
                               occluded=res.occluded[:, :n_ann])
-    rows = {"ompp": score(video, q, gt, gt_occ, res.tracks, res.occluded, mode)}
+    truth = Truth(q, gt, gt_occ, video.width, video.height)
+    rows = {"ompp": score(truth, res.tracks, res.occluded, mode)}
     if recorder is not None:
         recorder.metrics(rows["ompp"].headline())
         recorder.close()
@@ -144,31 +164,30 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
     fitted = unrefined_tracks(res, q, cfg)
     if fitted is not None:
         fitted = fitted[0][:, :n_ann], fitted[1][:, :n_ann]
-        rows[UNREFINED] = score(video, q, gt, gt_occ, *fitted, mode).with_values(
+        rows[UNREFINED] = score(truth, *fitted, mode).with_values(
             seconds=time.perf_counter() - t0)
-    for occ in occlusion_variants:
+    for occ in opts.occlusion_variants:
         t0 = time.perf_counter()
         tracks, occluded, _, _ = track_input(res.fit.model, res.scene, q,
                                        dataclasses.replace(cfg.inference, occlusion=occ))
         tracks, occluded = tracks[:, :n_ann], occluded[:, :n_ann]
-        rows[f"ompp/occ={occ}"] = score(video, q, gt, gt_occ, tracks, occluded, mode
+        rows[f"ompp/occ={occ}"] = score(truth, tracks, occluded, mode
                                         ).with_values(seconds=time.perf_counter() - t0)
-    if baseline:
+    if opts.baseline:
         t0 = time.perf_counter()
         # a chain to a frame uses only the frames up to it: the annotated ones suffice
         bt, bo = chain_flow(read_video(video.frames_dir)[:n_ann], q)
-        rows["chained-flow"] = score(video, q, gt, gt_occ, bt, bo, mode).with_values(
+        rows["chained-flow"] = score(truth, bt, bo, mode).with_values(
             seconds=time.perf_counter() - t0)
-        split = {m: aj_split(q, gt, gt_occ, t, o, video.width, video.height, mode)
+        split = {m: aj_split(truth, t, o, mode)
                  for m, t, o in (("fit", res.tracks, res.occluded), ("chain", bt, bo))}
         rows["ompp"] = rows["ompp"].with_values(
-            **chain_comparison(q, gt, gt_occ, res.tracks, bt, bo, video.width, video.height,
-                               mode),
+            **chain_comparison(truth, res.tracks, bt, bo, mode),
             **{f"{PREFIX}/aj/{m}/{k}": v for m, sp in split.items()
                for k, v in dict(AJ=sp.AJ, **sp.as_dict()).items()})
-        save_tracks(work_dir, q, gt, gt_occ, res.tracks, res.occluded, bt, bo,
-                    res.confidence[:, :n_ann] if res.confidence is not None else None,
-                    fitted[0] if fitted is not None else None)
+        EvalTracks(q, gt, gt_occ, res.tracks, res.occluded, bt, bo,
+                   res.confidence[:, :n_ann] if res.confidence is not None else None,
+                   fitted[0] if fitted is not None else None).save(work_dir)
     return rows
 
 
@@ -202,14 +221,14 @@ def format_table(results: dict[str, dict[str, Scores]]) -> str:
 
 
 def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, work: str,
-               baseline: bool, threads: int, record_dir: str | None = None
-               ) -> dict[str, Scores]:
+               opts: EvalOptions) -> dict[str, Scores]:
     """Fits of one video that share prepared inputs, one after another (a worker's task);
-    with ``record_dir`` each writes ``record_dir/<video>/<variant>.rrd``."""
+    with ``opts.record_dir`` each writes ``record_dir/<video>/<variant>.rrd``."""
     import torch
 
     from ompp.common.progress import progress_mode
-    torch.set_num_threads(threads)
+    torch.set_num_threads(opts.threads)
+    record_dir = opts.record_dir
     out: dict[str, Scores] = {}
     scene = Path(work) / "scene"
     for k, (name, cfg) in enumerate(runs):
@@ -223,13 +242,18 @@ def _run_group(folder: str, runs: list[tuple[str, TrackerConfig]], mode: str, wo
             rec = Recorder.to_file(Path(record_dir) / video / f"{_slug(name)}.rrd", cfg.log)
             rec.identify(recording_name(folder, cfg, name), cfg)
         with progress_mode("off"):   # the table's lines are the progress
-            rows = evaluate_video(folder, cfg, mode, Path(work) / f"fit-{fit_key}",
-                                  log=lambda m: None, baseline=baseline and k == 0,
-                                  scene_dir=scene, recorder=rec)
+            rows = evaluate_video(folder, cfg, mode, Path(work) / f"fit-{fit_key}", opts.but(
+                baseline=opts.baseline and k == 0, occlusion_variants=(),
+                run=RunOptions(device=opts.run.device, log=_quiet, scene_dir=scene,
+                               recorder=rec)))
         out[name] = rows["ompp"]
         if "chained-flow" in rows:
             out["chained-flow"] = rows["chained-flow"]
     return out
+
+
+def _quiet(line: str) -> None:
+    """A log that drops its lines (a module function, so that it pickles)."""
 
 
 def _slug(name: str) -> str:
@@ -238,23 +262,29 @@ def _slug(name: str) -> str:
 
 
 def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConfig],
-                      work_root: str | Path, mode: str = "strided", workers: int = 1,
-                      threads: int = 1, baseline: bool = True,
-                      log: Callable[[str], None] = print,
-                      record_dir: str | Path | None = None) -> dict[str, dict[str, Scores]]:
+                      work_root: str | Path, mode: str = "strided",
+                      options: EvalOptions | None = None, **legacy
+                      ) -> dict[str, dict[str, Scores]]:
     """results[video][variant] = Scores for every named config on every annotated video
-    (plus "chained-flow" with ``baseline``), as ``evaluate_video`` scores them.
+    (plus "chained-flow" with ``options.baseline``), as ``evaluate_video`` scores them.
 
     Variants with the same preparation settings share one prepared scene per video (seeds
-    and block types are fits of the same inputs). Groups run in ``workers`` processes of
-    ``threads`` torch threads each, largest first; one process per core with one thread
-    each is the fastest use of a CPU (two threads on a busy core ran ten times slower).
-    With ``record_dir``, every fit also writes a recording ``record_dir/<video>/<variant>.rrd``
-    (named, with its config, ground truth and metrics): open them together with ``ompp view``
-    to compare the variants in the viewer's recording list."""
+    and block types are fits of the same inputs). Groups run in ``options.workers``
+    processes of ``options.threads`` torch threads each, largest first; one process per
+    core with one thread each is the fastest use of a CPU (two threads on a busy core ran
+    ten times slower). With ``options.record_dir``, every fit also writes a recording
+    ``record_dir/<video>/<variant>.rrd`` (named, with its config, ground truth and
+    metrics): open them together with ``ompp view`` to compare the variants in the
+    viewer's recording list. Progress lines go to ``options.run.log``."""
     from concurrent.futures import ProcessPoolExecutor
-    workers = resource_count(workers, "workers", say=log)
-    threads = resource_count(threads, "threads", say=log)
+    opts = legacy_eval_options(options, legacy, "evaluate_variants", _VARIANT_KEYWORDS)
+    log = opts.run.log
+    workers = resource_count(opts.workers, "workers", say=log)
+    threads = resource_count(opts.threads, "threads", say=log)
+    # what a worker process gets: no callables of the caller's (they need not pickle)
+    sent = opts.but(threads=threads, occlusion_variants=(),
+                    record_dir=None if opts.record_dir is None else str(opts.record_dir),
+                    run=RunOptions(device=str(opts.run.device)))
     names = {str(f): load_annotated(f).name for f in folders}
     groups: dict[str, list] = {}   # preparation fingerprint -> the variants that share it
     for variant, cfg in variants.items():
@@ -264,8 +294,7 @@ def evaluate_variants(folders: list[str | Path], variants: dict[str, TrackerConf
         name = names[str(folder)]
         for g, (fp, runs) in enumerate(groups.items()):
             tasks.append((name, (str(folder), runs, mode, str(Path(work_root) / name / fp),
-                                 baseline and g == 0, threads,
-                                 None if record_dir is None else str(record_dir))))
+                                 sent.but(baseline=opts.baseline and g == 0))))
     tasks.sort(key=lambda t: -len(t[1][1]))
     results: dict[str, dict[str, Scores]] = {name: {} for name in names.values()}
 

@@ -7,11 +7,25 @@ the only place that convention appears.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from ompp.common.errors import OmppInputError
+
+@dataclass(frozen=True)
+class Truth:
+    """What one video's tracks are scored against: ``queries`` (Q, 3) (t, x, y), ``tracks``
+    (Q, T, 2) (x, y) and ``occluded`` (Q, T) bool, in pixels of a ``width`` x ``height``
+    frame (the annotations' own)."""
+
+    queries: np.ndarray
+    tracks: np.ndarray
+    occluded: np.ndarray
+    width: int
+    height: int
+
 
 THRESHOLDS = (1, 2, 4, 8, 16)
 RASTER = 256
@@ -88,15 +102,17 @@ def reappearance_mask(query_t: np.ndarray, gt_occluded: np.ndarray) -> np.ndarra
     return ((t > qt) & seen_after) | ((t < qt) & seen_before)
 
 
-def tapvid_metrics(queries: np.ndarray, gt_tracks: np.ndarray, gt_occluded: np.ndarray,
-                   pred_tracks: np.ndarray, pred_occluded: np.ndarray, mode: str,
-                   width: int, height: int, subset: np.ndarray | None = None
-                   ) -> dict[str, float]:
+def tapvid_metrics(truth: Truth, pred_tracks: np.ndarray, pred_occluded: np.ndarray,
+                   mode: str, subset: np.ndarray | None = None) -> dict[str, float]:
     """AJ, delta_avg and OA (in percent) of one video, plus the per-threshold values.
 
-    All positions in pixels of a width x height frame; scored at 256x256 as TAP-Vid does.
-    ``subset``: (Q, T) bool, score only these frames (e.g. ``reappearance_mask``).
+    ``pred_tracks`` (Q, T, 2) (x, y) and ``pred_occluded`` (Q, T) in the pixels of the
+    ``truth``'s frame; scored at 256x256 as TAP-Vid does, on the frames that the query
+    ``mode`` (``strided`` or ``first``) scores. ``subset``: (Q, T) bool, score only these
+    frames (e.g. ``reappearance_mask``).
     """
+    queries, gt_tracks, gt_occluded = truth.queries, truth.tracks, truth.occluded
+    width, height = truth.width, truth.height
     _check_tracks(gt_tracks, gt_occluded, "ground truth")
     _check_tracks(pred_tracks, pred_occluded, "predicted")
     if pred_tracks.shape != gt_tracks.shape:

@@ -26,12 +26,14 @@ def previous_path(path: Path) -> Path:
     return path.with_name(path.stem + ".prev" + path.suffix)
 
 
-def save_checkpoint(path: Path, step: int, fingerprint: str, model, optimiser, scheduler,
-                    rng_state: dict, history: list[dict]) -> None:
-    """Write the state after ``step`` completed steps. The file is written beside and
+def save_checkpoint(path: Path, step: int, fingerprint: str, learner, rng_state: dict,
+                    history: list[dict]) -> None:
+    """Write the state after ``step`` completed steps of ``learner`` (an
+    ``ompp.fit.optimiser.Learner``: model, optimiser, schedule). The file is written beside and
     renamed over the old one, which becomes ``previous_path``: a crash mid-write never
     leaves only a broken checkpoint."""
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    model, optimiser, scheduler = learner
     try:
         try:
             torch.save(dict(step=step, fingerprint=fingerprint, model=model.state_dict(),
@@ -146,14 +148,14 @@ class Checkpointer:
         return bool((self.every and steps_done % self.every == 0)
                     or (self.seconds and time.monotonic() - self.last >= self.seconds))
 
-    def save(self, steps_done: int, model, optimiser, scheduler, sampler, history) -> bool:
-        """Save the state after ``steps_done`` steps; whether a checkpoint was written."""
+    def save(self, steps_done: int, learner, sampler, history) -> bool:
+        """Save the state after ``steps_done`` steps of ``learner`` (model, optimiser,
+        schedule) and ``sampler``; whether a checkpoint was written."""
         if self.path is None:
             return False
         try:
-            save_checkpoint(self.path, steps_done, self.fingerprint, model, optimiser,
-                            scheduler, sampler.generator_state(),
-                            [r.as_row() for r in history])
+            save_checkpoint(self.path, steps_done, self.fingerprint, learner,
+                            sampler.generator_state(), [r.as_row() for r in history])
             return True
         except OSError as e:
             self.log(f"[fit] warning: checkpoint at step {steps_done} not written "

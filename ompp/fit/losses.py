@@ -98,13 +98,15 @@ def project_for_loss(points: Tensor, cam: Pinhole, cfg: LossConfig
 
 
 def split_mean(values: Tensor, weights: Tensor, longterm: Tensor, w_long: float,
-               separate: bool, supervised: Tensor | None = None, w_sup: float = 0.0
+               separate: bool, supervision: tuple[Tensor | None, float] | None = None
                ) -> Tensor:
     """The weighted mean of the flow correspondences plus ``w_long`` x that of the long-term
     ones (``separate``, the release: each part has a fixed share whatever its count), or
     one weighted mean over both with long-term weights scaled by ``w_long``. (N,) values,
-    (N,) weights, (N,) bool longterm -> scalar. ``supervised`` (N,) bool marks pairs of
-    external tracks, a third part of weight ``w_sup`` treated the same way."""
+    (N,) weights, (N,) bool longterm -> scalar. ``supervision`` (``supervised``, ``w_sup``):
+    (N,) bool marking pairs of external tracks, a third part of weight ``w_sup`` treated
+    the same way."""
+    supervised, w_sup = supervision if supervision is not None else (None, 0.0)
     if supervised is None or not bool(supervised.any()):
         if not separate:
             return weighted_mean(values, weights * torch.where(longterm, w_long, 1.0))

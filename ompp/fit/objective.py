@@ -81,7 +81,7 @@ def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int) -> 
 
     def combine(values: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
         return split_mean(values, w, batch.longterm, w_long, lc.separate_means,
-                          batch.supervised, lc.w_supervise)
+                          (batch.supervised, lc.w_supervise))
 
     terms = {"pixel": combine(err, weights)}
     terms["pixel_flow"] = weighted_mean(err, weights * batch.flow.float()).detach()

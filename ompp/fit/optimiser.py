@@ -3,6 +3,8 @@ optimised) with a StepLR schedule, and the learning rates it has at a given step
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 
 from ompp.config import TrackerConfig
@@ -15,7 +17,17 @@ def grad_norm(params) -> float:
     return float(torch.linalg.vector_norm(torch.stack(norms))) if norms else 0.0
 
 
+class Learner(NamedTuple):
+    """What a fit's steps change and its checkpoints keep: the model, its optimiser and
+    the optimiser's learning-rate schedule."""
+    model: TrackerModel
+    optimiser: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LRScheduler
+
+
 def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
+    """Adam over ``model`` with the preset's rates and its StepLR schedule, as
+    ``(optimiser, scheduler)``."""
     tc = cfg.train
     rates = base_rates(cfg)
     groups = [{"params": list(model.deform.parameters()), "lr": rates[0], "name": "deform"}]

@@ -9,6 +9,7 @@ from typing import Callable
 
 from ompp.config import RUN_CONTROL_FIELDS, TrackerConfig, TrainConfig
 from ompp.fit.checkpoint import load_checkpoint
+from ompp.fit.optimiser import Learner
 from ompp.fit.records import StepRecord
 
 
@@ -21,14 +22,15 @@ def fit_fingerprint(cfg: TrackerConfig) -> str:
     return steady.fingerprint("grids", "deform", "camera", "depth", "loss", "train")
 
 
-def resume(path: Path | None, fingerprint: str, model, optimiser, scheduler, sampler,
+def resume(path: Path | None, fingerprint: str, learner: Learner, sampler,
            log: Callable[[str], None]) -> tuple[int, list[StepRecord]]:
-    """Load the checkpoint at ``path`` made with ``fingerprint`` into the model, the
-    optimiser, the schedule and the sampler's generator; returns the steps it had done and
+    """Load the checkpoint at ``path`` made with ``fingerprint`` into the learner (model,
+    optimiser, schedule) and the sampler's generator; returns the steps it had done and
     their history ((0, []) with no work folder or no such checkpoint)."""
     state = load_checkpoint(path, fingerprint, log) if path is not None else None
     if state is None:
         return 0, []
+    model, optimiser, scheduler = learner
     model.load_state_dict(state["model"])
     optimiser.load_state_dict(state["optimiser"])
     scheduler.load_state_dict(state["scheduler"])

@@ -8,19 +8,20 @@ import torch
 
 from ompp.config import TrackerConfig
 from ompp.fit.objective import loss_terms
-from ompp.fit.optimiser import grad_norm
+from ompp.fit.optimiser import Learner, grad_norm
 from ompp.fit.records import StepRecord
 from ompp.fit.sampler import Batch
-from ompp.model.tracker import TrackerModel
 
 
-def take_step(model: TrackerModel, opt, sched, batch: Batch, cfg: TrackerConfig, step: int,
+def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
               depth_params: list) -> StepRecord | None:
-    """Minimise the loss of ``batch`` by one step of ``opt`` (and ``sched``), the gradient
+    """Minimise the loss of ``batch`` by one step of the learner's optimiser (and its
+    schedule), the gradient
     of the deformation clipped to ``train.deform_grad_clip`` (when above 0) and that of
     ``depth_params`` to ``train.depth_grad_clip``. Returns what the step did, or None, with
     the model untouched, when the loss or a gradient was not finite."""
     tc = cfg.train
+    model, opt, sched = learner
     terms = loss_terms(model, batch, cfg.loss, step)
     opt.zero_grad(set_to_none=True)
     if not bool(torch.isfinite(terms.total)):

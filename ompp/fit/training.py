@@ -15,10 +15,11 @@ import torch
 
 from data_prep.scene import Scene
 from ompp.common.errors import FitInterrupted
+from ompp.common.options import RunOptions, legacy_options
 from ompp.common.progress import Progress
 from ompp.config import TrackerConfig, for_frames
 from ompp.fit.checkpoint import Checkpointer
-from ompp.fit.optimiser import build_optimiser
+from ompp.fit.optimiser import Learner, build_optimiser
 from ompp.fit.recorder import NullRecorder
 from ompp.fit.records import StepRecord
 from ompp.fit.recovery import Recovery
@@ -40,14 +41,16 @@ class FitResult:
 
 
 def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
-        device: torch.device | str = "cpu", log: Callable[[str], None] = print,
-        on_step: Callable[[int, StepRecord, TrackerModel], None] | None = None,
-        recorder=None, supervision: SupervisionTracks | None = None) -> FitResult:
+        options: RunOptions | None = None, supervision: SupervisionTracks | None = None,
+        **legacy) -> FitResult:
     """Optimise a fresh model on ``scene``; resumes from ``work_dir/checkpoint.pt`` when it
-    holds a checkpoint made with the same settings. ``recorder`` (``ompp.viz.recording``) gets
-    every step's scalars and, every ``cfg.log.every`` steps, a snapshot of the model.
-    ``supervision``: tracks from another tracker, fitted as correspondences of their own
-    (``train.supervise_pairs``, ``loss.w_supervise``).
+    holds a checkpoint made with the same settings. From ``options`` (``RunOptions``) the fit
+    takes ``device``, ``log``, ``on_step`` (called as ``on_step(step, record, model)`` after
+    each step) and ``recorder`` (``ompp.viz.recording``), which gets every step's scalars
+    and, every ``cfg.log.every`` steps, a snapshot of the model. ``supervision``: tracks
+    from another tracker, fitted as correspondences of their own (``train.supervise_pairs``,
+    ``loss.w_supervise``). The keywords ``device``, ``log``, ``on_step`` and ``recorder``
+    that earlier releases took one by one still work, with a DeprecationWarning.
 
     Checkpoints are written every ``checkpoint_every`` steps or ``checkpoint_seconds``,
     and on Ctrl-C / SIGTERM before ``FitInterrupted`` is raised. A step whose loss or
@@ -55,23 +58,26 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     last good state, ``max_bad_steps`` of them without ``rollback_every`` good steps between
     them end the fit with ``FitError``. A checkpoint
     that cannot be written (disk full) costs a warning, not the fit."""
+    opts = legacy_options(options, legacy, "fit")
+    log, on_step = opts.log, opts.on_step
     scaled = for_frames(cfg, scene.n_frames)
     if scaled is not cfg:
         cfg = scaled
         log(f"[fit] {scene.n_frames} frames: {cfg.train.iterations} steps (the budget of "
             "the preset's steps per frame)")
     tc = cfg.train
-    recorder = recorder or NullRecorder()
+    recorder = opts.recorder or NullRecorder()
     torch.manual_seed(tc.seed)
-    device = torch.device(device)
+    device = torch.device(opts.device)
     model = TrackerModel(torch.from_numpy(scene.depth()), cfg, seed=tc.seed).to(device)
     opt, sched = build_optimiser(model, cfg)
+    learner = Learner(model, opt, sched)
     sampler = _sampler(scene, cfg, supervision, log)
     fp = fit_fingerprint(cfg) + ":" + scene.fingerprint()
     if supervision is not None:
         fp += ":supervised-" + supervision.fingerprint()
     ckpt = Path(work_dir) / "checkpoint.pt" if work_dir else None
-    start, history = resume(ckpt, fp, model, opt, sched, sampler, log)
+    start, history = resume(ckpt, fp, learner, sampler, log)
     if history and not isinstance(recorder, NullRecorder):
         recorder.replay_history(history)
         log(f"[fit] {len(history)} logged steps of the earlier run replayed into the "
@@ -85,7 +91,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     source = PrefetchingSampler(sampler, tc.iterations) if tc.prefetch else sampler
 
     def save(steps_done: int) -> bool:
-        return saver.save(steps_done, model, opt, sched, source, history)
+        return saver.save(steps_done, learner, source, history)
 
     recovery = Recovery(model, opt, cfg, scene.size[1], start, log)
     depth_params = [model.depth.maps] if cfg.depth.optimise else []
@@ -93,7 +99,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     try:
         with stop_requests() as stop, Progress(tc.iterations, "fit", log, "step", start) as bar:
             for step in range(start, tc.iterations):
-                row = take_step(model, opt, sched, source.sample(step).to(device), cfg, step,
+                row = take_step(learner, source.sample(step).to(device), cfg, step,
                                 depth_params)
                 if row is None:
                     recovery.bad_step(step)

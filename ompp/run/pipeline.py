@@ -121,8 +121,7 @@ def refine_tracks(working: np.ndarray, occ: np.ndarray, q_work: np.ndarray, scen
     if cfg.refine_decay == 0:
         return working
     radius = scaled_threshold(cfg.refine_radius_px, cfg.reference_height, scene.size[1])
-    return refine_with_flow(working, occ, q_work, scene.flow, scene.mask, cfg.refine_decay,
-                            radius)
+    return refine_with_flow(working, occ, q_work, scene, cfg.refine_decay, radius)
 
 
 def track_confidence(working: np.ndarray, q_work: np.ndarray, scene: Scene,
@@ -190,8 +189,7 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, opts: RunOpt
                                       scene.input_size, scene.to_input_scale)
         log(f"[fit] supervision: {len(sup.xy)} tracks of another tracker, "
             f"{cfg.train.supervise_pairs} pairs per step at weight {cfg.loss.w_supervise:g}")
-    result = fit(scene, cfg, work / "fit", device=device, log=log, on_step=opts.on_step,
-                 recorder=recorder, supervision=sup)
+    result = fit(scene, cfg, work / "fit", opts.but(recorder=recorder), sup)
     t2 = time.perf_counter()
     if sink is None:
         tracks, occ, working, conf = track_input(result.model, scene, queries, cfg.inference,
@@ -199,7 +197,8 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, opts: RunOpt
         recorder.tracks(working, occ, scene.size, final=True, confidence=conf)
     else:
         tracks = occ = conf = None
-        _stream_tracks(result.model, scene, queries, cfg.inference, sink, recorder, log)
+        _stream_tracks(result.model, scene, queries, cfg.inference,
+                       opts.but(recorder=recorder))
     t3 = time.perf_counter()
     if truth is not None:
         sx, sy = scene.to_input_scale
@@ -213,11 +212,12 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, opts: RunOpt
     return TrackResult(tracks, occ, scene, result, seconds, np.asarray(queries), conf)
 
 
-def _stream_tracks(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig, sink,
-                   recorder, log) -> None:
-    """Track ``queries`` ``cfg.stream_queries`` at a time into ``sink``; the recorder gets an
-    even sample of them (as many as it draws of final tracks)."""
+def _stream_tracks(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig,
+                   opts: RunOptions) -> None:
+    """Track ``queries`` ``cfg.stream_queries`` at a time into ``opts.sink``; the recorder
+    gets an even sample of them (as many as it draws of final tracks)."""
     from ompp.common.progress import Progress
+    sink, recorder, log = opts.sink, opts.recorder, opts.log
     n, per = len(queries), max(1, cfg.stream_queries)
     limit = getattr(getattr(recorder, "cfg", None), "final_tracks", 0)
     shown = evenly_spaced(n, limit) if limit else np.zeros(0, int)

@@ -22,17 +22,26 @@ its check fails; ``decay = 0`` is the fit unchanged.
 
 from __future__ import annotations
 
+from typing import Callable, NamedTuple
+
 import numpy as np
 
 from data_prep.flow import warp_sample
 
 
-def refine_with_flow(tracks: np.ndarray, occluded: np.ndarray, queries: np.ndarray, flow,
-                     mask, decay: float, radius_px: float) -> np.ndarray:
+class ConsecutiveFlows(NamedTuple):
+    """The consecutive flows a refinement follows: ``flow(i, j)`` (H, W, 2) (dx, dy) and
+    ``mask(i, j)`` (H, W) bool, their checks (a ``data_prep.scene.Scene`` has both)."""
+    flow: Callable[[int, int], np.ndarray]
+    mask: Callable[[int, int], np.ndarray]
+
+
+def refine_with_flow(tracks: np.ndarray, occluded: np.ndarray, queries: np.ndarray, flows,
+                     decay: float, radius_px: float) -> np.ndarray:
     """(Q, T, 2) refined tracks (x, y), working pixels, of (Q, T, 2) fitted ``tracks`` of
     (Q, 3) ``queries`` (t, x, y), both in working pixels, with their (Q, T) ``occluded``.
-    ``flow(i, j)`` (H, W, 2) and ``mask(i, j)`` (H, W) bool are the consecutive flows and
-    their checks (``data_prep.scene.Scene.flow`` and ``.mask``). ``decay`` in [0, 1] is
+    ``flows`` has the consecutive flows and their checks (``ConsecutiveFlows``, or the
+    ``data_prep.scene.Scene`` they come from). ``decay`` in [0, 1] is
     the share of the flow's offset from the fit kept per frame; ``radius_px`` (> 0, may be
     inf) the farthest the flow may take a point from its fitted position. The query frame
     keeps the query's position."""
@@ -59,7 +68,7 @@ def refine_with_flow(tracks: np.ndarray, occluded: np.ndarray, queries: np.ndarr
             rows = np.flatnonzero((qt - t) * direction <= 0)
             if not len(rows):
                 continue
-            f, m = flow(t, nxt), mask(t, nxt).astype(np.float32)
+            f, m = flows.flow(t, nxt), flows.mask(t, nxt).astype(np.float32)
             h, w = f.shape[:2]
             p = pos[rows]
             moved = p + warp_sample(f, p[None])[0]

@@ -3,6 +3,9 @@ an H.264 mp4 and playing them inline in a notebook."""
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +95,44 @@ def last_seen(tracks: np.ndarray, occluded: np.ndarray) -> np.ndarray:
 TRAIL = 6
 """Frames of each track's past drawn behind its point by default."""
 
+OVERLAY_FPS = 24.0
+"""An overlay's frame rate where the video gives none (``data_prep.video.DEFAULT_FPS``)."""
+
+
+@dataclass(frozen=True)
+class OverlayStyle:
+    """How tracks are drawn over a video.
+
+    fps: the written video's frame rate. max_tracks: at most this many tracks, spread
+    evenly over the queries (None: ``overlay_limit`` of the frame size; 0: every one).
+    trail: frames of each track's past drawn behind its point. colour_by: ``COLOUR_BY``.
+    radius: a point's radius in pixels (None: ``marker_radius``). hide_occluded: leave
+    occluded points out instead of drawing them hollow."""
+
+    fps: float = OVERLAY_FPS
+    max_tracks: int | None = None
+    trail: int = TRAIL
+    colour_by: str = "auto"
+    radius: int | None = None
+    hide_occluded: bool = False
+
+
+def overlay_style(style, given: dict, where: str) -> OverlayStyle:
+    """``style`` (an ``OverlayStyle``, a frame rate, or None) with the keyword arguments
+    ``given`` that earlier releases took one by one, with a DeprecationWarning."""
+    if style is None:
+        style = OverlayStyle()
+    elif not isinstance(style, OverlayStyle):
+        style = OverlayStyle(fps=float(style))   # the frame rate, once the 5th argument
+    unknown = sorted(set(given) - {f.name for f in dataclasses.fields(OverlayStyle)})
+    if unknown:
+        raise TypeError(f"{where}() got unexpected keyword arguments {unknown}")
+    if given:
+        warnings.warn(f"{where}(..., {', '.join(sorted(given))}=...): pass "
+                      f"OverlayStyle({', '.join(sorted(given))}=...) instead "
+                      "(ompp.viz.overlay)", DeprecationWarning, stacklevel=3)
+    return dataclasses.replace(style, **given)
+
 
 def marker_radius(height: int, width: int) -> int:
     """A point's radius in pixels: 1/120 of the frame's shorter side (4 px at 480 rows,
@@ -100,15 +141,18 @@ def marker_radius(height: int, width: int) -> int:
 
 
 def draw_tracks(frames: np.ndarray, tracks: np.ndarray, occluded: np.ndarray,
-                trail: int = TRAIL, radius: int | None = None, hide_occluded: bool = False,
-                colours: np.ndarray | None = None) -> np.ndarray:
+                style: OverlayStyle | None = None, colours: np.ndarray | None = None,
+                **legacy) -> np.ndarray:
     """frames (T, H, W, 3) uint8 RGB, tracks (Q, T, 2) (x, y) in their pixels, occluded (Q, T).
     Returns new frames with each point drawn (filled where visible, hollow where occluded,
-    or not at all with ``hide_occluded``: annotations give occluded points no position)
-    and the last ``trail`` steps of its visible path; ``radius`` defaults to
-    ``marker_radius``; ``colours`` (Q, 3) RGB, or (Q, T, 3) for a colour per frame, to
-    ``track_colours``."""
+    or not at all with ``style.hide_occluded``: annotations give occluded points no
+    position) and the last ``style.trail`` steps of its visible path; ``colours`` (Q, 3)
+    RGB, or (Q, T, 3) for a colour per frame, default to ``track_colours``. (The
+    ``trail``, ``radius`` and ``hide_occluded`` keywords of earlier releases still work,
+    with a DeprecationWarning.)"""
     import cv2
+    style = overlay_style(style, legacy, "draw_tracks")
+    trail, radius, hide_occluded = style.trail, style.radius, style.hide_occluded
     out = np.array(frames, copy=True)
     if radius is None:
         radius = marker_radius(*out.shape[1:3])
@@ -172,17 +216,21 @@ def pick_tracks(n: int, max_tracks: int | None = None,
 
 
 def write_overlay(path: str | Path, frames: np.ndarray, tracks: np.ndarray,
-                  occluded: np.ndarray, fps: float, max_tracks: int | None = None,
-                  trail: int = TRAIL, colour_by: str = "auto",
-                  confidence: np.ndarray | None = None) -> int:
-    """Draw tracks (Q, T, 2) over frames (T, H, W, 3) and write them to ``path`` (H.264 mp4 at
-    ``fps``), whole or not at all: each point with the last ``trail`` frames of its path,
-    coloured as ``colour_by`` says (``COLOUR_BY``; ``confidence`` needs the (Q, T)
-    ``confidence``). Returns how many tracks were drawn."""
+                  occluded: np.ndarray, style: OverlayStyle | float | None = None,
+                  confidence: np.ndarray | None = None, **legacy) -> int:
+    """Draw tracks (Q, T, 2) (x, y) over frames (T, H, W, 3) and write them to ``path``
+    (H.264 mp4 at ``style.fps``; a number for ``style`` is the frame rate), whole or not at
+    all: each point with the last ``style.trail`` frames of its path, coloured as
+    ``style.colour_by`` says (``COLOUR_BY``; ``confidence`` needs the (Q, T)
+    ``confidence``). Returns how many tracks were drawn. (The ``fps``, ``max_tracks``,
+    ``trail`` and ``colour_by`` keywords of earlier releases still work, with a
+    DeprecationWarning.)"""
     from data_prep.video import write_video
     from ompp.common.outputs import atomic_output
+    style = overlay_style(style, legacy, "write_overlay")
+    colour_by = style.colour_by
     h, w = frames.shape[1:3]
-    keep = pick_tracks(len(tracks), max_tracks, (h, w))
+    keep = pick_tracks(len(tracks), style.max_tracks, (h, w))
     if colour_by == "confidence":
         if confidence is None:
             raise OmppInputError("colour by confidence: these tracks have no confidence "
@@ -192,8 +240,8 @@ def write_overlay(path: str | Path, frames: np.ndarray, tracks: np.ndarray,
     else:
         cols = overlay_colours(tracks[keep], occluded[keep], w, h, colour_by)
     with atomic_output(path) as tmp:
-        write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep], trail,
-                                     colours=cols), fps)
+        write_video(tmp, draw_tracks(frames, tracks[keep], occluded[keep], style,
+                                     colours=cols), style.fps)
     return len(keep)
 
 
@@ -219,8 +267,9 @@ def show(tracks, video, fps: float | None = None, max_tracks: int | None = None,
                          f"{frames.shape[0]}")
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "overlay.mp4"
-        write_overlay(path, frames, t.tracks, t.occluded, fps or video_fps(src), max_tracks,
-                      colour_by=colour_by, confidence=t.confidence)
+        write_overlay(path, frames, t.tracks, t.occluded, OverlayStyle(
+            fps=fps or video_fps(src), max_tracks=max_tracks, colour_by=colour_by),
+            confidence=t.confidence)
         data = base64.b64encode(path.read_bytes()).decode("ascii")
     return HTML(f'<video width="{width}" controls autoplay loop muted playsinline '
                 f'src="data:video/mp4;base64,{data}"></video>')

@@ -1,0 +1,66 @@
+"""``EvalOptions``: how annotated videos are scored, beside which videos, with which
+settings and where (``evaluate_video``, ``evaluate_variants``). Built once by
+``ompp eval``, the notebooks and the benchmarks and handed down whole."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ompp.common.options import FIELDS as RUN_FIELDS
+from ompp.common.options import RunOptions
+
+
+@dataclass(frozen=True)
+class EvalOptions:
+    """How videos are scored.
+
+    baseline: also score chained optical flow (``ompp.evaluation.baseline``) and compare
+    the fit with it point by point. occlusion_variants: other occlusion tests
+    (``inference.occlusion`` names) scored on the same fitted model, a row
+    ``ompp/occ=NAME`` each. truth: a folder of annotated clips; the whole video is fitted
+    and its first frames are scored against the same clip's annotations there.
+    workers, threads: processes and torch threads per process of ``evaluate_variants``.
+    record_dir: ``evaluate_variants`` writes ``record_dir/<video>/<variant>.rrd`` per fit.
+    run: how each video is run (device, log, recorder, prepared-inputs folder)."""
+
+    baseline: bool = True
+    occlusion_variants: tuple[str, ...] = ()
+    truth: str | Path | None = None
+    workers: int = 1
+    threads: int = 1
+    record_dir: str | Path | None = None
+    run: RunOptions = field(default_factory=RunOptions)
+
+    def but(self, **changes) -> "EvalOptions":
+        """These options with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+FIELDS = tuple(f.name for f in dataclasses.fields(EvalOptions))
+
+
+def legacy_eval_options(options: EvalOptions | None, given: dict, where: str,
+                        accepted: tuple[str, ...]) -> EvalOptions:
+    """``options`` with the keyword arguments ``given`` that earlier releases took one by
+    one (``evaluate_video(..., log=..., baseline=...)``; those of ``RunOptions`` go to
+    ``run``), with a DeprecationWarning naming the new way; a keyword not in ``accepted``
+    is a TypeError, as Python would raise."""
+    unknown = sorted(set(given) - set(accepted))
+    if unknown:
+        raise TypeError(f"{where}() got unexpected keyword arguments {unknown}")
+    if options is not None and not isinstance(options, EvalOptions):
+        raise TypeError(f"{where}(): expected options=EvalOptions(...), found "
+                        f"{type(options).__name__} {options!r:.60}")
+    options = options or EvalOptions()
+    if not given:
+        return options
+    warnings.warn(f"{where}(..., {', '.join(sorted(given))}=...): pass options=EvalOptions("
+                  "...) instead (ompp.evaluation.options)", DeprecationWarning, stacklevel=3)
+    run = {k: v for k, v in given.items() if k in RUN_FIELDS and k not in FIELDS}
+    own = {k: v for k, v in given.items() if k not in run}
+    if "occlusion_variants" in own:
+        own["occlusion_variants"] = tuple(own["occlusion_variants"])
+    return options.but(run=options.run.but(**run), **own)
