@@ -171,11 +171,16 @@ def test_low_modules_import_nothing_above(module):
     assert all(stage_of(d) <= stage_of(module) for d in deps), deps
 
 
+MODULE_TABLE = ROOT / "docs" / "architecture.md"
+"""The page whose "The pipeline" table names every module (README's before issue 33)."""
+
+
 def test_readme_table_names_every_module():
-    """README's "Where things are" lists every module (a sub-package's ``__init__`` only
-    where it holds code: ``ompp`` and ``ompp.cli``), by its path or under its folder."""
-    text = (ROOT / "README.md").read_text()
-    table = text.split("## Where things are", 1)[1].split("\n## ", 1)[0]
+    """The docs' module table ("The pipeline" in ``docs/architecture.md``) lists every
+    module (a sub-package's ``__init__`` only where it holds code: ``ompp`` and
+    ``ompp.cli``), by its path or under its folder."""
+    text = MODULE_TABLE.read_text()
+    table = text.split("## The pipeline", 1)[1].split("\n## ", 1)[0]
     rows = [line for line in table.splitlines() if line.startswith("|")]
     missing = []
     for name, path in package_modules().items():
@@ -185,7 +190,7 @@ def test_readme_table_names_every_module():
         folder, _, file = rel.rpartition("/")
         if not any(f"`{rel}`" in r or (f"`{folder}/`" in r and f"`{file}`" in r) for r in rows):
             missing.append(rel)
-    assert not missing, f"README's table lacks {missing}"
+    assert not missing, f"the module table of {MODULE_TABLE.name} lacks {missing}"
 
 
 MAX_LINES = 400

@@ -110,7 +110,9 @@ def test_old_model_names_warn():
 
 
 def test_every_module_the_readme_lists_imports():
-    readme = (REPO / "README.md").read_text()
+    """Every module path the README and the docs name imports (the module table moved from
+    README.md to docs/architecture.md)."""
+    readme = "".join(p.read_text() for p in [REPO / "README.md", *(REPO / "docs").glob("*.md")])
     paths = sorted(set(re.findall(r"\b((?:ompp|data_prep)/[A-Za-z_/]+)\.py", readme)))
     assert len(paths) > 50
     for p in paths:
