@@ -16,13 +16,9 @@ NOTEBOOKS = sorted(notebooks_dir().glob("*.ipynb"))
 DAVIS = data_root() / "tapvid_davis_32f"
 
 
-def test_there_are_seven_notebooks_committed_without_outputs():
+def test_there_are_seven_notebooks():
+    # each is saved with the outputs of a real run: tests/test_notebook_save.py
     assert len(NOTEBOOKS) == 7
-    for path in NOTEBOOKS:
-        book = json.loads(path.read_text())
-        code = [c for c in book["cells"] if c["cell_type"] == "code"]
-        assert all(not c["outputs"] and c["execution_count"] is None for c in code), path.name
-        assert "SMOKE" in "".join(code[0]["source"]), f"{path.name}: parameters cell first"
 
 
 def outputs(book: dict) -> tuple[str, int]:

@@ -71,3 +71,16 @@ def test_a_default_overlay_draws_fewer_tracks_on_a_small_frame():
     assert overlay_limit() == OVERLAY_MAX_TRACKS
     assert len(pick_tracks(1083, None, (192, 256))) == overlay_limit(192, 256)
     assert len(pick_tracks(1083, 0, (192, 256))) == 1083      # 0 still draws every one
+
+
+def test_the_keywords_of_earlier_releases_still_draw_the_same():
+    frames = np.zeros((4, 40, 60, 3), np.uint8)
+    tracks = np.stack([10 + 8 * np.arange(4.0), np.full(4, 20.0)], -1)[None]
+    occ = np.array([[False, False, True, False]])
+    new = draw_tracks(frames, tracks, occ, OverlayStyle(trail=2, radius=5, hide_occluded=True))
+    with pytest.warns(DeprecationWarning, match="OverlayStyle"):
+        old = draw_tracks(frames, tracks, occ, trail=2, radius=5, hide_occluded=True)
+    assert np.array_equal(old, new) and not np.array_equal(new, draw_tracks(frames, tracks,
+                                                                              occ))
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        draw_tracks(frames, tracks, occ, width=3)

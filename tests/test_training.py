@@ -114,3 +114,13 @@ def test_deformation_gradients_are_clipped_when_asked(small_scene, small_cfg):
     assert len(seen) == 3
     for before, after in seen:
         assert before > clip and after <= clip * 1.01, (before, after)
+
+
+def test_the_keywords_of_earlier_releases_still_fit_the_same(small_scene, small_cfg):
+    cfg = short(small_cfg, 10)
+    new = fit(small_scene, cfg, None, RunOptions(log=lambda m: None))
+    with pytest.warns(DeprecationWarning, match=r"options=RunOptions\(log=...\)"):
+        old = fit(small_scene, cfg, None, log=lambda m: None)
+    assert [h.total for h in old.history] == [h.total for h in new.history]
+    with pytest.raises(TypeError, match=r"unexpected keyword arguments \['bogus'\]"):
+        fit(small_scene, cfg, None, bogus=1)

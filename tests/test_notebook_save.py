@@ -1,0 +1,113 @@
+"""The notebooks are committed with the outputs of a real run (``benchmarks/save_notebooks.py``),
+and those outputs are current: a notebook whose code changed since they were saved fails
+here, naming the command that saves it again."""
+
+import base64
+import copy
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from ompp.viz.notebook_save import (BUDGET_BYTES, CONTROLS_NOTE, MAX_WIDTH_PX, PROGRESS,
+                                    VIEWER_NOTE, WIDGET, code_hash, figure_count,
+                                    outputs_current, saved_hash, tidy_outputs)
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+
+
+def _save_command(path: Path) -> str:
+    return f"python benchmarks/save_notebooks.py --only {path.stem[:2]}"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_the_notebook_is_saved_with_current_outputs_within_its_budget(path):
+    book = json.loads(path.read_text())
+    code = [c for c in book["cells"] if c["cell_type"] == "code"]
+    assert "SMOKE" in "".join(code[0]["source"]), f"{path.name}: parameters cell first"
+    assert saved_hash(book) is not None, \
+        f"{path.name} has no saved outputs: run {_save_command(path)}"
+    assert outputs_current(book), (f"{path.name}: its code changed since its outputs were "
+                                   f"saved: run {_save_command(path)}")
+    meta = book["metadata"]["ompp"]
+    assert meta["setting"] == "full", f"{path.name}: saved from its smoke setting"
+    assert figure_count(book) >= 1, f"{path.name} shows no figure"
+    assert path.stat().st_size <= BUDGET_BYTES, \
+        f"{path.name}: {path.stat().st_size:,} bytes, over the budget of {BUDGET_BYTES:,}"
+    assert "widgets" not in book["metadata"]
+    for cell in code:
+        assert cell["execution_count"] is not None, f"{path.name}: a cell did not run"
+        for o in cell["outputs"]:
+            assert WIDGET not in o.get("data", {}), f"{path.name}: a widget was saved"
+            assert o["output_type"] != "error", f"{path.name}: a cell failed"
+            shown = "".join(o.get("text", "")) + "".join(o.get("data", {}).get("text/plain", ""))
+            assert "/tmp/" not in shown and "/work/" not in shown, \
+                f"{path.name}: a folder of the run that saved it: {shown[:200]}"
+            if o["output_type"] == "stream":
+                lines = "".join(o["text"]).split("\n")
+                assert not any("\r" in line for line in lines), f"{path.name}: raw progress"
+                bars = [a for a, b in zip(lines, lines[1:]) if PROGRESS.match(a) and
+                        PROGRESS.match(b) and a.split(":")[0] == b.split(":")[0]]
+                assert not bars, f"{path.name}: a progress bar saved more than once: {bars}"
+
+
+def _png(width: int, height: int) -> str:
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 255, (height, width, 3), dtype=np.uint8)   # photo-like noise
+    return base64.b64encode(cv2.imencode(".png", img)[1].tobytes()).decode()
+
+
+def _book() -> dict:
+    bar = "".join(f"\rfit: {p:3d}%|{'#' * (p // 10):<10}| {p * 6}/600 [00:0{p // 20}<00:10]"
+                  for p in range(0, 101, 10))
+    return {"nbformat": 4, "nbformat_minor": 5, "metadata": {"widgets": {"state": {}}},
+            "cells": [
+                {"cell_type": "markdown", "metadata": {}, "source": ["# a lesson"]},
+                {"cell_type": "code", "execution_count": 1, "source": ["fit()"],
+                 "metadata": {"execution": {"iopub.status.busy": "2026-12-22T07:00:00"}},
+                 "outputs": [
+                     {"output_type": "stream", "name": "stderr", "text": bar + "\n"},
+                     {"output_type": "stream", "name": "stdout",
+                      "text": "Starting asset server due to RERUN_NOTEBOOK_ASSET=serve-local\n"
+                              "AJ 61.2\n/tmp/x/06/a.rrd\n"},
+                     {"output_type": "display_data", "metadata": {},
+                      "data": {WIDGET: {"model_id": "x"}, "text/plain": "Viewer()"}},
+                     {"output_type": "display_data", "metadata": {},
+                      "data": {WIDGET: {"model_id": "y"}, "text/plain": "VBox(...)"}},
+                     {"output_type": "display_data",
+                      "metadata": {"image/png": {"width": 2400}},
+                      "data": {"image/png": _png(2400, 600), "text/plain": "<Figure>"}}]}]}
+
+
+def test_saving_keeps_the_last_state_of_a_bar_notes_widgets_and_shrinks_figures():
+    book = tidy_outputs(_book(), {"/tmp/x/06": "runs", "/tmp/x": "elsewhere"})
+    outs = book["cells"][1]["outputs"]
+    texts = ["".join(o["text"]) for o in outs if o["output_type"] == "stream"]
+    assert texts[0] == "fit: 100%|##########| 600/600 [00:05<00:10]\n", texts[0]
+    assert texts[1] == "AJ 61.2\nruns/a.rrd\n"          # the asset server's line is gone
+    assert texts[2:] == [VIEWER_NOTE + "\n", CONTROLS_NOTE + "\n"]
+    (image,) = [o for o in outs if o["output_type"] == "display_data"]
+    (mime,) = [k for k in image["data"] if k.startswith("image/")]
+    img = cv2.imdecode(np.frombuffer(base64.b64decode(image["data"][mime]), np.uint8),
+                       cv2.IMREAD_COLOR)
+    assert img.shape[1] == MAX_WIDTH_PX and mime == "image/jpeg"   # noise: JPEG is smaller
+    assert image["metadata"] == {}                         # its old size no longer holds
+    assert "widgets" not in book["metadata"] and book["cells"][1]["metadata"] == {}
+    assert figure_count(book) == 1
+
+
+def test_a_changed_code_cell_makes_the_saved_outputs_stale():
+    book = tidy_outputs(_book())
+    assert outputs_current(book) and saved_hash(book) == code_hash(book)
+    words = copy.deepcopy(book)
+    words["cells"][0]["source"] = ["# the same lesson, told otherwise"]
+    assert outputs_current(words), "markdown is not code"
+    rerun = copy.deepcopy(book)
+    rerun["cells"][1]["outputs"] = []
+    assert outputs_current(rerun), "outputs are not code"
+    changed = copy.deepcopy(book)
+    changed["cells"][1]["source"] = ["fit(steps=10)"]
+    assert not outputs_current(changed)
+    assert not outputs_current(_book()), "never saved"
