@@ -45,18 +45,31 @@ class RunOptions:
 FIELDS = tuple(f.name for f in dataclasses.fields(RunOptions))
 
 
+def with_old_keywords(options, given: dict, where: str, kind: type, accepted,
+                      apply: Callable[[object, dict], object]):
+    """``options`` (an instance of ``kind``, or None for its defaults) with the keyword
+    arguments ``given`` that earlier releases took one by one put in by ``apply``, and a
+    DeprecationWarning naming the new way. A keyword not in ``accepted`` is a TypeError,
+    as Python would raise; so is an ``options`` of another type (an old positional
+    argument where the options object now stands)."""
+    unknown = sorted(set(given) - set(accepted))
+    if unknown:
+        raise TypeError(f"{where}() got unexpected keyword arguments {unknown}")
+    if options is not None and not isinstance(options, kind):
+        raise TypeError(f"{where}(): expected options={kind.__name__}(...), found "
+                        f"{type(options).__name__} {options!r:.60}")
+    options = kind() if options is None else options
+    if not given:
+        return options
+    names = ", ".join(sorted(given))
+    warnings.warn(f"{where}(..., {names}=...): pass options={kind.__name__}({names}=...) "
+                  f"instead ({kind.__module__})", DeprecationWarning, stacklevel=4)
+    return apply(options, given)
+
+
 def legacy_options(options: RunOptions | None, given: dict, where: str) -> RunOptions:
     """``options`` with the keyword arguments ``given`` that earlier releases took one by one
     (``run_tracker(..., device=..., log=...)``), with a DeprecationWarning naming the new
-    way; a keyword that is not a field is a TypeError, as Python would raise."""
-    unknown = sorted(set(given) - set(FIELDS))
-    if unknown:
-        raise TypeError(f"{where}() got unexpected keyword arguments {unknown}")
-    if options is not None and not isinstance(options, RunOptions):
-        raise TypeError(f"{where}(): expected options=RunOptions(...), found "
-                        f"{type(options).__name__} {options!r:.60}")
-    if given:
-        warnings.warn(f"{where}(..., {', '.join(sorted(given))}=...): pass "
-                      f"options=RunOptions({', '.join(sorted(given))}=...) instead "
-                      "(ompp.common.options)", DeprecationWarning, stacklevel=3)
-    return dataclasses.replace(options or RunOptions(), **given)
+    way (``with_old_keywords``)."""
+    return with_old_keywords(options, given, where, RunOptions, FIELDS,
+                             lambda o, g: dataclasses.replace(o, **g))

@@ -5,12 +5,11 @@ settings and where (``evaluate_video``, ``evaluate_variants``). Built once by
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ompp.common.options import FIELDS as RUN_FIELDS
-from ompp.common.options import RunOptions
+from ompp.common.options import RunOptions, with_old_keywords
 
 
 @dataclass(frozen=True)
@@ -46,21 +45,12 @@ def legacy_eval_options(options: EvalOptions | None, given: dict, where: str,
                         accepted: tuple[str, ...]) -> EvalOptions:
     """``options`` with the keyword arguments ``given`` that earlier releases took one by
     one (``evaluate_video(..., log=..., baseline=...)``; those of ``RunOptions`` go to
-    ``run``), with a DeprecationWarning naming the new way; a keyword not in ``accepted``
-    is a TypeError, as Python would raise."""
-    unknown = sorted(set(given) - set(accepted))
-    if unknown:
-        raise TypeError(f"{where}() got unexpected keyword arguments {unknown}")
-    if options is not None and not isinstance(options, EvalOptions):
-        raise TypeError(f"{where}(): expected options=EvalOptions(...), found "
-                        f"{type(options).__name__} {options!r:.60}")
-    options = options or EvalOptions()
-    if not given:
-        return options
-    warnings.warn(f"{where}(..., {', '.join(sorted(given))}=...): pass options=EvalOptions("
-                  "...) instead (ompp.evaluation.options)", DeprecationWarning, stacklevel=3)
-    run = {k: v for k, v in given.items() if k in RUN_FIELDS and k not in FIELDS}
-    own = {k: v for k, v in given.items() if k not in run}
-    if "occlusion_variants" in own:
-        own["occlusion_variants"] = tuple(own["occlusion_variants"])
-    return options.but(run=options.run.but(**run), **own)
+    ``run``), with a DeprecationWarning naming the new way (``with_old_keywords``)."""
+    def apply(opts: EvalOptions, kw: dict) -> EvalOptions:
+        run = {k: v for k, v in kw.items() if k in RUN_FIELDS and k not in FIELDS}
+        own = {k: v for k, v in kw.items() if k not in run}
+        if "occlusion_variants" in own:
+            own["occlusion_variants"] = tuple(own["occlusion_variants"])
+        return opts.but(run=opts.run.but(**run), **own)
+
+    return with_old_keywords(options, given, where, EvalOptions, accepted, apply)
