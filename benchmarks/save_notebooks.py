@@ -2,6 +2,7 @@
 repository's web page (``ompp/viz/notebook_save.py`` says what is kept).
 
     python benchmarks/save_notebooks.py [--only 03] [--smoke] [--data DIR] [--work DIR]
+        [--stills] [--tidy-only]
 
 Each notebook runs in its full setting in a fresh kernel. By default it runs as on a fresh
 clone, with no data folder, on the synthetic video that ships with the package: the DAVIS
@@ -25,6 +26,26 @@ NO_DATA = "~/.cache/ompp/data"
 """Where a fresh clone looks for data sets (``ompp.evaluation.datasets.user_data``)."""
 
 
+STILL_WAIT_S = 40.0
+STILL_WAIT_S_PER_MB = 10.0
+"""How long the web viewer is given to load a recording before its still is taken
+(software rendering on a CPU machine is slow)."""
+
+
+def _still(folder: Path) -> tuple[bytes, str] | None:
+    """A still of the viewer on the largest recording in ``folder`` (the notebook's own;
+    the sliders' are smaller), and the recording's name as a reader's run names it."""
+    from viewer_still import take_still
+    recordings = sorted(folder.glob("*.rrd"), key=lambda p: p.stat().st_size)
+    if not recordings:
+        return None
+    main = recordings[-1]
+    out = folder / "still.png"
+    if not out.exists():
+        take_still([main], out, STILL_WAIT_S + STILL_WAIT_S_PER_MB * main.stat().st_size / 1e6)
+    return out.read_bytes(), f"runs/{main.name}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--only", default="", help="the notebooks whose name starts so")
@@ -36,6 +57,9 @@ def main() -> None:
                     "(default: a temporary folder)")
     ap.add_argument("--tidy-only", action="store_true", help="save again the executed "
                     "copies a run left in --work, without running them")
+    ap.add_argument("--stills", action="store_true", help="show a still of the web viewer "
+                    "on each notebook's recording in place of its live viewer (needs "
+                    "`pip install playwright` and Chromium: benchmarks/viewer_still.py)")
     args = ap.parse_args()
 
     import nbformat
@@ -57,9 +81,10 @@ def main() -> None:
         seconds = float((work / path.stem / "seconds").read_text())
         # printed paths as a reader's own run names them: OUT is runs/, no data folder
         # is the user cache
+        still = _still(work / path.stem) if args.stills else None
         book = tidy_outputs(json.loads(ran.read_text()), {
             str((work / path.stem).resolve()): "runs", str(empty.resolve()): NO_DATA,
-            str(work.resolve()): "runs"})
+            str(work.resolve()): "runs"}, still)
         book["metadata"][METADATA].update(
             setting="smoke" if args.smoke else "full",
             data=Path(args.data).name if args.data else "none (the synthetic fallback)",

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from ompp.viz.notebook_save import (BUDGET_BYTES, CONTROLS_NOTE, MAX_WIDTH_PX, PROGRESS,
-                                    VIEWER_NOTE, WIDGET, code_hash, figure_count,
-                                    outputs_current, saved_hash, tidy_outputs)
+                                    STILL_NOTE, VIEWER_NOTE, WIDGET, code_hash,
+                                    figure_count, outputs_current, saved_hash, tidy_outputs)
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 
@@ -111,3 +111,13 @@ def test_a_changed_code_cell_makes_the_saved_outputs_stale():
     changed["cells"][1]["source"] = ["fit(steps=10)"]
     assert not outputs_current(changed)
     assert not outputs_current(_book()), "never saved"
+
+
+def test_a_still_of_the_viewer_stands_in_for_the_live_one():
+    png = base64.b64decode(_png(800, 500))
+    book = tidy_outputs(_book(), still=(png, "runs/06_fit_0.rrd"))
+    outs = book["cells"][1]["outputs"]
+    texts = ["".join(o["text"]) for o in outs if o["output_type"] == "stream"]
+    assert STILL_NOTE.format(recording="runs/06_fit_0.rrd") + "\n" in texts
+    assert VIEWER_NOTE + "\n" not in texts and CONTROLS_NOTE + "\n" in texts
+    assert figure_count(book) == 2          # the figure and the still

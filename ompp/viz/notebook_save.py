@@ -3,9 +3,10 @@ web page sees its figures without running it.
 
 What is kept: figures (recompressed, at most ``MAX_WIDTH_PX`` wide) and printed results;
 a progress bar as its last state only. What is left out, with a one-line note in its
-place: interactive widgets (the live Rerun viewer, the controls), which need a running
-kernel. The notebook's metadata records a hash of its code cells (``CODE_HASH_KEY``), so a
-test can tell when the code changed but the saved outputs did not.
+place: interactive widgets, which need a running kernel; the first live Rerun viewer may
+be replaced by a still of the web viewer on the same recording. The notebook's metadata
+records a hash of its code cells (``CODE_HASH_KEY``), so a test can tell when the code
+changed but the saved outputs did not.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ and depth maps, not line plots, whose edges JPEG blurs)."""
 WIDGET = "application/vnd.jupyter.widget-view+json"
 VIEWER_NOTE = ("[the live Rerun viewer shows here when the notebook runs; the same "
                "recording opens with `ompp view`]")
+STILL_NOTE = ("[the live Rerun viewer shows here when the notebook runs; below, a still of "
+              "it on {recording} at the end of the run (`ompp view` opens it)]")
 CONTROLS_NOTE = "[interactive controls show here when the notebook runs]"
 NOISE = re.compile(r"^(Starting asset server|Loading assets into memory|Serving rerun notebook "
                    r"assets at )")
@@ -106,12 +109,22 @@ def _renamed(text: str, paths: dict[str, str]) -> str:
     return text
 
 
-def tidy_outputs(book: dict, paths: dict[str, str] | None = None) -> dict:
+def _still(png: bytes, recording: str) -> list[dict]:
+    """The outputs that stand for the live viewer: a still of it and what it shows."""
+    mime, b64 = _image(base64.b64encode(png).decode("ascii"))
+    return [_note(STILL_NOTE.format(recording=recording)),
+            {"output_type": "display_data", "metadata": {},
+             "data": {mime: b64, "text/plain": "<the viewer, a still>"}}]
+
+
+def tidy_outputs(book: dict, paths: dict[str, str] | None = None,
+                 still: tuple[bytes, str] | None = None) -> dict:
     """The notebook (nbformat 4, as a dict) with its outputs made fit to save: streams as
     their last state, widgets replaced by a note, figures recompressed, and each folder
     of ``paths`` in printed text named as its value (the run's temporary folders as the
-    ones a reader's run would use); its metadata records the code hash. Changes ``book``
-    and returns it."""
+    ones a reader's run would use); its metadata records the code hash. ``still``: a PNG
+    of the viewer on the notebook's recording and that recording's name, shown in place
+    of the first live viewer. Changes ``book`` and returns it."""
     paths = dict(sorted((paths or {}).items(), key=lambda kv: -len(kv[0])))
     # the widgets' state renders nowhere without a kernel, and each cell's run times
     # would change every line of the file on every save
@@ -137,8 +150,12 @@ def tidy_outputs(book: dict, paths: dict[str, str] | None = None) -> dict:
                     o = dict(o, data=data)
                 if WIDGET in data:
                     plain = "".join(data.get("text/plain", ""))
-                    note = VIEWER_NOTE if "Viewer" in plain or "rerun" in plain.lower() \
-                        else CONTROLS_NOTE
+                    viewer = "Viewer" in plain or "rerun" in plain.lower()
+                    if viewer and still is not None:
+                        kept.extend(_still(*still))
+                        still = None
+                        continue
+                    note = VIEWER_NOTE if viewer else CONTROLS_NOTE
                     if not any(k.get("text") == note + "\n" for k in kept):
                         kept.append(_note(note))
                     continue
