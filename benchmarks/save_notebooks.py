@@ -59,7 +59,7 @@ def main() -> None:
                     "copies a run left in --work, without running them")
     ap.add_argument("--stills", action="store_true", help="show a still of the web viewer "
                     "on each notebook's recording in place of its live viewer (needs "
-                    "`pip install playwright` and Chromium: benchmarks/viewer_still.py)")
+                    "`pip install -e '.[stills]'` and Chromium: benchmarks/viewer_still.py)")
     args = ap.parse_args()
 
     import nbformat

@@ -3,7 +3,7 @@
 page is rendered in headless Chromium through Playwright, after it has had time to load
 them (software rendering on a CPU machine is slow).
 
-    pip install playwright   # the Python package only: Chromium comes from the system
+    pip install -e '.[stills]'   # Playwright only: Chromium comes from the system
     python benchmarks/viewer_still.py A.rrd B.rrd --out docs/viewer_compare.png \
         [--wait 60] [--click X,Y ...] [--chromium /usr/bin/chromium]
 
