@@ -19,7 +19,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 
 
 def _save_command(path: Path) -> str:
-    return f"python benchmarks/save_notebooks.py --only {path.stem[:2]}"
+    return f"python benchmarks/save_notebooks.py --stills --only {path.stem[:2]}"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
