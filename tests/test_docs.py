@@ -194,16 +194,15 @@ def _run(block: Block, folder: Path, env: dict[str, str], text: str | None = Non
                                f"{p.stderr[-3000:]}")
 
 
-@pytest.mark.parametrize("page", PAGES, ids=[p.relative_to(ROOT).as_posix() for p in PAGES])
-def test_every_example_of_the_page_runs(page, tmp_path):
+def _run_page(page: Path, folder: Path) -> None:
+    """Every example of ``page``, in order, in ``folder``; an AssertionError names the first
+    that failed."""
     blocks = [b for b in code_blocks(page) if b.kind in ("sh", "sh setup", "python")]
-    if not blocks:
-        pytest.skip(f"{page.name} has no example")
-    env = _workspace(tmp_path)
+    env = _workspace(folder)
     ci = ci_commands()
     for b in blocks:
         if b.kind != "sh setup":
-            _run(b, tmp_path, env)
+            _run(b, folder, env)
             continue
         steps = _setup_commands(b.text)
         if any("pytest" in s for s in steps):
@@ -219,7 +218,33 @@ def test_every_example_of_the_page_runs(page, tmp_path):
                 check_pip(words[1:])
                 continue
             rest.append(s)
-        _run(b, tmp_path, env, "\n".join(rest) + "\n")
+        _run(b, folder, env, "\n".join(rest) + "\n")
+
+
+PAGE_WORKERS = 2
+"""Pages run this many at a time, each example a process of one thread: the suite itself
+runs on one core, so the pages take the other."""
+
+
+@pytest.fixture(scope="module")
+def page_runs(tmp_path_factory):
+    """Every page with examples started at once, ``PAGE_WORKERS`` at a time, the pages with
+    the most examples first; each test waits for its own."""
+    from concurrent.futures import ThreadPoolExecutor
+    pages = sorted((p for p in PAGES if any(b.kind in ("sh", "sh setup", "python")
+                                             for b in code_blocks(p))),
+                   key=lambda p: -len(code_blocks(p)))
+    pool = ThreadPoolExecutor(PAGE_WORKERS)
+    futures = {p: pool.submit(_run_page, p, tmp_path_factory.mktemp(p.stem)) for p in pages}
+    yield futures
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[p.relative_to(ROOT).as_posix() for p in PAGES])
+def test_every_example_of_the_page_runs(page, page_runs):
+    if page not in page_runs:
+        pytest.skip(f"{page.name} has no example")
+    page_runs[page].result()    # re-raises the AssertionError of the example that failed
 
 
 def test_the_front_page_is_short_and_every_page_is_linked():
