@@ -29,7 +29,12 @@ DOCUMENTED_NAMES = ["ompp.evaluation.datasets.example_clip", "ompp.datasets.exam
                     "ompp.common.errors.OmppInputError", "ompp.errors.OmppInputError",
                     "ompp.errors.FitError", "ompp.errors.FitInterrupted",
                     "ompp.api.track", "ompp.api.Tracks", "ompp.config.preset",
-                    "ompp.config.TrackerConfig", "ompp.viz.overlay.show"]
+                    "ompp.config.TrackerConfig", "ompp.viz.overlay.show",
+                    # docs/recordings.md
+                    "ompp.viz.recording.Recorder", "ompp.viz.recording.scores_blueprint",
+                    "ompp.viz.recording.inputs_blueprint",
+                    "ompp.viz.recording.read.recording_summary",
+                    "ompp.evaluation.scores.Scores"]
 """Dotted names (module path, then attribute) that README text named."""
 
 OLD_README_MODULES = [

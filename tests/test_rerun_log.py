@@ -238,3 +238,46 @@ def test_named_pairs_log_their_filter_stages_even_when_unmatched(small_video, sm
     base = f"/prep/matches/{pair[0]:03d}_{pair[1]:03d}"
     assert f"{base}/removed/1_background_local_noise" in s and f"{base}/kept" not in s
     assert match_stages(scene, with_fields(prep, {"matches.method": "sift"}), *pair) is None
+
+
+def test_every_entity_of_a_run_shows_on_the_viewers_timelines(recorded):
+    # the viewer shows data only on the timelines it was logged on: a log with no time of
+    # ours (only the SDK's log_time) is invisible on "frame" and "iteration", so it must
+    # be static, which shows on every timeline
+    path, *_ = recorded
+    s = recording_summary(path)
+    assert any(e.startswith(f"/{MATCHES}") for e in s)
+    hidden = [e for e, v in s.items() if not v["static"] and v["rows"]
+              and not v["timelines"] & {"frame", "iteration"}]
+    assert hidden == []
+
+
+def test_an_image_logged_with_no_time_is_static(tmp_path):
+    rec = Recorder.to_file(tmp_path / "n.rrd", blueprint=False)
+    rec.image("notebook/still", np.zeros((8, 8, 3), np.uint8))
+    rec.image("notebook/at_frame", np.zeros((8, 8, 3), np.uint8), frame=3)
+    rec.points("notebook/points", np.zeros((2, 2)))
+    rec.close()
+    s = recording_summary(tmp_path / "n.rrd")
+    assert s["/notebook/still"]["static"] and s["/notebook/points"]["static"]
+    assert not s["/notebook/at_frame"]["static"]
+    assert "frame" in s["/notebook/at_frame"]["timelines"]
+
+
+def test_scores_are_a_line_per_method_over_the_clips(tmp_path):
+    from ompp.evaluation.scores import Scores
+    from ompp.viz.recording import CLIP, scores_blueprint
+    def scores(aj, oa):
+        return Scores.from_dict({"AJ": aj, "delta_avg": 70.0, "OA": oa})
+    results = {"a": {"ours": scores(50.0, 90.0), "chained-flow": scores(40.0, float("nan"))},
+               "b": {"ours": scores(60.0, 80.0)}}
+    spreads = {"a full": [61.0, 62.5, 60.0]}
+    rec = Recorder.to_file(tmp_path / "s.rrd", blueprint=False)
+    scores_blueprint(["AJ", "OA"], tuple(spreads))    # builds with these names
+    rec.scores(results, ["AJ", "OA"], spreads)
+    rec.close()
+    s = recording_summary(tmp_path / "s.rrd")
+    assert s["/evaluation/AJ/ours"]["rows"] == 2 and CLIP in s["/evaluation/AJ/ours"]["timelines"]
+    assert s["/evaluation/AJ/chained-flow"]["rows"] == 1
+    assert "/evaluation/OA/chained-flow" not in s          # its only score is NaN: a gap
+    assert s["/evaluation/seeds/a_full"]["static"] and s["/evaluation/clips"]["static"]

@@ -1,10 +1,11 @@
-"""The viewer's default layout for a recording of a fit."""
+"""The viewer's layouts: the default one for a recording of a fit, and one for the
+prepared inputs alone."""
 
 from __future__ import annotations
 
 from ompp.viz.recording.entities import (
-    COMMAND, CONFIG, CORRESPONDENCES, DEPTH, DEPTH_PRIOR, FLOW, GRAD_NORM, ITERATION, LOG_LOSS,
-    LOSS, LR, MATCHES, METRICS, OCCLUSION, RESIDUALS, RESIDUAL_BY_FRAME, RGB, VIDEO)
+    COMMAND, CONFIG, CORRESPONDENCES, DEPTH, DEPTH_PRIOR, FLOW, FRAME, GRAD_NORM, ITERATION,
+    LOG_LOSS, LOSS, LR, MATCHES, METRICS, OCCLUSION, RESIDUALS, RESIDUAL_BY_FRAME, RGB, VIDEO)
 
 
 def default_blueprint():
@@ -73,4 +74,24 @@ def default_blueprint():
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed", timeline=ITERATION),
+    )
+
+
+def inputs_blueprint():
+    """What the preparation made, for a notebook that logs it alone (``frames``,
+    ``flows``, ``matches``): the frames, the flow t -> t+1 beside its cycle mask, and the
+    long-term matches drawn on their pairs' frames; on the ``frame`` timeline. Rerun's own
+    layout would show the matches' frames without their lines, which are entities of
+    their own under ``prep/matches``."""
+    import rerun.blueprint as rrb
+    return rrb.Blueprint(
+        rrb.Grid(
+            rrb.Spatial2DView(origin=VIDEO, name="frames"),
+            rrb.Spatial2DView(origin=f"{FLOW}/colour", name="flow t -> t+1"),
+            rrb.Spatial2DView(origin=f"{FLOW}/cycle_mask", name="its cycle mask"),
+            rrb.Spatial2DView(origin=MATCHES, name="long-term matches"),
+        ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=FRAME),
     )

@@ -6,6 +6,7 @@ lays them out, and the tests read them back."""
 APP_ID = "ompp"
 ITERATION = "iteration"
 FRAME = "frame"
+CLIP = "clip"                     # an evaluation's clips, in order (its scores' timeline)
 
 LOSS = "fit/loss"                 # fit/loss/<term>: every loss term and the total
 LOG_LOSS = "fit/log10_loss"       # fit/log10_loss/<term>: the same, log10 (the default view)
@@ -32,6 +33,7 @@ CONFIG = "run/config"             # the full configuration (text, static)
 COMMAND = "run/command"           # the command line (text, static)
 METRICS = "run/metrics"           # final scores where the truth is known (text, static)
 NOTEBOOK = "notebook"             # notebook/<name>/...: what a step-by-step notebook shows
+SCORES = "evaluation"             # evaluation/<metric>/<method> over clips; .../seeds/<run>
 
 VISIBLE_RGB = (40, 220, 90)
 OCCLUDED_RGB = (230, 40, 40)

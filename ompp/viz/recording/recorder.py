@@ -22,6 +22,7 @@ from ompp.viz.recording.entities import (APP_ID, COMMAND, CONFIG, FLOW, FRAME, I
                                          METRICS, OCCLUDED_RGB, OCCLUSION, VISIBLE_RGB)
 from ompp.viz.recording.log_fit import FitLog
 from ompp.viz.recording.log_inputs import InputsLog
+from ompp.viz.recording.log_scores import ScoresLog
 from ompp.viz.recording.log_tracks import TracksLog
 
 
@@ -56,7 +57,7 @@ def _file_stream(path: str | Path, cfg: LogConfig, blueprint):
     return stream
 
 
-class Recorder(InputsLog, FitLog, TracksLog):
+class Recorder(InputsLog, FitLog, TracksLog, ScoresLog):
     """Logs a run to an explicit ``rerun.RecordingStream``.
 
     Build one with ``Recorder.to_file(path)`` (a ``.rrd``), or ``Recorder(stream, cfg)`` for a
@@ -79,13 +80,16 @@ class Recorder(InputsLog, FitLog, TracksLog):
                 [(k, names[k], colours[k]) for k in (0, 1)]), static=True)
 
     @staticmethod
-    def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint: bool = True,
+    def to_file(path: str | Path, cfg: LogConfig = LogConfig(), blueprint=True,
                 close_at_exit: bool = False) -> "Recorder":
         """A recorder writing the ``.rrd`` at ``path`` (``partial_path(path)`` until closed).
-        ``close_at_exit``: also close it when the interpreter exits (a notebook's kernel
-        shutting down), for a recording that stays open while a reader plays with sliders."""
-        rec = Recorder(_file_stream(path, cfg, default_blueprint() if blueprint else None),
-                       cfg)
+        ``blueprint``: True for the fitting layout, False (or None) for Rerun's own, or a
+        ``rerun.blueprint.Blueprint``. ``close_at_exit``: also close it when the
+        interpreter exits (a notebook's kernel shutting down), for a recording that stays
+        open while a reader plays with sliders."""
+        if blueprint is True:
+            blueprint = default_blueprint()
+        rec = Recorder(_file_stream(path, cfg, blueprint or None), cfg)
         rec.path = Path(path)
         if close_at_exit:
             import atexit
@@ -167,13 +171,17 @@ class Recorder(InputsLog, FitLog, TracksLog):
 
     # ---- time ------------------------------------------------------------------------
     def _at(self, iteration: int | None = None, frame: int | None = None,
-            timeline: str = ITERATION) -> None:
+            timeline: str = ITERATION) -> bool:
+        """Set the time of the next logs; True where neither is given. Such a log must be
+        static: the viewer shows data only on the timelines it was logged on, and a log with
+        no time is on none of ours (only the SDK's own ``log_time``)."""
         s = self.stream
         s.reset_time()
         if iteration is not None:
             s.set_time(timeline, sequence=int(iteration))
         if frame is not None:
             s.set_time(FRAME, sequence=int(frame))
+        return iteration is None and frame is None
 
     # ---- anything (the notebooks' own views) -----------------------------------------
     def image(self, path: str, img: np.ndarray, frame: int | None = None,
@@ -183,11 +191,12 @@ class Recorder(InputsLog, FitLog, TracksLog):
         ``timeline`` (a notebook's sliders use a ``setting`` timeline of their own)."""
         rr = self.rr
         img = np.asarray(img)
-        self._at(iteration, frame, timeline)
+        static = self._at(iteration, frame, timeline)
         if img.ndim == 3:
-            self.stream.log(path, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality))
+            self.stream.log(path, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality),
+                            static=static)
         elif img.dtype == bool or np.issubdtype(img.dtype, np.integer):
-            self.stream.log(path, rr.SegmentationImage(img.astype(np.uint8)))
+            self.stream.log(path, rr.SegmentationImage(img.astype(np.uint8)), static=static)
         else:
             self._depth(path, img[None], iteration, first_frame=frame)
 
@@ -196,18 +205,18 @@ class Recorder(InputsLog, FitLog, TracksLog):
         """(N, 2) pixel points or (N, 3) 3-D points."""
         rr = self.rr
         xy = np.asarray(xy, np.float32)
-        self._at(iteration, frame)
+        static = self._at(iteration, frame)
         kind = rr.Points2D if xy.shape[1] == 2 else rr.Points3D
-        self.stream.log(path, kind(xy, colors=colors, radii=radii))
+        self.stream.log(path, kind(xy, colors=colors, radii=radii), static=static)
 
     def lines(self, path: str, strips: np.ndarray, colors=None, radii: float = 0.5,
               frame: int | None = None, iteration: int | None = None) -> None:
         """(N, K, 2) or (N, K, 3) line strips."""
         rr = self.rr
         strips = np.asarray(strips, np.float32)
-        self._at(iteration, frame)
+        static = self._at(iteration, frame)
         kind = rr.LineStrips2D if strips.shape[-1] == 2 else rr.LineStrips3D
-        self.stream.log(path, kind(strips, colors=colors, radii=radii))
+        self.stream.log(path, kind(strips, colors=colors, radii=radii), static=static)
 
     def series(self, path: str, values, timeline: str = FRAME, start: int = 0) -> None:
         """One scalar per step of ``timeline`` (``frame`` or ``iteration``), from ``start``."""

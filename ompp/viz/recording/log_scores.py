@@ -1,0 +1,59 @@
+"""An evaluation's scores in a recording: each metric as one plot over the clips (a line
+per method, on the ``clip`` timeline), the spread over seeds as bar charts, and which clip
+is which, as text."""
+
+from __future__ import annotations
+
+import math
+
+from ompp.viz.recording.entities import CLIP, SCORES
+
+
+def _name(text: str) -> str:
+    return str(text).replace(" ", "_").replace("/", "_")
+
+
+def scores_blueprint(metrics: tuple[str, ...] | list[str], spreads: tuple[str, ...] = (),
+                     root: str = SCORES):
+    """The layout for ``Recorder.scores``: a plot per metric, a bar chart per seed spread
+    (named as in ``spreads``) and the clips' list; on the ``clip`` timeline, where the
+    plots have their points (the bar charts and the list are static)."""
+    import rerun.blueprint as rrb
+    legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightBottom)
+    views = [rrb.TimeSeriesView(origin=f"{root}/{m}", name=f"{m} by clip", plot_legend=legend)
+             for m in metrics]
+    views += [rrb.BarChartView(origin=f"{root}/seeds/{_name(s)}", name=f"{s}: over seeds")
+              for s in spreads]
+    views.append(rrb.TextDocumentView(origin=f"{root}/clips", name="clips"))
+    return rrb.Blueprint(rrb.Grid(*views), rrb.BlueprintPanel(state="collapsed"),
+                         rrb.SelectionPanel(state="collapsed"),
+                         rrb.TimePanel(state="collapsed", timeline=CLIP))
+
+
+class ScoresLog:
+    """The ``Recorder``'s part that logs an evaluation's scores."""
+
+    def scores(self, results: dict, metrics, spreads: dict | None = None,
+               root: str = SCORES) -> None:
+        """``results[clip][method]``: scores with ``.get(metric)`` (``evaluate_variants``),
+        as ``root/<metric>/<method>``, the k-th clip at ``clip`` k (a missing or NaN score
+        leaves a gap); ``spreads[name]``: one value per seed, as the static bar chart
+        ``root/seeds/<name>``; the clips in order as the text ``root/clips``."""
+        rr = self.rr
+        clips = list(results)
+        methods = list(dict.fromkeys(m for r in results.values() for m in r))
+        for k, clip in enumerate(clips):
+            self.stream.reset_time()
+            self.stream.set_time(CLIP, sequence=k)
+            for metric in metrics:
+                for method in methods:
+                    v = results[clip].get(method)
+                    v = None if v is None else v.get(metric)
+                    if v is not None and math.isfinite(float(v)):
+                        self.stream.log(f"{root}/{metric}/{_name(method)}",
+                                        rr.Scalars(float(v)))
+        for name, values in (spreads or {}).items():
+            self.stream.log(f"{root}/seeds/{_name(name)}",
+                            rr.BarChart([float(v) for v in values]), static=True)
+        listing = "\n".join(f"{k}. {clip}" for k, clip in enumerate(clips))
+        self.stream.log(f"{root}/clips", rr.TextDocument(listing), static=True)
