@@ -76,6 +76,8 @@ def main() -> None:
         t0 = time.perf_counter()
         ran = work / path.stem / path.name
         if not args.tidy_only:
+            # a still of an earlier run in this folder would show that run's recording
+            (work / path.stem / "still.png").unlink(missing_ok=True)
             run_notebook(path, work / path.stem, smoke=args.smoke, keep_outputs=True)
             (work / path.stem / "seconds").write_text(f"{time.perf_counter() - t0:.1f}")
         seconds = float((work / path.stem / "seconds").read_text())

@@ -277,7 +277,10 @@ def test_scores_are_a_line_per_method_over_the_clips(tmp_path):
     rec.scores(results, ["AJ", "OA"], spreads)
     rec.close()
     s = recording_summary(tmp_path / "s.rrd")
-    assert s["/evaluation/AJ/ours"]["rows"] == 2 and CLIP in s["/evaluation/AJ/ours"]["timelines"]
-    assert s["/evaluation/AJ/chained-flow"]["rows"] == 1
-    assert "/evaluation/OA/chained-flow" not in s          # its only score is NaN: a gap
+    # a value per clip where the method has one, and its colour (one static row)
+    assert s["/evaluation/AJ/ours"]["rows"] == 2 + 1
+    assert CLIP in s["/evaluation/AJ/ours"]["timelines"]
+    assert s["/evaluation/AJ/chained-flow"]["rows"] == 1 + 1
+    # its only score is NaN: a gap, with the method's colour (static) and no value
+    assert "clip" not in s["/evaluation/OA/chained-flow"]["timelines"]
     assert s["/evaluation/seeds/a_full"]["static"] and s["/evaluation/clips"]["static"]

@@ -8,6 +8,12 @@ import math
 
 from ompp.viz.recording.entities import CLIP, SCORES
 
+METHOD_RGB = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
+              (148, 103, 189), (140, 86, 75), (227, 119, 194), (127, 127, 127))
+"""A method's colour in every plot (matplotlib's first eight), by its order of first
+appearance: the viewer's own colours come from the entity path, so one method would change
+colour from plot to plot."""
+
 
 def _name(text: str) -> str:
     return str(text).replace(" ", "_").replace("/", "_")
@@ -42,6 +48,14 @@ class ScoresLog:
         rr = self.rr
         clips = list(results)
         methods = list(dict.fromkeys(m for r in results.values() for m in r))
+        for m, method in enumerate(methods):
+            colour = [METHOD_RGB[m % len(METHOD_RGB)]]
+            for metric in metrics:
+                # a dot per clip as well as the line: two clips make a line that says little
+                self.stream.log(f"{root}/{metric}/{_name(method)}",
+                                rr.SeriesLines(colors=colour, names=[method]),
+                                rr.SeriesPoints(colors=colour, names=[method],
+                                                marker_sizes=[4.0]), static=True)
         for k, clip in enumerate(clips):
             self.stream.reset_time()
             self.stream.set_time(CLIP, sequence=k)
