@@ -12,8 +12,7 @@ from ompp.fit.recorder import NullRecorder
 from ompp.viz.recording.blueprint import default_blueprint, inputs_blueprint
 from ompp.viz.recording.entities import (
     APP_ID, ITERATION, FRAME, CLIP, SCORES, LOSS, LOG_LOSS, LR, GRAD_NORM, CORRESPONDENCES,
-    VIDEO, RGB,
-    TRACKS, TRAILS, FINAL_TRACKS, FINAL_TRAILS, FINAL_CONFIDENCE, DEPTH, DEPTH_PRIOR,
+    VIDEO, RGB, TRACKS, TRAILS, FINAL_TRACKS, FINAL_TRAILS, FINAL_CONFIDENCE, DEPTH, DEPTH_PRIOR,
     OCCLUSION, MATCHES, FLOW,
     QUERIES, TRUTH, RESIDUALS, RESIDUAL_BY_FRAME, CONFIG, COMMAND, METRICS, NOTEBOOK,
     VISIBLE_RGB, OCCLUDED_RGB, TRUTH_RGB, QUERY_RGB)
@@ -22,9 +21,9 @@ from ompp.viz.recording.read import recording_summary
 from ompp.viz.recording.recorder import Recorder, Tee, partial_path, recording_name
 
 __all__ = ["NullRecorder", "Recorder", "Tee", "default_blueprint", "inputs_blueprint",
-           "partial_path",
-           "recording_name", "recording_summary", "scores_blueprint",
-           "APP_ID", "ITERATION", "FRAME", "CLIP", "SCORES", "LOSS", "LOG_LOSS", "LR", "GRAD_NORM",
+           "partial_path", "recording_name", "recording_summary", "scores_blueprint",
+           "APP_ID", "ITERATION", "FRAME", "CLIP", "SCORES", "LOSS", "LOG_LOSS", "LR",
+           "GRAD_NORM",
            "CORRESPONDENCES", "VIDEO", "RGB", "TRACKS", "TRAILS", "FINAL_TRACKS",
            "FINAL_TRAILS", "FINAL_CONFIDENCE", "DEPTH", "DEPTH_PRIOR", "OCCLUSION", "MATCHES",
            "FLOW", "QUERIES",

@@ -50,8 +50,8 @@ class InputsLog:
         for t in range(d.shape[0]):
             m = _shrink(d[t], self.cfg.depth_max_side, cv2.INTER_AREA)
             mm = np.clip(np.round(m * 1000.0), 0, 65535).astype(np.uint16)
-            static = self._at(iteration, None if first_frame is None else first_frame + t)
-            self.stream.log(path, self.rr.DepthImage(mm, meter=1000.0), static=static)
+            self._log_at(path, self.rr.DepthImage(mm, meter=1000.0), iteration=iteration,
+                         frame=None if first_frame is None else first_frame + t)
 
     # ---- fitting ---------------------------------------------------------------------
 
@@ -80,9 +80,8 @@ class InputsLog:
         rows = [np.concatenate([_shrink(np.asarray(frames[f]), self.cfg.max_side,
                                         cv2.INTER_AREA) for f in (i, j)], axis=1)
                 for i, j in pairs]
-        self._at()
-        self.stream.log(f"{MATCHES}/frames", self.rr.Image(np.concatenate(rows)).compress(
-            jpeg_quality=self.cfg.jpeg_quality), static=True)
+        self._log_at(f"{MATCHES}/frames", self.rr.Image(np.concatenate(rows)).compress(
+            jpeg_quality=self.cfg.jpeg_quality))
         for k, (i, j) in enumerate(pairs):
             base = f"{MATCHES}/{i:03d}_{j:03d}"
             h, w2 = rows[k].shape[:2]
@@ -102,10 +101,9 @@ class InputsLog:
         dx, dy = shift
         ends = np.stack([xy[:, :2] + np.array([0.0, dy]), xy[:, 2:] + np.array([dx, dy])],
                         axis=1).astype(np.float32)
-        self._at()
-        self.stream.log(path, self.rr.LineStrips2D(ends, colors=colour, radii=0.6), static=True)
-        self.stream.log(f"{path}/ends", self.rr.Points2D(ends.reshape(-1, 2), colors=colour,
-                                                        radii=1.5), static=True)
+        self._log_at(path, self.rr.LineStrips2D(ends, colors=colour, radii=0.6))
+        self._log_at(f"{path}/ends", self.rr.Points2D(ends.reshape(-1, 2), colors=colour,
+                                                     radii=1.5))
 
     def flows(self, scene) -> None:
         """Per frame t: the flow t -> t+1 in the colour wheel (JPEG; saturation 1 at the

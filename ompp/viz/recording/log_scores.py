@@ -37,7 +37,8 @@ def scores_blueprint(metrics: tuple[str, ...] | list[str], spreads: tuple[str, .
 
 
 class ScoresLog:
-    """The ``Recorder``'s part that logs an evaluation's scores."""
+    """The ``Recorder``'s part that logs an evaluation's scores (through its ``stream``,
+    ``rr`` and ``_log_at``)."""
 
     def scores(self, results: dict, metrics, spreads: dict | None = None,
                root: str = SCORES) -> None:
@@ -52,10 +53,9 @@ class ScoresLog:
             colour = [METHOD_RGB[m % len(METHOD_RGB)]]
             for metric in metrics:
                 # a dot per clip as well as the line: two clips make a line that says little
-                self.stream.log(f"{root}/{metric}/{_name(method)}",
-                                rr.SeriesLines(colors=colour, names=[method]),
-                                rr.SeriesPoints(colors=colour, names=[method],
-                                                marker_sizes=[4.0]), static=True)
+                self._log_at(f"{root}/{metric}/{_name(method)}",
+                             rr.SeriesLines(colors=colour, names=[method]),
+                             rr.SeriesPoints(colors=colour, names=[method], marker_sizes=[4.0]))
         for k, clip in enumerate(clips):
             self.stream.reset_time()
             self.stream.set_time(CLIP, sequence=k)
@@ -67,7 +67,6 @@ class ScoresLog:
                         self.stream.log(f"{root}/{metric}/{_name(method)}",
                                         rr.Scalars(float(v)))
         for name, values in (spreads or {}).items():
-            self.stream.log(f"{root}/seeds/{_name(name)}",
-                            rr.BarChart([float(v) for v in values]), static=True)
+            self._log_at(f"{root}/seeds/{_name(name)}", rr.BarChart([float(v) for v in values]))
         listing = "\n".join(f"{k}. {clip}" for k, clip in enumerate(clips))
-        self.stream.log(f"{root}/clips", rr.TextDocument(listing), static=True)
+        self._log_at(f"{root}/clips", rr.TextDocument(listing))

@@ -171,17 +171,21 @@ class Recorder(InputsLog, FitLog, TracksLog, ScoresLog):
 
     # ---- time ------------------------------------------------------------------------
     def _at(self, iteration: int | None = None, frame: int | None = None,
-            timeline: str = ITERATION) -> bool:
-        """Set the time of the next logs; True where neither is given. Such a log must be
-        static: the viewer shows data only on the timelines it was logged on, and a log with
-        no time is on none of ours (only the SDK's own ``log_time``)."""
+            timeline: str = ITERATION) -> None:
         s = self.stream
         s.reset_time()
         if iteration is not None:
             s.set_time(timeline, sequence=int(iteration))
         if frame is not None:
             s.set_time(FRAME, sequence=int(frame))
-        return iteration is None and frame is None
+
+    def _log_at(self, path: str, *archetypes, iteration: int | None = None,
+                frame: int | None = None, timeline: str = ITERATION) -> None:
+        """Log at that time, or static where neither is given: the viewer shows data only
+        on the timelines it was logged on, and a log with no time is on none of ours (only
+        the SDK's own ``log_time``)."""
+        self._at(iteration, frame, timeline)
+        self.stream.log(path, *archetypes, static=iteration is None and frame is None)
 
     # ---- anything (the notebooks' own views) -----------------------------------------
     def image(self, path: str, img: np.ndarray, frame: int | None = None,
@@ -191,12 +195,11 @@ class Recorder(InputsLog, FitLog, TracksLog, ScoresLog):
         ``timeline`` (a notebook's sliders use a ``setting`` timeline of their own)."""
         rr = self.rr
         img = np.asarray(img)
-        static = self._at(iteration, frame, timeline)
+        at = dict(iteration=iteration, frame=frame, timeline=timeline)
         if img.ndim == 3:
-            self.stream.log(path, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality),
-                            static=static)
+            self._log_at(path, rr.Image(img).compress(jpeg_quality=self.cfg.jpeg_quality), **at)
         elif img.dtype == bool or np.issubdtype(img.dtype, np.integer):
-            self.stream.log(path, rr.SegmentationImage(img.astype(np.uint8)), static=static)
+            self._log_at(path, rr.SegmentationImage(img.astype(np.uint8)), **at)
         else:
             self._depth(path, img[None], iteration, first_frame=frame)
 
@@ -205,18 +208,18 @@ class Recorder(InputsLog, FitLog, TracksLog, ScoresLog):
         """(N, 2) pixel points or (N, 3) 3-D points."""
         rr = self.rr
         xy = np.asarray(xy, np.float32)
-        static = self._at(iteration, frame)
         kind = rr.Points2D if xy.shape[1] == 2 else rr.Points3D
-        self.stream.log(path, kind(xy, colors=colors, radii=radii), static=static)
+        self._log_at(path, kind(xy, colors=colors, radii=radii), iteration=iteration,
+                     frame=frame)
 
     def lines(self, path: str, strips: np.ndarray, colors=None, radii: float = 0.5,
               frame: int | None = None, iteration: int | None = None) -> None:
         """(N, K, 2) or (N, K, 3) line strips."""
         rr = self.rr
         strips = np.asarray(strips, np.float32)
-        static = self._at(iteration, frame)
         kind = rr.LineStrips2D if strips.shape[-1] == 2 else rr.LineStrips3D
-        self.stream.log(path, kind(strips, colors=colors, radii=radii), static=static)
+        self._log_at(path, kind(strips, colors=colors, radii=radii), iteration=iteration,
+                     frame=frame)
 
     def series(self, path: str, values, timeline: str = FRAME, start: int = 0) -> None:
         """One scalar per step of ``timeline`` (``frame`` or ``iteration``), from ``start``."""
