@@ -142,7 +142,9 @@ class FlowConfig:
         cycle_threshold_px=above(0.0, PIXELS_MAX), appearance_min_gap=at_least(1, 10_000),
         appearance_min_cos=at_least(-1.0, 1.0), reliable_max_gap=at_least(0, 10_000),
         reliable_single_px=above(0.0, PIXELS_MAX), reliable_double_px=above(0.0, PIXELS_MAX),
-        pool_points=at_least(1, COUNT_MAX), pool_seed=at_least(0, 2**32 - 1))
+        pool_points=at_least(1, COUNT_MAX), pool_seed=at_least(0, 2**32 - 1),
+        patch_min_ncc=at_least(-1.0, 1.0), patch_min_gap=at_least(1, 10_000),
+        patch_radius_px=above(0.0, PIXELS_MAX))
     """Valid values of the numeric fields (``data_prep/ranges.py``)."""
 
     def __post_init__(self):
@@ -194,6 +196,16 @@ class FlowConfig:
     holds: the ``cpu`` preset draws about 16k per pair of a 32-frame clip."""
     pool_seed: int = 0
     """Seed of the pool samples (per pair, so pools do not depend on the order of work)."""
+    patch_min_ncc: float = -1.0
+    """Above -1: a correspondence of a pair at least ``patch_min_gap`` frames apart, direct
+    or chained, is kept only where the colour patch around its source and the patch its
+    flow carries to the other frame correlate at least this much
+    (``data_prep.patch_check``): a test that does not share the flows' errors. -1: off."""
+    patch_min_gap: int = 2
+    """... from this gap on (consecutive flows keep their cycle check alone) ..."""
+    patch_radius_px: float = 6.0
+    """... with patches of 2 r + 1 pixels a side, r this many pixels at
+    ``REFERENCE_HEIGHT`` rows."""
 
 
 @dataclass(frozen=True)
@@ -232,8 +244,11 @@ class ChainConfig:
     ``REFERENCE_HEIGHT`` rows), the pair is settled by ``on_disagree``; 0: the direct flow
     wins wherever it is valid (its own cycle check is then its only test). Off: the chain
     is wrong where the direct flow is (benchmarks/results/config_choices.md)."""
-    on_disagree: Literal["chain", "drop"] = "chain"
-    """Where the two disagree (``agree_px``): take the chain's answer, or neither."""
+    on_disagree: Literal["chain", "drop", "confirm"] = "chain"
+    """Where the two disagree (``agree_px``): take the chain's answer ("chain"), or neither
+    ("drop"); "confirm" drops both there and also keeps a direct flow only where a living
+    chain confirms it (where the chain died it cannot, and on fast motion 86% of such
+    rows at the annotated points of bmx-trees were wrong: issue 40's note)."""
 
 
 @dataclass(frozen=True)

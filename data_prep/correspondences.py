@@ -35,6 +35,7 @@ import numpy as np
 from data_prep.config import PrepConfig
 from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
                             feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
+from data_prep.patch_check import patch_ncc_map
 from data_prep.scene_files import (COUNTS, FLOWS, FRAMES, POOL_INDEX, POOL_SETTINGS, POOLS,
                                    DirectFlow, Pool, consecutive_saved, frame_file,
                                    load_consecutive, pair_file,
@@ -180,13 +181,19 @@ def settle_disagreements(direct_ok: np.ndarray, direct_flow: np.ndarray,
     ``direct_ok`` (H, W), and the chain of consecutive flows (H, W, 2) alive where
     ``chain_ok``. Where both speak but land more than ``threshold_px`` apart, the direct
     flow (a consistent but wrong match, common on fast motion) is no longer trusted, and
-    with ``on_disagree="drop"`` neither is the chain. Returns the direct flow's trusted
-    mask and the chain's (both (H, W) bool)."""
+    with ``on_disagree="drop"`` neither is the chain. ``on_disagree="confirm"`` drops both
+    where they disagree and also the direct flow where no living chain can check it: a
+    direct flow is kept only where the chain confirms it. Returns the direct flow's
+    trusted mask and the chain's (both (H, W) bool)."""
     apart = np.linalg.norm(chain_flow - direct_flow, axis=-1) > threshold_px
     disagree = direct_ok & chain_ok & apart
-    if on_disagree not in ("chain", "drop"):
-        raise ValueError(f"on_disagree: expected 'chain' or 'drop', found {on_disagree!r}")
-    return direct_ok & ~disagree, (chain_ok & ~disagree if on_disagree == "drop" else chain_ok)
+    if on_disagree not in ("chain", "drop", "confirm"):
+        raise ValueError(f"on_disagree: expected 'chain', 'drop' or 'confirm', found "
+                         f"{on_disagree!r}")
+    if on_disagree == "chain":
+        return direct_ok & ~disagree, chain_ok
+    direct = direct_ok & ~disagree & (chain_ok if on_disagree == "confirm" else True)
+    return direct, chain_ok & ~disagree
 
 
 @dataclass(frozen=True)
@@ -263,6 +270,11 @@ def _pools_in_direction(sources: _Sources, i: int, d: int, counts: np.ndarray,
             consistent, flow, reliable = ok, pos - grid, None
         else:
             continue
+        if cfg.flow.patch_min_ncc > -1 and k >= cfg.flow.patch_min_gap:
+            radius = max(1, round(scaled_threshold(cfg.flow.patch_radius_px, REFERENCE_HEIGHT,
+                                                   h)))
+            consistent = consistent & (patch_ncc_map(src, np.asarray(frames[j]), flow, radius)
+                                       >= cfg.flow.patch_min_ncc)
         rng = np.random.default_rng([cfg.flow.pool_seed, i, j])
         pool = draw_pool(consistent, reliable, flow, cfg.flow.pool_points, rng)
         save_atomic(pair_file(root / POOLS, i, j, ".npy"), pool.rows)

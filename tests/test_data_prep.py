@@ -246,3 +246,39 @@ def test_a_learned_depth_prior_needs_the_cameras_field_of_view(small_video, smal
     with pytest.raises(OmppInputError, match="expected the camera's fov_deg"):
         prepare_scene(small_video.frames, tmp_path, prep, log=lambda m: None)
     assert not (tmp_path / "frames.npy").exists()   # refused before any work
+
+
+def test_the_patch_test_keeps_only_rows_whose_patches_match(small_video, tmp_path):
+    """``prep.flow.patch_min_ncc``: the rows of a pair at least ``patch_min_gap`` apart
+    that it drops are those whose patches do not match (recomputed on the flow the pools
+    hold, which lacks the pixels no check trusted, so about); consecutive pairs are as
+    without it."""
+    from data_prep.patch_check import patch_ncc_map
+    from ompp.config import tiny, with_fields
+    frames = small_video.frames[:6]
+    base = {"prep.video.max_side": None, "prep.flow.pool_points": None,
+            "prep.matches.method": "none"}
+    scenes = [prepare_scene(frames, tmp_path / str(t), with_fields(tiny(), {
+        **base, "prep.flow.patch_min_ncc": t}).prep, log=lambda m: None) for t in (-1.0, 0.7)]
+    off, on = scenes
+    fewer = 0
+    for i, j in off.flow_pairs():
+        a, b = off.pool(i, j), on.pool(i, j)
+        if abs(i - j) == 1:
+            assert np.array_equal(np.asarray(a.rows), np.asarray(b.rows))
+            continue
+        fewer += len(a) - len(b)
+        xy = a.xy()[:a.n_consistent].astype(int)
+        flow = np.zeros((72, 96, 2), np.float32)
+        flow[xy[:, 1], xy[:, 0]] = a.flow()[:a.n_consistent]
+        ncc = patch_ncc_map(frames[i], frames[j], flow, 1)
+        kept = np.zeros((72, 96), bool)
+        kb = b.xy()[:b.n_consistent].astype(int)
+        kept[kb[:, 1], kb[:, 0]] = True
+        was = np.zeros((72, 96), bool)
+        was[xy[:, 1], xy[:, 0]] = True
+        assert np.mean(ncc[kept] >= 0.6) > 0.95, (i, j)
+        if (was & ~kept).sum() > 20:
+            assert np.median(ncc[was & ~kept]) < 0.7, (i, j)
+        assert not (kept & ~was).any()
+    assert fewer > 0

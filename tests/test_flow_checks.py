@@ -129,3 +129,46 @@ def test_a_direct_flow_far_from_the_living_chain_is_settled_by_the_chain_or_drop
     assert alive.tolist() == c_ok.tolist()
     trusted, alive = settle_disagreements(d_ok, direct, c_ok, chain, 4.0, "drop")
     assert alive.tolist() == [[False, True, False], [True, True, True]]
+    assert trusted.tolist() == [[False, True, True], [False, True, True]]
+    # confirm: the direct flow only where the living chain agrees with it
+    trusted, alive = settle_disagreements(d_ok, direct, c_ok, chain, 4.0, "confirm")
+    assert trusted.tolist() == [[False, True, False], [False, True, True]]
+    assert alive.tolist() == [[False, True, False], [True, True, True]]
+
+
+def test_patch_ncc_is_one_where_the_flow_is_right_and_low_where_it_is_not():
+    from data_prep.patch_check import patch_ncc_map
+    rng = np.random.default_rng(0)
+    src = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    dst = np.zeros_like(src)
+    dst[:, 5:] = src[:, :-5]                     # everything moved 5 px right
+    right = np.zeros((40, 60, 2), np.float32)
+    right[..., 0] = 5.0
+    ncc = patch_ncc_map(src, dst, right, 3)
+    assert np.all(ncc[5:-5, 5:-10] > 0.99)
+    wrong = patch_ncc_map(src, dst, np.zeros_like(right), 3)   # flow says: still
+    assert np.abs(wrong[5:-5, 10:-5]).mean() < 0.2
+    flat = np.full_like(src, 128)
+    assert np.abs(patch_ncc_map(flat, flat, np.zeros_like(right), 3)).max() < 1e-3
+
+
+def test_a_flow_that_leaves_a_moving_square_behind_fails_the_patch_test():
+    """A textured square moving 4 px a frame over a still textured background: the true
+    flow over two frames passes on the square and the background, a flow that leaves the
+    square where it was (a consistent but wrong answer on fast motion) fails."""
+    from data_prep.patch_check import patch_ncc_map
+    rng = np.random.default_rng(1)
+    bg = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    tex = rng.integers(0, 256, (16, 16, 3), dtype=np.uint8)
+    frames = []
+    for t in range(4):
+        f = bg.copy()
+        f[16:32, 4 + 4 * t:20 + 4 * t] = tex
+        frames.append(f)
+    flow = np.zeros((48, 64, 2), np.float32)
+    flow[16:32, 4:20, 0] = 8.0                   # frame 0 -> 2: the square moved 8 px
+    ncc = patch_ncc_map(frames[0], frames[2], flow, 2)
+    assert np.median(ncc[18:30, 6:18]) > 0.95 and np.median(ncc[2:12, 30:60]) > 0.95
+    lagging = flow.copy()
+    lagging[16:32, 4:20, 0] = 0.0                # a flow that leaves the square behind
+    assert np.median(patch_ncc_map(frames[0], frames[2], lagging, 2)[18:30, 6:18]) < 0.5

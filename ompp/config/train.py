@@ -34,7 +34,8 @@ class TrainConfig:
         rollback_after=at_least(1, COUNT_MAX), rollback_every=at_least(1, COUNT_MAX),
         diverge_window=at_least(1, COUNT_MAX), diverge_factor=at_least(0.0, WEIGHT_MAX),
         diverge_floor_px=at_least(0.0, PIXELS_MAX), diverge_lr_factor=above(0.0, 1.0),
-        diverge_max_returns=at_least(0, 1000))
+        diverge_max_returns=at_least(0, 1000), residual_sampling=fraction(),
+        residual_cell_px=above(0.0, PIXELS_MAX), residual_keep=fraction())
     """Valid values of the numeric fields (``data_prep/ranges.py``)."""
 
     def __post_init__(self):
@@ -81,6 +82,17 @@ class TrainConfig:
     """False (release): a pair's points are drawn without replacement, with probability
     proportional to 1 / sqrt(count + 1). True: with replacement. Measured:
     benchmarks/results/config_choices.md."""
+    residual_sampling: float = 0.0
+    """0: a pair's points are drawn in proportion to the pools' weights alone. a > 0: each
+    candidate's weight is also multiplied by ``(1 - a) + a * R / mean(R)``, R the fit's
+    running pixel error in the candidate's frame and cell (``ompp.fit.residual_map``), so
+    that a fast object the fit still misses is drawn more often than its share of the
+    pixels once the background is fitted. What is drawn changes, not the loss's weights."""
+    residual_cell_px: float = 32.0
+    """Side of the cells of that running error, pixels at ``REFERENCE_HEIGHT`` rows."""
+    residual_keep: float = 0.9
+    """Each batch moves a cell's running error by (1 - this) towards the batch's mean
+    error there."""
     lr_deform: float = 3e-3
     """Adam learning rate of the deformation network and its grids."""
     lr_depth: float = 5e-3

@@ -4,7 +4,7 @@ reference path of the model."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import torch
 
@@ -37,10 +37,15 @@ class LossTerms:
     depth_grad: torch.Tensor | None = None
     outlier: torch.Tensor | None = None
     n_masked: torch.Tensor | None = None
+    point_error: torch.Tensor | None = field(default=None, compare=False)
+    """(N,) detached pixel error of every correspondence of the batch (0 where the
+    prediction is invalid): what ``ompp.fit.residual_map`` follows. Not a term."""
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name == "point_error":
+                continue
             if v is None and f.name in ("total", "pixel", "pixel_flow"):
                 raise ValueError(f"LossTerms.{f.name}: expected a 0-d tensor, found None")
             if v is not None and (not isinstance(v, torch.Tensor) or v.ndim != 0):
@@ -50,7 +55,7 @@ class LossTerms:
     def as_floats(self) -> dict[str, float]:
         """The terms there are, as floats by name (``total`` last), as a step records them."""
         out = {f.name: float(getattr(self, f.name).detach()) for f in fields(self)
-               if f.name != "total" and getattr(self, f.name) is not None}
+               if f.name not in ("total", "point_error") and getattr(self, f.name) is not None}
         out["total"] = float(self.total.detach())
         return out
 
@@ -111,7 +116,7 @@ def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int) -> 
                             ).sum() / batch.weight.sum().clamp(min=1e-12)
         terms["n_masked"] = (~valid).sum().float().detach()
         total = total + lc.w_outlier * terms["outlier"]
-    return LossTerms(total=total, **terms)
+    return LossTerms(total=total, point_error=err.detach(), **terms)
 
 
 def _depth_terms_reference(model: TrackerModel, batch: Batch):

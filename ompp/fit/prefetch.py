@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from concurrent.futures import Future, ThreadPoolExecutor
 
-from ompp.fit.sampler import Batch, CorrespondenceSampler
+from ompp.fit.sampler import RESIDUAL_KEY, Batch, CorrespondenceSampler
 
 
 class PrefetchingSampler:
@@ -56,7 +56,10 @@ class PrefetchingSampler:
         return batch
 
     def generator_state(self) -> dict:
-        """The generator's state after the last batch handed out."""
+        """The generator's state after the last batch handed out, with the running error
+        of ``train.residual_sampling`` as it is now (every step observed so far)."""
+        if RESIDUAL_KEY in self._state:
+            return {**self._state, RESIDUAL_KEY: self.sampler.residual.state()}
         return self._state
 
     def set_generator_state(self, state: dict) -> None:

@@ -14,7 +14,9 @@ from torch import Tensor
 
 from data_prep.scene import Scene
 from data_prep.scene_files import FLOW_UNITS
+from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
 from ompp.config import TrainConfig
+from ompp.fit.residual_map import ResidualMap
 from ompp.fit.supervision import SupervisionTracks, draw_supervised
 
 
@@ -82,6 +84,9 @@ def pair_weight(gap: np.ndarray | int, cfg: TrainConfig) -> np.ndarray:
     return np.cos((np.abs(gap) - 1) / cfg.pair_weight_span * math.pi / 3)
 
 
+RESIDUAL_KEY = "ompp_residual_map"
+"""Where ``generator_state`` keeps the running error of ``train.residual_sampling``."""
+
 CANDIDATES_PER_POINT = 4
 """Candidates drawn from a pair's pool per wanted point; the weighted draw picks among them."""
 
@@ -113,13 +118,35 @@ class CorrespondenceSampler:
             cfg.longterm_min_points, int(sizes.min()) if len(sizes) else 0))
         self._pools: dict[tuple[int, int], object] = {}
         self._cached_bytes = 0
+        self.residual = None   # the fit's running error, with train.residual_sampling
+        if cfg.residual_sampling > 0:
+            w, h = scene.size
+            self.residual = ResidualMap(self.n, (w, h), scaled_threshold(
+                cfg.residual_cell_px, REFERENCE_HEIGHT, h), cfg.residual_keep)
 
     def generator_state(self) -> dict:
-        """The random generator's state (what a checkpoint keeps)."""
-        return self.rng.bit_generator.state
+        """The random generator's state (what a checkpoint keeps), with the running error
+        of ``train.residual_sampling`` under ``RESIDUAL_KEY``."""
+        state = self.rng.bit_generator.state
+        if self.residual is not None:
+            state = {**state, RESIDUAL_KEY: self.residual.state()}
+        return state
 
     def set_generator_state(self, state: dict) -> None:
+        state = dict(state)
+        residual = state.pop(RESIDUAL_KEY, None)
+        if residual is not None and self.residual is not None:
+            self.residual.load_state(residual)
         self.rng.bit_generator.state = state
+
+    def observe(self, step: int, batch: "Batch", errors: Tensor) -> None:
+        """The pixel errors (N,) of the flow correspondences of step ``step``'s batch, for
+        the running error that ``train.residual_sampling`` draws by (nothing without it)."""
+        if self.residual is None:
+            return
+        flow = batch.flow.cpu().numpy()
+        self.residual.observe(step, batch.t_src.cpu().numpy()[flow],
+                              batch.xy_src.cpu().numpy()[flow], errors.cpu().numpy()[flow])
 
     def _pool(self, i: int, j: int):
         """The pair's pool and its rows' (n,) sampling weights 1 / sqrt(count + 1)."""
@@ -154,11 +181,17 @@ class CorrespondenceSampler:
         pool, prob = self._pool(i, j)
         if len(pool) == 0:
             return None
+        share = self.cfg.residual_sampling
         if self.cfg.sample_replace:
             cand = self.rng.integers(0, len(pool), CANDIDATES_PER_POINT * m)
             p = prob[cand]
+            if self.residual is not None:
+                p = p * self.residual.factors(i, pool.rows[cand, :2].astype(np.float32), share)
             pick = cand[self.rng.choice(len(cand), size=m, p=p / p.sum())]
         else:
+            if self.residual is not None:
+                prob = prob * self.residual.factors(i, pool.rows[:, :2].astype(np.float32),
+                                                    share)
             pick = weighted_sample(prob, m, self.rng)
         rows = np.asarray(pool.rows[pick])
         src = rows[:, :2].astype(np.float32)
@@ -181,6 +214,8 @@ class CorrespondenceSampler:
 
     def sample(self, step: int) -> Batch:
         cfg = self.cfg
+        if self.residual is not None:
+            self.residual.settle(step)
         lo, hi = curriculum_window(step, self.n, cfg)
         long_idx = self._longterm_pairs(lo, hi)
         if cfg.batch_layout == "stacked":

@@ -3,6 +3,8 @@ nothing when the loss or a gradient is not finite."""
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 import torch
 
@@ -14,12 +16,14 @@ from ompp.fit.sampler import Batch
 
 
 def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
-              depth_params: list) -> StepRecord | None:
+              depth_params: list, observe: Callable[[Batch, torch.Tensor], None] | None = None
+              ) -> StepRecord | None:
     """Minimise the loss of ``batch`` by one step of the learner's optimiser (and its
     schedule), the gradient
     of the deformation clipped to ``train.deform_grad_clip`` (when above 0) and that of
     ``depth_params`` to ``train.depth_grad_clip``. Returns what the step did, or None, with
-    the model untouched, when the loss or a gradient was not finite."""
+    the model untouched, when the loss or a gradient was not finite. ``observe(batch,
+    errors)``, when given, gets the (N,) pixel errors of a step that was taken."""
     tc = cfg.train
     model, opt, sched = learner
     terms = loss_terms(model, batch, cfg.loss, step)
@@ -39,5 +43,7 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
     lrs = {g["name"]: g["lr"] for g in opt.param_groups}
     opt.step()
     sched.step()
+    if observe is not None:
+        observe(batch, terms.point_error)
     return StepRecord(step, terms.as_floats(), lrs, grads, int(batch.flow.sum()),
                       int(batch.longterm.sum()))

@@ -6,6 +6,7 @@ steps (``recovery``) and stopping on a signal (``stop``)."""
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -100,7 +101,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         with stop_requests() as stop, Progress(tc.iterations, "fit", log, "step", start) as bar:
             for step in range(start, tc.iterations):
                 row = take_step(learner, source.sample(step).to(device), cfg, step,
-                                depth_params)
+                                depth_params, functools.partial(sampler.observe, step))
                 if row is None:
                     recovery.bad_step(step)
                     continue
