@@ -1,7 +1,7 @@
 """Where the wrong long-gap training correspondences come from, and what a check against
 the chain of consecutive flows could remove (issue 40, rung 2), without a second prep.
 
-For every pair (i, j) of a prepared scene at a gap of 2 frames or more, each pool row near
+For every pair (i, j) of a prepared scene, each pool row near
 an annotated point (as ``pool_error_on_truth.py`` picks them) is put in one of three
 classes by the chain of consecutive flows from its source pixel, walked as the prep walks
 it (its cycle masks, the frame and the colour check; a chain ends at its first failed
@@ -42,7 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from data_prep.flow import chain_step, colour_consistent, pixel_grid, warp_sample
+from data_prep.flow import chain_step, colour_consistent, pixel_grid
+from data_prep.patch_check import point_patch_ncc
 from data_prep.scene import Scene
 from ompp.common.units import REFERENCE_HEIGHT
 from ompp.config import preset
@@ -56,29 +57,8 @@ NCC_RADIUS = 6.0
 """Half the side of the appearance patch, pixels at ``REFERENCE_HEIGHT`` rows."""
 KEEP_SAMPLE = 2000
 """Rows of each pool sampled to count the rows a rule keeps."""
-BUCKETS = ((2, 4), (5, 8), (9, 12))
+BUCKETS = ((1, 1), (2, 4), (5, 8), (9, 12))
 """Gap buckets of the report (inclusive)."""
-
-
-def row_ncc(frame_i: np.ndarray, frame_j: np.ndarray, src: np.ndarray, dst: np.ndarray,
-            radius: int) -> np.ndarray:
-    """(N,) normalised cross-correlation in [-1, 1] of the colour patch around each source
-    pixel (N, 2) (x, y) of frame i and the patch around its target (N, 2) in frame j,
-    (2 radius + 1)^2 bilinear samples each, of (H, W, 3) uint8 frames."""
-    d = np.arange(-radius, radius + 1, dtype=np.float32)
-    off = np.stack(np.meshgrid(d, d), axis=-1).reshape(-1, 2)
-
-    def patches(img, xy):
-        return warp_sample(img.astype(np.float32), xy[:, None, :] + off[None]).reshape(
-            len(xy), -1)
-
-    def normed(p):
-        p = p - p.mean(axis=-1, keepdims=True)
-        return p / (np.linalg.norm(p, axis=-1, keepdims=True) + 1e-3)
-
-    if len(src) == 0:
-        return np.zeros(0, np.float32)
-    return (normed(patches(frame_i, src)) * normed(patches(frame_j, dst))).sum(-1)
 
 
 def chains_from(scene: Scene, i: int, d: int, reach: int, chain_cfg):
@@ -119,7 +99,7 @@ def provenance(scene: Scene, points: np.ndarray, occluded: np.ndarray, radius: f
         for d in (-1, 1):
             for j, pos, ok in chains_from(scene, i, d, reach, chain_cfg):
                 gap = abs(j - i)
-                if gap < 2 or (i, j) not in pairs:
+                if (i, j) not in pairs:
                     continue
                 e = out.setdefault(gap, dict(
                     rows={c: 0 for c in CLASSES}, wrong={c: 0 for c in CLASSES},
@@ -137,7 +117,7 @@ def provenance(scene: Scene, points: np.ndarray, occluded: np.ndarray, radius: f
                     e["all_rows"][name] += int((cls == c).sum())
                 fi, fj = np.asarray(frames[i]), np.asarray(frames[j])
                 some = rng.choice(len(src), size=min(KEEP_SAMPLE, len(src)), replace=False)
-                for rule, keep in rule_masks(cls[some], row_ncc(
+                for rule, keep in rule_masks(cls[some], point_patch_ncc(
                         fi, fj, src[some], src[some] + flow[some], patch), ncc).items():
                     e["kept"][rule] += int(keep.sum())
                 e["sampled"] += len(some)
@@ -150,7 +130,7 @@ def provenance(scene: Scene, points: np.ndarray, occluded: np.ndarray, radius: f
                     for k, name in enumerate(CLASSES):
                         e["rows"][name] += int((c == k).sum())
                         e["wrong"][name] += int(((c == k) & (err > BAD_PX)).sum())
-                    nc = row_ncc(fi, fj, src[near], src[near] + flow[near], patch)
+                    nc = point_patch_ncc(fi, fj, src[near], src[near] + flow[near], patch)
                     for rule, keep in rule_masks(c, nc, ncc).items():
                         v = np.where(c == 1, err_chain, err)[keep] if rule == "replace" \
                             else err[keep]

@@ -315,7 +315,8 @@ class MatchConfig:
         min_gap=at_least(1, 10_000), max_pairs=at_least(0, COUNT_MAX),
         max_pairs_frames=at_least(0, 10_000), sift_features=at_least(1, COUNT_MAX),
         ratio=above(0.0, 1.0), min_spacing_px=at_least(0.0, PIXELS_MAX),
-        depth_valid_erode_px=at_least(0.0, PIXELS_MAX))
+        depth_valid_erode_px=at_least(0.0, PIXELS_MAX), min_patch_ncc=at_least(-1.0, 1.0),
+        patch_radius_px=above(0.0, PIXELS_MAX))
     """Valid values of the numeric fields (``data_prep/ranges.py``)."""
 
     def __post_init__(self):
@@ -347,6 +348,11 @@ class MatchConfig:
     depth_valid_erode_px: float = 3.0
     """Long-term matches must lie this far inside the depth-validity mask (at
     ``reference_height``; learned depth only)."""
+    min_patch_ncc: float = -1.0
+    """Above -1: a match is kept only where the colour patches around its two ends
+    correlate at least this much (``data_prep.patch_check``). -1: off."""
+    patch_radius_px: float = 6.0
+    """... patches of 2 r + 1 pixels a side, r this many at ``reference_height``."""
     dino_filters: MatchFilterConfig = field(default_factory=MatchFilterConfig)
     """The paper's filters for DINOv2 tokens (the release's thresholds)."""
     dense_filters: MatchFilterConfig = field(

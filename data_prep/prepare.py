@@ -30,6 +30,7 @@ from data_prep.flow import DIS_MIN_SIDE, flow_size, to_gray
 from data_prep.match_filters import (FrameMasks, feature_map_matches, filter_stages,
                                      sample_mask)
 from data_prep.matches import Matches, long_range_pairs, sift_matches
+from data_prep.patch_check import point_patch_ncc
 from data_prep.scene import Scene, settings_hash
 from data_prep.scene_files import (DEPTH, DEPTH_VALID, FEATURES, FRAMES, MATCHES, file_damage,
                                    META, POOL_INDEX, POOLS, STAGE_FILES, STAGES, frame_file,
@@ -358,5 +359,10 @@ def _compute_matches(root: Path, cfg: PrepConfig, log: Log) -> None:
             m = feature_map_matches(feats, pairs, (w, h), filters, density, valid=masks)
     else:
         raise ValueError(f"unknown matcher {m_cfg.method!r}")
+    if m_cfg.min_patch_ncc > -1 and len(m):
+        r = max(1, round(scaled_threshold(m_cfg.patch_radius_px, cfg.video.reference_height, h)))
+        m = m.filtered(lambda k, xy: point_patch_ncc(
+            np.asarray(frames[m.pairs[k][0]]), np.asarray(frames[m.pairs[k][1]]), xy[:, :2],
+            xy[:, 2:], r) >= m_cfg.min_patch_ncc)
     m.save(root / MATCHES)
     log(f"[prep] matches: {len(m)} over {len(m.pairs)} frame pairs ({m_cfg.method})")

@@ -282,3 +282,27 @@ def test_the_patch_test_keeps_only_rows_whose_patches_match(small_video, tmp_pat
             assert np.median(ncc[was & ~kept]) < 0.7, (i, j)
         assert not (kept & ~was).any()
     assert fewer > 0
+
+
+def test_the_patch_test_of_long_term_matches(small_video, small_cfg, tmp_path):
+    """``prep.matches.min_patch_ncc``: the matches kept are those of the plain stage whose
+    two ends' patches correlate at least the threshold."""
+    from data_prep.patch_check import point_patch_ncc
+    from ompp.config import with_fields
+    frames = small_video.frames
+    off = prepare_scene(frames, tmp_path / "off", small_cfg.prep, log=lambda m: None)
+    on = prepare_scene(frames, tmp_path / "on", with_fields(
+        small_cfg, {"prep.matches.min_patch_ncc": 0.9}).prep, log=lambda m: None)
+    a, b = off.matches(), on.matches()
+    assert 0 < len(b) < len(a)
+    h = frames.shape[1]
+    r = max(1, round(6.0 * h / 480))
+    expected = 0
+    for k, (i, j) in enumerate(a.pairs):
+        xy = a.of_pair(k)
+        keep = point_patch_ncc(frames[i], frames[j], xy[:, :2], xy[:, 2:], r) >= 0.9
+        expected += int(keep.sum())
+        if keep.any():
+            kb = int(np.flatnonzero((b.pairs == [i, j]).all(1))[0])
+            assert np.array_equal(b.of_pair(kb), xy[keep])
+    assert len(b) == expected

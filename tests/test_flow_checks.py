@@ -172,3 +172,20 @@ def test_a_flow_that_leaves_a_moving_square_behind_fails_the_patch_test():
     lagging = flow.copy()
     lagging[16:32, 4:20, 0] = 0.0                # a flow that leaves the square behind
     assert np.median(patch_ncc_map(frames[0], frames[2], lagging, 2)[18:30, 6:18]) < 0.5
+
+
+def test_point_patch_ncc_matches_the_dense_test_and_tells_a_wrong_match():
+    from data_prep.patch_check import patch_ncc_map, point_patch_ncc
+    rng = np.random.default_rng(2)
+    src = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    dst = np.zeros_like(src)
+    dst[:, 5:] = src[:, :-5]
+    xy = np.array([[20.0, 20.0], [30.0, 10.0], [12.0, 25.0]], np.float32)
+    right = point_patch_ncc(src, dst, xy, xy + [5.0, 0.0], 3)
+    assert np.all(right > 0.99)
+    assert np.all(np.abs(point_patch_ncc(src, dst, xy, xy + [9.0, 2.0], 3)) < 0.5)
+    flow = np.zeros((40, 60, 2), np.float32)
+    flow[..., 0] = 5.0           # a uniform flow: the dense test reads the same patches
+    dense = patch_ncc_map(src, dst, flow, 3)[xy[:, 1].astype(int), xy[:, 0].astype(int)]
+    assert np.allclose(dense, right, atol=1e-4)
+    assert len(point_patch_ncc(src, dst, np.zeros((0, 2)), np.zeros((0, 2)), 3)) == 0

@@ -33,8 +33,10 @@ def paper() -> TrackerConfig:
 def cpu() -> TrackerConfig:
     """Best accuracy within a few minutes on one CPU core: frames at most 854 px wide,
     direct DIS flows (on frames upscaled to at least 480 rows) up to 8 frames apart chained
-    up to 12, the weight-free three-layer motion depth prior, 2,400 steps of 32 pairs x 512
-    points, half of them long-term (larger batches cost less per point on a CPU), the
+    up to 12, correspondences two or more frames apart kept only where their colour
+    patches match (NCC >= 0.7), the weight-free three-layer motion depth prior, 2,400 steps
+    of 32 pairs x 512 points, half of them long-term (larger batches cost less per point on
+    a CPU), the
     release's step-based schedules scaled to the shorter run, and occlusion where both the
     relative depth test and the cycle test agree. The measurements behind each choice:
     benchmarks/results/config_choices.md."""
@@ -43,7 +45,8 @@ def cpu() -> TrackerConfig:
         # ours, not the release's, for items 1, 2, 3, 5 and 7 of issue 11
         # (benchmarks/results/config_choices.md)
         prep=PrepConfig(video=VideoConfig(max_side=854),
-                        flow=FlowConfig(max_gap=8, min_height=480),
+                        # the patch test: issue 40 (benchmarks/results/issue40_note.md)
+                        flow=FlowConfig(max_gap=8, min_height=480, patch_min_ncc=0.7),
                         chain=ChainConfig(max_gap=12, restart=False, rgb_metric="mean-abs"),
                         depth=DepthPriorConfig(method="motion", motion_epipolar_px=1.5),
                         matches=MatchConfig(max_pairs=200, sift_features=1500,
