@@ -82,6 +82,10 @@ class Scene:
         return Pool(np.load(pair_file(self.root / POOLS, i, j, ".npy"), mmap_mode="r"),
                     self._pool_index[name][1])
 
+    def pool_size(self, i: int, j: int) -> int:
+        """Correspondences in the pool of frames i -> j (0 where its checks left none)."""
+        return self._pool_index[pair_name(i, j)][0]
+
     def valid_fraction(self, i: int, j: int) -> float:
         """Fraction of frame i's pixels with a trusted correspondence in frame j."""
         w, h = self.size

@@ -113,17 +113,24 @@ def test_weighted_sample_without_replacement_follows_the_weights():
 
 
 def test_flow_points_of_a_pair_are_distinct(small_scene):
-    cfg = TrainConfig(pairs_per_batch=16, points_per_pair=256, curriculum_start=100,
+    """Each pair's draw (one pair a batch here: two draws of one pair may share points)."""
+    cfg = TrainConfig(pairs_per_batch=1, points_per_pair=256, curriculum_start=100,
                       longterm_pairs=0)
-    b = CorrespondenceSampler(small_scene, cfg, seed=3).sample(0)
-    keys = np.stack([b.t_src.numpy(), b.t_dst.numpy(), b.xy_src[:, 0].numpy(),
-                     b.xy_src[:, 1].numpy()], 1)
-    assert len(np.unique(keys, axis=0)) == len(keys)
+
+    def keys(b):
+        return np.stack([b.t_src.numpy(), b.t_dst.numpy(), b.xy_src[:, 0].numpy(),
+                         b.xy_src[:, 1].numpy()], 1)
+
+    plain = CorrespondenceSampler(small_scene, cfg, seed=3)
     dup = CorrespondenceSampler(small_scene, dataclasses.replace(cfg, sample_replace=True),
-                                seed=3).sample(0)
-    keys = np.stack([dup.t_src.numpy(), dup.t_dst.numpy(), dup.xy_src[:, 0].numpy(),
-                     dup.xy_src[:, 1].numpy()], 1)
-    assert len(np.unique(keys, axis=0)) < len(keys)   # with replacement: duplicates
+                                seed=3)
+    repeats = 0
+    for step in range(16):
+        k = keys(plain.sample(step))
+        assert len(np.unique(k, axis=0)) == len(k)
+        k = keys(dup.sample(step))
+        repeats += len(k) - len(np.unique(k, axis=0))
+    assert repeats > 0   # with replacement: duplicates
 
 
 def test_stacked_batch_adds_longterm_pairs_of_b_points(small_scene):
@@ -141,3 +148,21 @@ def test_stacked_batch_adds_longterm_pairs_of_b_points(small_scene):
     split = CorrespondenceSampler(small_scene, dataclasses.replace(cfg, batch_layout="split"),
                                   seed=1).sample(0)
     assert int(split.longterm.sum()) > 0 and int((~split.longterm).sum()) <= 3 * 32
+
+
+def test_pairs_their_checks_left_empty_are_never_drawn(tmp_path):
+    """A video of noise: the patch test leaves every pair more than a frame apart without a
+    correspondence; the fit still draws its batches, from the consecutive pairs."""
+    from data_prep.prepare import prepare_scene
+    from ompp.config import tiny
+    frames = np.random.default_rng(0).integers(0, 256, (6, 48, 64, 3), dtype=np.uint8)
+    cfg = with_fields(tiny(), {"prep.video.max_side": None, "prep.matches.method": "none"})
+    assert cfg.prep.flow.patch_min_ncc > -1      # the preset's test is on
+    scene = prepare_scene(frames, tmp_path, cfg.prep, log=lambda m: None)
+    empty = [p for p in scene.flow_pairs() if scene.pool_size(*p) == 0]
+    assert empty and all(abs(i - j) > 1 for i, j in empty)
+    s = CorrespondenceSampler(scene, dataclasses.replace(cfg.train, curriculum_start=6), 0)
+    assert not s.pairs & set(empty)
+    for step in range(10):
+        b = s.sample(step)
+        assert len(b) > 0 and ((b.t_dst - b.t_src).abs() == 1).all()

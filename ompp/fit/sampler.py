@@ -105,7 +105,9 @@ class CorrespondenceSampler:
         self.cfg = cfg
         self.rng = np.random.default_rng(seed)
         self.n = scene.n_frames
-        self.pairs = set(scene.flow_pairs())
+        # a pair whose checks left it no correspondence is never drawn (on a video of
+        # noise the patch test empties every pair more than a frame apart)
+        self.pairs = {p for p in scene.flow_pairs() if scene.pool_size(*p) > 0}
         if not self.pairs:
             raise ValueError("the scene has no flow pairs to fit")
         self.max_gap = min(cfg.pair_max_gap, max(abs(j - i) for i, j in self.pairs))
