@@ -2,7 +2,7 @@
 
     python benchmarks/fit_speed.py
         [--parts step,fixed,changes,block,half-batch,threads,roofline,loop-mlp,sparse-adam,
-                 touched,clip,explore,prefetch,curve,dense,scene,length]
+                 touched,clip,explore,prefetch,curve,dense,scene,length,sizes]
         [--out FILE] [--device cpu|cuda] [--data DIR]
 
 Parts (each adds its entry to the JSON; run them together or one at a time):
@@ -58,6 +58,9 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   ``train.budget_frames`` scaling them with the length), tracking seconds of a fixed query
   grid through every frame (also side by side in this process), peak memory and the
   scene folder's size, each per frame.
+- ``sizes``: one ``cpu`` training step (16k correspondences, one thread) of each of
+  ``MODEL_SIZES`` (wider block MLPs, more blocks, finer spatial grids, a temporal node per
+  frame, all four), taken in turn: what issue 40's larger deformations cost a step.
 - ``plot``: redraw the curve's plot from the JSON.
 
 Thread counts are set here, not inherited: speed on this shared 2-core machine is compared
@@ -601,6 +604,34 @@ print("RESULT", json.dumps(dict(frames=n, prep_seconds=prep, probe_steps=steps,
 LONG_VIDEOS = (("davis_full", "parkour"), ("badja_dev", "bear"))
 
 
+MODEL_SIZES = {
+    "cpu": {},
+    "hidden x2": {"deform.hidden": (112, 56)},
+    "10 blocks": {"deform.n_blocks": 10},
+    "spatial (24, 192)": {"grids.spatial_resolutions": (24, 192)},
+    "temporal per frame": {"grids.temporal_per_frame": True},
+    "all four": {"deform.hidden": (112, 56), "deform.n_blocks": 10,
+                 "grids.spatial_resolutions": (24, 192), "grids.temporal_per_frame": True},
+}
+"""Issue 40's rung 1: the deformation's sizes, one at a time, and all of them together."""
+
+
+def size_cost(n: int = 16384, rounds: int = 8) -> dict:
+    """Milliseconds of one ``cpu`` training step (its batch, one thread, a 32-frame model)
+    at each of ``MODEL_SIZES``, taken in turn in this one process, and each one's
+    parameter count: what a larger deformation costs a step."""
+    torch.set_num_threads(1)
+    steps = {k: _step_timer(with_fields(preset("cpu"), v), "cpu") for k, v in MODEL_SIZES.items()}
+    med = _medians_in_turn({k: functools.partial(steps[k], n) for k in steps}, rounds)
+    out = {}
+    for k in steps:
+        n_par = sum(q.numel() for q in steps[k].model.deform.parameters())
+        out[k] = {"ms": 1e3 * med[k], "ratio": med[k] / med["cpu"], "deform_params": n_par}
+        print(f"[sizes] {k:20s} step {1e3 * med[k]:6.0f} ms  x{med[k] / med['cpu']:.2f}  "
+              f"deformation {n_par:,} parameters", flush=True)
+    return out
+
+
 def step_by_length(lengths=(32, 100), n: int = 16384, rounds: int = 8) -> dict:
     """Seconds of one training step (the preset's batch) of a model of each video length,
     the lengths taken in turn in this one process: the fit's cost per step against the
@@ -734,6 +765,8 @@ def main() -> None:
         results[f"fixed_{args.device}"] = fixed_cost(args.device)
     if "length" in parts:
         results["length"] = length_cost(data, work)
+    if "sizes" in parts:
+        results["sizes"] = size_cost()
     if "roofline" in parts:
         sys.path.insert(0, str(REPO / "benchmarks"))
         from roofline import roofline
