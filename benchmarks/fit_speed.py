@@ -60,7 +60,8 @@ Parts (each adds its entry to the JSON; run them together or one at a time):
   scene folder's size, each per frame.
 - ``sizes``: one ``cpu`` training step (16k correspondences, one thread) of each of
   ``MODEL_SIZES`` (wider block MLPs, more blocks, finer spatial grids, a temporal node per
-  frame, all four), taken in turn: what issue 40's larger deformations cost a step.
+  frame, the three that were fitted, all four), taken in turn: what issue 40's larger
+  deformations cost a step.
 - ``plot``: redraw the curve's plot from the JSON.
 
 Thread counts are set here, not inherited: speed on this shared 2-core machine is compared
@@ -610,6 +611,9 @@ MODEL_SIZES = {
     "10 blocks": {"deform.n_blocks": 10},
     "spatial (24, 192)": {"grids.spatial_resolutions": (24, 192)},
     "temporal per frame": {"grids.temporal_per_frame": True},
+    "wide, fine, per frame": {"deform.hidden": (112, 56),
+                              "grids.spatial_resolutions": (24, 192),
+                              "grids.temporal_per_frame": True},
     "all four": {"deform.hidden": (112, 56), "deform.n_blocks": 10,
                  "grids.spatial_resolutions": (24, 192), "grids.temporal_per_frame": True},
 }
