@@ -14,7 +14,9 @@ sys.path.insert(0, str(BENCH))
 from ompp.config import preset, with_fields  # noqa: E402
 
 
-def test_model_sizes_are_settings_that_build_larger_models():
+def test_model_sizes_are_settings_that_build_larger_models(monkeypatch):
+    # fit_speed sets GOMP_SPINCOUNT for its own runs; keep it out of this process's others
+    monkeypatch.setenv("GOMP_SPINCOUNT", os.environ.get("GOMP_SPINCOUNT", "30000"))
     from fit_speed import MODEL_SIZES
     from ompp.model.bijections import Deformation
     base = None
