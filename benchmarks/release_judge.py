@@ -102,13 +102,11 @@ def use_release_network(release: Path) -> None:
 def step_cost(release: Path, n: int = 16384, rounds: int = 8) -> None:
     """One ``cpu`` training step (n correspondences, one thread) with our network and with
     the release's, taken in turn in this process: what the judge's fit costs against ours."""
-    import dataclasses
     sys.path.insert(0, str(REPO / "benchmarks"))
     from fit_speed import _medians_in_turn, _step_timer
-    from ompp.config import preset
+    from ompp.config import preset, with_fields
     torch.set_num_threads(1)
-    cfg = preset("cpu")
-    cfg = dataclasses.replace(cfg, deform=dataclasses.replace(cfg.deform, impl="reference"))
+    cfg = with_fields(preset("cpu"), {"deform.impl": "reference"})
     ours_fast = _step_timer(preset("cpu"), "cpu")
     ours = _step_timer(cfg, "cpu")
     use_release_network(release)

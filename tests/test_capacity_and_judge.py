@@ -26,7 +26,7 @@ def test_model_sizes_are_settings_that_build_larger_models(monkeypatch):
         if name == "cpu":
             base = n
         else:
-            assert n >= base, name   # every size is at least the preset's
+            assert n > base, name   # every size is larger than the preset's
 
 
 class _Shift(torch.nn.Module):
