@@ -37,6 +37,10 @@ class SyntheticSpec:
     """Each layer above lies at this fraction of the depth of the one below it: the drawing
     order is the depth order, so a depth test sees every occlusion."""
 
+    def build_layers(self, rng: np.random.Generator) -> list[Layer]:
+        """The layers, bottom first (``make_layers``)."""
+        return make_layers(self, rng)
+
 
 @dataclass(frozen=True)
 class SyntheticVideo:
@@ -82,6 +86,11 @@ class Layer:
     spin: float                  # radians per frame
     radius: float | None
     square: bool = False
+    depth: float | None = None
+    """Camera depth of the layer in ``exact_depth`` (None: the plain video's rule, each layer
+    ``layer_depth_ratio`` nearer than the one below)."""
+    aspect: float = 1.0
+    """A square's half-height over its half-width (``radius``): other than 1, a rectangle."""
 
     def pose(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cx = self.centre0[0] + self.velocity[0] * t
@@ -104,7 +113,7 @@ class Layer:
         if self.radius is None:
             return np.ones(q.shape[:-1], bool)
         if self.square:
-            return np.abs(q).max(-1) < self.radius
+            return np.maximum(np.abs(q[..., 0]), np.abs(q[..., 1]) / self.aspect) < self.radius
         return np.linalg.norm(q, axis=-1) < self.radius
 
 
@@ -160,11 +169,13 @@ def render(layers: list[Layer], t: int, w: int, h: int) -> np.ndarray:
 
 
 def make_video(spec: SyntheticSpec = SyntheticSpec()) -> SyntheticVideo:
-    """Render the video and sample ``n_tracks`` ground-truth tracks (half on objects)."""
+    """Render the video and sample ``n_tracks`` ground-truth tracks (half on objects).
+    ``spec`` is a ``SyntheticSpec`` or any spec with the same size fields and a
+    ``build_layers(rng)`` (the teaching scene's)."""
     if spec.n_frames < 2 or spec.width < 16 or spec.height < 16:
         raise ValueError(f"synthetic video too small: {spec}")
     rng = np.random.default_rng(spec.seed)
-    layers = make_layers(spec, rng)
+    layers = spec.build_layers(rng)
     w, h, n = spec.width, spec.height, spec.n_frames
     frames = np.stack([render(layers, t, w, h) for t in range(n)])
     # sample query pixels on random frames, half of them on objects
@@ -191,7 +202,7 @@ def make_video(spec: SyntheticSpec = SyntheticSpec()) -> SyntheticVideo:
 
 def layers_of(spec: SyntheticSpec) -> list[Layer]:
     """The layers ``make_video(spec)`` draws (the same random stream, so the same layers)."""
-    return make_layers(spec, np.random.default_rng(spec.seed))
+    return spec.build_layers(np.random.default_rng(spec.seed))
 
 
 def _pixels(w: int, h: int) -> np.ndarray:
@@ -224,5 +235,8 @@ def exact_depth(spec: SyntheticSpec, layers: list[Layer] | None = None) -> np.nd
     background at ``background_depth``, each layer above ``layer_depth_ratio`` nearer."""
     layers = layers if layers is not None else layers_of(spec)
     p = _pixels(spec.width, spec.height)
-    return np.stack([spec.background_depth * spec.layer_depth_ratio ** top_layer(layers, p, t)
+    depths = np.array([lay.depth if lay.depth is not None else
+                       spec.background_depth * spec.layer_depth_ratio ** k
+                       for k, lay in enumerate(layers)], np.float64)
+    return np.stack([depths[top_layer(layers, p, t)]
                      for t in range(spec.n_frames)]).astype(np.float32)
