@@ -49,7 +49,8 @@ class MatchFilterConfig:
     SECTION = "prep.matches.*_filters"
     RANGES = dict(
         mutual_min_cos=at_least(-1.0, 1.0), background_theta=at_least(-1.0, 1.0),
-        background_max_similar=at_least(1, COUNT_MAX), local_radius=at_least(0, 1000),
+        background_max_similar=at_least(1, COUNT_MAX),
+        background_map_patches=at_least(0, COUNT_MAX), local_radius=at_least(0, 1000),
         local_low=Range(), local_high=Range(),   # sums of cosines: any finite number
         sparsity_neighbours=at_least(0, 1000), sparsity_radius=at_least(0.0, PIXELS_MAX),
         sparsity_rounds=at_least(0, 100), density_radius_px=at_least(0.0, PIXELS_MAX))
@@ -66,7 +67,13 @@ class MatchFilterConfig:
     background_theta: float = 0.55
     """theta_s: patches of the same frame above this cosine count as similar ..."""
     background_max_similar: int = 100
-    """N_s: ... and a patch with this many similar ones or more is background."""
+    """N_s: ... and a patch with this many similar ones or more is background, on a map of
+    ``background_map_patches`` patches."""
+    background_map_patches: int = 2074
+    """The map size at which N_s holds: the release's 34 x 61 DINOv2 patches of a 480x854
+    frame. On a map of P patches the count is N_s x P / this (at least 1), so the filter
+    removes the same share of a frame whatever its size or the matcher's stride (dense SIFT
+    on a 320x240 frame has 374 patches, and no region of it reached 100); 0: N_s as it is."""
     local_radius: int = 5
     """The local noise filter sums cosines over a window of this radius (0 turns it off)..."""
     local_window: Literal["release", "paper"] = "release"

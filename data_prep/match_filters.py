@@ -151,11 +151,22 @@ def patch_to_pixel(xy: np.ndarray, map_size: tuple[int, int], frame_size: tuple[
     return ((np.asarray(xy, np.float64) + 0.5) * scale - 0.5).astype(np.float32)
 
 
+def similar_limit(cfg, patches: int) -> int:
+    """The background filter's N_s on a map of ``patches`` patches: ``cfg``'s count
+    (``background_max_similar``) scaled from ``background_map_patches`` to this map's size,
+    at least 1 (``cfg`` is a MatchFilterConfig)."""
+    if cfg.background_map_patches <= 0:
+        return cfg.background_max_similar
+    return max(1, round(cfg.background_max_similar * patches / cfg.background_map_patches))
+
+
 def distinctive_mask(feat: np.ndarray, cfg) -> np.ndarray:
-    """(h, w) bool: patches of one frame that pass the background filter and (when
-    ``cfg.local_radius`` > 0) the local noise filter; ``cfg`` is a MatchFilterConfig. It
-    depends on the frame alone, so a frame in many pairs needs it once."""
-    keep = background_mask(feat, cfg.background_theta, cfg.background_max_similar)
+    """(h, w) bool: patches of one frame that pass the background filter (its count scaled
+    to the map's size, ``similar_limit``) and (when ``cfg.local_radius`` > 0) the local
+    noise filter; ``cfg`` is a MatchFilterConfig. It depends on the frame alone, so a frame
+    in many pairs needs it once."""
+    h, w = np.shape(feat)[:2]
+    keep = background_mask(feat, cfg.background_theta, similar_limit(cfg, h * w))
     if cfg.local_radius > 0:
         keep &= local_noise_mask(feat, cfg.local_radius, cfg.local_low, cfg.local_high,
                                  cfg.local_window)

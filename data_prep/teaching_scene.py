@@ -2,7 +2,7 @@
 show, with exact truth for every point.
 
 The camera pans sideways over a far wall, so nearer things slide faster (parallax). The
-wall has three bands: a flat-coloured one at the top (no texture: flow and matches have
+wall has three bands: a flat-coloured one near the top (no texture: flow and matches have
 nothing to hold on to), a noise-textured one in the middle, and a band of one tile
 repeated at the bottom (every patch looks like its neighbours a period away: the matches
 that the filters must remove). In front of it, from far to near:
@@ -58,12 +58,17 @@ class TeachingSpec:
     pillar_half_width: float = 0.15
     """Half the pillar's width, in fractions of the frame's height: wider than the walker,
     so each walker point is hidden for several frames."""
+    flat_from: float = 0.06
+    """Where the flat band starts, as a share of the height: below a textured strip, so
+    that no patch of it touches the frame's edge (where a descriptor sees the border)."""
     flat_share: float = 0.22
-    """The top share of the wall that is one flat colour."""
+    """The share of the wall's height, from ``flat_from``, that is one flat colour."""
     repeat_share: float = 0.25
     """The bottom share of the wall covered by one repeated tile."""
-    repeat_period: int = 16
-    """The tile's size in pixels: where the bottom band repeats itself."""
+    repeat_period: int = 14
+    """The tile's size in pixels: the bottom band repeats itself once per patch of a
+    feature matcher (DINOv2's 14 px patches, the dense SIFT stride), so every patch of it
+    looks like every other and a match there is a guess."""
 
     @property
     def background_depth(self) -> float:
@@ -91,9 +96,10 @@ def wall_texture(spec: TeachingSpec, rng: np.random.Generator, size: int) -> np.
     # muted, so that the objects in front stand out against it
     img = (0.6 * texture(rng, size) + 0.4 * 128).astype(np.uint8)
     top = size / 2 - spec.height / 2          # texture row of frame row 0
-    flat_end = int(round(top + spec.flat_share * spec.height))
+    flat_start = int(round(top + spec.flat_from * spec.height))
+    flat_end = int(round(top + (spec.flat_from + spec.flat_share) * spec.height))
     repeat_start = int(round(top + (1 - spec.repeat_share) * spec.height))
-    img[:flat_end] = rng.integers(90, 200, 3).astype(np.uint8)
+    img[flat_start:flat_end] = rng.integers(90, 200, 3).astype(np.uint8)
     p = spec.repeat_period
     tile = texture(rng, p)
     cv2.circle(tile, (p // 3, p // 3), max(2, p // 5), (250, 250, 250), -1)

@@ -53,6 +53,24 @@ def test_background_filter_counts_similar_patches():
     assert m.all()
 
 
+def test_background_count_scales_with_the_maps_size():
+    from data_prep.match_filters import distinctive_mask, similar_limit
+    cfg = MatchFilterConfig(local_radius=0)
+    assert similar_limit(cfg, 2074) == 100 and similar_limit(cfg, 374) == 18
+    assert similar_limit(cfg, 3) == 1
+    assert similar_limit(MatchFilterConfig(background_map_patches=0), 374) == 100
+    # a 15 x 15 map: 225 patches, so 11 similar others make a patch background
+    h, w = 15, 15
+    f = one_hot_map(h, w, h * w + 1)
+    sky = np.zeros(h * w + 1, np.float32)
+    sky[-1] = 1.0
+    f.reshape(-1, h * w + 1)[:12] = sky   # 12 identical patches: 11 similar others each
+    m = distinctive_mask(f, cfg)
+    assert not m.reshape(-1)[:12].any() and m.reshape(-1)[12:].all()
+    f.reshape(-1, h * w + 1)[11] = np.eye(h * w + 1, dtype=np.float32)[11]   # now 10 others
+    assert distinctive_mask(f, cfg).all()
+
+
 def test_local_similarity_by_hand_and_noise_filter():
     flat = np.ones((20, 20, 8), np.float32)
     s = local_similarity(flat, radius=5, window="paper")

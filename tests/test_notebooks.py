@@ -40,10 +40,12 @@ def numbers(pattern: str, text: str) -> list[float]:
 
 
 def claim_01(text):
-    # the default clip has occlusions, and the synthetic figure draws occluded (hollow) points
+    # the clip has occlusions, the figure shows tracks hidden and seen again, and the
+    # teaching scene has its five layers
     assert max(numbers(r"(\d+)% of points occluded", text)) > 0
-    (n,) = numbers(r"occluded points drawn \(hollow\) in frame \d+: (\d+)", text)
+    (n,) = numbers(r"(\d+) tracks hidden for \d+\+ frames and seen again", text)
     assert n > 0
+    assert all(f"{name} " in text for name in ("wall", "walker", "crosser", "pillar", "dart"))
 
 
 def claim_02(text):
@@ -76,7 +78,7 @@ def claim_05(text):
     line = re.search(r"matches left after each stage: ([\d >-]+)", text).group(1)
     n = [int(v) for v in line.split("->")]
     assert len(n) == 5 and all(b <= a for a, b in zip(n, n[1:])) and n[4] < n[0], n
-    if "using a synthetic video" not in text:
+    if "using the teaching scene" not in text:
         # on a real clip each filter finds matches to remove; the synthetic video's clean
         # texture can leave a filter nothing to do
         assert n[1] < n[0] and n[2] < n[1] and n[4] < n[3], n
@@ -114,6 +116,6 @@ def test_notebook_runs_in_its_smoke_setting_and_shows_what_it_says(path, data, t
     assert list((tmp_path / "run").glob("*.rrd")), "every notebook writes a recording"
     text, figures = outputs(json.loads((tmp_path / "run" / path.name).read_text()))
     assert figures >= 1, "every notebook shows a figure"
-    fallback = "using a synthetic video with exact ground truth" in text
+    fallback = "using the teaching scene, a synthetic video with exact ground truth" in text
     assert fallback == (data == "data-hidden" and path.stem[:2] in NEEDS_A_CLIP), text[-2000:]
     CLAIMS[path.stem[:2]](text)

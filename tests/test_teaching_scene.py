@@ -93,7 +93,7 @@ def _wall_rows(layers, t, rows):
 def test_the_top_band_has_no_texture_and_the_bottom_band_repeats_itself(scene):
     video, layers, _ = scene
     h = SPEC.height
-    flat = slice(2, int(SPEC.flat_share * h) - 2)
+    flat = slice(int(SPEC.flat_from * h) + 2, int((SPEC.flat_from + SPEC.flat_share) * h) - 2)
     cols = _wall_rows(layers, 0, flat)
     assert len(cols) > 50
     band = video.frames[0, flat][:, cols].reshape(-1, 3).astype(int)

@@ -18,7 +18,8 @@ from typing import Callable
 
 import numpy as np
 
-from data_prep.synthetic import SyntheticSpec, make_video
+from data_prep.synthetic import make_video
+from data_prep.teaching_scene import TeachingSpec
 from data_prep.video import probe_video
 from ompp.common.checks import existing_path
 from ompp.common.errors import OmppInputError
@@ -142,33 +143,52 @@ def sample_queries(video: Annotated, mode: str):
 DEV_CLIPS = "tapvid_davis_32f"
 """The development clips' folder under ``data_root()`` that the notebooks read."""
 
-EXAMPLE_SPEC = SyntheticSpec(width=320, height=240, n_frames=32, n_tracks=300, seed=0,
-                             fast_speed=9.0)
-"""The synthetic stand-in for a real clip: 32 frames with crossing objects (occlusion and
-depth order) and one fast object, every point's position and visibility known."""
+EXAMPLE_SPEC = TeachingSpec(width=320, height=240, n_frames=32, n_tracks=300, seed=0)
+"""The synthetic stand-in for a real clip: the teaching scene (``data_prep.teaching_scene``),
+32 frames of a panning camera with a pillar that hides a walker and shows it again, a
+crossing square, a fast dart, a flat band and a band of repeated texture; every point's
+position, visibility and depth known."""
+
+SPEC_FILE = "spec.txt"
+"""In a synthetic stand-in's folder: the spec it was drawn from, so that a folder left by an
+older version of the scene is drawn again rather than reused."""
 
 
 _ANNOUNCED: set[Path] = set()
 """Synthetic stand-ins already announced in this process: the line is said once per clip."""
 
 
+def example_spec(name: str) -> TeachingSpec:
+    """The teaching scene's spec that stands in for the clip ``name`` (``example_clip``):
+    ``EXAMPLE_SPEC`` with a seed taken from the name."""
+    return dataclasses.replace(EXAMPLE_SPEC, seed=zlib.crc32(name.encode()) % 10_000)
+
+
 def example_clip(name: str, out: str | Path, log: Callable[[str], None] = print) -> Path:
     """The folder of the annotated clip ``name`` (``data_root()/tapvid_davis_32f/name``), or,
-    where it is absent, of a synthetic video with exact ground truth written under ``out``
-    (``synthetic-<name>``, the same video for the same name), after one line saying where
-    real clips come from. Notebooks call it, so they run on a fresh clone."""
+    where it is absent, of the teaching scene (a synthetic video with exact ground truth)
+    written under ``out`` as ``teaching-scene-<seed>`` (``example_spec``: the same video for
+    the same name), after one line saying where real clips come from. Notebooks call it, so
+    they run on a fresh clone."""
     real = data_root() / DEV_CLIPS / name
     if (real / "annotations.npz").is_file() and (real / "frames").is_dir():
         return real
-    folder = Path(out) / f"synthetic-{name}"
+    spec = example_spec(name)
+    folder = Path(out) / f"teaching-scene-{spec.seed}"
     if folder not in _ANNOUNCED:
         _ANNOUNCED.add(folder)
         log(f"no clip {name!r} in {data_root() / DEV_CLIPS} (set {DATA_ENV} to the folder "
             f"that holds {DEV_CLIPS}/, or fetch the TAP-Vid benchmark with `ompp data "
-            f"tapvid-davis`): using a synthetic video with exact ground truth, {folder}")
-    if not (folder / "annotations.npz").is_file():
-        seed = zlib.crc32(name.encode()) % 10_000
-        make_video(dataclasses.replace(EXAMPLE_SPEC, seed=seed)).save(folder)
+            f"tapvid-davis`): using the teaching scene, a synthetic video with exact ground "
+            f"truth, {folder}")
+    stamp = folder / SPEC_FILE
+    if not ((folder / "annotations.npz").is_file() and stamp.is_file()
+            and stamp.read_text() == repr(spec)):
+        if (folder / "frames").is_dir():
+            for old in (folder / "frames").iterdir():
+                old.unlink()
+        make_video(spec).save(folder)
+        stamp.write_text(repr(spec))
     return folder
 
 

@@ -92,6 +92,41 @@ def last_seen(tracks: np.ndarray, occluded: np.ndarray) -> np.ndarray:
     return out[np.arange(q)[:, None], src]
 
 
+def hidden_and_seen_again(occluded: np.ndarray, min_hidden: int = 3, count: int = 6
+                          ) -> tuple[np.ndarray, tuple[int, int, int]]:
+    """Tracks that are seen, then hidden for at least ``min_hidden`` frames in a row, then
+    seen again, and three frames that show it: before, while and after most of them are
+    hidden. ``occluded`` (Q, T) bool. Returns up to ``count`` track indices (those hidden
+    at the most common hidden frame first) and (before, during, after) frame indices; no
+    tracks and the frames (0, T // 2, T - 1) when none is hidden so."""
+    occ = np.asarray(occluded, bool)
+    q, t = occ.shape
+    spans = {}
+    for k in range(q):
+        vis = np.flatnonzero(~occ[k])
+        gaps = np.flatnonzero(np.diff(vis) > min_hidden)
+        if len(gaps):
+            g = gaps[np.argmax(np.diff(vis)[gaps])]
+            spans[k] = (int(vis[g]), int(vis[g + 1]))     # last seen, seen again
+    if not spans:
+        return np.zeros(0, int), (0, t // 2, t - 1)
+    hidden_at = np.zeros(t, int)
+    for a, b in spans.values():
+        hidden_at[a + 1:b] += 1
+    during = int(np.argmax(hidden_at))
+    picked = [k for k, (a, b) in spans.items() if a < during < b][:count]
+    before = max(spans[k][0] for k in picked)
+    after = min(spans[k][1] for k in picked)
+    # every picked track is visible at ``before`` only if it was seen then: take the
+    # latest frame at which all of them are visible, and the earliest after
+    seen = ~occ[picked]
+    ok_before = [f for f in range(during) if seen[:, f].all()]
+    ok_after = [f for f in range(during + 1, t) if seen[:, f].all()]
+    before = ok_before[-1] if ok_before else before
+    after = ok_after[0] if ok_after else after
+    return np.array(picked, int), (before, during, after)
+
+
 TRAIL = 6
 """Frames of each track's past drawn behind its point by default."""
 

@@ -12,21 +12,25 @@ def metric_bars(results: dict, metric: str = "AJ", title: str = ""):
     """results[video][variant] = ``Scores`` -> grouped bars of ``metric``, with the mean over
     the videos as the last group."""
     import matplotlib.pyplot as plt
+
+    from ompp.viz.colours import method_colours
     videos = list(results)
     variants = list(dict.fromkeys(v for r in results.values() for v in r))
+    colours = method_colours(variants)   # the recordings' colours (Recorder.scores)
     groups = videos + ["mean"]
     width = 0.8 / max(len(variants), 1)
-    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(groups) + 2), 3.5))
+    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(groups) + 2) + 2, 3.5))
     for k, var in enumerate(variants):
         vals = [results[v][var].get(metric, np.nan) if var in results[v] else np.nan
                 for v in videos]
         vals.append(float(np.nanmean(vals)))
         ax.bar(np.arange(len(groups)) + (k - (len(variants) - 1) / 2) * width, vals, width,
-               label=var)
+               label=var, color=np.array(colours[var]) / 255)
     ax.set_xticks(np.arange(len(groups)), groups, rotation=20)
     ax.set_ylabel(metric)
     ax.set_title(title or f"{metric} per video")
-    ax.legend(fontsize=8, ncol=min(4, len(variants)))
+    # beside the axes, not over the bars
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     return fig
 
@@ -46,18 +50,30 @@ def seed_spread(values: dict[str, list[float]], metric: str = "delta_avg"):
     return fig
 
 
-def loss_curves(history: list[StepRecord], terms: tuple[str, ...] | None = None):
-    """Per-step loss terms of a fit's history (``FitResult.history``), log scale."""
+LINE_STYLES = ("-", "--", ":", "-.")
+"""Loss curves cycle through these as well as colours, so a term that runs on top of
+another (the pixel term on its flow part) still shows."""
+
+
+def loss_curves(history: list[StepRecord], terms: tuple[str, ...] | None = None,
+                title: str = "loss terms over the fit"):
+    """Per-step loss terms of a fit's history (``FitResult.history``), log scale, each with
+    its own colour and dash."""
     import matplotlib.pyplot as plt
     terms = terms or tuple(history[0].losses)
     steps = [r.step for r in history]
     fig, ax = plt.subplots(figsize=(7.5, 3))
+    shown = 0
     for k in terms:
         v = np.array([r.losses.get(k, np.nan) for r in history], np.float64)
         if np.nanmax(np.abs(v), initial=0) > 0:
-            ax.plot(steps, np.abs(v), label=k, lw=1)
+            ax.plot(steps, np.abs(v), label=k, lw=1.2 if shown % 2 == 0 else 1.8,
+                    ls=LINE_STYLES[shown % len(LINE_STYLES)])
+            shown += 1
     ax.set_yscale("log")
-    ax.set_xlabel("iteration")
+    ax.set_title(title)
+    ax.set_ylabel("loss (log scale)")
+    ax.set_xlabel("step")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the curves
     fig.tight_layout()
     return fig

@@ -6,13 +6,8 @@ from __future__ import annotations
 
 import math
 
+from ompp.viz.colours import method_colours
 from ompp.viz.recording.entities import CLIP, SCORES
-
-METHOD_RGB = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
-              (148, 103, 189), (140, 86, 75), (227, 119, 194), (127, 127, 127))
-"""A method's colour in every plot (matplotlib's first eight), by its order of first
-appearance: the viewer's own colours come from the entity path, so one method would change
-colour from plot to plot."""
 
 
 def _name(text: str) -> str:
@@ -49,8 +44,11 @@ class ScoresLog:
         rr = self.rr
         clips = list(results)
         methods = list(dict.fromkeys(m for r in results.values() for m in r))
-        for m, method in enumerate(methods):
-            colour = [METHOD_RGB[m % len(METHOD_RGB)]]
+        # a colour by the method's name, as in the matplotlib figures (ompp.viz.colours):
+        # the viewer's own colours come from the entity path and change from plot to plot
+        colours = method_colours(methods)
+        for method in methods:
+            colour = [colours[method]]
             for metric in metrics:
                 # a dot per clip as well as the line: two clips make a line that says little
                 self._log_at(f"{root}/{metric}/{_name(method)}",
