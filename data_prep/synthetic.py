@@ -240,3 +240,22 @@ def exact_depth(spec: SyntheticSpec, layers: list[Layer] | None = None) -> np.nd
                        for k, lay in enumerate(layers)], np.float64)
     return np.stack([depths[top_layer(layers, p, t)]
                      for t in range(spec.n_frames)]).astype(np.float32)
+
+
+def wrong_matches(spec, i: int, j: int, xy: np.ndarray, tol_px: float,
+                  size: tuple[int, int] | None = None, layers: list[Layer] | None = None
+                  ) -> np.ndarray:
+    """(N,) bool: which of the matches ``xy`` (N, 4) (x_i, y_i, x_j, y_j), in pixels of
+    frames of ``size`` (W, H; default the spec's own), are wrong: the end in frame j lies
+    more than ``tol_px`` (in those pixels) from where the exact motion carries the start, or
+    the start is hidden in frame j. ``spec`` is any spec ``make_video`` draws."""
+    flow, visible = exact_flow(spec, i, j, layers)
+    w, h = spec.width, spec.height
+    sx, sy = (1.0, 1.0) if size is None else (w / size[0], h / size[1])
+    xy = np.asarray(xy, np.float64).reshape(-1, 4)
+    a = xy[:, :2] * [sx, sy]
+    b = xy[:, 2:] * [sx, sy]
+    p = np.clip(np.round(a), 0, [w - 1, h - 1]).astype(int)
+    carried = a + flow[p[:, 1], p[:, 0]]
+    err = np.linalg.norm((b - carried) / [sx, sy], axis=1)
+    return (err > tol_px) | ~visible[p[:, 1], p[:, 0]]

@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+from tests.notebook_claims import CLAIMS, outputs
 from ompp.viz.notebook_save import (BUDGET_BYTES, CONTROLS_NOTE, MAX_WIDTH_PX, PROGRESS,
                                     STILL_NOTE, VIEWER_NOTE, WIDGET, code_hash,
                                     figure_count, outputs_current, saved_hash, tidy_outputs)
@@ -46,11 +47,22 @@ def test_the_notebook_is_saved_with_current_outputs_within_its_budget(path):
             assert "/tmp/" not in shown and "/work/" not in shown, \
                 f"{path.name}: a folder of the run that saved it: {shown[:200]}"
             if o["output_type"] == "stream":
+                assert o["name"] == "stdout", f"{path.name}: a stderr box on the page"
                 lines = "".join(o["text"]).split("\n")
                 assert not any("\r" in line for line in lines), f"{path.name}: raw progress"
                 bars = [a for a, b in zip(lines, lines[1:]) if PROGRESS.match(a) and
                         PROGRESS.match(b) and a.split(":")[0] == b.split(":")[0]]
                 assert not bars, f"{path.name}: a progress bar saved more than once: {bars}"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_the_saved_outputs_show_what_the_text_says(path):
+    # the claims checked on CI's smoke run, on the full run saved in the repository: its
+    # counts, scores and bounds are the ones a reader sees on the page
+    book = json.loads(path.read_text())
+    text, _ = outputs(book)
+    assert figure_count(book) >= 2, f"{path.name}: {figure_count(book)} figures"
+    CLAIMS[path.stem[:2]](text, saved=True)
 
 
 def _png(width: int, height: int) -> str:
@@ -85,9 +97,12 @@ def test_saving_keeps_the_last_state_of_a_bar_notes_widgets_and_shrinks_figures(
     book = tidy_outputs(_book(), {"/tmp/x/06": "runs", "/tmp/x": "elsewhere"})
     outs = book["cells"][1]["outputs"]
     texts = ["".join(o["text"]) for o in outs if o["output_type"] == "stream"]
-    assert texts[0] == "fit: 100%|##########| 600/600 [00:05<00:10]\n", texts[0]
-    assert texts[1] == "AJ 61.2\nruns/a.rrd\n"          # the asset server's line is gone
-    assert texts[2:] == [VIEWER_NOTE + "\n", CONTROLS_NOTE + "\n"]
+    # the bar (on stderr) is saved on stdout, as its last state, with the lines after it;
+    # the asset server's line is gone
+    assert texts[0] == ("fit: 100%|##########| 600/600 [00:05<00:10]\n"
+                        "AJ 61.2\nruns/a.rrd\n"), texts[0]
+    assert {o["name"] for o in outs if o["output_type"] == "stream"} == {"stdout"}
+    assert texts[1:] == [VIEWER_NOTE + "\n", CONTROLS_NOTE + "\n"]
     (image,) = [o for o in outs if o["output_type"] == "display_data"]
     (mime,) = [k for k in image["data"] if k.startswith("image/")]
     img = cv2.imdecode(np.frombuffer(base64.b64decode(image["data"][mime]), np.uint8),

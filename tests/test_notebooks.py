@@ -2,12 +2,13 @@
 executed copy must show what its text says (``CLAIMS``)."""
 
 import json
-import re
 
 import pytest
 
 from ompp.evaluation.datasets import data_root
 from ompp.viz.notebook_run import notebooks_dir, run_notebook
+
+from tests.notebook_claims import CLAIMS, outputs
 
 pytest.importorskip("nbclient", reason="the notebooks extra: pip install -e '.[notebooks]'")
 pytest.importorskip("rerun_notebook", reason="the notebooks extra: pip install -e '.[notebooks]'")
@@ -19,80 +20,6 @@ DAVIS = data_root() / "tapvid_davis_32f"
 def test_there_are_seven_notebooks():
     # each is saved with the outputs of a real run: tests/test_notebook_save.py
     assert len(NOTEBOOKS) == 7
-
-
-def outputs(book: dict) -> tuple[str, int]:
-    """All printed text of an executed notebook, and how many figures it shows."""
-    text, figures = [], 0
-    for cell in book["cells"]:
-        for o in cell.get("outputs", []):
-            if o.get("output_type") == "stream":
-                text.append("".join(o["text"]))
-            data = o.get("data", {})
-            figures += "image/png" in data
-            if "text/plain" in data:
-                text.append("".join(data["text/plain"]))
-    return "\n".join(text), figures
-
-
-def numbers(pattern: str, text: str) -> list[float]:
-    return [float(v) for v in re.findall(pattern, text)]
-
-
-def claim_01(text):
-    # the clip has occlusions, the figure shows tracks hidden and seen again, and the
-    # teaching scene has its five layers
-    assert max(numbers(r"(\d+)% of points occluded", text)) > 0
-    (n,) = numbers(r"(\d+) tracks hidden for \d+\+ frames and seen again", text)
-    assert n > 0
-    assert all(f"{name} " in text for name in ("wall", "walker", "crosser", "pillar", "dart"))
-
-
-def claim_02(text):
-    # finer grids follow the known signals more closely
-    e1 = numbers(r"1-D grid of\s+\d+ nodes: rms error ([\d.]+)", text)
-    e2 = numbers(r"2-D grid of\s+\d+x\d+\s+nodes: rms error ([\d.]+)", text)
-    assert len(e1) >= 3 and all(a > b for a, b in zip(e1, e1[1:])), e1
-    assert len(e2) >= 3 and all(a > b for a, b in zip(e2, e2[1:])), e2
-
-
-def claim_03(text):
-    # the coupling steps visibly bend the grid, and map back exactly
-    found = re.search(r"largest displacement ([\d.]+) .*largest error ([\d.e+-]+)", text)
-    moved, error = (float(v) for v in found.groups())
-    assert moved > 0.2 and error < 1e-4, (moved, error)
-    assert all(e < 1e-4 for e in numbers(r"max \|inverse\(f\(z\)\) - z\| = ([\d.e+-]+)", text))
-
-
-def claim_04(text):
-    # a few steps of the depth fit lower its loss and move only the patch's neighbourhood
-    a, b = (float(v) for v in re.search(r"loss ([\d.]+) -> ([\d.]+) in \d+ steps", text).groups())
-    (share,) = numbers(r"([\d.]+)% of frame \d+'s pixels moved", text)
-    assert b < 0.5 * a and 0 < share < 40, (a, b, share)
-    widths = numbers(r"deg: ([\d.]+)", text.split("width of the lifted frame")[1])
-    assert widths == sorted(widths) and widths[0] < widths[-1], widths
-
-
-def claim_05(text):
-    # each filter removes matches (validity only with a learned depth prior's masks)
-    line = re.search(r"matches left after each stage: ([\d >-]+)", text).group(1)
-    n = [int(v) for v in line.split("->")]
-    assert len(n) == 5 and all(b <= a for a, b in zip(n, n[1:])) and n[4] < n[0], n
-    if "using the teaching scene" not in text:
-        # on a real clip each filter finds matches to remove; the synthetic video's clean
-        # texture can leave a filter nothing to do
-        assert n[1] < n[0] and n[2] < n[1] and n[4] < n[3], n
-
-
-def claim_06(text):
-    assert re.search(r"06_fit_0\.rrd: AJ [\d.]+", text) and "ompp view " in text
-
-
-def claim_07(text):
-    assert "MEAN" in text and "std" in text
-
-
-CLAIMS = {f"0{k}": globals()[f"claim_0{k}"] for k in range(1, 8)}
 
 
 NEEDS_A_CLIP = {"01", "04", "05", "06", "07"}

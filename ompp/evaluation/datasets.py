@@ -10,6 +10,7 @@ A dataset folder holds one folder per video with ``frames/`` and ``annotations.n
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import zlib
 from dataclasses import dataclass
@@ -149,7 +150,7 @@ EXAMPLE_SPEC = TeachingSpec(width=320, height=240, n_frames=32, n_tracks=300, se
 crossing square, a fast dart, a flat band and a band of repeated texture; every point's
 position, visibility and depth known."""
 
-SPEC_FILE = "spec.txt"
+SPEC_FILE = "teaching_spec.json"
 """In a synthetic stand-in's folder: the spec it was drawn from, so that a folder left by an
 older version of the scene is drawn again rather than reused."""
 
@@ -181,15 +182,26 @@ def example_clip(name: str, out: str | Path, log: Callable[[str], None] = print)
             f"that holds {DEV_CLIPS}/, or fetch the TAP-Vid benchmark with `ompp data "
             f"tapvid-davis`): using the teaching scene, a synthetic video with exact ground "
             f"truth, {folder}")
-    stamp = folder / SPEC_FILE
-    if not ((folder / "annotations.npz").is_file() and stamp.is_file()
-            and stamp.read_text() == repr(spec)):
+    if not ((folder / "annotations.npz").is_file() and teaching_spec_of(folder) == spec):
         if (folder / "frames").is_dir():
             for old in (folder / "frames").iterdir():
                 old.unlink()
         make_video(spec).save(folder)
-        stamp.write_text(repr(spec))
+        (folder / SPEC_FILE).write_text(json.dumps(dataclasses.asdict(spec)))
     return folder
+
+
+def teaching_spec_of(folder: str | Path) -> TeachingSpec | None:
+    """The spec of the teaching scene that ``example_clip`` wrote in ``folder`` (or the
+    folder of its frames), so a notebook can score against its exact motion; None for a
+    real clip or a folder written by another version of the scene."""
+    folder = Path(folder)
+    for f in (folder, folder.parent):
+        try:
+            return TeachingSpec(**json.loads((f / SPEC_FILE).read_text()))
+        except (OSError, ValueError, TypeError):
+            continue
+    return None
 
 
 def example_dataset(out: str | Path, names: tuple[str, ...] = ("blackswan", "dogs-jump"),

@@ -122,7 +122,8 @@ def tidy_outputs(book: dict, paths: dict[str, str] | None = None,
     """The notebook (nbformat 4, as a dict) with its outputs made fit to save: streams as
     their last state, widgets replaced by a note, figures recompressed, and each folder
     of ``paths`` in printed text named as its value (the run's temporary folders as the
-    ones a reader's run would use); its metadata records the code hash. ``still``: a PNG
+    ones a reader's run would use), stderr saved as stdout; its metadata records the code
+    hash. ``still``: a PNG
     of the viewer on the notebook's recording and that recording's name, shown in place
     of the first live viewer. Changes ``book`` and returns it."""
     paths = dict(sorted((paths or {}).items(), key=lambda kv: -len(kv[0])))
@@ -138,7 +139,9 @@ def tidy_outputs(book: dict, paths: dict[str, str] | None = None,
             kind = o.get("output_type")
             if kind == "stream":
                 text = "".join(o["text"]) if isinstance(o["text"], list) else o["text"]
-                o = dict(o, text=_renamed(_last_state(text), paths))
+                # a page draws stderr in a pink box that reads as an error; what a saved
+                # run printed there is progress and the library's log lines
+                o = dict(o, name="stdout", text=_renamed(_last_state(text), paths))
                 if kept and kept[-1].get("output_type") == "stream" and \
                         kept[-1]["name"] == o["name"]:
                     kept[-1]["text"] = _last_state(kept[-1]["text"] + o["text"])

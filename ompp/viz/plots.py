@@ -56,9 +56,11 @@ another (the pixel term on its flow part) still shows."""
 
 
 def loss_curves(history: list[StepRecord], terms: tuple[str, ...] | None = None,
-                title: str = "loss terms over the fit"):
+                title: str = "loss terms over the fit",
+                events: list[tuple[int, str]] | None = None):
     """Per-step loss terms of a fit's history (``FitResult.history``), log scale, each with
-    its own colour and dash."""
+    its own colour and dash; ``events`` (``ompp.fit.schedule.schedule_events``) as dotted
+    vertical lines, numbered, with what each changes listed under the plot."""
     import matplotlib.pyplot as plt
     terms = terms or tuple(history[0].losses)
     steps = [r.step for r in history]
@@ -74,8 +76,23 @@ def loss_curves(history: list[StepRecord], terms: tuple[str, ...] | None = None,
     ax.set_title(title)
     ax.set_ylabel("loss (log scale)")
     ax.set_xlabel("step")
+    at = {}
+    for step, what in events or ():
+        at.setdefault(step, []).append(what)       # one line per step, however many events
+    for k, step in enumerate(at):
+        ax.axvline(step, color="0.5", ls=":", lw=1)
+        ax.annotate(str(k + 1), (step, 1.0), xycoords=("data", "axes fraction"),
+                    xytext=(2, -10), textcoords="offset points", fontsize=7, color="0.3")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the curves
-    fig.tight_layout()
+    if at:
+        listing = "\n".join(f"{k + 1}: step {step}, {', '.join(whats)}"
+                             for k, (step, whats) in enumerate(at.items()))
+        fig.set_figheight(3 + 0.16 * len(at))
+        bottom = 0.16 * len(at) / (3 + 0.16 * len(at)) + 0.02
+        fig.text(0.01, 0.01, listing, fontsize=7, color="0.3", va="bottom")
+        fig.tight_layout(rect=(0, bottom, 1, 1))
+    else:
+        fig.tight_layout()
     return fig
 
 
@@ -130,5 +147,39 @@ def match_stage_bars(stages):
         ax.text(n, k, " " + text, va="center", fontsize=9)
     ax.set_xlim(0, 1.25 * max(counts + [1]))
     ax.set_xlabel("matches left after the stage")
+    fig.tight_layout()
+    return fig
+
+
+def point_path_figure(frame, path, title: str = ""):
+    """A picked pixel's path (``ompp.run.pick.PointPath``) over ``frame`` (H, W, 3), the
+    query's frame: a line through its positions in every frame, filled dots where it is
+    visible and rings where it is hidden, the query as a star; beside it, the point's depth
+    and the surface in front of it over the frames, the hidden frames shaded."""
+    import matplotlib.pyplot as plt
+    t, x, y = path.query
+    frames = np.arange(len(path.xy))
+    vis = ~path.occluded
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 3.8),
+                                  gridspec_kw=dict(width_ratios=(1.2, 1)))
+    ax.imshow(frame)
+    ax.plot(path.xy[:, 0], path.xy[:, 1], color="yellow", lw=1)
+    ax.scatter(*path.xy[vis].T, s=18, color="yellow", label="visible", zorder=3)
+    ax.scatter(*path.xy[~vis].T, s=30, facecolors="none", edgecolors="red", label="hidden",
+               zorder=3)
+    ax.scatter([x], [y], marker="*", s=160, color="white", edgecolors="black",
+               label=f"picked in frame {t}", zorder=4)
+    ax.set_title(title or f"the path of pixel ({x:.0f}, {y:.0f}) of frame {t}")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.axis("off")
+    for f in frames[~vis]:
+        ax2.axvspan(f - 0.5, f + 0.5, color="0.88", lw=0)
+    ax2.plot(frames, path.depth, color="tab:blue", label="the point's depth")
+    ax2.plot(frames, path.surface, color="tab:orange", ls="--",
+             label="the surface where it lands")
+    ax2.set_xlabel("frame (grey: hidden)")
+    ax2.set_ylabel("depth (scene units)")
+    ax2.set_title("depth test: hidden where the point lies beyond the surface")
+    ax2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     return fig

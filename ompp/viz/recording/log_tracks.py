@@ -7,8 +7,9 @@ import numpy as np
 
 from ompp.common.indices import evenly_spaced
 from ompp.viz.recording.entities import (FINAL_CONFIDENCE, FINAL_TRACKS, FINAL_TRAILS,
-                                         OCCLUDED_RGB, QUERIES, QUERY_RGB, TRACKS, TRAILS,
-                                         TRUTH, TRUTH_RGB, VISIBLE_RGB)
+                                         OCCLUDED_RGB, PICKED, PICKED_DEPTH, QUERIES,
+                                         QUERY_RGB, TRACKS, TRAILS, TRUTH, TRUTH_RGB,
+                                         VISIBLE_RGB)
 from ompp.viz.recording.images import _scale
 
 
@@ -63,6 +64,20 @@ class TracksLog:
             self._at(None, int(t))
             self.stream.log(QUERIES, self.rr.Points2D(q[q[:, 0] == t, 1:] * s,
                                                      colors=QUERY_RGB, radii=3.0))
+
+    def picked(self, xy: np.ndarray, occluded: np.ndarray, depth: np.ndarray,
+               surface: np.ndarray, size: tuple[int, int]) -> None:
+        """One picked pixel's path (T, 2) in working pixels with its (T,) occlusion, as a
+        large point over the frames (yellow visible, red hidden) on the frame timeline, and
+        its depth beside the surface in front of it (``ompp.tracking.pick``) as two series."""
+        s = _scale(size, self.cfg.max_side)
+        for t in range(len(xy)):
+            self._at(None, t)
+            colour = OCCLUDED_RGB if occluded[t] else QUERY_RGB
+            self.stream.log(PICKED, self.rr.Points2D(xy[t:t + 1] * s, colors=[colour],
+                                                     radii=5.0))
+            self.stream.log(f"{PICKED_DEPTH}/point", self.rr.Scalars(float(depth[t])))
+            self.stream.log(f"{PICKED_DEPTH}/surface", self.rr.Scalars(float(surface[t])))
 
     def truth(self, tracks: np.ndarray, occluded: np.ndarray, size: tuple[int, int]) -> None:
         """Ground-truth (Q, T, 2) working-pixel tracks beside the final ones (cyan, where
