@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from data_prep.synthetic import Layer, texture
+from data_prep.synthetic import Layer, texture, top_layer
 
 
 @dataclass(frozen=True)
@@ -145,3 +145,16 @@ def teaching_layers(spec: TeachingSpec, rng: np.random.Generator) -> list[Layer]
 
 TEACHING_LAYERS = ("wall", "walker", "crosser", "pillar", "dart")
 """The layers' names, in ``teaching_layers``'s order (an index into it)."""
+
+
+def query_layers(spec: TeachingSpec, queries: np.ndarray,
+                 size: tuple[int, int] | None = None) -> np.ndarray:
+    """(Q,) int: the layer (an index into ``TEACHING_LAYERS``) that each query (t, x, y)
+    lies on, in pixels of frames of ``size`` (W, H; default the spec's)."""
+    layers = spec.build_layers(np.random.default_rng(spec.seed))
+    q = np.asarray(queries, np.float64).reshape(-1, 3)
+    scale = (1.0, 1.0) if size is None else (spec.width / size[0], spec.height / size[1])
+    out = np.zeros(len(q), int)
+    for k, (t, x, y) in enumerate(q):
+        out[k] = top_layer(layers, np.array([x * scale[0], y * scale[1]]), int(t))
+    return out

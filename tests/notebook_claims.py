@@ -46,6 +46,10 @@ def claim_03(text, saved=False):
     moved, error = (float(v) for v in found.groups())
     assert moved > 0.2 and error < 1e-4, (moved, error)
     assert all(e < 1e-4 for e in numbers(r"max \|inverse\(f\(z\)\) - z\| = ([\d.e+-]+)", text))
+    # the same canonical points sit elsewhere in another frame, and come back exactly
+    (apart,) = numbers(r"the marked points lie ([\d.]+) apart", text)
+    (back,) = numbers(r"frame 0 -> frame \d+ -> frame 0: largest error ([\d.e+-]+)", text)
+    assert apart > 0.2 and back < 1e-4, (apart, back)
 
 
 def claim_04(text, saved=False):
@@ -55,6 +59,9 @@ def claim_04(text, saved=False):
     assert b < 0.5 * a and 0 < share < 40, (a, b, share)
     widths = numbers(r"deg: ([\d.]+)", text.split("width of the lifted frame")[1])
     assert widths == sorted(widths) and widths[0] < widths[-1], widths
+    if "using the teaching scene" in text:
+        # the exact depth explains a hidden point: the depth test and the annotation agree
+        assert "hidden by the depth test: True; the annotation says hidden: True" in text
 
 
 def claim_05(text, saved=False):
@@ -83,6 +90,9 @@ def claim_06(text, saved=False):
 
 def claim_07(text, saved=False):
     assert "MEAN" in text and "std" in text
+    if "using the teaching scene" in text:
+        # the scores split by the teaching scene's layers
+        assert re.search(r"walker\s+\d+ queries: full AJ\s+[\d.]+, chained-flow AJ", text)
 
 
 CLAIMS = {f"0{k}": globals()[f"claim_0{k}"] for k in range(1, 8)}

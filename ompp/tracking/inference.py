@@ -79,6 +79,16 @@ def hold_position(xy: Tensor, bad: Tensor, qt: Tensor) -> Tensor:
 
 
 @torch.no_grad()
+def hidden_by_depth(z, surface, cfg: InferenceConfig):
+    """The depth test: True where a point at camera depth ``z`` lies behind the ``surface``
+    depth at the pixel it lands on, by more than ``cfg.eps_d`` (``depth_test`` "absolute")
+    or by more than ``cfg.eps_rel`` of the surface's depth ("relative"). Arrays or tensors
+    of one shape."""
+    if cfg.depth_test == "absolute":
+        return z - surface > cfg.eps_d
+    return z > surface * (1 + cfg.eps_rel)
+
+
 def occlusion_evidence(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Tensor,
                        cfg: InferenceConfig, canonical: Tensor | None = None
                        ) -> tuple[Tensor, Tensor, Tensor, Tensor | None, Tensor | None]:
@@ -105,8 +115,7 @@ def occlusion_evidence(model: TrackerModel, t_src: Tensor, xy: Tensor, t_dst: Te
     d_dst = model.depth.sample(t_dst, xy_dst)
     behind = miss = None
     if "depth" in cfg.occlusion:
-        behind = (z - d_dst > cfg.eps_d if cfg.depth_test == "absolute"
-                  else z > d_dst * (1 + cfg.eps_rel))
+        behind = hidden_by_depth(z, d_dst, cfg)
     if "cycle" in cfg.occlusion:
         back, _ = model.lower(model.deform(model.lift(t_dst, xy_dst, d_dst), t_dst, t_src))
         miss = (back - xy).norm(dim=1)
