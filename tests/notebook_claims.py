@@ -85,7 +85,8 @@ def claim_06(text, saved=False):
     assert re.search(r"run 0 \(.*\): AJ [\d.]+; run 1 \(.*\): AJ [\d.]+", text)
     assert "2 recordings:" in text and "06_fit_1.rrd" in text.split("ompp view ")[-1]
     (took,) = numbers(r"answered in ([\d.]+) s", text)
-    assert took < 1.0
+    if saved:
+        assert took < 1.0   # what the saved page says; a busy CI machine's smoke run may not
 
 
 def claim_07(text, saved=False):
