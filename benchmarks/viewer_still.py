@@ -53,11 +53,16 @@ def take_still(recordings: list[str], out: str, wait: float = 60.0,
             for x, y in clicks:
                 page.mouse.click(x, y)
                 time.sleep(5)
-            page.screenshot(path=str(out))
+            # software rendering on a busy CPU can take longer than the 30 s default
+            page.screenshot(path=str(out), timeout=180_000)
             browser.close()
     finally:
         # the rerun command may start the viewer as a child of its own: end the group
-        os.killpg(server.pid, signal.SIGTERM)
+        # (already gone when it exited at once: the error above says why)
+        try:
+            os.killpg(server.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
         server.wait()
 
 
