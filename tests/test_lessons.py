@@ -25,6 +25,16 @@ def test_hidden_and_seen_again_picks_the_tracks_that_come_back_and_frames_that_s
     assert len(none) == 0 and frames == (0, 5, 9)
 
 
+def test_example_pick_takes_a_track_that_comes_back_else_the_first_track():
+    from ompp.viz.overlay import example_pick
+    occ = np.zeros((3, 10), bool)
+    occ[0, :2] = True
+    occ[2, 3:7] = True
+    assert example_pick(occ) == (2, 2)
+    occ[2] = False
+    assert example_pick(occ) == (0, 2), "track 0 at its first visible frame"
+
+
 def test_schedule_events_of_the_cpu_preset_at_600_steps():
     cfg = with_iterations(preset("cpu"), 600)
     events = schedule_events(cfg, 32)

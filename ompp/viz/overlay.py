@@ -127,6 +127,16 @@ def hidden_and_seen_again(occluded: np.ndarray, min_hidden: int = 3, count: int 
     return np.array(picked, int), (before, during, after)
 
 
+def example_pick(occluded: np.ndarray, min_hidden: int = 3) -> tuple[int, int]:
+    """(track, frame) of a point worth asking a tracker about: the first track that is
+    hidden for at least ``min_hidden`` frames and seen again (``hidden_and_seen_again``), at
+    the last frame before it is hidden; where none is, track 0 at its first visible frame."""
+    picked, (before, _, _) = hidden_and_seen_again(occluded, min_hidden, 1)
+    if len(picked):
+        return int(picked[0]), int(before)
+    return 0, int(np.argmax(~np.asarray(occluded, bool)[0]))
+
+
 TRAIL = 6
 """Frames of each track's past drawn behind its point by default."""
 
