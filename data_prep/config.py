@@ -71,9 +71,8 @@ class MatchFilterConfig:
     ``background_map_patches`` patches."""
     background_map_patches: int = 2074
     """The map size at which N_s holds: the release's 34 x 61 DINOv2 patches of a 480x854
-    frame. On a map of P patches the count is N_s x P / this (at least 1), so the filter
-    removes the same share of a frame whatever its size or the matcher's stride (dense SIFT
-    on a 320x240 frame has 374 patches, and no region of it reached 100); 0: N_s as it is."""
+    frame. On a map of P patches the count is N_s x P / this (at least 1): the same share of
+    a frame whatever its size or stride (a 320x240 frame has 374 patches); 0: N_s as is."""
     local_radius: int = 5
     """The local noise filter sums cosines over a window of this radius (0 turns it off)..."""
     local_window: Literal["release", "paper"] = "release"

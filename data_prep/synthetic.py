@@ -243,13 +243,12 @@ def exact_depth(spec: SyntheticSpec, layers: list[Layer] | None = None) -> np.nd
 
 
 def wrong_matches(spec, i: int, j: int, xy: np.ndarray, tol_px: float,
-                  size: tuple[int, int] | None = None, layers: list[Layer] | None = None
-                  ) -> np.ndarray:
+                  size: tuple[int, int] | None = None) -> np.ndarray:
     """(N,) bool: which of the matches ``xy`` (N, 4) (x_i, y_i, x_j, y_j), in pixels of
     frames of ``size`` (W, H; default the spec's own), are wrong: the end in frame j lies
     more than ``tol_px`` (in those pixels) from where the exact motion carries the start, or
     the start is hidden in frame j. ``spec`` is any spec ``make_video`` draws."""
-    flow, visible = exact_flow(spec, i, j, layers)
+    flow, visible = exact_flow(spec, i, j)
     w, h = spec.width, spec.height
     sx, sy = (1.0, 1.0) if size is None else (w / size[0], h / size[1])
     xy = np.asarray(xy, np.float64).reshape(-1, 4)
