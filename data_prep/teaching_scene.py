@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from data_prep.synthetic import Layer, texture, top_layer
+from data_prep.synthetic import Layer, layers_of, texture, top_layer
 
 
 @dataclass(frozen=True)
@@ -69,14 +69,6 @@ class TeachingSpec:
     """The tile's size in pixels: the bottom band repeats itself once per patch of a
     feature matcher (DINOv2's 14 px patches, the dense SIFT stride), so every patch of it
     looks like every other and a match there is a guess."""
-
-    @property
-    def background_depth(self) -> float:
-        """The far wall's depth (the name ``exact_depth`` reads)."""
-        return self.wall_depth
-
-    layer_depth_ratio: float = 1.0
-    """Unused here (every layer has its own depth); kept so ``exact_depth`` reads either spec."""
 
     def build_layers(self, rng: np.random.Generator) -> list[Layer]:
         """The layers, farthest first: wall, walker, crosser, pillar, dart."""
@@ -151,7 +143,7 @@ def query_layers(spec: TeachingSpec, queries: np.ndarray,
                  size: tuple[int, int] | None = None) -> np.ndarray:
     """(Q,) int: the layer (an index into ``TEACHING_LAYERS``) that each query (t, x, y)
     lies on, in pixels of frames of ``size`` (W, H; default the spec's)."""
-    layers = spec.build_layers(np.random.default_rng(spec.seed))
+    layers = layers_of(spec)
     q = np.asarray(queries, np.float64).reshape(-1, 3)
     scale = (1.0, 1.0) if size is None else (spec.width / size[0], spec.height / size[1])
     out = np.zeros(len(q), int)

@@ -5,6 +5,7 @@ here, naming the command that saves it again."""
 import base64
 import copy
 import json
+import tempfile
 from pathlib import Path
 
 import cv2
@@ -15,6 +16,11 @@ from tests.notebook_claims import CLAIMS, outputs
 from ompp.viz.notebook_save import (BUDGET_BYTES, CONTROLS_NOTE, MAX_WIDTH_PX, PROGRESS,
                                     STILL_NOTE, VIEWER_NOTE, WIDGET, code_hash,
                                     figure_count, outputs_current, saved_hash, tidy_outputs)
+
+MACHINE_FOLDERS = (str(Path(tempfile.gettempdir())) + "/",
+                   str(Path(__file__).resolve().parents[2]) + "/")
+"""The temporary folder and the one that holds the checkout: a saved output naming either
+names a folder of the run that saved it."""
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 
@@ -44,7 +50,7 @@ def test_the_notebook_is_saved_with_current_outputs_within_its_budget(path):
             assert WIDGET not in o.get("data", {}), f"{path.name}: a widget was saved"
             assert o["output_type"] != "error", f"{path.name}: a cell failed"
             shown = "".join(o.get("text", "")) + "".join(o.get("data", {}).get("text/plain", ""))
-            assert "/tmp/" not in shown and "/work/" not in shown, \
+            assert not any(f in shown for f in MACHINE_FOLDERS), \
                 f"{path.name}: a folder of the run that saved it: {shown[:200]}"
             if o["output_type"] == "stream":
                 assert o["name"] == "stdout", f"{path.name}: a stderr box on the page"

@@ -17,7 +17,7 @@ ALIASES = {"ompp": "full"}
 def method_colours(methods) -> dict[str, tuple[int, int, int]]:
     """{method: (r, g, b)} for the names in ``methods``: the named ones their fixed colour,
     any other the palette's next free one, in order of first appearance."""
-    out, free = {}, [c for c in METHOD_RGB[len(NAMED_METHODS):]]
+    out, free = {}, METHOD_RGB[len(NAMED_METHODS):]
     k = 0
     for m in dict.fromkeys(methods):
         key = ALIASES.get(m, m)
