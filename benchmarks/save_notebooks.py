@@ -2,7 +2,7 @@
 repository's web page (``ompp/viz/notebook_save.py`` says what is kept).
 
     python benchmarks/save_notebooks.py [--only 03] [--smoke] [--data DIR] [--work DIR]
-        [--stills] [--tidy-only]
+        [--stills [--still-wait S]] [--tidy-only]
 
 Each notebook runs in its full setting in a fresh kernel. By default it runs as on a fresh
 clone, with no data folder, on the synthetic video that ships with the package: the DAVIS
@@ -32,17 +32,22 @@ STILL_WAIT_S_PER_MB = 10.0
 (software rendering on a CPU machine is slow)."""
 
 
-def _still(folder: Path) -> tuple[bytes, str] | None:
-    """A still of the viewer on the largest recording in ``folder`` (the notebook's own;
-    the sliders' are smaller), and the recording's name as a reader's run names it."""
+def _still(folder: Path, book: dict, extra_wait: float = 0.0) -> tuple[bytes, str] | None:
+    """A still of the viewer on the recording the cell of the notebook's first live viewer
+    printed (else the largest in ``folder``: the notebook's own; the sliders' are
+    smaller), and the recording's name as a reader's run names it."""
     from viewer_still import take_still
+
+    from ompp.viz.notebook_save import first_viewer_recording
     recordings = sorted(folder.glob("*.rrd"), key=lambda p: p.stat().st_size)
     if not recordings:
         return None
-    main = recordings[-1]
+    named = first_viewer_recording(book)
+    main = folder / named if named and (folder / named).exists() else recordings[-1]
     out = folder / "still.png"
     if not out.exists():
-        take_still([main], out, STILL_WAIT_S + STILL_WAIT_S_PER_MB * main.stat().st_size / 1e6)
+        take_still([main], out, extra_wait + STILL_WAIT_S +
+                   STILL_WAIT_S_PER_MB * main.stat().st_size / 1e6)
     return out.read_bytes(), f"runs/{main.name}"
 
 
@@ -60,6 +65,8 @@ def main() -> None:
     ap.add_argument("--stills", action="store_true", help="show a still of the web viewer "
                     "on each notebook's recording in place of its live viewer (needs "
                     "`pip install -e '.[stills]'` and Chromium: benchmarks/viewer_still.py)")
+    ap.add_argument("--still-wait", type=float, default=0.0, help="seconds more for the "
+                    "viewer to load before a still (its images decode slowly on a busy CPU)")
     args = ap.parse_args()
 
     import nbformat
@@ -83,8 +90,9 @@ def main() -> None:
         seconds = float((work / path.stem / "seconds").read_text())
         # printed paths as a reader's own run names them: OUT is runs/, no data folder
         # is the user cache
-        still = _still(work / path.stem) if args.stills else None
-        book = tidy_outputs(json.loads(ran.read_text()), {
+        book = json.loads(ran.read_text())
+        still = _still(work / path.stem, book, args.still_wait) if args.stills else None
+        book = tidy_outputs(book, {
             str((work / path.stem).resolve()): "runs", str(empty.resolve()): NO_DATA,
             str(work.resolve()): "runs"}, still)
         book["metadata"][METADATA].update(

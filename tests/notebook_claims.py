@@ -94,6 +94,8 @@ def claim_07(text, saved=False):
     if "using the teaching scene" in text:
         # the scores split by the teaching scene's layers
         assert re.search(r"walker\s+\d+ queries: full AJ\s+[\d.]+, chained-flow AJ", text)
+        # and over every query, each once: the last group of the chart
+        assert re.search(r"all queries\s+\d+ queries: full AJ", text)
 
 
 CLAIMS = {f"0{k}": globals()[f"claim_0{k}"] for k in range(1, 8)}

@@ -66,6 +66,10 @@ def test_scores_by_group_score_each_groups_queries_alone():
     assert out["good"]["full"].AJ == pytest.approx(100.0)
     assert out["bad"]["full"].AJ < 10.0
     assert out["bad"]["chained-flow"].AJ == pytest.approx(100.0)
+    # every query once: half of them right, so between the two groups' AJs
+    every = scores_by_group(kept, groups, ("good", "bad"), "first", 100, 100, all_name="all")
+    assert list(every)[-1] == "all"
+    assert out["bad"]["full"].AJ < every["all"]["full"].AJ < out["good"]["full"].AJ
 
 
 def test_a_picked_pixel_gets_the_trackers_own_answer(small_video, small_cfg, tmp_path):
@@ -83,3 +87,16 @@ def test_a_picked_pixel_gets_the_trackers_own_answer(small_video, small_cfg, tmp
     assert path.xy.shape == (12, 2) and path.depth.shape == path.surface.shape == (12,)
     assert np.isfinite(path.depth).all() and (path.surface > 0).all()
     assert path.query == (4, 40.0, 30.0)
+
+
+def test_metric_bars_end_with_the_mean_only_where_asked():
+    import matplotlib
+    matplotlib.use("Agg")
+    from ompp.evaluation.scores import Scores
+    from ompp.viz.plots import metric_bars
+    s = {"full": Scores(delta_avg=60.0, AJ=50.0), "chained-flow": Scores(delta_avg=50.0, AJ=40.0)}
+    results = {"wall": s, "dart": s}
+    for mean, ticks in ((True, ["wall", "dart", "mean"]), (False, ["wall", "dart"])):
+        ax = metric_bars(results, "AJ", mean=mean).axes[0]
+        assert [t.get_text() for t in ax.get_xticklabels()] == ticks
+        assert len(ax.patches) == 2 * len(ticks)

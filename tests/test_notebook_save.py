@@ -15,7 +15,8 @@ import pytest
 from tests.notebook_claims import CLAIMS, outputs
 from ompp.viz.notebook_save import (BUDGET_BYTES, CONTROLS_NOTE, MAX_WIDTH_PX, PROGRESS,
                                     STILL_NOTE, VIEWER_NOTE, WIDGET, code_hash,
-                                    figure_count, outputs_current, saved_hash, tidy_outputs)
+                                    figure_count, first_viewer_recording, outputs_current,
+                                    saved_hash, tidy_outputs)
 
 MACHINE_FOLDERS = (str(Path(tempfile.gettempdir())) + "/",
                    str(Path(__file__).resolve().parents[2]) + "/")
@@ -142,3 +143,17 @@ def test_a_still_of_the_viewer_stands_in_for_the_live_one():
     assert STILL_NOTE.format(recording="runs/06_fit_0.rrd") + "\n" in texts
     assert VIEWER_NOTE + "\n" not in texts and CONTROLS_NOTE + "\n" in texts
     assert figure_count(book) == 2          # the figure and the still
+
+
+def test_the_still_comes_from_the_recording_the_viewers_cell_printed():
+    book = _book()
+    assert first_viewer_recording(book) == "a.rrd"
+    # a later cell's recording is not the first viewer's
+    later = copy.deepcopy(book["cells"][1])
+    later["outputs"][1]["text"] = "AJ 70.0\n/tmp/x/06/b.rrd\n"
+    book["cells"].append(later)
+    assert first_viewer_recording(book) == "a.rrd"
+    book["cells"][1]["outputs"].pop(2)          # no viewer there any more: the next cell's
+    assert first_viewer_recording(book) == "b.rrd"
+    book["cells"] = book["cells"][:1]
+    assert first_viewer_recording(book) is None

@@ -28,16 +28,21 @@ def load_eval_tracks(path: str | Path) -> EvalTracks:
 
 
 def scores_by_group(tracks: EvalTracks, groups: np.ndarray, names: tuple[str, ...],
-                    mode: str, width: int, height: int) -> dict[str, dict[str, Scores]]:
+                    mode: str, width: int, height: int, all_name: str | None = None
+                    ) -> dict[str, dict[str, Scores]]:
     """{group name: {"full": Scores, "chained-flow": Scores}}: AJ, delta_avg and OA of the
     fit and of chained flow on the queries of each group (``groups`` (Q,) int, an index
-    into ``names``; groups without a query are left out). Positions in the pixels of a
-    ``width`` x ``height`` frame."""
+    into ``names``; groups without a query are left out), and, where ``all_name`` is
+    given, on every query as a last group of that name (the headline a mean over groups
+    is not: each query counted once). Positions in the pixels of a ``width`` x ``height``
+    frame."""
     groups = np.asarray(groups)
     truth = Truth(tracks.queries, tracks.gt, tracks.gt_occluded, width, height)
+    chosen = [(name, groups == g) for g, name in enumerate(names)]
+    if all_name is not None:
+        chosen.append((all_name, np.ones(len(groups), bool)))
     out = {}
-    for g, name in enumerate(names):
-        rows = groups == g
+    for name, rows in chosen:
         if not rows.any():
             continue
         subset = np.broadcast_to(rows[:, None], tracks.gt_occluded.shape)

@@ -117,6 +117,31 @@ def _still(png: bytes, recording: str) -> list[dict]:
              "data": {mime: b64, "text/plain": "<the viewer, a still>"}}]
 
 
+RECORDING = re.compile(r"[\w.-]+\.rrd")
+
+
+def _is_viewer(o: dict) -> bool:
+    data = o.get("data", {})
+    plain = "".join(data.get("text/plain", ""))
+    return WIDGET in data and ("Viewer" in plain or "rerun" in plain.lower())
+
+
+def first_viewer_recording(book: dict) -> str | None:
+    """The file name of the recording the first cell with a live viewer prints (where the
+    still that replaces that viewer should come from), or None where it prints none."""
+    for cell in book["cells"]:
+        outs = cell.get("outputs", []) if cell["cell_type"] == "code" else []
+        if any(_is_viewer(o) for o in outs):
+            for o in outs:
+                text = o.get("text", "") if o.get("output_type") == "stream" else \
+                    o.get("data", {}).get("text/plain", "")
+                found = RECORDING.findall("".join(text))
+                if found:
+                    return found[0]
+            return None
+    return None
+
+
 def tidy_outputs(book: dict, paths: dict[str, str] | None = None,
                  still: tuple[bytes, str] | None = None) -> dict:
     """The notebook (nbformat 4, as a dict) with its outputs made fit to save: streams as
@@ -152,8 +177,7 @@ def tidy_outputs(book: dict, paths: dict[str, str] | None = None,
                     data["text/plain"] = _renamed("".join(data["text/plain"]), paths)
                     o = dict(o, data=data)
                 if WIDGET in data:
-                    plain = "".join(data.get("text/plain", ""))
-                    viewer = "Viewer" in plain or "rerun" in plain.lower()
+                    viewer = _is_viewer(o)
                     if viewer and still is not None:
                         kept.extend(_still(*still))
                         still = None

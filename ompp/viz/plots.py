@@ -8,22 +8,23 @@ import numpy as np
 from ompp.fit.records import StepRecord
 
 
-def metric_bars(results: dict, metric: str = "AJ", title: str = ""):
+def metric_bars(results: dict, metric: str = "AJ", title: str = "", mean: bool = True):
     """results[video][variant] = ``Scores`` -> grouped bars of ``metric``, with the mean over
-    the videos as the last group."""
+    the videos as the last group where ``mean``."""
     import matplotlib.pyplot as plt
 
     from ompp.viz.colours import method_colours
     videos = list(results)
     variants = list(dict.fromkeys(v for r in results.values() for v in r))
     colours = method_colours(variants)   # the recordings' colours (Recorder.scores)
-    groups = videos + ["mean"]
+    groups = videos + ["mean"] * mean
     width = 0.8 / max(len(variants), 1)
     fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(groups) + 2) + 2, 3.5))
     for k, var in enumerate(variants):
         vals = [results[v][var].get(metric, np.nan) if var in results[v] else np.nan
                 for v in videos]
-        vals.append(float(np.nanmean(vals)))
+        if mean:
+            vals.append(float(np.nanmean(vals)))
         ax.bar(np.arange(len(groups)) + (k - (len(variants) - 1) / 2) * width, vals, width,
                label=var, color=np.array(colours[var]) / 255)
     ax.set_xticks(np.arange(len(groups)), groups, rotation=20)

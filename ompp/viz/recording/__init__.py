@@ -9,7 +9,7 @@ same methods and does nothing: code that logs never checks whether logging is on
 """
 
 from ompp.fit.recorder import NullRecorder
-from ompp.viz.recording.blueprint import default_blueprint, inputs_blueprint
+from ompp.viz.recording.blueprint import default_blueprint, inputs_blueprint, lifted_blueprint
 from ompp.viz.recording.entities import (
     APP_ID, ITERATION, FRAME, CLIP, SCORES, LOSS, LOG_LOSS, LR, GRAD_NORM, CORRESPONDENCES,
     VIDEO, RGB, TRACKS, TRAILS, FINAL_TRACKS, FINAL_TRAILS, FINAL_CONFIDENCE, DEPTH, DEPTH_PRIOR,
@@ -21,6 +21,7 @@ from ompp.viz.recording.read import recording_summary
 from ompp.viz.recording.recorder import Recorder, Tee, partial_path, recording_name
 
 __all__ = ["NullRecorder", "Recorder", "Tee", "default_blueprint", "inputs_blueprint",
+           "lifted_blueprint",
            "partial_path", "recording_name", "recording_summary", "scores_blueprint",
            "APP_ID", "ITERATION", "FRAME", "CLIP", "SCORES", "LOSS", "LOG_LOSS", "LR",
            "GRAD_NORM",
