@@ -87,15 +87,13 @@ def command(p: Picture) -> str:
     return f"python benchmarks/make_pictures.py --only {p.name}"
 
 
-def _ompp(*args: str) -> None:
-    subprocess.run([sys.executable, "-m", "ompp.cli", *args], check=True)
-
-
 def _demo(work: Path, name: str, *extra: str) -> Path:
-    """An ``ompp demo`` run with its recording, made once per work folder."""
+    """An ``ompp demo`` run with its recording, made once per work folder; run in it, so
+    that the command the recording shows names no folder of this machine."""
     out = work / name
     if not (out / "tracks.npz").exists():
-        _ompp("demo", "--out", str(out), "--rrd", str(out / "run.rrd"), *extra)
+        subprocess.run([sys.executable, "-m", "ompp.cli", "demo", "--out", name, "--rrd",
+                        f"{name}/run.rrd", *extra], check=True, cwd=work)
     return out
 
 

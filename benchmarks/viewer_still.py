@@ -19,6 +19,7 @@ import os
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update",
@@ -26,14 +27,17 @@ CHROMIUM_FLAGS = ["--no-sandbox", "--disable-quic", "--no-first-run",
                   "--enable-unsafe-swiftshader"]
 """Headless on a machine with no GPU and a closed network: software WebGL, and no calls
 home that the network would refuse."""
+SETTLE_EVERY_S = 10.0
 VIEWER = "http://127.0.0.1:9090?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A9876%2Fproxy"
 
 
 def take_still(recordings: list[str], out: str, wait: float = 60.0,
                clicks: tuple[tuple[float, float], ...] = (), chromium: str = "/usr/bin/chromium",
-               size: tuple[int, int] = (1600, 1000)) -> None:
+               size: tuple[int, int] = (1600, 1000), settle_max: float = 300.0) -> None:
     """Serve ``recordings`` with the web viewer, give it ``wait`` seconds to load them,
-    click each of ``clicks`` (page pixels) in turn and write the page to ``out`` (PNG)."""
+    click each of ``clicks`` (page pixels) in turn and write the page to ``out`` (PNG) once
+    two screenshots ``SETTLE_EVERY_S`` apart are the same (at most ``settle_max`` seconds
+    more)."""
     from playwright.sync_api import sync_playwright
 
     from ompp.cli.view import rerun_executable
@@ -53,8 +57,19 @@ def take_still(recordings: list[str], out: str, wait: float = 60.0,
             for x, y in clicks:
                 page.mouse.click(x, y)
                 time.sleep(5)
-            # software rendering on a busy CPU can take longer than the 30 s default
-            page.screenshot(path=str(out), timeout=180_000)
+            # the viewer streams a recording in and follows it as it comes: taken before
+            # it has all of it, a still shows an early step with views still empty. Wait
+            # until the page stops changing (software rendering on a busy CPU can take
+            # longer than the 30 s default for one screenshot).
+            last, waited = None, 0.0
+            while True:
+                shot = page.screenshot(timeout=180_000)
+                if shot == last or waited >= settle_max:
+                    break
+                last = shot
+                time.sleep(SETTLE_EVERY_S)
+                waited += SETTLE_EVERY_S
+            Path(out).write_bytes(shot)
             browser.close()
     finally:
         # the rerun command may start the viewer as a child of its own: end the group
