@@ -2,6 +2,7 @@
 
     python benchmarks/make_pictures.py [--only NAME ...] [--work DIR] [--wait S]
     python benchmarks/make_pictures.py --list
+    python benchmarks/make_pictures.py --pages DIR     # each notebook's saved page
 
 Each picture is made the way a user would see it: ``ompp demo`` runs with a recording, and
 the overlay, the web viewer (headless Chromium through Playwright, ``pip install -e
@@ -110,9 +111,21 @@ def _viewer(recordings: list[Path], out: Path, wait: float, lower_tab: str,
     take_still([*map(str, recordings), str(rbl)], str(out), wait)
 
 
-def _page(notebook: Path, out: Path, height: int = 1250) -> None:
+PAGE_ANCHORS = {
+    "01": "## Occlusion in the annotations", "02": "## What a grid can represent",
+    "03": "## A stack of coupling blocks", "04": "## The depth test",
+    "05": "## What each matching filter removes", "06": "the live Rerun viewer shows here",
+    "07": "## Where each method wins"}
+"""For ``--pages``: where on each notebook's page a reader should look first (a heading,
+``## ...``, or a text of the saved outputs), shown with what is just above it."""
+
+
+def _page(notebook: Path, out: Path, anchor: str = PAGE_ANCHORS["06"],
+          height: int = 1250) -> None:
     """The saved notebook rendered to HTML as the repository's page renders it, photographed
-    in headless Chromium from the cell before its first still of the viewer."""
+    in headless Chromium from just above ``anchor`` (a heading ``## ...`` or the first text
+    that matches; by default the note that stands for its first live viewer, with the
+    still below it)."""
     from playwright.sync_api import sync_playwright
     sys.path.insert(0, str(BENCH))
     from viewer_still import CHROMIUM_FLAGS
@@ -126,12 +139,22 @@ def _page(notebook: Path, out: Path, height: int = 1250) -> None:
                                          args=CHROMIUM_FLAGS)
             page = browser.new_page(viewport={"width": 1100, "height": height})
             page.goto(html.as_uri())
-            note = page.get_by_text("the live Rerun viewer shows here").first
-            note.scroll_into_view_if_needed()
+            found = (page.locator("h2", has_text=anchor[3:]) if anchor.startswith("## ")
+                     else page.get_by_text(anchor)).first
+            found.scroll_into_view_if_needed()
             page.mouse.wheel(0, -150)   # the cell that makes it, above the note
             time.sleep(3)
             page.screenshot(path=str(out))
             browser.close()
+
+
+def pages(folder: Path) -> None:
+    """Every notebook's saved page, photographed at its ``PAGE_ANCHORS`` text into
+    ``folder`` (``NN.png``): what a reader of the repository sees, for an issue's note."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for nb in sorted((REPO / "notebooks").glob("*.ipynb")):
+        _page(nb, folder / f"{nb.stem[:2]}.png", PAGE_ANCHORS[nb.stem[:2]])
+        print(f"[pictures] {nb.name}: {folder / (nb.stem[:2] + '.png')}")
 
 
 def make(p: Picture, work: Path, wait: float) -> None:
@@ -179,7 +202,12 @@ def main() -> None:
     ap.add_argument("--wait", type=float, default=60.0,
                     help="seconds the web viewer is given to load before a still")
     ap.add_argument("--list", action="store_true", help="say which pictures are stale")
+    ap.add_argument("--pages", type=Path, metavar="DIR", help="photograph every "
+                    "notebook's saved page into DIR instead (not a picture of the docs)")
     args = ap.parse_args()
+    if args.pages:
+        pages(args.pages)
+        return
     chosen = [p for p in PICTURES if not args.only or p.name in args.only]
     if args.list:
         m = read_manifest()
