@@ -61,13 +61,14 @@ def test_scores_by_group_score_each_groups_queries_alone():
     fit[3:] += 40.0                      # group 1's queries are far off
     kept = EvalTracks(queries, gt, occ, fit, occ, gt + 0.01, occ)
     groups = np.array([0, 0, 0, 1, 1, 1])
-    out = scores_by_group(kept, groups, ("good", "bad", "empty"), "first", 100, 100)
+    out = scores_by_group(kept, groups, ("good", "bad", "empty"), "first", (100, 100))
     assert set(out) == {"good", "bad"}, "a group without a query is left out"
     assert out["good"]["full"].AJ == pytest.approx(100.0)
     assert out["bad"]["full"].AJ < 10.0
     assert out["bad"]["chained-flow"].AJ == pytest.approx(100.0)
     # every query once: half of them right, so between the two groups' AJs
-    every = scores_by_group(kept, groups, ("good", "bad"), "first", 100, 100, all_name="all")
+    every = scores_by_group(kept, groups, ("good", "bad"), "first", (100, 100),
+                            all_name="all")
     assert list(every)[-1] == "all"
     assert out["bad"]["full"].AJ < every["all"]["full"].AJ < out["good"]["full"].AJ
 

@@ -28,16 +28,16 @@ def load_eval_tracks(path: str | Path) -> EvalTracks:
 
 
 def scores_by_group(tracks: EvalTracks, groups: np.ndarray, names: tuple[str, ...],
-                    mode: str, width: int, height: int, all_name: str | None = None
+                    mode: str, size: tuple[int, int], all_name: str | None = None
                     ) -> dict[str, dict[str, Scores]]:
     """{group name: {"full": Scores, "chained-flow": Scores}}: AJ, delta_avg and OA of the
     fit and of chained flow on the queries of each group (``groups`` (Q,) int, an index
     into ``names``; groups without a query are left out), and, where ``all_name`` is
     given, on every query as a last group of that name (the headline a mean over groups
-    is not: each query counted once). Positions in the pixels of a ``width`` x ``height``
-    frame."""
+    is not: each query counted once). Positions in the pixels of a frame of ``size``
+    (width, height)."""
     groups = np.asarray(groups)
-    truth = Truth(tracks.queries, tracks.gt, tracks.gt_occluded, width, height)
+    truth = Truth(tracks.queries, tracks.gt, tracks.gt_occluded, *size)
     chosen = [(name, groups == g) for g, name in enumerate(names)]
     if all_name is not None:
         chosen.append((all_name, np.ones(len(groups), bool)))
