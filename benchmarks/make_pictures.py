@@ -34,10 +34,10 @@ BENCH = REPO / "benchmarks"
 
 VIEWER_SOURCES = ("ompp/viz/recording/blueprint.py", "ompp/viz/recording/log_fit.py",
                   "ompp/viz/recording/log_inputs.py", "ompp/viz/recording/log_tracks.py",
-                  "ompp/viz/recording/log_scores.py", "ompp/viz/recording/images.py",
+                  "ompp/viz/recording/images.py",
                   "data_prep/synthetic.py", "benchmarks/viewer_still.py")
 """What a still of the viewer on a demo recording shows: the layout, what is logged, and
-the demo's video."""
+the demo's video (not ``log_scores.py``: a demo run logs no evaluation's scores)."""
 
 
 @dataclass(frozen=True)
@@ -53,8 +53,8 @@ class Picture:
 PICTURES = (
     Picture("overlay_demo", "docs/overlay_demo.jpg",
             "Tracks drawn over the demo's video: visible points filled, occluded ones hollow",
-            ("data_prep/synthetic.py", "ompp/viz/overlay.py", "ompp/viz/colours.py",
-             "benchmarks/front_page_picture.py")),
+            ("data_prep/synthetic.py", "ompp/viz/overlay.py",
+             "benchmarks/front_page_picture.py")),   # overlay.py has its own track colours
     Picture("viewer_demo", "docs/viewer_demo.png",
             "The Rerun viewer on the demo's recording: log-scaled loss terms, the frames with "
             "tracks, the optimised depth beside its prior, and the predicted occlusion",
@@ -120,12 +120,13 @@ PAGE_ANCHORS = {
 ``## ...``, or a text of the saved outputs), shown with what is just above it."""
 
 
-def _page(notebook: Path, out: Path, anchor: str = PAGE_ANCHORS["06"],
+def _page(notebook: Path, out: Path, anchor: str | None = PAGE_ANCHORS["06"],
           height: int = 1250) -> None:
     """The saved notebook rendered to HTML as the repository's page renders it, photographed
     in headless Chromium from just above ``anchor`` (a heading ``## ...`` or the first text
     that matches; by default the note that stands for its first live viewer, with the
-    still below it)."""
+    still below it). ``anchor`` None: the whole page, top to bottom, in tiles ``height`` px
+    tall, ``out`` with ``_1``, ``_2``, ... before its suffix."""
     from playwright.sync_api import sync_playwright
     sys.path.insert(0, str(BENCH))
     from viewer_still import CHROMIUM_FLAGS
@@ -139,6 +140,13 @@ def _page(notebook: Path, out: Path, anchor: str = PAGE_ANCHORS["06"],
                                          args=CHROMIUM_FLAGS)
             page = browser.new_page(viewport={"width": 1100, "height": height})
             page.goto(html.as_uri())
+            if anchor is None:
+                time.sleep(3)
+                whole = Path(tmp) / "whole.png"
+                page.screenshot(path=str(whole), full_page=True)
+                browser.close()
+                _tiles(whole, out, height)
+                return
             found = (page.locator("h2", has_text=anchor[3:]) if anchor.startswith("## ")
                      else page.get_by_text(anchor)).first
             found.scroll_into_view_if_needed()
@@ -148,12 +156,22 @@ def _page(notebook: Path, out: Path, anchor: str = PAGE_ANCHORS["06"],
             browser.close()
 
 
-def pages(folder: Path) -> None:
+def _tiles(whole: Path, out: Path, height: int) -> None:
+    """Cut a full-page screenshot into tiles ``height`` px tall, ``out`` numbered from 1."""
+    import matplotlib.image as mpimg
+    img = mpimg.imread(str(whole))
+    for k, top in enumerate(range(0, img.shape[0], height), 1):
+        mpimg.imsave(str(out.with_name(f"{out.stem}_{k}{out.suffix}")),
+                     img[top:top + height])
+
+
+def pages(folder: Path, whole: bool = False) -> None:
     """Every notebook's saved page, photographed at its ``PAGE_ANCHORS`` text into
-    ``folder`` (``NN.png``): what a reader of the repository sees, for an issue's note."""
+    ``folder`` (``NN.png``), or ``whole``, top to bottom in tiles (``NN_1.png``, ...): what
+    a reader of the repository sees, for an issue's note or a review."""
     folder.mkdir(parents=True, exist_ok=True)
     for nb in sorted((REPO / "notebooks").glob("*.ipynb")):
-        _page(nb, folder / f"{nb.stem[:2]}.png", PAGE_ANCHORS[nb.stem[:2]])
+        _page(nb, folder / f"{nb.stem[:2]}.png", None if whole else PAGE_ANCHORS[nb.stem[:2]])
         print(f"[pictures] {nb.name}: {folder / (nb.stem[:2] + '.png')}")
 
 
@@ -204,9 +222,11 @@ def main() -> None:
     ap.add_argument("--list", action="store_true", help="say which pictures are stale")
     ap.add_argument("--pages", type=Path, metavar="DIR", help="photograph every "
                     "notebook's saved page into DIR instead (not a picture of the docs)")
+    ap.add_argument("--whole", action="store_true", help="with --pages: each whole page, "
+                    "top to bottom, in tiles")
     args = ap.parse_args()
     if args.pages:
-        pages(args.pages)
+        pages(args.pages, args.whole)
         return
     chosen = [p for p in PICTURES if not args.only or p.name in args.only]
     if args.list:

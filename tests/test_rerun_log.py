@@ -284,3 +284,13 @@ def test_scores_are_a_line_per_method_over_the_clips(tmp_path):
     # its only score is NaN: a gap, with the method's colour (static) and no value
     assert "clip" not in s["/evaluation/OA/chained-flow"]["timelines"]
     assert s["/evaluation/seeds/a_full"]["static"] and s["/evaluation/clips"]["static"]
+
+
+def test_a_method_keeps_its_colour_in_a_labelled_seed_spread():
+    from ompp.viz.colours import method_colours, method_of
+    assert method_of("teaching-scene-495 no-depth") == "no-depth"
+    assert method_of("blackswan ompp") == "full"            # the eval's name for the model
+    assert method_of("no-depth") == "no-depth" and method_of("a fuller run") == "a fuller run"
+    c = method_colours(["full", "no-depth", "clip full", "clip no-depth", "other"])
+    assert c["clip full"] == c["full"] and c["clip no-depth"] == c["no-depth"]
+    assert c["other"] not in (c["full"], c["no-depth"])

@@ -14,13 +14,25 @@ name of the full model, shares "full"'s)."""
 ALIASES = {"ompp": "full"}
 
 
+def method_of(label: str) -> str:
+    """The method a label names: itself, or the named method (or alias) it ends with after
+    a space ("teaching-scene-495 no-depth" -> "no-depth"), so that a clip's seed spread
+    takes its method's colour."""
+    key = ALIASES.get(label, label)
+    if key in NAMED_METHODS:
+        return key
+    ends = [m for m in (*NAMED_METHODS, *ALIASES) if label.endswith(" " + m)]
+    return ALIASES.get(max(ends, key=len), max(ends, key=len)) if ends else label
+
+
 def method_colours(methods) -> dict[str, tuple[int, int, int]]:
-    """{method: (r, g, b)} for the names in ``methods``: the named ones their fixed colour,
-    any other the palette's next free one, in order of first appearance."""
+    """{method: (r, g, b)} for the names in ``methods``: the named ones (and labels that end
+    with one, ``method_of``) their fixed colour, any other the palette's next free one, in
+    order of first appearance."""
     out, free = {}, METHOD_RGB[len(NAMED_METHODS):]
     k = 0
     for m in dict.fromkeys(methods):
-        key = ALIASES.get(m, m)
+        key = method_of(m)
         if key in NAMED_METHODS:
             out[m] = METHOD_RGB[NAMED_METHODS.index(key)]
         else:

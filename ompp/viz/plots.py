@@ -37,13 +37,17 @@ def metric_bars(results: dict, metric: str = "AJ", title: str = "", mean: bool =
 
 
 def seed_spread(values: dict[str, list[float]], metric: str = "delta_avg"):
-    """values[method] = one ``metric`` per seed -> the seeds as dots over a min-max bar."""
+    """values[label] = one ``metric`` per seed -> the seeds as dots over a min-max bar, in
+    the colour of the label's method (``ompp.viz.colours.method_of``), as in the bars and
+    the recording."""
     import matplotlib.pyplot as plt
+    from ompp.viz.colours import method_colours
+    colours = method_colours(values)
     fig, ax = plt.subplots(figsize=(5, 3))
     for k, (name, vals) in enumerate(values.items()):
         v = np.asarray(vals, np.float64)
         ax.plot([k, k], [v.min(), v.max()], color="0.7", lw=6, solid_capstyle="round")
-        ax.scatter(np.full(len(v), k), v, zorder=3)
+        ax.scatter(np.full(len(v), k), v, zorder=3, color=np.array(colours[name]) / 255)
     ax.set_xticks(range(len(values)), list(values))
     ax.set_ylabel(metric)
     ax.set_title(f"{metric} over seeds")

@@ -25,7 +25,8 @@ def scores_blueprint(metrics: tuple[str, ...] | list[str], spreads: tuple[str, .
              for m in metrics]
     views += [rrb.BarChartView(origin=f"{root}/seeds/{_name(s)}", name=f"{s}: over seeds")
               for s in spreads]
-    views.append(rrb.TextDocumentView(origin=f"{root}/clips", name="clips"))
+    views.append(rrb.TextDocumentView(origin=f"{root}/clips",
+                                      name="clips, seed spreads" if spreads else "clips"))
     return rrb.Blueprint(rrb.Grid(*views), rrb.BlueprintPanel(state="collapsed"),
                          rrb.SelectionPanel(state="collapsed"),
                          rrb.TimePanel(state="collapsed", timeline=CLIP))
@@ -40,7 +41,8 @@ class ScoresLog:
         """``results[clip][method]``: scores with ``.get(metric)`` (``evaluate_variants``),
         as ``root/<metric>/<method>``, the k-th clip at ``clip`` k (a missing or NaN score
         leaves a gap); ``spreads[name]``: one value per seed, as the static bar chart
-        ``root/seeds/<name>``; the clips in order as the text ``root/clips``."""
+        ``root/seeds/<name>`` in its method's colour; the clips in order, and each spread's
+        min, max and mean, as the text ``root/clips``."""
         rr = self.rr
         clips = list(results)
         methods = list(dict.fromkeys(m for r in results.values() for m in r))
@@ -64,7 +66,14 @@ class ScoresLog:
                     if v is not None and math.isfinite(float(v)):
                         self.stream.log(f"{root}/{metric}/{_name(method)}",
                                         rr.Scalars(float(v)))
+        spread_colours = method_colours(spreads or {})
         for name, values in (spreads or {}).items():
-            self._log_at(f"{root}/seeds/{_name(name)}", rr.BarChart([float(v) for v in values]))
+            self._log_at(f"{root}/seeds/{_name(name)}",
+                         rr.BarChart([float(v) for v in values], color=spread_colours[name]))
         listing = "\n".join(f"{k}. {clip}" for k, clip in enumerate(clips))
+        # a bar chart starts at 0, where a spread of a point or two does not show: the
+        # figures in the text beside it
+        listing += "".join(f"\n\n{name} over {len(v)} seeds: min {min(v):.1f}, max "
+                           f"{max(v):.1f}, mean {sum(v) / len(v):.1f}"
+                           for name, v in (spreads or {}).items() if len(v))
         self._log_at(f"{root}/clips", rr.TextDocument(listing))
