@@ -22,7 +22,10 @@ def method_of(label: str) -> str:
     if key in NAMED_METHODS:
         return key
     ends = [m for m in (*NAMED_METHODS, *ALIASES) if label.endswith(" " + m)]
-    return ALIASES.get(max(ends, key=len), max(ends, key=len)) if ends else label
+    if not ends:
+        return label
+    longest = max(ends, key=len)
+    return ALIASES.get(longest, longest)
 
 
 def method_colours(methods) -> dict[str, tuple[int, int, int]]:
