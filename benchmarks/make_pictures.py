@@ -171,8 +171,9 @@ def pages(folder: Path, whole: bool = False) -> None:
     a reader of the repository sees, for an issue's note or a review."""
     folder.mkdir(parents=True, exist_ok=True)
     for nb in sorted((REPO / "notebooks").glob("*.ipynb")):
-        _page(nb, folder / f"{nb.stem[:2]}.png", None if whole else PAGE_ANCHORS[nb.stem[:2]])
-        print(f"[pictures] {nb.name}: {folder / (nb.stem[:2] + '.png')}")
+        out = folder / f"{nb.stem[:2]}.png"
+        _page(nb, out, None if whole else PAGE_ANCHORS[nb.stem[:2]])
+        print(f"[pictures] {nb.name}: {out.with_name(out.stem + '_*.png') if whole else out}")
 
 
 def make(p: Picture, work: Path, wait: float) -> None:
