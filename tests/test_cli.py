@@ -188,3 +188,35 @@ def test_eval_reads_badja_clips_and_scores_long_videos_on_annotated_frames(tmp_p
                             "--preset", "tiny", "--work", str(tmp_path / "w2")], capsys)
     assert rc == 0, err
     assert "AJ_reid" in out and "MEAN" in out
+
+
+def test_eval_frames_fits_the_first_frames_as_a_cut_clip_would_be(tmp_path, capsys):
+    """``--frames 5`` of an 8-frame clip scores what the same clip cut to its first 5 frames
+    scores (its truth cut alike), for TAP-Vid-style and BADJA-style clips."""
+    import dataclasses
+    import json
+    video = make_video(SyntheticSpec(width=64, height=48, n_frames=8, n_tracks=20, seed=1))
+    cut = dataclasses.replace(video, frames=video.frames[:5], points=video.points[:, :5],
+                              occluded=video.occluded[:, :5])
+    video.save(tmp_path / "full" / "clip")
+    cut.save(tmp_path / "cut" / "clip")
+    _write_badja(video, tmp_path / "badja_full" / "clip")
+    _write_badja(cut, tmp_path / "badja_cut" / "clip")
+    scores = {}
+    for name, extra in (("full", ["--frames", "5"]), ("cut", []),
+                        ("badja_full", ["--frames", "5"]), ("badja_cut", [])):
+        rc, out, err = run_cli(["eval", str(tmp_path / name), "--preset", "tiny", "--work",
+                                str(tmp_path / f"w_{name}"), "--out",
+                                str(tmp_path / f"{name}.json"), *extra], capsys)
+        assert rc == 0, err
+        scores[name] = json.loads((tmp_path / f"{name}.json").read_text())["results"]["clip"]
+        with np.load(tmp_path / f"w_{name}" / "clip" / "eval_tracks.npz") as z:
+            assert z["fit_tracks"].shape[1] == 5 and (z["queries"][:, 0] < 5).all()
+    for whole, part in (("full", "cut"), ("badja_full", "badja_cut")):
+        for method in ("ompp", "chained-flow"):
+            got, want = scores[whole][method], scores[part][method]
+            for k in ("AJ", "delta_avg", "delta_seg"):
+                if k in want:
+                    assert got[k] == pytest.approx(want[k]), (whole, method, k)
+    rc, out, err = run_cli(["eval", str(tmp_path / "full"), "--frames", "1"], capsys)
+    assert rc != 0 and "--frames" in err and "at least 2" in err

@@ -186,6 +186,28 @@ def test_a_long_video_gets_the_budget_per_frame():
         fixed.prep.matches.max_pairs
 
 
+def test_the_budget_curve_by_hand():
+    from ompp.config import budget_steps, cpu, for_frames
+    t = with_fields(cpu(), {"train.budget_frames": 32, "train.iterations": 2400,
+                            "train.budget_power": 0.5, "train.budget_short_power": 1.0,
+                            "train.budget_min_iterations": 200}).train
+    assert budget_steps(t, 32) == 2400
+    assert budget_steps(t, 128) == 4800                 # 2400 * (128/32) ** 0.5
+    assert budget_steps(t, 16) == 1200                  # 2400 * 16/32
+    assert budget_steps(t, 2) == 200                    # 150, raised to the floor
+    flat = dataclasses.replace(t, budget_short_power=0.0, budget_power=1.0)
+    assert [budget_steps(flat, n) for n in (5, 32, 80)] == [2400, 2400, 6000]
+    never_more = dataclasses.replace(t, budget_min_iterations=5000)
+    assert budget_steps(never_more, 16) == 2400         # the floor never exceeds the budget
+    assert budget_steps(dataclasses.replace(t, budget_frames=0), 500) == 2400
+    cfg = with_fields(cpu(), {"train.budget_short_power": 1.0})
+    short = for_frames(cfg, 8)
+    assert short.train.iterations == 600 and short.train.lr_step == 400
+    assert for_frames(short, 8) is short                # scaling is done once
+    with pytest.raises(OmppInputError, match="budget_power"):
+        with_fields(cpu(), {"train.budget_power": -1.0})
+
+
 @pytest.mark.parametrize("text, expected", [("true", True), ("True", True), ("yes", True),
                                             ("1", True), ("on", True), ("false", False),
                                             ("No", False), ("0", False), ("off", False)])

@@ -78,6 +78,7 @@ def cmd_eval(args) -> int:
     parallel = args.jobs > 1 or args.ray
     scoring = EvalOptions(baseline=not args.no_baseline,
                           occlusion_variants=tuple(args.also_occlusion), truth=args.truth,
+                          frames=args.frames,
                           run=RunOptions(device=device))
     tasks = [Task(v.name, evaluate_video, (v, cfg, args.mode, work / v.name, scoring.but(
                   run=scoring.run.but(log=PrefixLog(v.name) if parallel else log))))

@@ -210,6 +210,9 @@ def add_eval(sub) -> None:
     e.add_argument("--truth", default=None, metavar="DIR",
                    help="score each video's first frames against the annotations of the "
                    "clip of the same name in DIR (e.g. davis_full against tapvid_davis_32f)")
+    e.add_argument("--frames", type=counted("--frames", least=2), default=None, metavar="N",
+                   help="fit only each video's first N frames and score the annotations "
+                   "among them (default: the whole video)")
     e.add_argument("--also-occlusion", nargs="*", default=[], metavar="TEST",
                    choices=choices(InferenceConfig, "occlusion"),
                    help="also score these occlusion tests on the same fits")

@@ -31,13 +31,29 @@ def with_iterations(cfg: TrackerConfig, iterations: int) -> TrackerConfig:
                     longterm_outlier_step=scaled(cfg.loss.longterm_outlier_step)))
 
 
+def budget_steps(train, n_frames: int) -> int:
+    """The steps a video of ``n_frames`` frames gets from ``train`` (a ``TrainConfig``):
+    ``iterations * (n_frames / budget_frames) ** p``, p ``budget_power`` above
+    ``budget_frames`` and ``budget_short_power`` below it, at least
+    ``budget_min_iterations`` (and at most ``iterations``) below it; ``iterations`` when
+    ``budget_frames`` is 0."""
+    b = train.budget_frames
+    if b <= 0 or n_frames == b:
+        return train.iterations
+    if n_frames > b:
+        return max(1, round(train.iterations * (n_frames / b) ** train.budget_power))
+    steps = round(train.iterations * (n_frames / b) ** train.budget_short_power)
+    return min(train.iterations, max(train.budget_min_iterations, steps))
+
+
 def for_frames(cfg: TrackerConfig, n_frames: int) -> TrackerConfig:
     """The config that fits a video of ``n_frames`` frames: with ``train.budget_frames``
-    set, ``iterations`` per that many frames (``with_iterations``, schedules scaled)."""
-    tc = cfg.train
-    if tc.budget_frames <= 0 or n_frames <= tc.budget_frames:
+    set, ``budget_steps`` steps (``with_iterations``, schedules scaled); ``cfg`` itself
+    where that is its own ``iterations``."""
+    steps = budget_steps(cfg.train, n_frames)
+    if steps == cfg.train.iterations:
         return cfg
-    scaled = with_iterations(cfg, round(tc.iterations * n_frames / tc.budget_frames))
+    scaled = with_iterations(cfg, steps)
     # the scaled config holds its own budget: scaling it again changes nothing
     return dataclasses.replace(scaled, train=dataclasses.replace(scaled.train, budget_frames=0))
 

@@ -18,6 +18,8 @@ class TrainConfig:
     SECTION = "train"
     RANGES = dict(
         iterations=at_least(1, COUNT_MAX), budget_frames=at_least(0, 100_000),
+        budget_power=at_least(0.0, 2.0), budget_short_power=at_least(0.0, 2.0),
+        budget_min_iterations=at_least(1, COUNT_MAX),
         pairs_per_batch=at_least(1, 1_000_000), points_per_pair=at_least(1, COUNT_MAX),
         longterm_pairs=at_least(0, 1_000_000), longterm_min_points=at_least(1, COUNT_MAX),
         longterm_max_points=at_least(1, COUNT_MAX), longterm_fraction=fraction(),
@@ -54,9 +56,21 @@ class TrainConfig:
     ``with_fields`` (``--set``, ``--iterations``, the notebooks' control) it scales every step
     schedule with it (``with_iterations``)."""
     budget_frames: int = 0
-    """0: ``iterations`` steps whatever the video's length. N > 0: ``iterations`` steps per
-    N frames of a longer video, every step schedule scaled alike (``for_frames``): the
-    budget per frame of a short clip, not one budget spread thinner over more frames."""
+    """0: ``iterations`` steps whatever the video's length. N > 0: ``iterations`` steps for
+    a video of N frames, and for one of T frames ``iterations * (T / N) ** p`` (at least
+    ``budget_min_iterations``), p ``budget_power`` for a longer video and
+    ``budget_short_power`` for a shorter one, every step schedule scaled alike
+    (``for_frames``)."""
+    budget_power: float = 1.0
+    """How the steps grow with a video longer than ``budget_frames``: 1, in proportion to
+    its length (each frame the steps per frame of a ``budget_frames`` clip); below 1, fewer
+    steps per frame as it grows (the network and its spatial grids are shared by every
+    frame)."""
+    budget_short_power: float = 0.0
+    """How the steps shrink with a video shorter than ``budget_frames``: 0, not at all (the
+    whole budget); 1, in proportion to its length."""
+    budget_min_iterations: int = 1
+    """The fewest steps ``budget_short_power`` leaves a short video."""
     pairs_per_batch: int = 96
     """Frame pairs per step."""
     points_per_pair: int = 1024

@@ -9,6 +9,7 @@ that is not annotated is not necessarily hidden.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +35,16 @@ class JointVideo:
     n_frames: int
     width: int
     height: int
+
+    def first(self, n: int | None) -> "JointVideo":
+        """The video cut to its first ``n`` frames, with the joints annotated there (None,
+        or ``n`` at least ``n_frames``: the whole video)."""
+        if n is None or n >= self.n_frames:
+            return self
+        keep = self.frame_idx < n
+        return dataclasses.replace(self, frame_idx=self.frame_idx[keep],
+                                   joints=self.joints[keep], visible=self.visible[keep],
+                                   seg_area=self.seg_area[keep], n_frames=n)
 
 
 def is_joint_video(folder: str | Path) -> bool:

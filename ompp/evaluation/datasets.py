@@ -72,6 +72,14 @@ class Annotated:
     width: int
     height: int
 
+    def first(self, n: int | None) -> "Annotated":
+        """The annotations of the first ``n`` frames (None, or ``n`` past the last
+        annotated frame: all of them), for a fit of only the video's first ``n`` frames."""
+        if n is None or n >= self.points.shape[1]:
+            return self
+        return dataclasses.replace(self, points=self.points[:, :n],
+                                   occluded=self.occluded[:, :n])
+
 
 def load_annotated(folder: str | Path, truth: str | Path | None = None) -> Annotated:
     """The video in ``folder`` with its ``annotations.npz``, or (``truth``) with the

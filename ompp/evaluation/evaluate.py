@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from data_prep.video import read_video
+from data_prep.video import probe_video, read_video
 from ompp.common.checks import resource_count
 from ompp.common.errors import OmppInputError
 from ompp.config import TrackerConfig
@@ -54,9 +54,10 @@ def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path
     """Rows {"ompp", "chained-flow"} of delta_seg and delta_avg for one BADJA-style clip
     (``ompp.evaluation.badja``); of ``options`` it reads ``baseline`` and ``run``."""
     opts = legacy_eval_options(options, legacy, "evaluate_joints", _JOINT_KEYWORDS)
-    video = load_joint_video(folder)
+    whole = load_joint_video(folder)
+    video = whole.first(opts.frames)
     q, joints = joint_queries(video)
-    res = run_tracker(video.frames_dir, q, cfg, work_dir, opts.run.but(close_recorder=True,
+    res = run_tracker(first_frames(video.frames_dir, video.n_frames, whole.n_frames), q, cfg, work_dir, opts.run.but(close_recorder=True,
                                                                       truth=None))
     rows = {"ompp": Scores.from_dict(joint_scores(video, q, joints, res.tracks)).with_values(
         seconds=res.seconds.total)}
@@ -65,7 +66,7 @@ def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path
         rows[UNREFINED] = Scores.from_dict(joint_scores(video, q, joints, fitted[0]))
     if opts.baseline:
         t0 = time.perf_counter()
-        bt, bo = chain_flow(read_video(video.frames_dir), q)
+        bt, bo = chain_flow(read_video(video.frames_dir)[:video.n_frames], q)
         rows["chained-flow"] = Scores.from_dict(joint_scores(video, q, joints, bt)).with_values(
             seconds=time.perf_counter() - t0)
         gt, hidden = joint_truth(video, q, joints)
@@ -142,9 +143,11 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
     truth_dir, recorder = opts.truth, opts.run.recorder
     if truth_dir is None and is_joint_video(folder):
         return evaluate_joints(folder, cfg, work_dir, opts)
-    video = load_annotated(folder, truth_dir)
+    video = load_annotated(folder, truth_dir).first(opts.frames)
     q, gt, gt_occ = sample_queries(video, mode)
-    res = run_tracker(video.frames_dir, q, cfg, work_dir, opts.run.but(
+    n_frames = probe_video(video.frames_dir)[0]
+    source = first_frames(video.frames_dir, opts.frames or n_frames, n_frames)
+    res = run_tracker(source, q, cfg, work_dir, opts.run.but(
         close_recorder=False, truth=None if truth_dir is not None else (gt, gt_occ)))
     n_ann = gt.shape[1]
     if res.tracks.shape[1] < n_ann:
@@ -189,6 +192,12 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
                    res.confidence[:, :n_ann] if res.confidence is not None else None,
                    fitted[0] if fitted is not None else None).save(work_dir)
     return rows
+
+
+def first_frames(frames_dir: Path, n: int, total: int):
+    """What ``run_tracker`` fits: the folder itself for the whole video (so that a scene
+    prepared from it is reused), else its first ``n`` frames as a (n, H, W, 3) array."""
+    return frames_dir if n >= total else read_video(frames_dir)[:n]
 
 
 def format_table(results: dict[str, dict[str, Scores]]) -> str:

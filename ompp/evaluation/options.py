@@ -8,6 +8,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ompp.common.errors import OmppInputError
 from ompp.common.options import FIELDS as RUN_FIELDS
 from ompp.common.options import RunOptions, with_old_keywords
 
@@ -21,6 +22,8 @@ class EvalOptions:
     (``inference.occlusion`` names) scored on the same fitted model, a row
     ``ompp/occ=NAME`` each. truth: a folder of annotated clips; the whole video is fitted
     and its first frames are scored against the same clip's annotations there.
+    frames: fit only each video's first N frames and score the annotations among them
+    (None: the whole video); the budget curve's lengths (``benchmarks/budget_curve.py``).
     workers, threads: processes and torch threads per process of ``evaluate_variants``.
     record_dir: ``evaluate_variants`` writes ``record_dir/<video>/<variant>.rrd`` per fit.
     run: how each video is run (device, log, recorder, prepared-inputs folder)."""
@@ -28,10 +31,17 @@ class EvalOptions:
     baseline: bool = True
     occlusion_variants: tuple[str, ...] = ()
     truth: str | Path | None = None
+    frames: int | None = None
     workers: int = 1
     threads: int = 1
     record_dir: str | Path | None = None
     run: RunOptions = field(default_factory=RunOptions)
+
+    def __post_init__(self):
+        if self.frames is not None and (isinstance(self.frames, bool) or
+                                        not isinstance(self.frames, int) or self.frames < 2):
+            raise OmppInputError(f"frames: expected None or a whole number of at least 2 "
+                                 f"frames, found {self.frames!r}")
 
     def but(self, **changes) -> "EvalOptions":
         """These options with some fields changed."""

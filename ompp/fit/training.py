@@ -63,9 +63,11 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     log, on_step = opts.log, opts.on_step
     scaled = for_frames(cfg, scene.n_frames)
     if scaled is not cfg:
+        n, t = scene.n_frames, cfg.train
+        p = t.budget_power if n > t.budget_frames else t.budget_short_power
+        log(f"[fit] {n} frames: {scaled.train.iterations} steps ({t.iterations} x "
+            f"({n}/{t.budget_frames})^{p:g}, train.budget_*)")
         cfg = scaled
-        log(f"[fit] {scene.n_frames} frames: {cfg.train.iterations} steps (the budget of "
-            "the preset's steps per frame)")
     tc = cfg.train
     recorder = opts.recorder or NullRecorder()
     torch.manual_seed(tc.seed)
