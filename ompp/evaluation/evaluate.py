@@ -57,8 +57,8 @@ def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path
     whole = load_joint_video(folder)
     video = whole.first(opts.frames)
     q, joints = joint_queries(video)
-    res = run_tracker(first_frames(video.frames_dir, video.n_frames, whole.n_frames), q, cfg, work_dir, opts.run.but(close_recorder=True,
-                                                                      truth=None))
+    source = first_frames(video.frames_dir, video.n_frames, whole.n_frames)
+    res = run_tracker(source, q, cfg, work_dir, opts.run.but(close_recorder=True, truth=None))
     rows = {"ompp": Scores.from_dict(joint_scores(video, q, joints, res.tracks)).with_values(
         seconds=res.seconds.total)}
     fitted = unrefined_tracks(res, q, cfg)
