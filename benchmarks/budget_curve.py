@@ -111,6 +111,7 @@ def plot(files: list[str], figure: str) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     rows = [r for f in files for r in json.loads(Path(f).read_text())["rows"]]
     kinds = [k for k in ("AJ", "delta_seg") if any(k in r for r in rows)]
     fig, axes = plt.subplots(1, len(kinds), figsize=(6.4 * len(kinds), 4.4), squeeze=False)
@@ -126,15 +127,25 @@ def plot(files: list[str], figure: str) -> None:
                               key=lambda r: r["steps"])
                 if not line:
                     continue
-                ax.plot([r["steps_per_frame"] for r in line], [r[kind] for r in line],
-                        marker=markers[i % len(markers)], color=colours[v],
+                xs, ys = [r["steps_per_frame"] for r in line], [r[kind] for r in line]
+                ax.plot(xs, ys, marker=markers[i % len(markers)], color=colours[v],
                         label=f"{v}, {n} frames")
+                for x, y, r in zip(xs, ys, line):   # the total, which sets the time
+                    ax.annotate(f"{r['steps']}", (x, y), textcoords="offset points",
+                                xytext=(4, 4), fontsize=6, color=colours[v])
                 chain = [r["chain"][kind] for r in line if kind in r.get("chain", {})]
                 if chain:
                     ax.axhline(chain[0], color=colours[v], linestyle=":", linewidth=1)
+                    ax.annotate(f"chain, {n} frames", (1.0, chain[0]),
+                                xycoords=("axes fraction", "data"), xytext=(-2, 2),
+                                textcoords="offset points", ha="right", fontsize=6,
+                                color=colours[v])
         ax.set_xscale("log")
-        ax.set_xlabel("steps per frame (log scale)")
-        ax.set_ylabel(kind + (" (first 32 frames)" if kind == "AJ" else ""))
+        ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xticks(sorted({round(r["steps_per_frame"]) for r in mine}))
+        ax.set_xlabel("steps per frame (log scale; each point labelled with its steps)")
+        ax.set_ylabel(kind + " on the annotated frames fitted")
         ax.set_title(f"{kind} against the fit's steps; dotted: chained flow")
         ax.legend(fontsize=7, ncol=2)
         ax.grid(alpha=0.3)
