@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import time
 from pathlib import Path
 
@@ -59,14 +60,7 @@ def fit_rows(args) -> None:
             scene = work / "scene"
             src = Path(args.scenes) / name / "scene" if args.scenes else None
             if n == total and src is not None and src.is_dir() and not scene.exists():
-                scene.mkdir(parents=True)
-                for f in src.rglob("*"):
-                    dst = scene / f.relative_to(src)
-                    if f.is_dir():
-                        dst.mkdir(parents=True, exist_ok=True)
-                    else:
-                        dst.parent.mkdir(parents=True, exist_ok=True)
-                        os.link(f, dst)
+                shutil.copytree(src, scene, copy_function=os.link)   # links, not copies
             for value in (int(x) for x in args.steps.split(",")):
                 steps = value * n if args.per_frame else value
                 if (name, n, steps) in done:

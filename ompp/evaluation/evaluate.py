@@ -66,7 +66,7 @@ def evaluate_joints(folder: str | Path, cfg: TrackerConfig, work_dir: str | Path
         rows[UNREFINED] = Scores.from_dict(joint_scores(video, q, joints, fitted[0]))
     if opts.baseline:
         t0 = time.perf_counter()
-        bt, bo = chain_flow(read_video(video.frames_dir)[:video.n_frames], q)
+        bt, bo = chain_flow(_frames_of(source)[:video.n_frames], q)
         rows["chained-flow"] = Scores.from_dict(joint_scores(video, q, joints, bt)).with_values(
             seconds=time.perf_counter() - t0)
         gt, hidden = joint_truth(video, q, joints)
@@ -179,7 +179,7 @@ def evaluate_video(folder: str | Path, cfg: TrackerConfig, mode: str, work_dir: 
     if opts.baseline:
         t0 = time.perf_counter()
         # a chain to a frame uses only the frames up to it: the annotated ones suffice
-        bt, bo = chain_flow(read_video(video.frames_dir)[:n_ann], q)
+        bt, bo = chain_flow(_frames_of(source)[:n_ann], q)
         rows["chained-flow"] = score(truth, bt, bo, mode).with_values(
             seconds=time.perf_counter() - t0)
         split = {m: aj_split(truth, t, o, mode)
@@ -198,6 +198,11 @@ def first_frames(frames_dir: Path, n: int, total: int):
     """What ``run_tracker`` fits: the folder itself for the whole video (so that a scene
     prepared from it is reused), else its first ``n`` frames as a (n, H, W, 3) array."""
     return frames_dir if n >= total else read_video(frames_dir)[:n]
+
+
+def _frames_of(source) -> np.ndarray:
+    """The frames of what ``first_frames`` returned, read only where it is a folder."""
+    return source if isinstance(source, np.ndarray) else read_video(source)
 
 
 def format_table(results: dict[str, dict[str, Scores]]) -> str:
