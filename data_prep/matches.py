@@ -13,6 +13,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from data_prep.scene_files import write_atomic
+
 
 @dataclass(frozen=True)
 class Matches:
@@ -55,7 +57,9 @@ class Matches:
                                    for k, r in zip(k_all, rows)])
 
     def save(self, path: str | Path) -> None:
-        np.savez(path, pairs=self.pairs, offsets=self.offsets, xy=self.xy, score=self.score)
+        """An .npz file, written through a temporary file (``write_atomic``)."""
+        write_atomic(Path(path), lambda tmp: np.savez(
+            tmp, pairs=self.pairs, offsets=self.offsets, xy=self.xy, score=self.score))
 
     @staticmethod
     def load(path: str | Path) -> "Matches":

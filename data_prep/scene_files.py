@@ -91,12 +91,14 @@ def frame_file(folder: Path, i: int, suffix: str) -> Path:
     return folder / f"{i:05d}{suffix}"
 
 
-def save_atomic(path: Path, arr: np.ndarray) -> None:
-    """np.save through a temporary file, so a crash never leaves a half-written array (and
-    a failed write, a full disk, leaves no temporary file)."""
-    tmp = path.with_name(path.name + ".tmp.npy")
+def write_atomic(path: Path, write) -> None:
+    """``write(tmp)`` into a temporary file beside ``path`` (same suffix), then renamed onto
+    it: a crash never leaves a half-written file, a failed write (a full disk) leaves no
+    temporary file, and a ``path`` hard-linked into another folder (a scene reused by
+    ``budget_curve.py --scenes``) is replaced, not written through."""
+    tmp = path.with_name(path.name + ".tmp" + path.suffix)
     try:
-        np.save(tmp, arr)
+        write(tmp)
         tmp.replace(path)
     except OSError as e:
         tmp.unlink(missing_ok=True)
@@ -104,6 +106,11 @@ def save_atomic(path: Path, arr: np.ndarray) -> None:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def save_atomic(path: Path, arr: np.ndarray) -> None:
+    """np.save through a temporary file (``write_atomic``)."""
+    write_atomic(path, lambda tmp: np.save(tmp, arr))
 
 
 def save_json_atomic(path: Path, obj) -> None:

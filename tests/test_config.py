@@ -187,7 +187,7 @@ def test_a_long_video_gets_the_budget_per_frame():
 
 
 def test_the_budget_curve_by_hand():
-    from ompp.config import budget_steps, cpu, for_frames
+    from ompp.config import budget_line, budget_steps, cpu, for_frames
     t = with_fields(cpu(), {"train.budget_frames": 32, "train.iterations": 2400,
                             "train.budget_power": 0.5, "train.budget_short_power": 1.0,
                             "train.budget_min_iterations": 200}).train
@@ -195,6 +195,8 @@ def test_the_budget_curve_by_hand():
     assert budget_steps(t, 128) == 4800                 # 2400 * (128/32) ** 0.5
     assert budget_steps(t, 16) == 1200                  # 2400 * 16/32
     assert budget_steps(t, 2) == 200                    # 150, raised to the floor
+    assert budget_line(t, 128) == "128 frames: 4800 steps (2400 x (128/32)^0.5, train.budget_*)"
+    assert budget_line(t, 16) == "16 frames: 1200 steps (2400 x (16/32)^1, train.budget_*)"
     flat = dataclasses.replace(t, budget_short_power=0.0, budget_power=1.0)
     assert [budget_steps(flat, n) for n in (5, 32, 80)] == [2400, 2400, 6000]
     never_more = dataclasses.replace(t, budget_min_iterations=5000)

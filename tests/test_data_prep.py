@@ -1,4 +1,6 @@
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -306,3 +308,26 @@ def test_the_patch_test_of_long_term_matches(small_video, small_cfg, tmp_path):
             kb = int(np.flatnonzero((b.pairs == [i, j]).all(1))[0])
             assert np.array_equal(b.of_pair(kb), xy[keep])
     assert len(b) == expected
+
+
+def test_a_scene_linked_into_another_folder_is_rewritten_there_not_through_the_links(
+        small_video, small_cfg, tmp_path):
+    """A prepared scene hard-linked into a second folder (``budget_curve.py --scenes``)
+    and prepared again there with other match settings: the stage runs again in the
+    second folder and the first keeps every byte (each file is replaced, not written in
+    place through the link)."""
+    import os
+    import shutil
+    prepare_scene(small_video.frames, tmp_path / "a", small_cfg.prep, log=lambda m: None)
+    shutil.copytree(tmp_path / "a", tmp_path / "b", copy_function=os.link)
+    before = {f.relative_to(tmp_path / "a"): f.read_bytes()
+              for f in (tmp_path / "a").rglob("*") if f.is_file()}
+    assert os.stat(tmp_path / "a" / "matches.npz").st_nlink == 2
+    other = with_fields(small_cfg.prep, {"matches.min_gap": 3})
+    said = []
+    prepare_scene(small_video.frames, tmp_path / "b", other, log=said.append)
+    assert any(m.startswith("[prep] matches:") for m in said)      # the stage did run again
+    assert (tmp_path / "b" / "matches.npz").read_bytes() != before[Path("matches.npz")]
+    after = {f.relative_to(tmp_path / "a"): f.read_bytes()
+             for f in (tmp_path / "a").rglob("*") if f.is_file()}
+    assert after == before

@@ -17,8 +17,8 @@ preset, with_fields``.
 from data_prep.config import (ChainConfig, DepthPriorConfig, FeatureConfig, FlowConfig,
                               MatchConfig, MatchFilterConfig, PrepConfig, VideoConfig)
 from ompp.config.camera import CameraConfig, DepthConfig
-from ompp.config.fields import (BOOL_WORDS, budget_steps, field_value, for_frames, with_fields,
-                                with_iterations)
+from ompp.config.fields import (BOOL_WORDS, budget_line, budget_steps, field_value, for_frames,
+                                with_fields, with_iterations)
 from ompp.config.inference import InferenceConfig
 from ompp.config.log import LogConfig
 from ompp.config.loss import LossConfig
@@ -37,5 +37,6 @@ __all__ = [
     "paper", "cpu", "demo", "explore", "tiny", "EXPLORE_STEPS", "EXPLORE_POINTS_PER_PAIR",
     "PRESETS", "ABLATIONS", "preset", "choices", "with_ablation", "Priors", "with_priors",
     "with_seed",
-    "occlusion_fallback", "with_iterations", "for_frames", "budget_steps", "field_value",
+    "occlusion_fallback", "with_iterations", "for_frames", "budget_steps", "budget_line",
+    "field_value",
     "with_fields", "BOOL_WORDS"]

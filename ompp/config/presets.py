@@ -69,12 +69,14 @@ def cpu() -> TrackerConfig:
 
 
 def demo() -> TrackerConfig:
-    """``ompp demo``'s settings: ``cpu`` at 600 steps (its schedules scaled) with DIS at full
-    resolution (``prep.flow.dis_finest_scale=0``), so that the demo's 16-frame synthetic
-    video shows its result within about 3 minutes on one core (figures:
-    benchmarks/results/issue21.md)."""
+    """``ompp demo``'s settings: ``cpu`` at 600 steps (its schedules scaled, whatever the
+    video's length) with DIS at full resolution (``prep.flow.dis_finest_scale=0``), so that
+    the demo's 16-frame synthetic video shows its result within about 3 minutes on one core
+    (figures: benchmarks/results/issue21.md)."""
     cfg = with_iterations(dataclasses.replace(cpu(), name="demo"), 600)
-    return with_fields(cfg, {"prep.flow.dis_finest_scale": 0})
+    # the demo's video is fixed: its 600 steps are what it needs, whatever the cpu
+    # preset's budget curve gives 16 frames
+    return with_fields(cfg, {"prep.flow.dis_finest_scale": 0, "train.budget_frames": 0})
 
 
 EXPLORE_STEPS = 300
@@ -100,7 +102,9 @@ def tiny() -> TrackerConfig:
         "prep.chain.max_gap": 4, "prep.matches.sift_features": 300,
         "prep.matches.max_pairs": 20, "grids.spatial_resolutions": (8, 24),
         "train.iterations": 60, "train.pairs_per_batch": 8, "train.points_per_pair": 64,
-        "train.checkpoint_every": 20, "train.lr_step": 1000, "train.curriculum_every": 10}, "")
+        "train.checkpoint_every": 20, "train.lr_step": 1000, "train.curriculum_every": 10,
+        # a test's steps are its own, whatever its video's length
+        "train.budget_frames": 0}, "")
 
 
 PRESETS = {"paper": paper, "cpu": cpu, "demo": demo, "explore": explore, "tiny": tiny}

@@ -18,7 +18,7 @@ from data_prep.scene import Scene
 from ompp.common.errors import FitInterrupted
 from ompp.common.options import RunOptions, legacy_options
 from ompp.common.progress import Progress
-from ompp.config import TrackerConfig, for_frames
+from ompp.config import TrackerConfig, budget_line, for_frames
 from ompp.fit.checkpoint import Checkpointer
 from ompp.fit.optimiser import Learner, build_optimiser
 from ompp.fit.recorder import NullRecorder
@@ -63,10 +63,7 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     log, on_step = opts.log, opts.on_step
     scaled = for_frames(cfg, scene.n_frames)
     if scaled is not cfg:
-        n, t = scene.n_frames, cfg.train
-        p = t.budget_power if n > t.budget_frames else t.budget_short_power
-        log(f"[fit] {n} frames: {scaled.train.iterations} steps ({t.iterations} x "
-            f"({n}/{t.budget_frames})^{p:g}, train.budget_*)")
+        log(f"[fit] {budget_line(cfg.train, scene.n_frames)}")
         cfg = scaled
     tc = cfg.train
     recorder = opts.recorder or NullRecorder()
