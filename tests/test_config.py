@@ -172,7 +172,8 @@ def test_constant_depth_falls_back_to_the_cycle_test():
 
 def test_a_long_video_gets_the_budget_per_frame():
     from ompp.config import cpu, for_frames
-    cfg = with_fields(cpu(), {"train.budget_frames": 32, "prep.matches.max_pairs_frames": 32})
+    cfg = with_fields(cpu(), {"train.budget_frames": 32, "prep.matches.max_pairs_frames": 32,
+                              "train.budget_short_power": 0.0})
     assert for_frames(cfg, 32) is cfg and for_frames(cfg, 20) is cfg
     long = for_frames(cfg, 80)
     assert long.train.iterations == round(cfg.train.iterations * 80 / 32)
@@ -208,6 +209,9 @@ def test_the_budget_curve_by_hand():
     assert for_frames(short, 8) is short                # scaling is done once
     with pytest.raises(OmppInputError, match="budget_power"):
         with_fields(cpu(), {"train.budget_power": -1.0})
+    # the cpu preset's own curve, as its docstring and docs/presets-and-settings.md say it
+    assert [budget_steps(cpu().train, n) for n in (2, 5, 16, 32, 100)] == [
+        300, 596, 1427, 2400, 7500]
 
 
 @pytest.mark.parametrize("text, expected", [("true", True), ("True", True), ("yes", True),

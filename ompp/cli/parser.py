@@ -92,7 +92,8 @@ def add_common_options(sp):
     sp.add_argument("--iterations", type=counted("--iterations"), default=None, metavar="N",
                     help="fit N steps with the preset's step schedules scaled to match "
                     "(learning-rate steps, long-term weights, curriculum); the same as --set "
-                    "train.iterations=N")
+                    "train.iterations=N. With the preset's train.budget_frames (cpu: 32), N "
+                    "is the budget of a video that long and another length gets its share")
     g = sp.add_argument_group("learned priors (local weights only; default: the preset's "
                               "weight-free inputs)")
     g.add_argument("--flow", default=None, choices=choices(FlowConfig, "method"),

@@ -38,8 +38,11 @@ def cpu() -> TrackerConfig:
     of 32 pairs x 512 points, half of them long-term (larger batches cost less per point on
     a CPU), the
     release's step-based schedules scaled to the shorter run, and occlusion where both the
-    relative depth test and the cycle test agree. The measurements behind each choice:
-    benchmarks/results/config_choices.md."""
+    relative depth test and the cycle test agree. A video of T frames gets
+    ``2400 x (T / 32) ** p`` steps: p = 1 above 32 frames (75 a frame: fewer lose accuracy
+    on every long video measured), p = 0.75 below (600 steps for 5 frames), never under 300.
+    The measurements behind each choice: benchmarks/results/config_choices.md and, for the
+    steps against the length, benchmarks/results/issue42_note.md."""
     return TrackerConfig(
         name="cpu",
         # ours, not the release's, for items 1, 2, 3, 5 and 7 of issue 11
@@ -56,7 +59,9 @@ def cpu() -> TrackerConfig:
         train=TrainConfig(iterations=2400, pairs_per_batch=32, points_per_pair=512,
                           batch_layout="split", sample_replace=True,
                           lr_step=1600, pair_max_gap=12, curriculum_every=24,
-                          checkpoint_every=200, budget_frames=32),
+                          checkpoint_every=200, budget_frames=32, budget_power=1.0,
+                          # the budget curve (docs/budget_curve.png, issue 42's note)
+                          budget_short_power=0.75, budget_min_iterations=300),
         # occluded only where the point lies behind its pixel's surface (by 5% of that
         # surface's depth: the motion prior has no scale) and that surface maps elsewhere
         # (why: benchmarks/results/config_choices.md)
