@@ -108,7 +108,7 @@ def plot(files: list[str], figure: str) -> None:
     import matplotlib.ticker
     rows = [r for f in files for r in json.loads(Path(f).read_text())["rows"]]
     kinds = [k for k in ("AJ", "delta_seg") if any(k in r for r in rows)]
-    fig, axes = plt.subplots(1, len(kinds), figsize=(6.4 * len(kinds), 4.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(kinds), figsize=(6.4 * len(kinds), 5.6), squeeze=False)
     videos = sorted({r["video"] for r in rows})
     colours = {v: plt.get_cmap("tab10")(i % 10) for i, v in enumerate(videos)}
     markers = "osD^v<>p"
@@ -141,7 +141,8 @@ def plot(files: list[str], figure: str) -> None:
         ax.set_xlabel("steps per frame (log scale; each point labelled with its steps)")
         ax.set_ylabel(kind + " on the annotated frames fitted")
         ax.set_title(f"{kind} against the fit's steps; dotted: chained flow")
-        ax.legend(fontsize=7, ncol=2)
+        # below the axes: inside, it hides the points of the lowest lines
+        ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.14))
         ax.grid(alpha=0.3)
     fig.tight_layout()
     Path(figure).parent.mkdir(parents=True, exist_ok=True)

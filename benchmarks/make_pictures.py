@@ -72,6 +72,11 @@ PICTURES = (
     Picture("fit_speed_aj_vs_time", "docs/fit_speed_aj_vs_time.png",
             "AJ against the seconds a fit takes on one core, three clips, two settings",
             ("benchmarks/results/fit_speed.json",)),
+    Picture("budget_curve", "docs/budget_curve.png",
+            "AJ and BADJA's delta_seg against the fit's steps per frame, a line per video and "
+            "length, chained flow dotted",
+            ("benchmarks/results/budget_curve_short.json",
+             "benchmarks/results/budget_curve_long.json", "benchmarks/budget_curve.py")),
 )
 """Every picture README.md and docs/ show (``tests/test_pictures.py`` holds that)."""
 
@@ -197,6 +202,10 @@ def make(p: Picture, work: Path, wait: float) -> None:
         sys.path.insert(0, str(BENCH))
         from fit_speed import plot_curve
         plot_curve(json.loads((REPO / p.sources[0]).read_text())["curve"], out)
+    elif p.name == "budget_curve":
+        sys.path.insert(0, str(BENCH))
+        from budget_curve import plot
+        plot([str(REPO / s) for s in p.sources[:2]], str(out))
     else:
         raise ValueError(f"no recipe for {p.name}")
 
