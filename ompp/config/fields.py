@@ -32,7 +32,7 @@ def with_iterations(cfg: TrackerConfig, iterations: int) -> TrackerConfig:
                     longterm_outlier_step=scaled(cfg.loss.longterm_outlier_step)))
 
 
-def budget_power(train, n_frames: int) -> float:
+def budget_exponent(train, n_frames: int) -> float:
     """The exponent p of ``budget_steps`` for a video of ``n_frames`` frames:
     ``budget_power`` above ``train.budget_frames``, ``budget_short_power`` below it."""
     return train.budget_power if n_frames > train.budget_frames else train.budget_short_power
@@ -40,13 +40,13 @@ def budget_power(train, n_frames: int) -> float:
 
 def budget_steps(train, n_frames: int) -> int:
     """The steps a video of ``n_frames`` frames gets from ``train`` (a ``TrainConfig``):
-    ``iterations * (n_frames / budget_frames) ** p`` (p from ``budget_power``), at least
+    ``iterations * (n_frames / budget_frames) ** p`` (p from ``budget_exponent``), at least
     ``budget_min_iterations`` (and at most ``iterations``) below ``budget_frames``;
     ``iterations`` when ``budget_frames`` is 0."""
     b = train.budget_frames
     if b <= 0 or n_frames == b:
         return train.iterations
-    steps = round(train.iterations * (n_frames / b) ** budget_power(train, n_frames))
+    steps = round(train.iterations * (n_frames / b) ** budget_exponent(train, n_frames))
     if n_frames > b:
         return max(1, steps)
     return min(train.iterations, max(train.budget_min_iterations, steps))
@@ -56,7 +56,7 @@ def budget_line(train, n_frames: int) -> str:
     """What ``budget_steps`` chose and why, as a fit's first line says it:
     "90 frames: 2400 steps (2400 x (90/32)^0, train.budget_*)"."""
     return (f"{n_frames} frames: {budget_steps(train, n_frames)} steps ({train.iterations} x "
-            f"({n_frames}/{train.budget_frames})^{budget_power(train, n_frames):g}, "
+            f"({n_frames}/{train.budget_frames})^{budget_exponent(train, n_frames):g}, "
             f"train.budget_*)")
 
 

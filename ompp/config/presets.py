@@ -40,7 +40,7 @@ def cpu() -> TrackerConfig:
     release's step-based schedules scaled to the shorter run, and occlusion where both the
     relative depth test and the cycle test agree. A video of T frames gets
     ``2400 x (T / 32) ** p`` steps: p = 1 above 32 frames (75 a frame: fewer lose accuracy
-    on every long video measured), p = 0.75 below (600 steps for 5 frames), never under 300.
+    on every long video measured), p = 0.75 below (596 steps for 5 frames), never under 300.
     The measurements behind each choice: benchmarks/results/config_choices.md and, for the
     steps against the length, benchmarks/results/issue42_note.md."""
     return TrackerConfig(
