@@ -124,3 +124,22 @@ def test_the_keywords_of_earlier_releases_still_fit_the_same(small_scene, small_
     assert [h.total for h in old.history] == [h.total for h in new.history]
     with pytest.raises(TypeError, match=r"unexpected keyword arguments \['bogus'\]"):
         fit(small_scene, cfg, None, bogus=1)
+
+
+def test_a_coarse_start_holds_the_finest_grids_then_fits_them(small_scene, small_cfg):
+    cfg = short(small_cfg, 6)
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, coarse_start=0.5))
+    seen = []
+
+    def record(step, row, model):
+        seen.append([p.detach().clone() for p in model.deform.finest_grids()]
+                    + [model.deform.temporal.grids[0].detach().clone()])
+
+    fit(small_scene, cfg, None, RunOptions(log=lambda m: None, on_step=record))
+    assert len(seen) == 6
+    first, held, after = seen[0], seen[2], seen[-1]
+    # steps 0-2 leave the finest grids at their start while the coarsest one moves
+    assert all(torch.equal(a, b) for a, b in zip(first[:-1], held[:-1]))
+    assert not torch.equal(first[-1], held[-1])
+    # from step 3 the finest grids learn too
+    assert all(not torch.equal(a, b) for a, b in zip(held[:-1], after[:-1]))

@@ -37,7 +37,8 @@ class TrainConfig:
         diverge_window=at_least(1, COUNT_MAX), diverge_factor=at_least(0.0, WEIGHT_MAX),
         diverge_floor_px=at_least(0.0, PIXELS_MAX), diverge_lr_factor=above(0.0, 1.0),
         diverge_max_returns=at_least(0, 1000), residual_sampling=fraction(),
-        residual_cell_px=above(0.0, PIXELS_MAX), residual_keep=fraction())
+        residual_cell_px=above(0.0, PIXELS_MAX), residual_keep=fraction(),
+        coarse_start=fraction())
     """Valid values of the numeric fields (``data_prep/ranges.py``)."""
 
     def __post_init__(self):
@@ -148,6 +149,11 @@ class TrainConfig:
     """Largest gap of a flow pair used for fitting."""
     pair_weight_span: float = 12.0
     """Pair weight is ``cos((gap - 1) / pair_weight_span * pi / 3)``."""
+    coarse_start: float = 0.0
+    """A coarse-to-fine start: during the first this fraction of the steps the finest
+    temporal grid and every block's finest spatial grid get no update, so they keep their
+    near-zero start and the coarser grids and the networks fit the motion first. 0: every
+    grid from the first step (the release). Measured on the long videos: issue 42's note."""
     curriculum_start: int = 20
     """The curriculum starts with this many central frames."""
     curriculum_grow: int = 20

@@ -21,7 +21,8 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
     """Minimise the loss of ``batch`` by one step of the learner's optimiser (and its
     schedule), the gradient
     of the deformation clipped to ``train.deform_grad_clip`` (when above 0) and that of
-    ``depth_params`` to ``train.depth_grad_clip``. Returns what the step did, or None, with
+    ``depth_params`` to ``train.depth_grad_clip``, the finest grids left as they are
+    during ``train.coarse_start``. Returns what the step did, or None, with
     the model untouched, when the loss or a gradient was not finite. ``observe(batch,
     errors)``, when given, gets the (N,) pixel errors of a step that was taken."""
     tc = cfg.train
@@ -31,6 +32,11 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
     if not bool(torch.isfinite(terms.total)):
         return None
     terms.total.backward()
+    if step < tc.coarse_start * tc.iterations:
+        # no gradient, so Adam leaves them (and their moments) untouched until the end of
+        # the coarse start
+        for p in model.deform.finest_grids():
+            p.grad = None
     if tc.deform_grad_clip > 0:
         grads = {"deform": float(torch.nn.utils.clip_grad_norm_(
             list(model.deform.parameters()), tc.deform_grad_clip))}

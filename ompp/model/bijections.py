@@ -259,6 +259,12 @@ class Deformation(nn.Module):
         self.fused = cfg.impl == "fast" and block is CadexCoupling
         """Whether the fast path runs (it exists for the CaDeX++ block only)."""
 
+    def finest_grids(self) -> list[nn.Parameter]:
+        """The finest temporal grid and each block's finest spatial grid (what
+        ``train.coarse_start`` holds at its start)."""
+        spatial = [blk.spatial.grids[-1] for blk in self.blocks if hasattr(blk, "spatial")]
+        return [self.temporal.grids[-1], *spatial]
+
     def _use_fused(self, *ts: Tensor) -> bool:
         return self.fused and not any(t.is_floating_point() for t in ts)
 
