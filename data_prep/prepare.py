@@ -218,10 +218,6 @@ def _swap_scene(root: Path, frames_fp: str, log: Log) -> None:
             "using it")
 
 
-"""What each stage leaves in the scene folder (``data_prep/scene.py``): a name, a glob, or a
-name ending in ``?`` for a file that only some settings make."""
-
-
 def stage_damage(root: Path, name: str) -> str | None:
     """Why the files of the finished stage ``name`` in ``root`` cannot be used (a file
     missing, empty, cut short or not what it claims to be), or None when they are whole.

@@ -54,6 +54,8 @@ def test_presets_are_valid_and_scale(name):
     ("loss.longterm_schedule", ((0, 1.0), (50, -0.1)), "longterm_schedule"),
     ("loss.longterm_schedule", ((5, 1.0),), "rising from 0"),
     ("prep.flow.method", "farneback", "one of"),
+    # a recording without snapshots shows nothing of the fit (issue 43)
+    ("log.every", 0, "an integer in [1,"),
 ])
 def test_out_of_range_values_are_refused_naming_the_field_and_range(field, value, words):
     with pytest.raises(OmppInputError) as e:

@@ -14,7 +14,7 @@ class LogConfig:
 
     SECTION = "log"
     RANGES = dict(
-        every=at_least(0, COUNT_MAX), track_points=at_least(0, 1_000_000),
+        every=at_least(1, COUNT_MAX), track_points=at_least(0, 1_000_000),
         occlusion_grid=at_least(0, 10_000), residual_points=at_least(0, 1_000_000),
         residual_max_px=above(0.0, PIXELS_MAX), trail_frames=at_least(0, 100_000),
         final_tracks=at_least(0, COUNT_MAX), jpeg_quality=at_least(1, 100),
@@ -26,7 +26,9 @@ class LogConfig:
         check_fields(self)
 
     every: int = 100
-    """Steps between snapshots of depth maps, occlusion and tracks (0: none during fitting)."""
+    """Steps between snapshots of depth maps, occlusion and tracks (at least 1; the last
+    step always has one). 0 is refused: a recording without snapshots would show no depth,
+    occlusion or tracks; a run that wants no recording writes none (no ``--rrd``)."""
     track_points: int = 64
     """Query points (a grid on the first frame) whose tracks the snapshots show."""
     occlusion_grid: int = 32
