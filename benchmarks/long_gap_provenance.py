@@ -42,7 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from data_prep.flow import chain_step, colour_consistent, pixel_grid
+from data_prep.flow import colour_consistent, pixel_grid
+from data_prep.flow_walk import chain_step
 from data_prep.patch_check import point_patch_ncc
 from data_prep.scene import Scene
 from ompp.common.units import REFERENCE_HEIGHT

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from data_prep.flow import chain_step
+from data_prep.flow_walk import chain, scene_link
 
 
 def start_frames(n_frames: int, every: int) -> list[int]:
@@ -37,38 +37,16 @@ def grid_points(width: int, height: int, step: float) -> np.ndarray:
 
 def chain_tracks(scene, step_px: float, every: int) -> tuple[np.ndarray, np.ndarray]:
     """Chain a grid (``step_px`` working pixels apart) from every ``every``-th frame of
-    ``scene`` (``data_prep.scene.Scene``) through its consecutive flows and cycle masks.
+    ``scene`` (``data_prep.scene.Scene``) through its consecutive flows and cycle masks
+    (``data_prep.flow_walk.chain``).
 
-    Returns xy (Q, T, 2) float32 (x, y) working pixels and visible (Q, T) bool: True from
-    the start frame for as long as every link followed passed its check."""
-    n = scene.n_frames
+    Returns xy (Q, T, 2) float32 (x, y) working pixels (0 where not visible) and visible
+    (Q, T) bool: True from the start frame for as long as every link followed passed."""
     w, h = scene.size
     grid = grid_points(w, h, step_px)
-    starts = start_frames(n, every)
-    g = len(grid)
-    xy = np.zeros((len(starts) * g, n, 2), np.float32)
-    visible = np.zeros((len(starts) * g, n), bool)
-    for k, s in enumerate(starts):
-        xy[k * g:(k + 1) * g, s] = grid
-        visible[k * g:(k + 1) * g, s] = True
-    for direction in (1, -1):
-        # every start frame's chains advance together, so each flow is read once per
-        # direction and only one is in memory at a time
-        order = range(n) if direction == 1 else range(n - 1, -1, -1)
-        pos = np.zeros((1, len(starts) * g, 2), np.float32)
-        ok = np.zeros((1, len(starts) * g), bool)
-        for t in order:
-            if t in starts:
-                k = starts.index(t)
-                pos[0, k * g:(k + 1) * g] = grid
-                ok[0, k * g:(k + 1) * g] = True
-            if not 0 <= t + direction < n or not ok.any():
-                continue
-            live = np.flatnonzero(ok[0])
-            nxt, still = chain_step(pos[:, live], ok[:, live], scene.flow(t, t + direction),
-                                    scene.mask(t, t + direction))
-            pos[:, live], ok[:, live] = nxt, still
-            moved = live[still[0]]
-            xy[moved, t + direction] = pos[0, moved]
-            visible[moved, t + direction] = True
-    return xy, visible
+    starts = start_frames(scene.n_frames, every)
+    # every start frame's chains advance together, so each flow is read once per direction
+    start_t = np.repeat(np.array(starts, np.int64), len(grid))
+    start_xy = np.tile(grid, (len(starts), 1))
+    return chain(start_t, start_xy, scene.n_frames, scene_link(scene.flow, scene.mask),
+                 follow_lost=False)

@@ -33,8 +33,9 @@ from typing import Callable
 import numpy as np
 
 from data_prep.config import PrepConfig
-from data_prep.flow import (appearance_mask, chain_step, colour_consistent, cycle_mask,
-                            feature_cosine, flow_estimator, occluded_reliable_mask, pixel_grid)
+from data_prep.flow import (appearance_mask, colour_consistent, cycle_mask, feature_cosine,
+                            flow_estimator, occluded_reliable_mask, pixel_grid)
+from data_prep.flow_walk import chain_step
 from data_prep.patch_check import patch_ncc_map
 from data_prep.scene_files import (COUNTS, FLOWS, FRAMES, POOL_INDEX, POOL_SETTINGS, POOLS,
                                    DirectFlow, Pool, consecutive_saved, frame_file,

@@ -15,6 +15,7 @@ import numpy as np
 from data_prep.config import FlowConfig
 from data_prep.match_filters import normalise
 from ompp.common.errors import OmppInputError
+from ompp.common.pixels import CENTRES, in_frame
 
 DIS_PRESETS = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
                "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
@@ -105,30 +106,14 @@ def cycle_error(fwd: np.ndarray, bwd: np.ndarray) -> np.ndarray:
 
 
 def inside(fwd: np.ndarray) -> np.ndarray:
-    """(H, W) bool: the flow target lies inside the frame."""
+    """(H, W) bool: the flow target lies among the pixel centres (``ompp.common.pixels``)."""
     h, w = fwd.shape[:2]
-    t = pixel_grid(h, w) + fwd
-    return (t[..., 0] >= 0) & (t[..., 0] <= w - 1) & (t[..., 1] >= 0) & (t[..., 1] <= h - 1)
+    return in_frame(pixel_grid(h, w) + fwd, w, h, CENTRES)
 
 
 def cycle_mask(fwd: np.ndarray, bwd: np.ndarray, threshold_px: float) -> np.ndarray:
     """(H, W) bool: forward-backward consistent within ``threshold_px`` and inside the frame."""
     return (cycle_error(fwd, bwd) < threshold_px) & inside(fwd)
-
-
-def chain_step(pos: np.ndarray, ok: np.ndarray, flow: np.ndarray, mask: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Advance chained positions (H, W, 2) by one consecutive flow (H, W, 2).
-
-    A chain stays valid while every link it follows is cycle-consistent (``mask`` read at the
-    current position) and it stays inside the frame.
-    """
-    h, w = flow.shape[:2]
-    link_ok = warp_sample(mask.astype(np.float32), pos) > 0.5
-    nxt = pos + warp_sample(flow, pos)
-    inside_ = ((nxt[..., 0] >= 0) & (nxt[..., 0] <= w - 1)
-               & (nxt[..., 1] >= 0) & (nxt[..., 1] <= h - 1))
-    return nxt, ok & link_ok & inside_
 
 
 def colour_consistent(src: np.ndarray, dst: np.ndarray, pos: np.ndarray, threshold: float,

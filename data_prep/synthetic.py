@@ -14,6 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ompp.common.pixels import CENTRES, in_frame
+
 
 @dataclass(frozen=True)
 class SyntheticSpec:
@@ -193,8 +195,9 @@ def make_video(spec: SyntheticSpec = SyntheticSpec()) -> SyntheticVideo:
         q = lay.to_layer(p0[k], t0[k])
         traj = np.stack([lay.to_frame(q, t) for t in ts])
         tops = np.array([top_layer(layers, traj[t], t) for t in range(n)])
-        inside = ((traj[:, 0] >= 0) & (traj[:, 0] <= w - 1)
-                  & (traj[:, 1] >= 0) & (traj[:, 1] <= h - 1))
+        # among the pixel centres, as the flows' checks count it (the truth the chain
+        # and the fit are held to in the tests)
+        inside = in_frame(traj, w, h, CENTRES)
         points[row] = traj
         occluded[row] = ~(inside & (tops == owner[k]))
     return SyntheticVideo(frames, points, occluded)
@@ -224,8 +227,7 @@ def exact_flow(spec: SyntheticSpec, i: int, j: int, layers: list[Layer] | None =
         on = top == k
         if on.any():
             dst[on] = lay.to_frame(lay.to_layer(p[on], i), j)
-    inside = (dst[..., 0] >= 0) & (dst[..., 0] <= w - 1) & (dst[..., 1] >= 0) & (
-        dst[..., 1] <= h - 1)
+    inside = in_frame(dst, w, h, CENTRES)
     visible = inside & (top_layer(layers, dst, j) == top)
     return (dst - p).astype(np.float32), visible
 

@@ -260,3 +260,20 @@ def test_tracks_writer_refuses_chunks_that_do_not_fit(tmp_path):
     with pytest.raises(ValueError, match="3 of 4 queries"):
         w.close(np.zeros((4, 3)))
     assert not list(tmp_path.iterdir())      # nothing half-written is left behind
+
+
+def test_a_run_checks_its_queries_once_at_its_entry(clip, tmp_path, monkeypatch):
+    # counted, not replaced: each module that checks queries reads the one function
+    import ompp.run.pipeline as pipeline
+    import ompp.tracking.inference as inference
+    calls = []
+    real = inference.validate_queries
+
+    def counted(*args):
+        calls.append(args[1:])
+        return real(*args)
+    monkeypatch.setattr(pipeline, "validate_queries", counted)
+    monkeypatch.setattr(inference, "validate_queries", counted)
+    ompp.track(clip.frames, [[2, 30.0, 20.0], [0, 10.0, 5.0]], preset="tiny", progress=False,
+               work=tmp_path / "w")
+    assert calls == [(5, 64, 48)]            # in input pixels, before the preparation

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from data_prep.flow import dis_flow, to_gray, warp_sample
+from data_prep.flow_walk import chain
+from ompp.common.pixels import CENTRES, in_frame
 from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
 
 FB_THRESHOLD_PX = 5.0
@@ -29,9 +31,6 @@ def chain_flow(frames: np.ndarray, queries: np.ndarray, preset: str = "medium",
     thr = scaled_threshold(fb_threshold_px, REFERENCE_HEIGHT, h)
     gray = [to_gray(np.asarray(f)) for f in frames]
     q = np.asarray(queries, np.float64)
-    tracks = np.zeros((len(q), n, 2), np.float32)
-    occ = np.zeros((len(q), n), bool)
-    qt = q[:, 0].astype(int)
     cache: dict[tuple[int, int], np.ndarray] = {}
 
     def flow(a: int, b: int) -> np.ndarray:
@@ -39,23 +38,13 @@ def chain_flow(frames: np.ndarray, queries: np.ndarray, preset: str = "medium",
             cache[(a, b)] = (flow_fn or (lambda x, y: dis_flow(x, y, preset)))(gray[a], gray[b])
         return cache[(a, b)]
 
-    for direction in (1, -1):
-        for t0 in np.unique(qt):
-            rows = np.flatnonzero(qt == t0)
-            pos = q[rows, 1:].astype(np.float32)
-            lost = np.zeros(len(rows), bool)
-            tracks[rows, t0] = pos
-            t = t0
-            while 0 <= t + direction < n:
-                nxt = t + direction
-                f = warp_sample(flow(t, nxt), pos[None])[0]
-                moved = pos + f
-                back = warp_sample(flow(nxt, t), moved[None])[0]
-                out = ((moved[:, 0] < 0) | (moved[:, 0] > w - 1) | (moved[:, 1] < 0)
-                       | (moved[:, 1] > h - 1))
-                lost |= (np.linalg.norm(f + back, axis=1) > thr) | out
-                pos = moved
-                tracks[rows, nxt] = pos
-                occ[rows, nxt] = lost
-                t = nxt
-    return tracks, occ
+    def link(t: int, nxt: int, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # the check at the moved position (the flow back from there), not a stored mask
+        f = warp_sample(flow(t, nxt), pos[None])[0]
+        moved = pos + f
+        back = warp_sample(flow(nxt, t), moved[None])[0]
+        passed = ~(np.linalg.norm(f + back, axis=1) > thr) & in_frame(moved, w, h, CENTRES)
+        return moved, passed
+
+    tracks, alive = chain(q[:, 0].astype(int), q[:, 1:].astype(np.float32), n, link)
+    return tracks, ~alive

@@ -6,6 +6,7 @@ import torch
 from torch import Tensor
 
 from ompp.common.camera import Pinhole, project, unproject
+from ompp.common.pixels import CENTRES, in_frame
 from ompp.config import LossConfig
 
 
@@ -69,9 +70,9 @@ def weighted_mean(values: Tensor, weights: Tensor) -> Tensor:
 
 def outside_frame(xy: Tensor, width: int, height: int, padding: float) -> Tensor:
     """(N,) bool: pixel (x, y) lies more than ``padding`` px outside [0, W-1] x [0, H-1]
-    (the release's ``get_in_range_mask``, negated)."""
-    return ((xy[:, 0] < -padding) | (xy[:, 0] > width - 1 + padding)
-            | (xy[:, 1] < -padding) | (xy[:, 1] > height - 1 + padding))
+    (the release's ``get_in_range_mask``, negated: its padding is counted from the pixel
+    centres, ``ompp.common.pixels``)."""
+    return ~in_frame(xy, width, height, CENTRES + padding)
 
 
 def project_for_loss(points: Tensor, cam: Pinhole, cfg: LossConfig

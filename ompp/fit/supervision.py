@@ -16,6 +16,7 @@ import numpy as np
 
 from data_prep.chain_tracks import chain_tracks
 from ompp.common.errors import OmppInputError
+from ompp.common.pixels import CENTRES, in_frame
 from ompp.common.units import REFERENCE_HEIGHT, scaled_threshold
 
 
@@ -49,8 +50,8 @@ def supervision_from_tracks(tracks: np.ndarray, occluded: np.ndarray, n_frames: 
         raise OmppInputError(f"supervision tracks: expected {n_frames} frames (the video's), "
                              f"found {t.shape[1]}")
     w, h = input_size
-    inside = np.isfinite(t).all(-1) & (t[..., 0] >= 0) & (t[..., 0] <= w - 1) & \
-        (t[..., 1] >= 0) & (t[..., 1] <= h - 1)
+    # among the pixel centres: the fit reads depth and flows at these points
+    inside = np.isfinite(t).all(-1) & in_frame(t, w, h, CENTRES)
     visible = ~o & inside
     useful = visible.sum(1) >= 2
     if not useful.any():

@@ -12,6 +12,7 @@ import torch
 from data_prep.scene import Scene
 from ompp.config import InferenceConfig
 from ompp.run.pipeline import to_working, track_input
+from ompp.tracking.inference import validate_queries
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,8 @@ def pick_point(model, scene: Scene, t: int, x: float, y: float, cfg: InferenceCo
     fitted ``model`` (``FitResult.model``) of ``scene``, tracked as ``run_tracker`` tracks
     a query (refined, with its confidence), with the depth the depth test reads."""
     query = np.array([[t, x, y]], np.float64)
+    wi, hi = scene.input_size
+    validate_queries(query, model.n_frames, wi, hi)
     tracks, occ, working, _ = track_input(model, scene, query, cfg)
     n = model.n_frames
     device = model.depth.maps.device

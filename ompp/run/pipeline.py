@@ -25,7 +25,7 @@ from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
 from ompp.run.workdir import work_folder
 from ompp.tracking.confidence import confidence, flow_disagreements
-from ompp.tracking.inference import track, validate_queries
+from ompp.tracking.inference import carry_queries, validate_queries
 from ompp.tracking.queries import dense_queries
 from ompp.tracking.refine import refine_with_flow
 
@@ -95,13 +95,15 @@ def to_input(tracks: np.ndarray, scene: Scene) -> np.ndarray:
 def track_input(model, scene: Scene, queries: np.ndarray, cfg: InferenceConfig,
                 log: Callable[[str], None] | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Track (Q, 3) queries given in input pixels. Returns tracks in input pixels, occluded,
+    """Track (Q, 3) queries given in input pixels, checked by the caller
+    (``validate_queries``: ``run_tracker`` at its start, ``pick_point``). Returns tracks
+    in input pixels, occluded,
     the same tracks in working pixels (what the recorder draws over working frames) and
     the (Q, T) confidence (``ompp.tracking.confidence``), taken of the fitted positions once
     refined by the scene's flows (``ompp.tracking.refine``); a point whose confidence is
     below ``cfg.min_confidence`` is not visible."""
     q_work = to_working(queries, scene)
-    working, occ = track(model, q_work, cfg, log=log)
+    working, occ = carry_queries(model, q_work, cfg, log=log)
     working = refine_tracks(working, occ, q_work, scene, cfg)
     conf = track_confidence(working, q_work, scene, cfg)
     q = np.asarray(queries)
@@ -154,6 +156,7 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
         check_working_size(wi, hi, cfg.prep, "video" if isinstance(source, np.ndarray)
                            else repr(str(source)))
         if not isinstance(queries, DenseQueries):
+            # the one check of the run's queries (dense ones are made inside the frame)
             validate_queries(queries, n, wi, hi)
         if supervise is not None:
             supervision_from_tracks(supervise.tracks, supervise.occluded, n, (wi, hi), (1, 1))
@@ -180,7 +183,6 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, opts: RunOpt
                                  f"{queries.stride}: expected a frame in [0, "
                                  f"{scene.n_frames - 1}] and a stride of at least 1")
         queries = dense_queries(queries.frame, wi, hi, queries.stride)
-    validate_queries(queries, scene.n_frames, wi, hi)
     recorder = recorder or NullRecorder()
     recorder.prepared(scene, cfg.depth.map_scale, cfg.prep)
     sup = None

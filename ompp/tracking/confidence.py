@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from data_prep.flow import warp_sample
+from data_prep.flow_walk import chain, outwards, scene_link
 
 
 def flow_disagreements(tracks: np.ndarray, queries: np.ndarray, flow, mask
@@ -35,46 +36,28 @@ def flow_disagreements(tracks: np.ndarray, queries: np.ndarray, flow, mask
     ``.mask``)."""
     q_n, n = tracks.shape[:2]
     qt = np.round(queries[:, 0]).astype(np.int64)
-    chain_err = np.zeros((q_n, n), np.float32)
     step_err = np.zeros((q_n, n), np.float32)
+    for step in outwards(qt, n):
+        # one step from the fitted position of frame t, where the flow's check passes
+        here = tracks[step.rows, step.t]
+        ok = warp_sample(mask(step.t, step.nxt).astype(np.float32), here[None])[0] > 0.5
+        moved = here + warp_sample(flow(step.t, step.nxt), here[None])[0]
+        miss = np.linalg.norm(tracks[step.rows, step.nxt] - moved, axis=1)
+        step_err[step.rows, step.nxt] = np.where(ok, miss, 0.0)
+    # the chain from the query; once its check fails, its last disagreement is carried on
+    xy, alive = chain(qt, queries[:, 1:].astype(np.float32), n, scene_link(flow, mask),
+                      follow_lost=False)
+    gap = np.where(alive, np.linalg.norm(tracks - xy, axis=2), np.nan).astype(np.float32)
+    rows = np.arange(q_n)
+    gap[rows, qt] = 0.0
+    chain_err = np.zeros((q_n, n), np.float32)
     for direction in (1, -1):
-        pos = np.zeros((q_n, 2), np.float32)
-        alive = np.zeros(q_n, bool)
-        last = np.zeros(q_n, np.float32)
         order = range(n) if direction == 1 else range(n - 1, -1, -1)
+        last = np.zeros(q_n, np.float32)
         for t in order:
-            start = qt == t
-            pos[start] = queries[start, 1:]
-            alive[start] = True
-            last[start] = 0.0
-            nxt = t + direction
-            if not 0 <= nxt < n:
-                continue
-            on = (qt - t) * direction <= 0          # the query is at or before t this way
-            if not on.any():
-                continue
-            rows = np.flatnonzero(on)
-            f, m = flow(t, nxt), mask(t, nxt).astype(np.float32)
-            h, w = f.shape[:2]
-            # one step from the fitted position of frame t
-            here = tracks[rows, t]
-            ok = warp_sample(m, here[None])[0] > 0.5
-            step = here + warp_sample(f, here[None])[0]
-            miss = np.linalg.norm(tracks[rows, nxt] - step, axis=1)
-            step_err[rows, nxt] = np.where(ok, miss, 0.0)
-            # the chain from the query
-            live = rows[alive[rows]]
-            if len(live):
-                p = pos[live]
-                link = warp_sample(m, p[None])[0] > 0.5
-                moved = p + warp_sample(f, p[None])[0]
-                inside = ((moved[:, 0] >= 0) & (moved[:, 0] <= w - 1) & (moved[:, 1] >= 0)
-                          & (moved[:, 1] <= h - 1))
-                pos[live] = moved
-                alive[live] = link & inside
-                kept = live[alive[live]]
-                last[kept] = np.linalg.norm(tracks[kept, nxt] - pos[kept], axis=1)
-            chain_err[rows, nxt] = last[rows]
+            on = (qt - t) * direction <= 0
+            last = np.where(on & ~np.isnan(gap[:, t]), gap[:, t], last)
+            chain_err[on, t] = last[on]
     return chain_err, step_err
 
 

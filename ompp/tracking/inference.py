@@ -23,6 +23,7 @@ from torch import Tensor
 
 from ompp.common.checks import real_array
 from ompp.common.errors import OmppInputError
+from ompp.common.pixels import in_frame
 from ompp.common.progress import Progress
 from ompp.common.units import scaled_threshold
 from ompp.config import InferenceConfig
@@ -42,8 +43,7 @@ def validate_queries(queries: np.ndarray, n_frames: int, width: int, height: int
         k = int(np.flatnonzero(bad_t)[0])
         raise OmppInputError(f"query {k} has frame t={q[k, 0]:g}: expected an integer in "
                              f"[0, {n_frames - 1}]")
-    bad_xy = ((q[:, 1] < -0.5) | (q[:, 1] > width - 0.5)
-              | (q[:, 2] < -0.5) | (q[:, 2] > height - 0.5))
+    bad_xy = ~in_frame(q[:, 1:], width, height)
     if bad_xy.any():
         k = int(np.flatnonzero(bad_xy)[0])
         raise OmppInputError(f"query {k} at (x={q[k, 1]:g}, y={q[k, 2]:g}) is outside the "
@@ -52,9 +52,8 @@ def validate_queries(queries: np.ndarray, n_frames: int, width: int, height: int
 
 
 def outside(xy: Tensor, width: int, height: int) -> Tensor:
-    """(N,) bool: the point lies off the frame (pixels reach half a pixel past their centre)."""
-    return ((xy[:, 0] < -0.5) | (xy[:, 0] > width - 0.5) | (xy[:, 1] < -0.5)
-            | (xy[:, 1] > height - 0.5))
+    """(N,) bool: the point lies off the frame's area (``ompp.common.pixels``)."""
+    return ~in_frame(xy, width, height)
 
 
 def bound_positions(xy: Tensor, width: int, height: int, frames: float) -> Tensor:
@@ -174,10 +173,21 @@ def track(model: TrackerModel, queries: np.ndarray, cfg: InferenceConfig,
     ``cfg.max_off_frame`` frames of the image; where the point is carried behind the camera
     (or to no finite position) it is occluded and holds its nearest usable position towards
     the query frame. Each query is lifted and carried to the canonical space once, then to
-    every frame. ``log`` gets progress lines for many queries.
+    every frame. ``log`` gets progress lines for many queries. The queries are checked
+    here (``validate_queries``); ``carry_queries`` takes queries a caller has checked.
     """
     n, w, h = model.n_frames, model.cam.width, model.cam.height
-    q = validate_queries(queries, n, w, h)
+    return carry_queries(model, validate_queries(queries, n, w, h), cfg, log)
+
+
+@torch.no_grad()
+def carry_queries(model: TrackerModel, q: np.ndarray, cfg: InferenceConfig,
+                  log: Callable[[str], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``track`` of (Q, 3) queries (t, x, y) in working pixels that their caller checked
+    once at its entry (``validate_queries``, as ``ompp.run.pipeline.run_tracker`` does in
+    input pixels), so that a run checks them once."""
+    n, h = model.n_frames, model.cam.height
+    q = np.asarray(q, np.float64)
     device = model.depth.maps.device
     qt = torch.as_tensor(q[:, 0], device=device).long()
     qxy = torch.as_tensor(q[:, 1:], device=device).float()

@@ -26,7 +26,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from data_prep.flow import warp_sample
+from data_prep.flow_walk import follow, outwards
 
 
 class ConsecutiveFlows(NamedTuple):
@@ -56,30 +56,17 @@ def refine_with_flow(tracks: np.ndarray, occluded: np.ndarray, queries: np.ndarr
     out[np.arange(q_n), qt] = queries[:, 1:]
     if decay == 0.0:
         return out
-    for direction in (1, -1):
-        pos = np.zeros((q_n, 2), np.float32)
-        order = range(n) if direction == 1 else range(n - 1, -1, -1)
-        for t in order:
-            start = qt == t
-            pos[start] = queries[start, 1:]
-            nxt = t + direction
-            if not 0 <= nxt < n:
-                continue
-            rows = np.flatnonzero((qt - t) * direction <= 0)
-            if not len(rows):
-                continue
-            f, m = flows.flow(t, nxt), flows.mask(t, nxt).astype(np.float32)
-            h, w = f.shape[:2]
-            p = pos[rows]
-            moved = p + warp_sample(f, p[None])[0]
-            fitted = tracks[rows, nxt]
-            offset = moved - fitted
-            keep = ((warp_sample(m, p[None])[0] > 0.5)
-                    & ~occluded[rows, t] & ~occluded[rows, nxt]
-                    & (moved[:, 0] >= 0) & (moved[:, 0] <= w - 1)
-                    & (moved[:, 1] >= 0) & (moved[:, 1] <= h - 1)
-                    & (np.hypot(offset[:, 0], offset[:, 1]) <= radius_px))
-            new = np.where(keep[:, None], fitted + decay * offset, fitted)
-            pos[rows] = new
-            out[rows, nxt] = new
+    pos = np.zeros((q_n, 2), np.float32)
+    for step in outwards(qt, n):
+        pos[step.begin] = queries[step.begin, 1:]
+        rows = step.rows
+        moved, passed = follow(pos[rows], flows.flow(step.t, step.nxt),
+                               flows.mask(step.t, step.nxt))
+        fitted = tracks[rows, step.nxt]
+        offset = moved - fitted
+        keep = (passed & ~occluded[rows, step.t] & ~occluded[rows, step.nxt]
+                & (np.hypot(offset[:, 0], offset[:, 1]) <= radius_px))
+        new = np.where(keep[:, None], fitted + decay * offset, fitted)
+        pos[rows] = new
+        out[rows, step.nxt] = new
     return out
