@@ -40,7 +40,7 @@ TERMS = ("pixel", "depth", "depth_prior", "depth_grad", "outlier")
 def subset(b: Batch, keep: torch.Tensor) -> Batch:
     """The rows ``keep`` (N,) bool of a batch."""
     return Batch(*(None if getattr(b, f) is None else getattr(b, f)[keep]
-                   for f in b.__dataclass_fields__))
+                   for f in Batch.TENSORS))
 
 
 def term_gradients(model, b: Batch, cfg, step: int) -> dict[str, float]:

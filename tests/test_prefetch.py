@@ -15,8 +15,9 @@ CFG = TrainConfig(pairs_per_batch=6, points_per_pair=32, pair_max_gap=3, curricu
 
 
 def same_batch(a, b):
-    pairs = [(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a)]
-    return all((x is None and y is None) or torch.equal(x, y) for x, y in pairs)
+    pairs = [(getattr(a, f), getattr(b, f)) for f in a.TENSORS]
+    return a.counts == b.counts and all((x is None and y is None) or torch.equal(x, y)
+                                        for x, y in pairs)
 
 
 def test_batches_and_generator_states_are_the_samplers_own(small_scene):

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from ompp.common.device import constant
+
 
 @dataclass(frozen=True)
 class Pinhole:
@@ -54,11 +56,11 @@ class SceneBound:
 
     def normalise(self, points: Tensor) -> Tensor:
         """(N, 3) camera space -> (N, 3) normalised."""
-        return (points - points.new_tensor(self.centre)) / points.new_tensor(self.scale)
+        return (points - constant(self.centre, points)) / constant(self.scale, points)
 
     def denormalise(self, u: Tensor) -> Tensor:
         """(N, 3) normalised -> (N, 3) camera space."""
-        return u * u.new_tensor(self.scale) + u.new_tensor(self.centre)
+        return u * constant(self.scale, u) + constant(self.centre, u)
 
 
 def scene_bound(points: Tensor, fraction: float) -> SceneBound:

@@ -6,6 +6,7 @@ import torch
 from torch import Tensor
 
 from ompp.common.camera import Pinhole, project, unproject
+from ompp.common.device import constant
 from ompp.common.pixels import CENTRES, in_frame
 from ompp.config import LossConfig
 
@@ -39,13 +40,22 @@ def longterm_weight(step: int, cfg: LossConfig) -> float:
     return w
 
 
+def masked_median(values: Tensor, mask: Tensor) -> Tensor:
+    """0-d: the lower median of ``values`` (N,) where ``mask`` (N,) bool holds, as
+    ``values[mask].median()`` gives it, without reading the mask's count on the host
+    (+inf where the mask holds nowhere)."""
+    ranked = torch.sort(torch.where(mask, values, torch.inf)).values
+    k = mask.sum()
+    return ranked.gather(0, ((k - 1) // 2).clamp(min=0).view(1))[0]
+
+
 def inlier_mask(err: Tensor, longterm: Tensor, step: int, cfg: LossConfig) -> Tensor:
     """After ``longterm_outlier_step``, drop long-term matches whose pixel error exceeds
     ``longterm_outlier_factor`` x the median error of the batch's long-term matches."""
     keep = torch.ones_like(longterm)
-    if step < cfg.longterm_outlier_step or not bool(longterm.any()):
+    if step < cfg.longterm_outlier_step:
         return keep
-    med = err[longterm].detach().median()
+    med = masked_median(err.detach(), longterm)
     return keep & ~(longterm & (err.detach() > cfg.longterm_outlier_factor * med))
 
 
@@ -56,9 +66,9 @@ def flow_inlier_mask(err: Tensor, flow: Tensor, gap: Tensor, step: int, cfg: Los
     ``gap`` (N,) >= ``flow_outlier_min_gap`` frames whose error ``err`` (N,) exceeds
     ``flow_outlier_factor`` x the median error of the batch's flow correspondences."""
     keep = torch.ones_like(flow)
-    if cfg.flow_outlier_factor <= 0 or step < cfg.longterm_outlier_step or not bool(flow.any()):
+    if cfg.flow_outlier_factor <= 0 or step < cfg.longterm_outlier_step:
         return keep
-    med = err[flow].detach().median()
+    med = masked_median(err.detach(), flow)
     far = flow & (gap >= cfg.flow_outlier_min_gap)
     return keep & ~(far & (err.detach() > cfg.flow_outlier_factor * med))
 
@@ -92,7 +102,7 @@ def project_for_loss(points: Tensor, cam: Pinhole, cfg: LossConfig
         return xy, z, ones, ones
     z = points[:, 2]
     z_ok = z.abs() >= cfg.min_depth
-    safe = torch.where(z_ok[:, None], points, points.detach().new_tensor([0.0, 0.0, 1.0]))
+    safe = torch.where(z_ok[:, None], points, constant((0.0, 0.0, 1.0), points))
     xy, _ = project(safe, cam)
     valid = z_ok & ~outside_frame(xy, cam.width, cam.height, cfg.mask_padding_px)
     return xy, z, valid, z_ok

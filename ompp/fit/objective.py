@@ -52,12 +52,15 @@ class LossTerms:
                 raise ValueError(f"LossTerms.{f.name}: expected a 0-d tensor, found "
                                  f"{type(v).__name__} of shape {getattr(v, 'shape', '?')}")
 
+    def present(self) -> list[str]:
+        """The names of the terms there are, ``total`` last: the keys of ``as_floats``."""
+        return [f.name for f in fields(self) if f.name not in ("total", "point_error")
+                and getattr(self, f.name) is not None] + ["total"]
+
     def as_floats(self) -> dict[str, float]:
-        """The terms there are, as floats by name (``total`` last), as a step records them."""
-        out = {f.name: float(getattr(self, f.name).detach()) for f in fields(self)
-               if f.name not in ("total", "point_error") and getattr(self, f.name) is not None}
-        out["total"] = float(self.total.detach())
-        return out
+        """The terms there are, as floats by name (``total`` last), as a step records them
+        (one host read per term; ``ompp.fit.step.read_numbers`` reads them at once)."""
+        return {n: float(getattr(self, n).detach()) for n in self.present()}
 
 
 def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int) -> LossTerms:
@@ -90,9 +93,10 @@ def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int) -> 
 
     terms = {"pixel": combine(err, weights)}
     terms["pixel_flow"] = weighted_mean(err, weights * batch.flow.float()).detach()
-    if bool(batch.longterm.any()):
+    _, n_longterm, n_supervised = batch.kind_counts()
+    if n_longterm:
         terms["pixel_longterm"] = weighted_mean(err, weights * batch.longterm.float()).detach()
-    if batch.supervised is not None and bool(batch.supervised.any()):
+    if n_supervised:
         terms["pixel_supervised"] = weighted_mean(err, weights * batch.supervised.float()
                                                   ).detach()
     total = lc.w_pixel * terms["pixel"]

@@ -11,10 +11,11 @@ from ompp.config import TrackerConfig
 from ompp.model.tracker import TrackerModel
 
 
-def grad_norm(params) -> float:
-    """L2 norm of all gradients of ``params`` (those that have one)."""
+def grad_norm(params) -> torch.Tensor:
+    """0-d tensor: the L2 norm of all gradients of ``params`` (those that have one; 0 when
+    none has), left on the device (reading it is the caller's one host read)."""
     norms = [p.grad.detach().norm() for p in params if p.grad is not None]
-    return float(torch.linalg.vector_norm(torch.stack(norms))) if norms else 0.0
+    return torch.linalg.vector_norm(torch.stack(norms)) if norms else torch.zeros(())
 
 
 class Learner(NamedTuple):

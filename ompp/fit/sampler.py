@@ -41,6 +41,9 @@ def max_batch(cfg: TrainConfig) -> int:
 class Batch:
     """N correspondences: pixel (x, y) of frame t_src should map to (x, y) of frame t_dst."""
 
+    TENSORS = ("t_src", "xy_src", "t_dst", "xy_dst", "weight", "longterm", "depth_ok",
+               "supervised")
+
     t_src: Tensor      # (N,) long
     xy_src: Tensor     # (N, 2) float
     t_dst: Tensor      # (N,) long
@@ -49,13 +52,34 @@ class Batch:
     longterm: Tensor   # (N,) bool, True for long-term matches
     depth_ok: Tensor   # (N,) bool, False for "occluded but reliable" flow: position only
     supervised: Tensor | None = None  # (N,) bool, True for pairs of external tracks
+    counts: tuple[int, int, int] | None = None
+    """(flow, long-term, supervised) correspondences, counted on the host where the batch
+    was drawn, so that the step needs no read of the device for them (None: counted from
+    the tensors, ``kind_counts``)."""
 
     def __len__(self) -> int:
         return len(self.t_src)
 
+    def kind_counts(self) -> tuple[int, int, int]:
+        """(flow, long-term, supervised) correspondences: ``counts``, or read from the
+        tensors (three host reads) where the batch was made without them."""
+        if self.counts is not None:
+            return self.counts
+        sup = 0 if self.supervised is None else int(self.supervised.sum())
+        return int(self.flow.sum()), int(self.longterm.sum()), sup
+
     def to(self, device) -> "Batch":
-        return Batch(*(None if getattr(self, f) is None else getattr(self, f).to(device)
-                       for f in self.__dataclass_fields__))
+        """The batch on ``device``; to a GPU from pinned memory, without waiting for the
+        copy (the step's kernels queue behind it on the same stream)."""
+        device = torch.device(device)
+        pinned = device.type == "cuda"
+
+        def move(t: Tensor) -> Tensor:
+            if t.device == device:
+                return t
+            return t.pin_memory().to(device, non_blocking=True) if pinned else t.to(device)
+        return dataclasses.replace(self, **{
+            f: move(getattr(self, f)) for f in self.TENSORS if getattr(self, f) is not None})
 
     @property
     def flow(self) -> Tensor:
@@ -300,7 +324,11 @@ def _collate(parts) -> Batch:
         lt.append(np.full(n, long))
         dok.append(np.broadcast_to(np.asarray(depth_ok, bool), (n,)))
     cat = np.concatenate
+    lt, sup = cat(lt), cat(sup)
+    n_long, n_sup = int(lt.sum()), int(sup.sum()) if with_sup else 0
+    n_flow = int((~lt & ~sup).sum())
     return Batch(torch.from_numpy(cat(ts)).long(), torch.from_numpy(cat(xs)).float(),
                  torch.from_numpy(cat(td)).long(), torch.from_numpy(cat(xd)).float(),
-                 torch.from_numpy(cat(w)), torch.from_numpy(cat(lt)),
-                 torch.from_numpy(cat(dok)), torch.from_numpy(cat(sup)) if with_sup else None)
+                 torch.from_numpy(cat(w)), torch.from_numpy(lt),
+                 torch.from_numpy(cat(dok)), torch.from_numpy(sup) if with_sup else None,
+                 counts=(n_flow, n_long, n_sup))

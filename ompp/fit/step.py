@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from typing import Callable
 
-import numpy as np
+import math
+
 import torch
 
 from ompp.config import TrackerConfig
@@ -19,17 +20,22 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
               depth_params: list, observe: Callable[[Batch, torch.Tensor], None] | None = None
               ) -> StepRecord | None:
     """Minimise the loss of ``batch`` by one step of the learner's optimiser (and its
-    schedule), the gradient
-    of the deformation clipped to ``train.deform_grad_clip`` (when above 0) and that of
-    ``depth_params`` to ``train.depth_grad_clip``, the finest grids left as they are
-    during ``train.coarse_start``. Returns what the step did, or None, with
+    schedule), the gradient of the deformation clipped to ``train.deform_grad_clip`` (when
+    above 0) and that of ``depth_params`` to ``train.depth_grad_clip``, the finest grids
+    left as they are during ``train.coarse_start``. Returns what the step did, or None, with
     the model untouched, when the loss or a gradient was not finite. ``observe(batch,
-    errors)``, when given, gets the (N,) pixel errors of a step that was taken."""
+    errors)``, when given, gets the (N,) pixel errors of a step that was taken.
+
+    The step reads the device twice, each time for several numbers at once
+    (``read_numbers``): the loss terms before the backward pass (a loss that is not finite
+    must not reach it: the compiled CPU kernels' backward passes abort on positions that
+    are not finite) and the gradient norms before the update."""
     tc = cfg.train
     model, opt, sched = learner
     terms = loss_terms(model, batch, cfg.loss, step)
     opt.zero_grad(set_to_none=True)
-    if not bool(torch.isfinite(terms.total)):
+    losses = read_numbers({n: getattr(terms, n) for n in terms.present()})
+    if not math.isfinite(losses["total"]):
         return None
     terms.total.backward()
     if step < tc.coarse_start * tc.iterations:
@@ -38,18 +44,27 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
         for p in model.deform.finest_grids():
             p.grad = None
     if tc.deform_grad_clip > 0:
-        grads = {"deform": float(torch.nn.utils.clip_grad_norm_(
-            list(model.deform.parameters()), tc.deform_grad_clip))}
+        grads = {"deform": torch.nn.utils.clip_grad_norm_(
+            list(model.deform.parameters()), tc.deform_grad_clip)}
     else:
         grads = {"deform": grad_norm(model.deform.parameters())}
     if depth_params:
-        grads["depth"] = float(torch.nn.utils.clip_grad_norm_(depth_params, tc.depth_grad_clip))
-    if not all(np.isfinite(v) for v in grads.values()):
+        grads["depth"] = torch.nn.utils.clip_grad_norm_(depth_params, tc.depth_grad_clip)
+    grad_norms = read_numbers(grads)
+    if not all(math.isfinite(v) for v in grad_norms.values()):
         return None
     lrs = {g["name"]: g["lr"] for g in opt.param_groups}
     opt.step()
     sched.step()
     if observe is not None:
         observe(batch, terms.point_error)
-    return StepRecord(step, terms.as_floats(), lrs, grads, int(batch.flow.sum()),
-                      int(batch.longterm.sum()))
+    n_flow, n_longterm, _ = batch.kind_counts()
+    return StepRecord(step, losses, lrs, grad_norms, n_flow, n_longterm)
+
+
+def read_numbers(values: dict[str, torch.Tensor]) -> dict[str, float]:
+    """0-d tensors by name -> floats by name, read from the device in one copy."""
+    with torch.profiler.record_function("step_numbers"):
+        read = torch.stack([v.detach().reshape(()).to(torch.float64)
+                            for v in values.values()]).cpu().tolist()
+    return dict(zip(values, read))

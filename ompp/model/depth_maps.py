@@ -6,6 +6,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from ompp.common.device import constant
+
 from ompp.model.fast.sampling_ops import sample_frames, sample_frames_nearest, sample_maps
 
 MIN_LINEAR_DEPTH = 1e-4
@@ -78,15 +80,15 @@ class DepthMaps(nn.Module):
     def neighbour_offsets(self, xy: Tensor) -> tuple[Tensor, Tensor]:
         """xy shifted one map pixel right and one down: the finite-difference positions."""
         sx, sy = self.step_px
-        return xy + xy.new_tensor([sx, 0.0]), xy + xy.new_tensor([0.0, sy])
+        return xy + constant((sx, 0.0), xy), xy + constant((0.0, sy), xy)
 
     def gradients(self, t: Tensor, xy: Tensor, prior: bool = False) -> Tensor:
         """Forward-difference spatial gradient of depth per map pixel. Returns (N, 2)."""
         sx, sy = self.step_px
         f = self.sample_prior if prior else self.sample
         d = f(t, xy)
-        dx = f(t, xy + xy.new_tensor([sx, 0.0])) - d
-        dy = f(t, xy + xy.new_tensor([0.0, sy])) - d
+        dx = f(t, xy + constant((sx, 0.0), xy)) - d
+        dy = f(t, xy + constant((0.0, sy), xy)) - d
         return torch.stack([dx, dy], dim=1)
 
     def full(self, prior: bool = False) -> Tensor:

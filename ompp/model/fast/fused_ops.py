@@ -28,6 +28,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from ompp.common.device import constant
 from ompp.model.fast import kernels
 from ompp.model.piecewise import knots_from_increments
 
@@ -77,7 +78,7 @@ def _rows_and_weights(u: Tensor, v: Tensor, extra: Tensor, levels, linear):
     idx.append(extra[:, None])
     w.append(torch.ones_like(u)[:, None])
     if linear is not None:
-        idx.append(torch.tensor(linear, device=u.device).expand(len(u), 2))
+        idx.append(constant(linear, u, torch.int64).expand(len(u), 2))
         w.append(torch.stack([u, v], 1))
     return torch.cat(idx, 1), torch.cat(w, 1), fus, fvs
 

@@ -5,12 +5,14 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from ompp.common.device import constant
+
 from ompp.model.fast import kernels
 
 
 def pixels_to_unit(xy: Tensor, width: int, height: int) -> Tensor:
     """(..., 2) pixel (x, y) with centres at integers -> (..., 2) in [-1, 1] (corner-aligned)."""
-    scale = xy.new_tensor([2.0 / max(width - 1, 1), 2.0 / max(height - 1, 1)])
+    scale = constant((2.0 / max(width - 1, 1), 2.0 / max(height - 1, 1)), xy)
     return xy * scale - 1.0
 
 
