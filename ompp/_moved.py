@@ -69,8 +69,9 @@ class _MovedFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
 
     def create_module(self, spec):
         new = MOVED[spec.name]
+        from ompp.common.options import REMOVED_IN
         warnings.warn(f"{spec.name} moved to {new}: import it from there (the old path "
-                      "will go in a later release)", DeprecationWarning, stacklevel=2)
+                      f"goes in {REMOVED_IN})", DeprecationWarning, stacklevel=2)
         return importlib.import_module(new)
 
     def exec_module(self, module) -> None:

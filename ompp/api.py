@@ -75,7 +75,7 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
         one), fitted as extra correspondences (the paper's appendix C).
     """
     from data_prep.video import probe_video
-    from ompp.config import TrackerConfig, with_seed
+    from ompp.config import TrackerConfig, occlusion_fallback, with_seed
     from ompp.config import preset as named
     from ompp.common.device import resolve_device
     from ompp.common.options import RunOptions
@@ -87,12 +87,17 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
         raise OmppInputError(f"config: expected an ompp.config.TrackerConfig, found "
                              f"{type(cfg).__name__}")
     cfg = with_seed(cfg, seed)
+    say = (log or print) if progress else (lambda m: None)
+    if config is None:
+        # a named preset as the command line builds it; a config given runs as it is
+        cfg, note = occlusion_fallback(cfg)
+        if note:
+            say(note)
     if supervise is not None and not isinstance(supervise, Tracks):
         supervise = Tracks.load(supervise)
     source = as_video(video)
     q = _queries(queries, grid_size, grid_frame, dense_frame, dense_stride,
                  lambda: probe_video(source))
-    say = (log or print) if progress else (lambda m: None)
     dev = resolve_device(device)
     recorder = None
     if rrd:

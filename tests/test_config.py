@@ -170,6 +170,29 @@ def test_constant_depth_falls_back_to_the_cycle_test():
     assert occlusion_fallback(metric) == (metric, None)
 
 
+def test_the_fallback_is_made_where_a_config_is_built_and_a_given_config_runs_as_it_is(
+        capsys, tmp_path):
+    from data_prep.synthetic import SyntheticSpec, make_video
+    import ompp
+    from ompp.cli import main
+    from ompp.config import occlusion_warning, with_ablation
+    assert with_ablation(preset("cpu"), "no-depth").inference.occlusion == "cycle"
+    assert main(["settings", "--preset", "paper"]) == 0
+    out = capsys.readouterr().out
+    assert "cycle test" in out and "inference.occlusion = 'cycle'" in out
+    # ... and --set, after it, wins
+    assert main(["settings", "--preset", "paper", "--set", "inference.occlusion=depth"]) == 0
+    assert "inference.occlusion = 'depth'" in capsys.readouterr().out
+    flat = with_fields(preset("tiny"), {"prep.depth.method": "constant",
+                                        "inference.occlusion": "depth"})
+    assert occlusion_warning(flat) is not None and occlusion_warning(preset("cpu")) is None
+    clip = make_video(SyntheticSpec(width=64, height=48, n_frames=5, n_tracks=4, seed=4))
+    logs = []
+    ompp.track(clip.frames, grid_size=3, config=flat, log=logs.append, work=tmp_path / "w")
+    assert any("warning" in m and "'depth' occlusion test" in m for m in logs)
+    assert not any("using the cycle test" in m for m in logs)      # no swap inside the run
+
+
 def test_a_long_video_gets_the_budget_per_frame():
     from ompp.config import cpu, for_frames
     cfg = with_fields(cpu(), {"train.budget_frames": 32, "prep.matches.max_pairs_frames": 32,

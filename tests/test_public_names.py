@@ -107,6 +107,21 @@ def test_old_module_paths_warn_and_give_the_new_module(old):
     assert mod is importlib.import_module(new)
 
 
+def test_the_changelog_names_every_deprecated_alias_and_the_release_that_removes_it():
+    from ompp.common.options import REMOVED_IN
+    text = (Path(__file__).parents[1] / "CHANGELOG.md").read_text()
+    assert f"## Deprecated: removed in {REMOVED_IN}" in text
+    missing = [old for old in _moved.MOVED if f"`{old}`" not in text]
+    assert not missing, missing
+    for name in ("ompp.model.TrackerModel", "data_prep.flow.chain_step", "RunOptions",
+                 "EvalOptions", "OverlayStyle"):
+        assert name in text, name
+    with pytest.warns(DeprecationWarning, match=f"goes in {re.escape(REMOVED_IN)}"):
+        from data_prep.flow import chain_step
+    from data_prep.flow_walk import chain_step as new
+    assert chain_step is new
+
+
 def test_old_model_names_warn():
     from ompp.model.tracker import TrackerModel
     with pytest.warns(DeprecationWarning, match="ompp.model.tracker"):

@@ -20,11 +20,15 @@ def build_config(args):
     cfg = preset(args.preset)
     if getattr(args, "ablation", "full") != "full":
         cfg = with_ablation(cfg, args.ablation)
-    from ompp.config import with_priors, with_seed
+    from ompp.config import occlusion_fallback, with_priors, with_seed
     cfg = with_priors(cfg, flow=args.flow, flow_weights=args.flow_weights, depth=args.depth,
                       depth_weights=args.depth_weights, matches=args.matches,
                       dino_weights=args.dino_weights)
     cfg = with_seed(cfg, args.seed)
+    # before --set, so that a test set by hand is the one that runs
+    cfg, note = occlusion_fallback(cfg)
+    if note:
+        log(note)
     if getattr(args, "iterations", None) is not None:
         cfg = with_iterations(cfg, args.iterations)
         log(f"[config] {args.iterations} steps, schedules scaled")

@@ -44,6 +44,10 @@ class RunOptions:
 
 FIELDS = tuple(f.name for f in dataclasses.fields(RunOptions))
 
+REMOVED_IN = "0.3.0"
+"""The release that removes every deprecated alias (old module paths, old keyword
+arguments); CHANGELOG.md lists them. Each DeprecationWarning names it."""
+
 
 def with_old_keywords(options, given: dict, where: str, kind: type, accepted,
                       apply: Callable[[object, dict], object]):
@@ -63,7 +67,8 @@ def with_old_keywords(options, given: dict, where: str, kind: type, accepted,
         return options
     names = ", ".join(sorted(given))
     warnings.warn(f"{where}(..., {names}=...): pass options={kind.__name__}({names}=...) "
-                  f"instead ({kind.__module__})", DeprecationWarning, stacklevel=4)
+                  f"instead ({kind.__module__}; the keywords go in {REMOVED_IN})",
+                  DeprecationWarning, stacklevel=4)
     return apply(options, given)
 
 

@@ -25,7 +25,8 @@ from ompp.config.loss import LossConfig
 from ompp.config.model import DeformConfig, GridConfig
 from ompp.config.presets import (ABLATIONS, EXPLORE_POINTS_PER_PAIR, EXPLORE_STEPS, PRESETS,
                                  Priors, choices, cpu, demo, explore, occlusion_fallback,
-                                 paper, preset, tiny, with_ablation, with_priors, with_seed)
+                                 occlusion_warning, paper, preset, tiny, with_ablation,
+                                 with_priors, with_seed)
 from ompp.config.tracker import TrackerConfig
 from ompp.config.train import RUN_CONTROL_FIELDS, TrainConfig
 
@@ -37,6 +38,7 @@ __all__ = [
     "paper", "cpu", "demo", "explore", "tiny", "EXPLORE_STEPS", "EXPLORE_POINTS_PER_PAIR",
     "PRESETS", "ABLATIONS", "preset", "choices", "with_ablation", "Priors", "with_priors",
     "with_seed",
-    "occlusion_fallback", "with_iterations", "for_frames", "budget_steps", "budget_line",
+    "occlusion_fallback", "occlusion_warning", "with_iterations", "for_frames", "budget_steps",
+    "budget_line",
     "field_value",
     "with_fields", "BOOL_WORDS"]

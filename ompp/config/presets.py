@@ -138,15 +138,17 @@ def choices(section: type, name: str) -> list[str]:
 def with_ablation(cfg: TrackerConfig, ablation: str) -> TrackerConfig:
     """The paper's ablations as configuration changes.
 
-    ``no-depth``: constant depth, depth maps frozen, depth losses off;
+    ``no-depth``: constant depth, depth maps frozen, depth losses off, the cycle test
+    (``occlusion_fallback``);
     ``no-longterm``: no long-term matches; ``no-cadex``: affine coupling blocks.
     """
     if ablation not in ABLATIONS:
         raise OmppInputError(f"unknown ablation {ablation!r}: expected one of {ABLATIONS}")
     if ablation == "no-depth":
-        return with_fields(cfg, {"prep.depth.method": "constant", "depth.optimise": False,
-                                 "loss.w_depth": 0.0, "loss.w_depth_prior": 0.0,
-                                 "loss.w_depth_grad": 0.0})
+        # without depth the depth test finds no occluders: the ablation has the cycle test
+        return occlusion_fallback(with_fields(cfg, {
+            "prep.depth.method": "constant", "depth.optimise": False, "loss.w_depth": 0.0,
+            "loss.w_depth_prior": 0.0, "loss.w_depth_grad": 0.0}))[0]
     if ablation == "no-longterm":
         return with_fields(cfg, {"prep.matches.method": "none", "train.longterm_fraction": 0.0,
                                  "train.longterm_pairs": 0})
@@ -199,6 +201,16 @@ def with_priors(cfg: TrackerConfig, priors: Priors | None = None, **named) -> Tr
     return r(cfg, prep=r(p, flow=fl, depth=de, matches=ma, features=fe))
 
 
+def occlusion_warning(cfg: TrackerConfig) -> str | None:
+    """The line a run logs when its config asks for a depth test under a constant depth
+    prior (it runs as given, and calls every point visible); None otherwise."""
+    if occlusion_fallback(cfg)[1] is None:
+        return None
+    return (f"[config] warning: the {cfg.inference.occlusion!r} occlusion test under a "
+            "constant depth prior finds no occluders (every point will be visible): set "
+            "inference.occlusion=cycle, or give depth weights")
+
+
 def with_seed(cfg: TrackerConfig, seed: int | None) -> TrackerConfig:
     if seed is None:
         return cfg
@@ -209,7 +221,9 @@ def occlusion_fallback(cfg: TrackerConfig) -> tuple[TrackerConfig, str | None]:
     """Under a constant depth prior (the ``paper`` preset without depth weights) every
     surface starts at one depth, so the depth test finds no occluder and calls every point
     visible. Such a config gets the cycle test instead; returns it and a one-line note (None
-    when nothing changed)."""
+    when nothing changed). Applied where a config is built (the command line before its
+    ``--set``, ``ompp.track`` with a named preset, the ``no-depth`` ablation), never inside
+    a run: the config a run is given is the one it runs (``occlusion_warning``)."""
     occ = cfg.inference.occlusion
     if cfg.prep.depth.method != "constant" or "depth" not in occ:
         return cfg, None

@@ -11,7 +11,9 @@ def __getattr__(name):
     if name in _MOVED:
         import importlib
         import warnings
+        from ompp.common.options import REMOVED_IN
         warnings.warn(f"ompp.model.{name} moved to {_MOVED[name]}.{name}: import it from "
-                      "there", DeprecationWarning, stacklevel=2)
+                      f"there (the old name goes in {REMOVED_IN})", DeprecationWarning,
+                      stacklevel=2)
         return getattr(importlib.import_module(_MOVED[name]), name)
     raise AttributeError(f"module 'ompp.model' has no attribute {name!r}")

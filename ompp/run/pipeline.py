@@ -18,7 +18,7 @@ from ompp.common.errors import OmppInputError
 from ompp.common.indices import evenly_spaced
 from ompp.common.options import RunOptions, legacy_options
 from ompp.common.units import scaled_threshold
-from ompp.config import InferenceConfig, TrackerConfig, occlusion_fallback
+from ompp.config import InferenceConfig, TrackerConfig, occlusion_warning
 from ompp.fit.recorder import NullRecorder
 from ompp.fit.sampler import STEP_BYTES_PER_CORRESPONDENCE, max_batch
 from ompp.fit.supervision import supervision_from_tracks
@@ -168,9 +168,8 @@ def _run_in_folder(source, queries, cfg: TrackerConfig, work: Path, opts: RunOpt
                    ) -> TrackResult:
     log, device, recorder, supervise = opts.log, opts.device, opts.recorder, opts.supervise
     scene_dir, sink, truth = opts.scene_dir, opts.sink, opts.truth
-    cfg, note = occlusion_fallback(cfg)
-    if note:
-        log(note)
+    if (warning := occlusion_warning(cfg)) is not None:
+        log(warning)
     t0 = time.perf_counter()
     scene = prepare_scene(source, Path(scene_dir) if scene_dir else work / "scene", cfg.prep,
                           log, device=device,

@@ -12,6 +12,7 @@ import numpy as np
 
 from ompp.common.errors import OmppInputError
 from ompp.common.indices import evenly_spaced
+from ompp.common.options import REMOVED_IN
 
 OVERLAY_MAX_TRACKS = 1000
 """Tracks drawn by default: all of them up to this many, else this many spread evenly over
@@ -175,7 +176,8 @@ def overlay_style(style, given: dict, where: str) -> OverlayStyle:
     if given:
         warnings.warn(f"{where}(..., {', '.join(sorted(given))}=...): pass "
                       f"OverlayStyle({', '.join(sorted(given))}=...) instead "
-                      "(ompp.viz.overlay)", DeprecationWarning, stacklevel=3)
+                      f"(ompp.viz.overlay; the keywords go in {REMOVED_IN})",
+                      DeprecationWarning, stacklevel=3)
     return dataclasses.replace(style, **given)
 
 
