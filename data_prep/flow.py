@@ -190,17 +190,3 @@ def appearance_mask(fwd: np.ndarray, feat_a: np.ndarray, feat_b: np.ndarray, min
     h, w = fwd.shape[:2]
     grid = pixel_grid(h, w)
     return feature_cosine(feat_a, feat_b, grid, grid + fwd, (w, h)) > min_cos
-
-
-def __getattr__(name):
-    # chain_step moved to data_prep.flow_walk (issue 43); its old path warns until removed
-    if name == "chain_step":
-        import warnings
-
-        from data_prep.flow_walk import chain_step
-        from ompp.common.options import REMOVED_IN
-        warnings.warn(f"data_prep.flow.chain_step moved to data_prep.flow_walk.chain_step: "
-                      f"import it from there (the old path goes in {REMOVED_IN})",
-                      DeprecationWarning, stacklevel=2)
-        return chain_step
-    raise AttributeError(f"module 'data_prep.flow' has no attribute {name!r}")

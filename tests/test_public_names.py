@@ -113,13 +113,12 @@ def test_the_changelog_names_every_deprecated_alias_and_the_release_that_removes
     assert f"## Deprecated: removed in {REMOVED_IN}" in text
     missing = [old for old in _moved.MOVED if f"`{old}`" not in text]
     assert not missing, missing
-    for name in ("ompp.model.TrackerModel", "data_prep.flow.chain_step", "RunOptions",
-                 "EvalOptions", "OverlayStyle"):
+    for name in ("ompp.model.TrackerModel", "RunOptions", "EvalOptions", "OverlayStyle"):
         assert name in text, name
+    old = sorted(_moved.MOVED)[0]
+    sys.modules.pop(old, None)
     with pytest.warns(DeprecationWarning, match=f"goes in {re.escape(REMOVED_IN)}"):
-        from data_prep.flow import chain_step
-    from data_prep.flow_walk import chain_step as new
-    assert chain_step is new
+        importlib.import_module(old)
 
 
 def test_old_model_names_warn():
