@@ -68,7 +68,7 @@ class Counting:
         self.mode = Mode()
 
 
-def profile_fit(steps: int, preset: str, where: bool) -> collections.Counter:
+def count_fit(steps: int, preset: str, where: bool) -> collections.Counter:
     import tempfile
 
     from data_prep.prepare import prepare_scene
@@ -115,8 +115,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="also write the figures as JSON")
     args = ap.parse_args(argv)
     extra = 20
-    c0 = profile_fit(args.steps, args.preset, args.where)
-    c1 = profile_fit(args.steps + extra, args.preset, args.where)
+    c0 = count_fit(args.steps, args.preset, args.where)
+    c1 = count_fit(args.steps + extra, args.preset, args.where)
 
     def per_step(kind: str) -> float:
         return sum(c1[k] - c0[k] for k in set(c0) | set(c1) if k[0] == kind) / extra

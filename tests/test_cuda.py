@@ -44,15 +44,9 @@ def test_fast_deformation_on_the_gpu_equals_the_cpu_reference():
 def test_loss_terms_on_the_gpu_equal_the_cpu_ones():
     from ompp.config import preset
     from ompp.fit.objective import loss_terms
-    from ompp.fit.sampler import Batch
     from ompp.model.tracker import TrackerModel
-    gen = torch.Generator().manual_seed(11)
-    prior = 1.0 + 0.3 * torch.rand(6, 30, 40, generator=gen)
-    n = 1500
-    t_src, t_dst = (torch.randint(0, 6, (n,), generator=gen) for _ in range(2))
-    xy = torch.rand(n, 2, generator=gen) * torch.tensor([39.0, 29.0])
-    batch = Batch(t_src, xy, t_dst, xy + torch.randn(n, 2, generator=gen), torch.ones(n),
-                  torch.rand(n, generator=gen) < 0.3, torch.ones(n, dtype=torch.bool))
+    from tests.test_fused_ops import loss_inputs
+    prior, batch = loss_inputs(torch.Generator().manual_seed(11))
     cfg = preset("tiny")
     cpu = TrackerModel(prior, cfg, seed=3)
     gpu = TrackerModel(prior, cfg, seed=3).cuda()

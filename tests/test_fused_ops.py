@@ -200,20 +200,26 @@ def test_sample_maps_equals_sample_frames(backend, threads, monkeypatch):
         torch.set_num_threads(1)
 
 
+def loss_inputs(gen: torch.Generator, n: int = 1500):
+    """A (6, 30, 40) depth prior and a batch of ``n`` random correspondences on it, 30%
+    of them long-term."""
+    from ompp.fit.sampler import Batch
+    prior = 1.0 + 0.3 * torch.rand(6, 30, 40, generator=gen)
+    t_src, t_dst = (torch.randint(0, 6, (n,), generator=gen) for _ in range(2))
+    xy = torch.rand(n, 2, generator=gen) * torch.tensor([39.0, 29.0])
+    batch = Batch(t_src, xy, t_dst, xy + torch.randn(n, 2, generator=gen), torch.ones(n),
+                  torch.rand(n, generator=gen) < 0.3, torch.ones(n, dtype=torch.bool))
+    return prior, batch
+
+
 def test_fast_loss_terms_equal_the_reference(backend):
     # the whole loss, depth lookups included (the fast path samples the maps in one
     # compiled pass, the reference in four gathers per lookup)
     from ompp.config import preset, with_fields
     from ompp.model.tracker import TrackerModel
-    from ompp.fit.sampler import Batch
     from ompp.fit.objective import loss_terms
     gen = torch.Generator().manual_seed(11)
-    prior = 1.0 + 0.3 * torch.rand(6, 30, 40, generator=gen)
-    n = 1500
-    t_src, t_dst = (torch.randint(0, 6, (n,), generator=gen) for _ in range(2))
-    xy = torch.rand(n, 2, generator=gen) * torch.tensor([39.0, 29.0])
-    batch = Batch(t_src, xy, t_dst, xy + torch.randn(n, 2, generator=gen), torch.ones(n),
-                  torch.rand(n, generator=gen) < 0.3, torch.ones(n, dtype=torch.bool))
+    prior, batch = loss_inputs(gen)
     out = []
     for impl in ("reference", "fast"):
         cfg = with_fields(preset("tiny"), {"deform.impl": impl})

@@ -75,9 +75,9 @@ class Batch:
         pinned = device.type == "cuda"
 
         def move(t: Tensor) -> Tensor:
-            if t.device == device:
-                return t
-            return t.pin_memory().to(device, non_blocking=True) if pinned else t.to(device)
+            if pinned and t.device.type == "cpu":
+                return t.pin_memory().to(device, non_blocking=True)
+            return t.to(device)
         return dataclasses.replace(self, **{
             f: move(getattr(self, f)) for f in self.TENSORS if getattr(self, f) is not None})
 

@@ -64,7 +64,6 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
 
 def read_numbers(values: dict[str, torch.Tensor]) -> dict[str, float]:
     """0-d tensors by name -> floats by name, read from the device in one copy."""
-    with torch.profiler.record_function("step_numbers"):
-        read = torch.stack([v.detach().reshape(()).to(torch.float64)
-                            for v in values.values()]).cpu().tolist()
+    read = torch.stack([v.detach().reshape(()).to(torch.float64)
+                        for v in values.values()]).cpu().tolist()
     return dict(zip(values, read))

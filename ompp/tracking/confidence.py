@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from data_prep.flow import warp_sample
-from data_prep.flow_walk import chain, outwards, scene_link
+from data_prep.flow_walk import follow, outwards
 
 
 def flow_disagreements(tracks: np.ndarray, queries: np.ndarray, flow, mask
@@ -36,28 +36,30 @@ def flow_disagreements(tracks: np.ndarray, queries: np.ndarray, flow, mask
     ``.mask``)."""
     q_n, n = tracks.shape[:2]
     qt = np.round(queries[:, 0]).astype(np.int64)
-    step_err = np.zeros((q_n, n), np.float32)
-    for step in outwards(qt, n):
-        # one step from the fitted position of frame t, where the flow's check passes
-        here = tracks[step.rows, step.t]
-        ok = warp_sample(mask(step.t, step.nxt).astype(np.float32), here[None])[0] > 0.5
-        moved = here + warp_sample(flow(step.t, step.nxt), here[None])[0]
-        miss = np.linalg.norm(tracks[step.rows, step.nxt] - moved, axis=1)
-        step_err[step.rows, step.nxt] = np.where(ok, miss, 0.0)
-    # the chain from the query; once its check fails, its last disagreement is carried on
-    xy, alive = chain(qt, queries[:, 1:].astype(np.float32), n, scene_link(flow, mask),
-                      follow_lost=False)
-    gap = np.where(alive, np.linalg.norm(tracks - xy, axis=2), np.nan).astype(np.float32)
-    rows = np.arange(q_n)
-    gap[rows, qt] = 0.0
     chain_err = np.zeros((q_n, n), np.float32)
-    for direction in (1, -1):
-        order = range(n) if direction == 1 else range(n - 1, -1, -1)
-        last = np.zeros(q_n, np.float32)
-        for t in order:
-            on = (qt - t) * direction <= 0
-            last = np.where(on & ~np.isnan(gap[:, t]), gap[:, t], last)
-            chain_err[on, t] = last[on]
+    step_err = np.zeros((q_n, n), np.float32)
+    pos = np.zeros((q_n, 2), np.float32)
+    alive = np.zeros(q_n, bool)
+    last = np.zeros(q_n, np.float32)
+    # one walk reads each flow once for both disagreements
+    for step in outwards(qt, n):
+        pos[step.begin] = queries[step.begin, 1:]
+        alive[step.begin] = True
+        last[step.begin] = 0.0
+        rows, f, m = step.rows, flow(step.t, step.nxt), mask(step.t, step.nxt)
+        # one step from the fitted position of frame t, where the flow's check passes
+        here = tracks[rows, step.t]
+        ok = warp_sample(m.astype(np.float32), here[None])[0] > 0.5
+        moved = here + warp_sample(f, here[None])[0]
+        miss = np.linalg.norm(tracks[rows, step.nxt] - moved, axis=1)
+        step_err[rows, step.nxt] = np.where(ok, miss, 0.0)
+        # the chain from the query; once a link fails, its last disagreement is carried on
+        live = rows[alive[rows]]
+        if len(live):
+            pos[live], alive[live] = follow(pos[live], f, m)
+            kept = live[alive[live]]
+            last[kept] = np.linalg.norm(tracks[kept, step.nxt] - pos[kept], axis=1)
+        chain_err[rows, step.nxt] = last[rows]
     return chain_err, step_err
 
 
