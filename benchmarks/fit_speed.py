@@ -105,7 +105,9 @@ def _step_timer(cfg, device: str, n_frames: int = 32):
     from ompp.fit.optimiser import build_optimiser
     gen = torch.Generator().manual_seed(0)
     prior = 1.0 + 0.3 * torch.rand(n_frames, 480, 854, generator=gen)
-    model = TrackerModel(prior, cfg, seed=cfg.train.seed).to(device)
+    from ompp.model.backend import choose_backend
+    model = TrackerModel(prior, cfg, seed=cfg.train.seed,
+                         backend=choose_backend(cfg.deform, device)).to(device)
     opt, _ = build_optimiser(model, cfg)
     batches: dict[int, list] = {}
 
@@ -192,7 +194,8 @@ def change_ratios(rounds: int = 14) -> list[dict]:
                                                       on_direct if on else 0.0))
              for n in (256, 1024)]
     cases.append(("compiled depth sampling", 16384,
-                  lambda on: setattr(dm, "sample_maps", on_sample if on else so.sample_frames)))
+                  lambda on: setattr(dm, "sample_maps", on_sample if on else (
+                      lambda maps, t, xy, w, h, compiled: so.sample_frames(maps, t, xy, w, h)))))
     out = []
     try:
         for name, n, switch in cases:
@@ -214,22 +217,19 @@ def change_ratios(rounds: int = 14) -> list[dict]:
 
 
 def block_ratio(sizes=(16384, 98304), threads=(1, 2), rounds: int = 6) -> list[dict]:
-    """The coupling block in one compiled pass each way (``kernels.block_forward``, switched
-    by ``OMPP_BLOCK_KERNEL``) against the per-operation fast path, two models of the same
-    parameters stepped in turn in this process: seconds per step either way."""
-    from ompp.model.fast import kernels
-    before = os.environ.get(kernels.BLOCK_ENV)
+    """The coupling block in one compiled pass each way (``kernels.block_forward``, the
+    ``fast/numba-block`` backend, ``deform.block_kernel``) against the per-operation fast
+    path, two models of the same parameters stepped in turn in this process: seconds per
+    step either way."""
     out = []
     try:
         for th in threads:
             torch.set_num_threads(th)
             for n in sizes:
-                steps = {on: _step_timer(preset("cpu"), "cpu") for on in (False, True)}
-
-                def timed(on, k, n=n, steps=steps):
-                    os.environ[kernels.BLOCK_ENV] = "1" if on else "0"
-                    return steps[on](n, k)
-                med = _medians_in_turn({on: functools.partial(timed, on) for on in (False, True)},
+                steps = {on: _step_timer(with_fields(preset("cpu"), {"deform.block_kernel": on}),
+                                         "cpu") for on in (False, True)}
+                med = _medians_in_turn({on: functools.partial(steps[on], n) for on in
+                                        (False, True)},
                                        rounds if n <= 16384 else max(2, rounds // 2))
                 ops_ms, block_ms = 1e3 * med[False], 1e3 * med[True]
                 print(f"[block] threads {th} batch {n}: per operation {ops_ms:.1f} ms, one pass "
@@ -238,10 +238,6 @@ def block_ratio(sizes=(16384, 98304), threads=(1, 2), rounds: int = 6) -> list[d
                 out.append(dict(threads=th, batch=n, ops_ms=ops_ms, block_ms=block_ms,
                                 speedup=ops_ms / block_ms))
     finally:
-        if before is None:
-            os.environ.pop(kernels.BLOCK_ENV, None)
-        else:
-            os.environ[kernels.BLOCK_ENV] = before
         torch.set_num_threads(1)
     return out
 
@@ -300,9 +296,9 @@ def thread_profile(n: int = 16384, steps: int = 6) -> dict:
 
 
 def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[dict]:
-    from ompp.model.fast import kernels
     base = preset("cpu")
-    compiled = kernels.available
+    settings = {"fast": {}, "reference": {"deform.impl": "reference"},
+                "fast_torch": {"deform.kernels": "torch"}}
     out = []
     for th in threads:
         torch.set_num_threads(th)
@@ -312,13 +308,10 @@ def step_speed(device: str, sizes=(4096, 16384, 98304), threads=(1, 2)) -> list[
             variants = ["fast", "reference"] + (["fast_torch"] if n == 16384 and th == 1
                                                 and device == "cpu" else [])
             for impl in variants:
-                kernels.available = compiled if impl != "fast_torch" else (lambda t: False)
-                step = _step_timer(with_fields(base, {"deform.impl": impl.split("_")[0]}),
-                                   device)
+                step = _step_timer(with_fields(base, settings[impl]), device)
                 reps = max(3, int(4e5 // n)) if device == "cpu" else 20
                 dt = sum(step(n, k) for k in range(reps + 2)[2:]) / reps   # 2 warm-up steps
                 row[impl] = dict(ms_per_step=1e3 * dt, corr_per_s=n / dt)
-            kernels.available = compiled
             row["speedup"] = row["fast"]["corr_per_s"] / row["reference"]["corr_per_s"]
             print(f"[step] {device} threads {th} batch {n:6d}: "
                   f"fast {row['fast']['corr_per_s']:9.0f} corr/s, "

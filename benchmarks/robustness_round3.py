@@ -66,8 +66,8 @@ def damaged_jpeg(path: Path) -> None:
 
 # ---- environment ----------------------------------------------------------------------
 
-for var, value in (("OMPP_PROGRESS", "fancy"), ("OMPP_MIN_CHUNK", "abc"),
-                   ("OMPP_NUMBA", "maybe"), ("OMPP_BLOCK_KERNEL", "2")):
+for var, value in (("OMPP_PROGRESS", "fancy"), ("OMPP_NUMBA", "maybe"),
+                   ("OMPP_BLOCK_KERNEL", "2")):
     @case(f"environment {var}={value}", "environment")
     def _(e: Env, d: Path, var=var, value=value):
         return refused(track(e, d, env={var: value}), var)

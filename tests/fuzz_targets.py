@@ -457,16 +457,14 @@ ENV_READERS: dict[str, Callable[[], object]] = {}
 
 def _env_readers() -> dict[str, Callable[[], object]]:
     if not ENV_READERS:
-        import torch
-
         from data_prep.weights import offline
         from ompp.common.progress import _chosen
         from ompp.evaluation.datasets import data_root
-        from ompp.model.fast import kernels
+        from ompp.config import tiny
+        from ompp.run.environment import backend_settings
         ENV_READERS.update({
-            "OMPP_MIN_CHUNK": lambda: kernels._chunks(100_000),
-            "OMPP_NUMBA": lambda: kernels._compiled.__wrapped__(),
-            "OMPP_BLOCK_KERNEL": lambda: kernels.block_available(torch.zeros(1)),
+            "OMPP_NUMBA": lambda: backend_settings(tiny()),
+            "OMPP_BLOCK_KERNEL": lambda: backend_settings(tiny()),
             "OMPP_PROGRESS": _chosen,
             "OMPP_OFFLINE": offline, "HF_HUB_OFFLINE": offline,
             "OMPP_DATA": data_root,

@@ -248,3 +248,52 @@ def test_no_module_is_longer_than_the_limit():
             for p in (ROOT / package).rglob("*.py")
             if (n := len(p.read_text().splitlines())) > MAX_LINES}
     assert not long, f"modules over {MAX_LINES} lines: {long}"
+
+
+HOT_PATH = ("ompp/model", "ompp/fit", "ompp/tracking")
+"""The code a fit and its tracking run step after step: it reads no environment (the run
+reads it once at its start, ``ompp.run.environment``)."""
+
+ENV_NAMES = {"environ", "getenv", "env_value", "env_int", "env_flag", "env_choice"}
+
+
+def _names(tree: ast.AST) -> set[str]:
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            found.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            found.add(node.attr)
+        elif isinstance(node, ast.alias):
+            found.add(node.name.split(".")[-1])
+    return found
+
+
+def test_the_hot_path_reads_no_environment():
+    readers = {p.relative_to(ROOT).as_posix(): sorted(_names(ast.parse(p.read_text()))
+                                                     & ENV_NAMES)
+               for folder in HOT_PATH for p in sorted((ROOT / folder).rglob("*.py"))}
+    assert not {k: v for k, v in readers.items() if v}
+
+
+IMPLEMENTATION_WORDS = {"fast", "reference", "numba", "impl", "fused", "compiled"}
+
+
+def test_the_fit_does_not_name_an_implementation():
+    # the fit asks the model for predictions (``TrackerModel.predict``) and the backend for
+    # its optimiser's kind; which code computes them is the backend's alone
+    found = {}
+    for p in sorted((ROOT / "ompp/fit").rglob("*.py")):
+        tree = ast.parse(p.read_text())
+        words = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
+                 and isinstance(n.value, str) and n.value in IMPLEMENTATION_WORDS}
+        words |= {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)
+                  and n.attr in IMPLEMENTATION_WORDS}
+        if words:
+            found[p.relative_to(ROOT).as_posix()] = sorted(words)
+    assert not found
+
+
+def test_the_two_checks_above_find_what_they_look_for(tmp_path):
+    tree = ast.parse("import os\nx = os.environ.get('A')\nif model.deform.impl == 'fast': pass")
+    assert "environ" in _names(tree) and "impl" in _names(tree)

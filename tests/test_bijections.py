@@ -49,4 +49,4 @@ def test_gradients_reach_every_parameter(block):
 def test_fresh_network_is_near_identity():
     net = Deformation(10, GridConfig(), DeformConfig())
     x = torch.rand(100, 3) * 2 - 1
-    assert (net.to_canonical(x, torch.zeros(100)) - x).abs().max() < 0.05
+    assert (net.to_canonical(x, torch.zeros(100, dtype=torch.long)) - x).abs().max() < 0.05

@@ -92,10 +92,13 @@ def test_nothing_is_read_at_import(monkeypatch):
     # a bad value in the environment fails the call that reads it, not the import
     import importlib
 
+    from ompp.config import tiny
     from ompp.model.fast import kernels
-    monkeypatch.setenv(kernels.MIN_CHUNK_ENV, "abc")
+    from ompp.run import environment
+    monkeypatch.setenv(environment.NUMBA_ENV, "abc")
     importlib.reload(kernels)
-    with pytest.raises(OmppInputError, match="OMPP_MIN_CHUNK"):
-        kernels._chunks(10)
-    monkeypatch.delenv(kernels.MIN_CHUNK_ENV)
-    assert os.environ.get(kernels.MIN_CHUNK_ENV) is None
+    importlib.reload(environment)
+    with pytest.raises(OmppInputError, match="OMPP_NUMBA"):
+        environment.backend_settings(tiny())
+    monkeypatch.delenv(environment.NUMBA_ENV)
+    assert os.environ.get(environment.NUMBA_ENV) is None

@@ -58,10 +58,12 @@ def _residuals(res) -> np.ndarray:
 
 
 def test_a_diverging_fit_returns_to_its_best_state(small_scene, small_cfg):
-    # at this learning rate the tiny fit learns for some 50 steps, then its flow residual
-    # climbs from about 2 px to tens of thousands with every loss finite (the chained-flow
-    # supervision holds it back: without it)
-    cfg = with_fields(small_cfg, {"train.lr_deform": 0.04, "train.iterations": 300,
+    # at this learning rate the tiny fit's flow residual climbs from about 4 px to
+    # hundreds of thousands within 20 steps with every loss finite (the chained-flow
+    # supervision holds it back: without it). 0.04 diverged so on an earlier install and
+    # stayed under 7 px on a fresh one (numba 0.68.1, torch 2.14.1): twice it leaves margin
+    # on both
+    cfg = with_fields(small_cfg, {"train.lr_deform": 0.08, "train.iterations": 300,
                                   "train.chain_supervision": False})
     unwatched = fit(small_scene, with_fields(cfg, {"train.diverge_factor": 0.0}), None,
                     RunOptions(log=lambda m: None))

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from ompp.config import DeformConfig, GridConfig
+from ompp.model.backend import REFERENCE, TORCH, Backend, choose_backend
 from ompp.model.bijections import Deformation
 from ompp.model.fast import kernels
 from ompp.model.fast.fused_ops import grid_rows, piecewise_linear_fused
@@ -13,24 +14,41 @@ from ompp.model.grids import lookup_2d
 from ompp.model.piecewise import knots_from_increments, piecewise_linear, piecewise_linear_inverse
 from tests.test_bijections import perturbed
 
-BACKENDS = ["torch"] + (["numba", "numba-ops"] if kernels._compiled() is not None else [])
+BACKENDS = {"torch": TORCH}
+if kernels.installed():
+    BACKENDS.update({"numba-block": Backend(fused=True, compiled=True, block_kernel=True),
+                     "numba": Backend(fused=True, compiled=True)})
 """torch operations; the compiled kernels with each coupling block in one pass
 (``kernels.block_forward``); the compiled kernels one operation at a time."""
 
 
-@pytest.fixture(params=BACKENDS)
-def backend(request, monkeypatch):
+@pytest.fixture(params=list(BACKENDS))
+def backend(request) -> Backend:
     """Runs a test once per backend of ``BACKENDS``."""
-    if request.param == "torch":
-        monkeypatch.setattr(kernels, "available", lambda t: False)
-    monkeypatch.setenv(kernels.BLOCK_ENV, "0" if request.param == "numba-ops" else "1")
-    return request.param
+    return BACKENDS[request.param]
 
 
 def test_numba_kernels_are_tested_here():
     # the CI install has numba: its kernels must be among the backends checked
     pytest.importorskip("numba")
-    assert "numba" in BACKENDS
+    assert "numba" in BACKENDS and "numba-block" in BACKENDS
+
+
+def test_one_choice_of_backend_from_the_config_and_the_device():
+    fast = DeformConfig()
+    assert choose_backend(DeformConfig(impl="reference")) is REFERENCE
+    assert choose_backend(DeformConfig(block="affine")).name == "reference"
+    assert choose_backend(DeformConfig(kernels="torch")) is TORCH
+    # a GPU never gets the CPU kernels, whatever the config allows
+    assert choose_backend(fast, "cuda").name == "fast/torch"
+    assert choose_backend(DeformConfig(block_kernel=True), "cuda").name == "fast/torch"
+    if kernels.installed():
+        assert choose_backend(fast).name == "fast/numba"
+        assert choose_backend(DeformConfig(block_kernel=True)).name == "fast/numba-block"
+    with pytest.raises(ValueError, match="deform.kernels"):
+        choose_backend(DeformConfig(kernels="numba"), "cuda")
+    with pytest.raises(ValueError, match="block kernel"):
+        Backend(fused=True, block_kernel=True)
 
 
 def grads(fn, *inputs):
@@ -52,7 +70,8 @@ def test_piecewise_linear_fused_equals_the_reference(backend, inverse, n_control
         return ref_map(z, *knots_from_increments(torch.sigmoid(lg), n_control, 1e-3, 2.0))
 
     def fused(z, lg):
-        return piecewise_linear_fused(z, lg, n_control, 1e-3, 2.0, inverse)
+        return piecewise_linear_fused(z, lg, n_control, 1e-3, 2.0, inverse,
+                                      compiled=backend.compiled)
 
     y_ref, g_ref = grads(ref, z, logits)
     y, g = grads(fused, z, logits)
@@ -84,7 +103,7 @@ def test_grid_rows_equals_grid_sample_lookups(backend, linear, slope):
     def fused(g1, g2, frames, lin, u, v):
         table = torch.cat([lin, g1.reshape(c, -1).t(), g2.reshape(c, -1).t(), frames])
         return grid_rows(table, u, v, extra + 2 + 25 + 49, ((5, 2), (7, 27)),
-                         linear=linear, slope=slope)
+                         linear=linear, slope=slope, compiled=backend.compiled)
 
     args = (g1, g2, frames, lin, u, v)
     y_ref, g_ref = grads(ref, *args)
@@ -116,7 +135,7 @@ def test_fast_deformation_equals_the_reference(backend, threads, n, monkeypatch)
     try:
         grids = GridConfig(spatial_resolutions=(6, 12))
         ref = perturbed(Deformation(9, grids, DeformConfig(impl="reference"), seed=2), 0.05)
-        fast = Deformation(9, grids, DeformConfig(impl="fast"), seed=2)
+        fast = Deformation(9, grids, DeformConfig(impl="fast"), seed=2, backend=backend)
         fast.load_state_dict(ref.state_dict())
         assert fast.fused and not ref.fused
         gen = torch.Generator().manual_seed(3)
@@ -126,9 +145,9 @@ def test_fast_deformation_equals_the_reference(backend, threads, n, monkeypatch)
         assert direct == [0 if n == 2000 else 1] * len(direct)
         assert all(len(w.levels) == 2 - d for w, d in zip(fast._tables(x.device, 2 * n), direct))
         # the numba backend runs each block in one pass where every level is in the table
-        one_pass = [b._one_pass(w.table, w) for b, w in zip(fast.blocks,
-                                                             fast._tables(x.device, 2 * n))]
-        assert one_pass == [backend == "numba" and n == 2000] * len(one_pass)
+        one_pass = [b._one_pass(w, backend, backend.serves(w.table))
+                    for b, w in zip(fast.blocks, fast._tables(x.device, 2 * n))]
+        assert one_pass == [backend.block_kernel and n == 2000] * len(one_pass)
         outs = []
         for net in (ref, fast):
             # the reference on one thread: with two, its sums ran in another order from
@@ -168,9 +187,15 @@ def test_fast_path_needs_integer_frames_and_cadex_blocks():
     ref = Deformation(5, grids, DeformConfig(impl="reference"), seed=1)
     ref.load_state_dict(fast.state_dict())
     x = torch.rand(10, 3)
-    # fractional frames take the reference computation (the temporal code is interpolated)
+    # fractional frames interpolate the temporal code: the reference computes them, the
+    # fast path refuses them instead of rounding them to whole frames
     t = torch.full((10,), 1.5)
-    assert torch.equal(fast.to_canonical(x, t), ref.to_canonical(x, t))
+    between = ref.to_canonical(x, t)
+    assert not torch.equal(between, ref.to_canonical(x, torch.ones(10, dtype=torch.long)))
+    with pytest.raises(ValueError, match="integer frames"):
+        fast.to_canonical(x, t)
+    whole = torch.full((10,), 2)
+    assert torch.allclose(fast.to_canonical(x, whole), ref.to_canonical(x, whole), atol=1e-5)
     assert not Deformation(5, grids, DeformConfig(block="affine")).fused
     with pytest.raises(ValueError, match="impl"):
         Deformation(5, grids, DeformConfig(impl="gpu"))
@@ -189,7 +214,8 @@ def test_sample_maps_equals_sample_frames(backend, threads, monkeypatch):
         xy = torch.rand(3000, 2, generator=gen) * torch.tensor([46.0, 31.0]) - 3.0
         xy[:4] = torch.tensor([[0.0, 0.0], [39.0, 24.0], [39.0, 0.0], [0.0, 24.0]])
         ref, ref_g = grads(lambda m, p: sample_frames(m, t, p, 40, 25), maps, xy)
-        out, out_g = grads(lambda m, p: sample_maps(m, t, p, 40, 25), maps, xy)
+        out, out_g = grads(lambda m, p: sample_maps(m, t, p, 40, 25, backend.compiled),
+                           maps, xy)
         assert torch.allclose(out, ref, atol=1e-5)
         assert torch.allclose(out[:4], maps[t[:4], [0, 6, 0, 6], [0, 10, 10, 0]], atol=1e-5)
         for a, b in zip(ref_g, out_g):
@@ -223,7 +249,8 @@ def test_fast_loss_terms_equal_the_reference(backend):
     out = []
     for impl in ("reference", "fast"):
         cfg = with_fields(preset("tiny"), {"deform.impl": impl})
-        model = TrackerModel(prior, cfg, seed=3)
+        model = TrackerModel(prior, cfg, seed=3, backend=backend if impl == "fast" else None)
+        assert model.backend.name == (backend.name if impl == "fast" else "reference")
         if out:
             model.load_state_dict(out[0][2])
         else:

@@ -16,7 +16,7 @@ from ompp.fit.records import StepRecord
 from ompp.common.options import RunOptions
 from ompp.run.pipeline import run_tracker
 from ompp.tracking.queries import grid_queries
-from ompp.viz.recording import (COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_CONFIDENCE,
+from ompp.viz.recording import (BACKEND, COMMAND, CONFIG, DEPTH, DEPTH_PRIOR, FINAL_CONFIDENCE,
                                 FINAL_TRACKS, FLOW, LOG_LOSS, LOSS, MATCHES, METRICS, OCCLUSION,
                                 RESIDUAL_BY_FRAME, RESIDUALS, RGB, TRACKS, TRUTH, NullRecorder,
                                 Recorder, recording_summary)
@@ -67,7 +67,7 @@ def test_recording_holds_every_part_of_the_run(recorded):
     assert s[f"/{MATCHES}/frames"]["rows"] == 1
     assert any(k.startswith(f"/{MATCHES}/") and k.endswith("/kept") for k in s)
     assert s[f"/{TRUTH}"]["rows"] == n_frames and "iteration" not in s[f"/{TRUTH}"]["timelines"]
-    for e in (CONFIG, COMMAND, METRICS):
+    for e in (CONFIG, COMMAND, METRICS, BACKEND):
         assert s[f"/{e}"]["static"], e
 
 

@@ -143,3 +143,23 @@ def test_a_coarse_start_holds_the_finest_grids_then_fits_them(small_scene, small
     assert not torch.equal(first[-1], held[-1])
     # from step 3 the finest grids learn too
     assert all(not torch.equal(a, b) for a, b in zip(held[:-1], after[:-1]))
+
+
+def test_the_fit_names_its_backend_and_resumes_across_backends(small_scene, small_cfg,
+                                                              tmp_path, monkeypatch):
+    from ompp.model.backend import choose_backend
+    from ompp.run.environment import backend_settings
+    logs = []
+    first = fit(small_scene, short(small_cfg, 20), tmp_path, RunOptions(log=logs.append))
+    name = choose_backend(small_cfg.deform).name
+    assert first.model.backend.name == name and f"[fit] backend: {name} on cpu" in logs
+    # OMPP_NUMBA=0 at the start of a run is the field it stands for, and the run says so;
+    # the backend is not part of what the fit computes, so its checkpoint resumes
+    monkeypatch.setenv("OMPP_NUMBA", "0")
+    logs = []
+    cfg = backend_settings(short(small_cfg, 20), logs.append)
+    assert cfg.deform.kernels == "torch"
+    assert logs == ["[config] deform.kernels=torch (from OMPP_NUMBA)"]
+    again = fit(small_scene, cfg, tmp_path, RunOptions(log=logs.append))
+    assert again.resumed_from == 20 and again.model.backend.name == "fast/torch"
+    assert "[fit] backend: fast/torch on cpu" in logs

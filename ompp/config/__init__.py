@@ -22,7 +22,7 @@ from ompp.config.fields import (BOOL_WORDS, budget_line, budget_steps, field_val
 from ompp.config.inference import InferenceConfig
 from ompp.config.log import LogConfig
 from ompp.config.loss import LossConfig
-from ompp.config.model import DeformConfig, GridConfig
+from ompp.config.model import BACKEND_FIELDS, DeformConfig, GridConfig
 from ompp.config.presets import (ABLATIONS, EXPLORE_POINTS_PER_PAIR, EXPLORE_STEPS, PRESETS,
                                  Priors, choices, cpu, demo, explore, occlusion_fallback,
                                  occlusion_warning, paper, preset, tiny, with_ablation,
@@ -34,7 +34,7 @@ __all__ = [
     "ChainConfig", "DepthPriorConfig", "FeatureConfig", "FlowConfig", "MatchConfig",
     "MatchFilterConfig", "PrepConfig", "VideoConfig",
     "GridConfig", "DeformConfig", "CameraConfig", "DepthConfig", "LossConfig", "TrainConfig",
-    "RUN_CONTROL_FIELDS", "InferenceConfig", "LogConfig", "TrackerConfig",
+    "RUN_CONTROL_FIELDS", "BACKEND_FIELDS", "InferenceConfig", "LogConfig", "TrackerConfig",
     "paper", "cpu", "demo", "explore", "tiny", "EXPLORE_STEPS", "EXPLORE_POINTS_PER_PAIR",
     "PRESETS", "ABLATIONS", "preset", "choices", "with_ablation", "Priors", "with_priors",
     "with_seed",

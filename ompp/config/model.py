@@ -95,3 +95,21 @@ class DeformConfig:
     ``ompp/model/bijections.py``): ``fast`` (fused first layer, hand-written backward passes) or
     ``reference`` (the direct transcription, kept to measure against). The affine block has
     one implementation."""
+    kernels: Literal["auto", "numba", "torch"] = "auto"
+    """What computes the fast path's operations (``ompp.model.backend.choose_backend``):
+    ``auto``, numba's compiled kernels on a CPU where numba is installed and torch
+    operations elsewhere; ``numba``, the kernels or an error; ``torch``, torch operations
+    (``OMPP_NUMBA=0`` at the start of a run sets it). The same values up to float32
+    rounding, so a fit resumes across it."""
+    block_kernel: bool = False
+    """Each coupling block as one compiled pass forward and one backward (with the numba
+    kernels; ``OMPP_BLOCK_KERNEL=1`` at the start of a run sets it). Off: on the 2-core AVX2
+    development machine its loops ran the block's two small layers at 25 GFLOP/s against
+    MKL's 37, which cost more than the passes over memory it saves (the step x0.82-0.86 of
+    the per-operation path at 16k and 98k; ``benchmarks/fit_speed.py --parts block``)."""
+
+
+BACKEND_FIELDS = ("kernels", "block_kernel")
+"""DeformConfig fields that choose the code that computes the model, not what it computes
+(the same values up to float32 rounding): left out of the fit's fingerprint, so changing
+them keeps its checkpoints."""

@@ -52,10 +52,15 @@ class TrackerConfig:
 
         return "\n".join([f"# preset {self.name}", *lines(self, "")]) + "\n"
 
-    def fingerprint(self, *parts: str) -> str:
-        """Short hash of the named sub-configs (all when none): keys the on-disk caches."""
+    def fingerprint(self, *parts: str, leave_out: dict[str, tuple[str, ...]] | None = None
+                    ) -> str:
+        """Short hash of the named sub-configs (all when none): keys the on-disk caches.
+        ``leave_out`` names fields of sub-configs that do not count (``{"deform":
+        ("kernels",)}``): the hash is the one a config without those fields had."""
         d = self.to_dict()
         if parts:
             d = {p: d[p] for p in parts}
+        for part, names in (leave_out or {}).items():
+            d[part] = {k: v for k, v in d[part].items() if k not in names}
         blob = json.dumps(d, sort_keys=True, default=str).encode()
         return hashlib.sha1(blob).hexdigest()[:12]

@@ -1,6 +1,6 @@
 """The objective of one batch: the loss terms of the paper's eq. 6-9 (and the release's
-outlier and depth-gradient terms) combined with their weights, on the fast path or the
-reference path of the model."""
+outlier and depth-gradient terms) combined with their weights, from the model's predictions
+(``TrackerModel.predict``, whatever its backend)."""
 
 from __future__ import annotations
 
@@ -72,12 +72,8 @@ def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int) -> 
     frame leave the pixel and depth terms for the bounded ``outlier`` term
     (``LossConfig.mask_invalid``)."""
     use_depth = bool(lc.w_depth or lc.w_depth_prior or lc.w_depth_grad)
-    if model.deform.impl == "fast":
-        points, depth = _predict_batched(model, batch, use_depth)
-    else:
-        points = model.bound.denormalise(
-            model.deform(model.lift(batch.t_src, batch.xy_src), batch.t_src, batch.t_dst))
-        depth = _depth_terms_reference(model, batch) if use_depth else None
+    points, depth = model.predict(batch.t_src, batch.xy_src, batch.t_dst, batch.xy_dst,
+                                  use_depth)
     cam = model.cam
     xy_pred, z_pred, valid, z_ok = project_for_loss(points, cam, lc)
     err = torch.where(valid, pixel_l1(xy_pred, batch.xy_dst), 0.0)
@@ -122,32 +118,3 @@ def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int) -> 
         total = total + lc.w_outlier * terms["outlier"]
     return LossTerms(total=total, point_error=err.detach(), **terms)
 
-
-def _depth_terms_reference(model: TrackerModel, batch: Batch):
-    """Optimised and prior depth at the targets and their gradients, one lookup each."""
-    d_dst = model.depth.sample(batch.t_dst, batch.xy_dst)
-    return (d_dst, model.depth.sample_prior(batch.t_dst, batch.xy_dst),
-            model.depth.gradients(batch.t_dst, batch.xy_dst),
-            model.depth.gradients(batch.t_dst, batch.xy_dst, prior=True))
-
-
-def _predict_batched(model: TrackerModel, batch: Batch, use_depth: bool):
-    """The carried points and the depth terms' lookups, with every lookup of the optimised
-    maps in one call (source depth, target depth and its two neighbours) and the prior's in
-    another. Returns camera-space points (N, 3) in frames t_dst, and (d_dst, d_prior, grad,
-    grad_prior) or None."""
-    depth = model.depth
-    if not use_depth:
-        u = model.deform(model.lift(batch.t_src, batch.xy_src), batch.t_src, batch.t_dst)
-        return model.bound.denormalise(u), None
-    right, down = depth.neighbour_offsets(batch.xy_dst)
-    t_dst = batch.t_dst
-    d_src, d_dst, d_right, d_down = depth.sample_many(
-        [(batch.t_src, batch.xy_src), (t_dst, batch.xy_dst), (t_dst, right), (t_dst, down)])
-    with torch.no_grad():
-        p_dst, p_right, p_down = depth.sample_many(
-            [(t_dst, batch.xy_dst), (t_dst, right), (t_dst, down)], prior=True)
-    u = model.deform(model.lift(batch.t_src, batch.xy_src, d_src), batch.t_src, batch.t_dst)
-    grad = torch.stack([d_right - d_dst, d_down - d_dst], 1)
-    grad_prior = torch.stack([p_right - p_dst, p_down - p_dst], 1)
-    return model.bound.denormalise(u), (d_dst, p_dst, grad, grad_prior)

@@ -34,9 +34,7 @@ def build_optimiser(model: TrackerModel, cfg: TrackerConfig):
     groups = [{"params": list(model.deform.parameters()), "lr": rates[0], "name": "deform"}]
     if cfg.depth.optimise:
         groups.append({"params": [model.depth.maps], "lr": rates[1], "name": "depth"})
-    # the fast path takes Adam's fused kernel (one pass per parameter instead of a dozen
-    # elementwise operations); the reference keeps the default loop it was measured with
-    opt = torch.optim.Adam(groups, fused=cfg.deform.impl == "fast" or None)
+    opt = torch.optim.Adam(groups, fused=model.backend.fused_optimiser or None)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=tc.lr_step, gamma=tc.lr_gamma)
     return opt, sched
 

@@ -7,7 +7,7 @@ import dataclasses
 from pathlib import Path
 from typing import Callable
 
-from ompp.config import RUN_CONTROL_FIELDS, TrackerConfig, TrainConfig
+from ompp.config import BACKEND_FIELDS, RUN_CONTROL_FIELDS, TrackerConfig, TrainConfig
 from ompp.fit.checkpoint import load_checkpoint
 from ompp.fit.optimiser import Learner
 from ompp.fit.records import StepRecord
@@ -19,7 +19,8 @@ def fit_fingerprint(cfg: TrackerConfig) -> str:
     defaults = TrainConfig()
     steady = dataclasses.replace(cfg, train=dataclasses.replace(
         cfg.train, **{name: getattr(defaults, name) for name in RUN_CONTROL_FIELDS}))
-    return steady.fingerprint("grids", "deform", "camera", "depth", "loss", "train")
+    return steady.fingerprint("grids", "deform", "camera", "depth", "loss", "train",
+                              leave_out={"deform": BACKEND_FIELDS})
 
 
 def resume(path: Path | None, fingerprint: str, learner: Learner, sampler,

@@ -30,6 +30,7 @@ from ompp.fit.sampler import CorrespondenceSampler, residual_probe
 from ompp.fit.step import take_step
 from ompp.fit.stop import stop_requests
 from ompp.fit.supervision import SupervisionTracks, chain_supervision, merge
+from ompp.model.backend import choose_backend
 from ompp.model.tracker import TrackerModel
 
 
@@ -69,7 +70,12 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     recorder = opts.recorder or NullRecorder()
     torch.manual_seed(tc.seed)
     device = torch.device(opts.device)
-    model = TrackerModel(torch.from_numpy(scene.depth()), cfg, seed=tc.seed).to(device)
+    # the one choice of the code that computes the model, for this config on this device
+    backend = choose_backend(cfg.deform, device)
+    log(f"[fit] backend: {backend.name} on {device.type}")
+    recorder.backend(backend.name)
+    model = TrackerModel(torch.from_numpy(scene.depth()), cfg, seed=tc.seed,
+                         backend=backend).to(device)
     opt, sched = build_optimiser(model, cfg)
     learner = Learner(model, opt, sched)
     sampler = _sampler(scene, cfg, supervision, log)

@@ -26,7 +26,9 @@ the MLP, ``grid_sample`` the grids, autograd through every small operation), and
 - points travel as three (N,) columns, so a block replaces one column instead of stacking a
   new (N, 3) tensor (whose column selections cost zero-filled gradients);
 - the piecewise-linear map is one autograd function with a closed-form backward.
-It needs integer frame indices (the temporal code is looked up per frame).
+It needs integer frame indices (the temporal code is looked up per frame). Which of the two
+runs, and whether its operations are numba's kernels or torch's, is the model's
+``Backend`` (``ompp.model.backend``), chosen once and passed in.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ import torch
 from torch import Tensor, nn
 
 from ompp.config import DeformConfig, GridConfig
-from ompp.model.fast import kernels
+from ompp.model.backend import Backend, choose_backend
 from ompp.model.fast.fused_ops import (coupling_block, grid_rows,
                                        piecewise_linear_fused)
 from ompp.model.grids import SpatialGrids, TemporalGrids, lookup_2d
@@ -167,17 +169,19 @@ class CadexCoupling(nn.Module):
         return FusedWeights(self.fused_table(temporal_all, frozenset(skip)), tuple(levels),
                             offset, tuple(direct))
 
-    def fused(self, cols: list[Tensor], t: Tensor, weights: FusedWeights,
+    def fused(self, cols: list[Tensor], t: Tensor, weights: FusedWeights, backend: Backend,
               inverse: bool = False) -> list[Tensor]:
         """The block (or its inverse) on points as three (N,) columns, with the block's
-        ``fused_weights``; t: (N,) long frame index. Returns the columns, one replaced."""
+        ``fused_weights``; t: (N,) long frame index; ``backend`` says whether the numba
+        kernels compute it. Returns the columns, one replaced."""
         u, v = torch.tanh(cols[self.cond[0]]), torch.tanh(cols[self.cond[1]])
         table = weights.table
         n_rows = table.shape[0]
         slope = self.cfg.leaky_slope
         pwl = (self.cfg.n_control, self.cfg.min_increment, self.cfg.max_slope)
         out = list(cols)
-        if self._one_pass(table, weights):
+        compiled = backend.serves(table)
+        if self._one_pass(weights, backend, compiled):
             hidden, last = self.net[2], self.net[4]
             out[self.dim] = coupling_block(
                 table, u, v, t + weights.frame_offset, cols[self.dim],
@@ -188,7 +192,7 @@ class CadexCoupling(nn.Module):
         # direct levels' share where there are any)
         h = grid_rows(table, u, v, t + weights.frame_offset, weights.levels,
                       linear=(n_rows - 2, n_rows - 1),
-                      slope=None if weights.direct else slope)
+                      slope=None if weights.direct else slope, compiled=compiled)
         if weights.direct:
             uv = torch.stack([u, v], 1)
             for grid, columns in weights.direct:
@@ -198,15 +202,16 @@ class CadexCoupling(nn.Module):
             h = torch.nn.functional.leaky_relu(h, slope)
         for layer in list(self.net)[2:]:
             h = layer(h)
-        out[self.dim] = piecewise_linear_fused(cols[self.dim], h, *pwl, inverse)
+        out[self.dim] = piecewise_linear_fused(cols[self.dim], h, *pwl, inverse,
+                                               compiled=compiled)
         return out
 
-    def _one_pass(self, table: Tensor, weights: FusedWeights) -> bool:
-        """Whether the whole block runs as one compiled pass (``coupling_block``): on a CPU
-        with the kernels, two hidden layers (the first is the table's), and every grid level
-        in the table."""
-        return (len(self.cfg.hidden) == 2 and not weights.direct
-                and kernels.block_available(table))
+    def _one_pass(self, weights: FusedWeights, backend: Backend, compiled: bool) -> bool:
+        """Whether the whole block runs as one compiled pass (``coupling_block``): the
+        backend has the block kernel and serves the table, the block has two hidden layers
+        (the first is the table's), and every grid level is in the table."""
+        return (backend.block_kernel and compiled and len(self.cfg.hidden) == 2
+                and not weights.direct)
 
 
 class AffineCoupling(nn.Module):
@@ -240,9 +245,11 @@ class Deformation(nn.Module):
     """``T_t``: frame-t space -> canonical space, and its exact inverse.
 
     Points are in the normalised scene space (``ompp.common.camera.SceneBound``), shape (N, 3).
+    ``backend``: how it computes (default: ``choose_backend(cfg)`` for a CPU).
     """
 
-    def __init__(self, n_frames: int, grids: GridConfig, cfg: DeformConfig, seed: int = 0):
+    def __init__(self, n_frames: int, grids: GridConfig, cfg: DeformConfig, seed: int = 0,
+                 backend: Backend | None = None):
         super().__init__()
         if cfg.block not in BLOCKS:
             raise ValueError(f"unknown coupling block {cfg.block!r}: expected {list(BLOCKS)}")
@@ -254,10 +261,15 @@ class Deformation(nn.Module):
         block = BLOCKS[cfg.block]
         self.blocks = nn.ModuleList(block(d, self.temporal.out_dim, grids, cfg)
                                     for d in coupling_masks(cfg.n_blocks, gen))
-        self.impl = cfg.impl
-        """"fast" or "reference": also how the loss gathers its depth lookups."""
-        self.fused = cfg.impl == "fast" and block is CadexCoupling
-        """Whether the fast path runs (it exists for the CaDeX++ block only)."""
+        self.backend = backend or choose_backend(cfg)
+        if self.backend.fused and block is not CadexCoupling:
+            raise ValueError(f"backend {self.backend.name}: the fast path exists for the "
+                             f"CaDeX++ block only, found block {cfg.block!r}")
+
+    @property
+    def fused(self) -> bool:
+        """Whether the fast path runs (the backend's choice)."""
+        return self.backend.fused
 
     def finest_grids(self) -> list[nn.Parameter]:
         """The finest temporal grid and each block's finest spatial grid (what
@@ -266,7 +278,15 @@ class Deformation(nn.Module):
         return [self.temporal.grids[-1], *spatial]
 
     def _use_fused(self, *ts: Tensor) -> bool:
-        return self.fused and not any(t.is_floating_point() for t in ts)
+        """The backend's path; fractional frames (which interpolate the temporal code) exist
+        on the reference path only, so the fast one refuses them rather than rounding."""
+        if not self.fused:
+            return False
+        if any(t.is_floating_point() for t in ts):
+            raise ValueError(f"frame indices: expected integer frames on the "
+                             f"{self.backend.name} backend (fractional frames need "
+                             "deform.impl='reference'), found a float tensor")
+        return True
 
     def _tables(self, device, n_points: int) -> list[FusedWeights]:
         """Each block's ``FusedWeights`` for ``n_points`` lookups (points times passes)."""
@@ -277,7 +297,7 @@ class Deformation(nn.Module):
                     inverse: bool) -> list[Tensor]:
         order = range(len(self.blocks))
         for k in (reversed(order) if inverse else order):
-            cols = self.blocks[k].fused(cols, t.long(), tables[k], inverse)
+            cols = self.blocks[k].fused(cols, t.long(), tables[k], self.backend, inverse)
         return cols
 
     def to_canonical(self, x: Tensor, t: Tensor) -> Tensor:

@@ -26,11 +26,13 @@ class DepthMaps(nn.Module):
     """Depth of every frame at ``scale`` of the frame resolution, stored as log-depth or as
     depth (``values``) and read bilinearly or at the nearest map pixel (``sampling``).
 
-    Positions are pixels (x, y) of the full ``width`` x ``height`` frame.
+    Positions are pixels (x, y) of the full ``width`` x ``height`` frame. ``compiled``: the
+    batched lookups (``sample_many``) run numba's kernel where it serves the maps (the
+    backend's choice, ``ompp.model.backend``), else torch operations.
     """
 
     def __init__(self, prior: Tensor, scale: float, optimise: bool = True,
-                 values: str = "log", sampling: str = "bilinear"):
+                 values: str = "log", sampling: str = "bilinear", compiled: bool = False):
         super().__init__()
         if prior.ndim != 3 or not bool((prior > 0).all()):
             raise ValueError(f"expected a positive (T, H, W) depth prior, got {tuple(prior.shape)}")
@@ -39,6 +41,7 @@ class DepthMaps(nn.Module):
                              f" got {values!r}, {sampling!r}")
         self.height, self.width = prior.shape[1:]
         self.values, self.sampling = values, sampling
+        self.compiled = compiled
         low = downsample(prior.float(), scale, "area" if sampling == "bilinear" else "nearest")
         stored = low.log() if values == "log" else low
         self.register_buffer("prior_maps", stored.clone())
@@ -50,12 +53,13 @@ class DepthMaps(nn.Module):
         h, w = self.maps.shape[1:]
         return (self.width - 1) / max(w - 1, 1), (self.height - 1) / max(h - 1, 1)
 
-    def _read(self, maps: Tensor, t: Tensor, xy: Tensor, compiled: bool = False) -> Tensor:
+    def _read(self, maps: Tensor, t: Tensor, xy: Tensor, batched: bool = False) -> Tensor:
         if self.sampling == "nearest":
-            read = sample_frames_nearest
+            v = sample_frames_nearest(maps, t, xy, self.width, self.height)
+        elif batched:
+            v = sample_maps(maps, t, xy, self.width, self.height, self.compiled)
         else:
-            read = sample_maps if compiled else sample_frames
-        v = read(maps, t, xy, self.width, self.height)
+            v = sample_frames(maps, t, xy, self.width, self.height)
         return v.exp() if self.values == "log" else v.clamp(min=MIN_LINEAR_DEPTH)
 
     def sample(self, t: Tensor, xy: Tensor) -> Tensor:
@@ -68,13 +72,12 @@ class DepthMaps(nn.Module):
     def sample_many(self, points: list[tuple[Tensor, Tensor]], prior: bool = False
                     ) -> list[Tensor]:
         """``sample`` (or ``sample_prior``) of several sets of (N_k,) frames and (N_k, 2)
-        pixels in one lookup (the fast path's: compiled where ``ompp.model.fast.kernels`` serves the
-        maps, ``ompp.model.fast.sampling_ops.sample_maps``): its backward fills and scatters into
-        the
-        maps once, not once per set. Returns one (N_k,) tensor per set."""
+        pixels in one lookup (the fast path's, ``ompp.model.fast.sampling_ops.sample_maps``,
+        compiled with ``compiled``): its backward fills and scatters into the maps once, not
+        once per set. Returns one (N_k,) tensor per set."""
         t = torch.cat([p[0] for p in points])
         xy = torch.cat([p[1] for p in points])
-        d = self._read(self.prior_maps if prior else self.maps, t, xy, compiled=True)
+        d = self._read(self.prior_maps if prior else self.maps, t, xy, batched=True)
         return list(d.split([len(p[0]) for p in points]))
 
     def neighbour_offsets(self, xy: Tensor) -> tuple[Tensor, Tensor]:

@@ -23,6 +23,7 @@ from ompp.fit.recorder import NullRecorder
 from ompp.fit.sampler import STEP_BYTES_PER_CORRESPONDENCE, max_batch
 from ompp.fit.supervision import supervision_from_tracks
 from ompp.fit.training import FitResult, fit
+from ompp.run.environment import backend_settings
 from ompp.run.workdir import work_folder
 from ompp.tracking.confidence import confidence, flow_disagreements
 from ompp.tracking.inference import carry_queries, validate_queries
@@ -146,6 +147,7 @@ def run_tracker(source, queries: np.ndarray | DenseQueries, cfg: TrackerConfig,
     work, with a DeprecationWarning."""
     opts = legacy_options(options, legacy, "run_tracker")
     log, supervise = opts.log, opts.supervise
+    cfg = backend_settings(cfg, log)
     batch = max_batch(cfg.train)
     memory_need(batch * STEP_BYTES_PER_CORRESPONDENCE,
                 f"training batches of up to {batch:,} correspondences (train.pairs_per_batch x "

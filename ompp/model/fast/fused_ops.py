@@ -13,13 +13,13 @@ piece is one ``torch.autograd.Function`` that saves only its inputs and recomput
 - ``piecewise_linear_fused``: sigmoid, knots and the monotonic piecewise-linear map (or its
   inverse) of ``ompp.model.piecewise``, evaluated exactly as there, with the gradient written out.
 - ``coupling_block``: the whole block (grid rows, both small layers, the map) in one compiled
-  pass each way, on a CPU with numba only and only when turned on
-  (``ompp.model.fast.kernels.BLOCK_ENV``): measured slower than the pieces above here.
+  pass each way, on a CPU with numba only and only when the backend says so
+  (``DeformConfig.block_kernel``): measured slower than the pieces above here.
 
-Both compute the same functions as the reference, up to floating-point rounding. On a CPU
-with numba they run the compiled loops of ``ompp.model.fast.kernels``; elsewhere the torch
-operations
-below, which the tests hold equal to them.
+Both compute the same functions as the reference, up to floating-point rounding. With
+``compiled=True`` (the caller's backend decides: ``ompp.model.backend.Backend.serves``) they
+run the compiled loops of ``ompp.model.fast.kernels``; otherwise the torch operations below,
+which the tests hold equal to them.
 """
 
 from __future__ import annotations
@@ -85,9 +85,9 @@ def _rows_and_weights(u: Tensor, v: Tensor, extra: Tensor, levels, linear):
 
 class _GridRows(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, table, u, v, extra, levels, linear, slope):
-        ctx.levels, ctx.linear, ctx.slope = levels, linear, slope
-        if kernels.available(table):
+    def forward(ctx, table, u, v, extra, levels, linear, slope, compiled):
+        ctx.levels, ctx.linear, ctx.slope, ctx.compiled = levels, linear, slope, compiled
+        if compiled:
             out = kernels.grid_forward(table, u, v, extra, levels, linear, slope)
         else:
             idx, w, _, _ = _rows_and_weights(u, v, extra, levels, linear)
@@ -100,8 +100,8 @@ class _GridRows(torch.autograd.Function):
     @staticmethod
     def backward(ctx, g):
         table, u, v, extra, out = ctx.saved_tensors
-        none = (None,) * 4
-        if kernels.available(table):
+        none = (None,) * 5
+        if ctx.compiled:
             grad_table, grad_u, grad_v = kernels.grid_backward(
                 table, u, v, extra, ctx.levels, ctx.linear, ctx.slope, out, g)
             return grad_table, grad_u, grad_v, *none
@@ -128,7 +128,7 @@ class _GridRows(torch.autograd.Function):
 
 def grid_rows(table: Tensor, u: Tensor, v: Tensor, extra: Tensor,
               levels: tuple[tuple[int, int], ...], linear: tuple[int, int] | None = None,
-              slope: float | None = None) -> Tensor:
+              slope: float | None = None, compiled: bool = False) -> Tensor:
     """Sum of bilinear lookups of grids stored in ``table``, one plain row per point and,
     with ``linear``, u and v times two fixed rows:
     ``out[n] = sum_levels bilinear(u[n], v[n]) + table[extra[n]]
@@ -137,12 +137,12 @@ def grid_rows(table: Tensor, u: Tensor, v: Tensor, extra: Tensor,
 
     table: (R, D); u, v: (N,) coordinates in [-1, 1] (u along a grid's columns, v along its
     rows); extra: (N,) long rows; levels: (side, first row) of each grid, stored row-major.
-    Returns (N, D). Gradients reach table, u and v. Runs the compiled kernels of
-    ``ompp.model.fast.kernels`` on a CPU where they are available, torch operations elsewhere.
+    Returns (N, D). Gradients reach table, u and v. ``compiled``: the compiled kernels of
+    ``ompp.model.fast.kernels`` (float32 CPU tensors, numba installed), else torch operations.
     """
     if slope is not None and slope < 0:
         raise ValueError(f"slope: expected a negative slope >= 0, got {slope}")
-    return _GridRows.apply(table, u, v, extra, levels, linear, slope)
+    return _GridRows.apply(table, u, v, extra, levels, linear, slope, compiled)
 
 
 def _knot_grad(g: Tensor) -> Tensor:
@@ -171,10 +171,11 @@ class _PiecewiseLinear(torch.autograd.Function):
         return r, kl, kr, a, b, sl, sr, idx, lo, hi
 
     @staticmethod
-    def forward(ctx, z, logits, n_control, min_increment, max_slope, inverse):
+    def forward(ctx, z, logits, n_control, min_increment, max_slope, inverse, compiled):
         ctx.args = (n_control, min_increment, max_slope, inverse)
+        ctx.compiled = compiled
         ctx.save_for_backward(z, logits)
-        if kernels.available(z):
+        if compiled:
             return kernels.pwl_forward(z, logits, *ctx.args)
         _, _, _, a, b, sl, sr, idx, lo, hi = _PiecewiseLinear._pieces(
             z, logits, n_control, min_increment, max_slope, inverse)
@@ -189,9 +190,9 @@ class _PiecewiseLinear(torch.autograd.Function):
     def backward(ctx, g):
         z, logits = ctx.saved_tensors
         n_control, min_increment, max_slope, inverse = ctx.args
-        if kernels.available(z):
+        if ctx.compiled:
             grad_z, grad_logits = kernels.pwl_backward(z, logits, g, *ctx.args)
-            return grad_z, grad_logits, None, None, None, None
+            return grad_z, grad_logits, None, None, None, None, None
         r, kl, kr, a, b, sl, sr, idx, lo, hi = _PiecewiseLinear._pieces(
             z, logits, *ctx.args)
         a0, a1 = a.gather(1, lo)[:, 0], a.gather(1, hi)[:, 0]
@@ -222,19 +223,22 @@ class _PiecewiseLinear(torch.autograd.Function):
             grad_kl, grad_kr = grad_sl, grad_sr
         grad_r = torch.cat([_knot_grad(grad_alpha), _knot_grad(grad_beta),
                             (max_slope * grad_kl)[:, None], (max_slope * grad_kr)[:, None]], 1)
-        return grad_z, grad_r * r * (1 - r), None, None, None, None
+        return grad_z, grad_r * r * (1 - r), None, None, None, None, None
 
 
 def piecewise_linear_fused(z: Tensor, logits: Tensor, n_control: int, min_increment: float,
-                           max_slope: float, inverse: bool = False) -> Tensor:
+                           max_slope: float, inverse: bool = False, compiled: bool = False
+                           ) -> Tensor:
     """The map of ``ompp.model.piecewise`` (or its inverse) straight from network outputs.
 
     z: (N,) inputs; logits: (N, 2 B + 2) pre-sigmoid outputs laid out as for
     ``knots_from_increments``. Returns (N,); equal to
     ``piecewise_linear(z, *knots_from_increments(sigmoid(logits), ...))`` (or the inverse),
-    with a backward pass that recomputes the knots instead of storing them.
+    with a backward pass that recomputes the knots instead of storing them. ``compiled``: as
+    ``grid_rows``.
     """
-    return _PiecewiseLinear.apply(z, logits, n_control, min_increment, max_slope, inverse)
+    return _PiecewiseLinear.apply(z, logits, n_control, min_increment, max_slope, inverse,
+                                  compiled)
 
 
 class _CouplingBlock(torch.autograd.Function):
@@ -267,8 +271,9 @@ def coupling_block(table: Tensor, u: Tensor, v: Tensor, extra: Tensor, z: Tensor
     them, ``pwl`` = (n_control, min_increment, max_slope).
 
     z, u, v: (N,); extra: (N,) long. Returns (N,), equal to the per-operation path up to
-    float32 rounding; gradients reach table, u, v, z and the four weights. Only where
-    ``kernels.block_available(table)``: the caller keeps the per-operation path elsewhere.
+    float32 rounding; gradients reach table, u, v, z and the four weights. Only where the
+    backend has the block kernel (``Backend.block_kernel``) and serves ``table``: the caller
+    keeps the per-operation path elsewhere.
     """
     return _CouplingBlock.apply(table, u, v, extra, z, *layers, levels, linear, slope, pwl,
                                 inverse)

@@ -5,8 +5,10 @@ dozens of small tensor operations (knots, comparisons, gathers, cumulated sums) 
 scatter of the grid lookups' backward pass, which torch's ``index_add_`` does at about a
 float per nanosecond. Written as plain loops and compiled by numba, each becomes one pass
 over the points: the piecewise-linear map and its gradient cost about 50x less, the
-grid scatter 6-8x less. Numba is optional: without it (or with ``OMPP_NUMBA=0``), and on a
-GPU, ``ompp.model.fast.fused_ops`` computes the same values with torch operations.
+grid scatter 6-8x less. Numba is optional: without it (or with ``deform.kernels="torch"``),
+and on a GPU, ``ompp.model.fast.fused_ops`` computes the same values with torch operations.
+Whether they run is the backend's choice (``ompp.model.backend``), made once per fit; this
+module reads no environment.
 
 Threads: the kernels release the GIL; with ``torch.get_num_threads() > 1`` the points are
 split into one chunk per thread, run side by side from a thread pool, and the gradient
@@ -24,24 +26,16 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ompp.common.checks import env_flag, env_int
-
-NUMBA_ENV = "OMPP_NUMBA"
-"""Set to 0 to use torch operations even where numba is installed."""
-
-MIN_CHUNK_ENV = "OMPP_MIN_CHUNK"
 MIN_CHUNK = 4096
 """Fewer points than this per thread run in one chunk (threads would cost more than they
-save); ``OMPP_MIN_CHUNK`` overrides it, read at each call."""
+save)."""
 
 
 @functools.lru_cache(maxsize=1)
 def _compiled():
-    """The compiled kernels (``ompp.model.fast._numba_kernels``), or None where numba is missing or
-    turned off. numba compiles them on first use and caches them on disk, so only a first
-    run pays a few seconds."""
-    if not env_flag(NUMBA_ENV, True):
-        return None
+    """The compiled kernels (``ompp.model.fast._numba_kernels``), or None where numba is
+    missing. numba compiles them on first use and caches them on disk, so only a first run
+    pays a few seconds."""
     try:
         from ompp.model.fast import _numba_kernels
     except ImportError:
@@ -49,10 +43,16 @@ def _compiled():
     return _numba_kernels
 
 
-def available(t: Tensor) -> bool:
-    """Whether the compiled kernels serve tensors like ``t`` (float32 on the CPU, numba
-    installed and not turned off)."""
-    return t.device.type == "cpu" and t.dtype == torch.float32 and _compiled() is not None
+def installed() -> bool:
+    """Whether numba is installed, so that the kernels can run."""
+    return _compiled() is not None
+
+
+def serves(t: Tensor) -> bool:
+    """Whether the kernels can compute on tensors like ``t``: float32 on the CPU, numba
+    installed. The backend asks it (``Backend.serves``); a tensor moved to a GPU after the
+    choice falls back to torch operations rather than failing."""
+    return t.device.type == "cpu" and t.dtype == torch.float32 and installed()
 
 
 @functools.lru_cache(maxsize=4)
@@ -61,7 +61,7 @@ def _pool(workers: int) -> ThreadPoolExecutor:
 
 
 def _chunks(n: int) -> list[slice]:
-    k = max(1, min(torch.get_num_threads(), n // env_int(MIN_CHUNK_ENV, MIN_CHUNK, 1)))
+    k = max(1, min(torch.get_num_threads(), n // MIN_CHUNK))
     bounds = np.linspace(0, n, k + 1).round().astype(int)
     return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
 
@@ -174,21 +174,6 @@ def map_backward(maps: Tensor, t: Tensor, px: Tensor, py: Tensor, g: Tensor
     grad = _run_scattering(k, len(tn), mn.shape, lambda s, grad: (
         mn, tn[s], xn[s], yn[s], gn[s], grad, gx[s], gy[s]))
     return torch.from_numpy(grad), torch.from_numpy(gx), torch.from_numpy(gy)
-
-
-BLOCK_ENV = "OMPP_BLOCK_KERNEL"
-"""Set to 1 to run each coupling block as one compiled pass forward and one backward
-(``block_forward``) instead of separate operations. Off by default: on the 2-core AVX2
-development machine its loops ran the block's two small layers at 25 GFLOP/s against
-MKL's 37, which cost more than the passes over memory it saves (the step x0.82-0.86 of the
-per-operation path at 16k and 98k; ``benchmarks/fit_speed.py --parts block``)."""
-
-
-def block_available(t: Tensor) -> bool:
-    """Whether ``block_forward`` serves tensors like ``t``: the compiled kernels are
-    available and the block kernel is turned on (read at every call, so that a benchmark
-    can switch it)."""
-    return available(t) and env_flag(BLOCK_ENV, False)
 
 
 @functools.lru_cache(maxsize=1)

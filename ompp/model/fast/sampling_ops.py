@@ -38,13 +38,15 @@ class _SampleMaps(torch.autograd.Function):
         return grad_maps, None, grad_px, grad_py
 
 
-def sample_maps(maps: Tensor, t: Tensor, xy: Tensor, width: int, height: int) -> Tensor:
+def sample_maps(maps: Tensor, t: Tensor, xy: Tensor, width: int, height: int,
+                compiled: bool = False) -> Tensor:
     """``sample_frames`` of single-channel maps (T, h, w) in one compiled pass forward and
-    one backward where ``ompp.model.fast.kernels`` serves them (float32 on a CPU with numba), else
-    ``sample_frames`` itself. The reference's four gathers each zero-fill and add a
-    gradient the size of all the maps; here one scatter fills one (measured in
+    one backward where ``compiled`` (the backend's choice) and ``ompp.model.fast.kernels``
+    serves them (float32 on a CPU with numba), else ``sample_frames`` itself. The
+    reference's four gathers each zero-fill and add a gradient the size of all the maps;
+    here one scatter fills one (measured in
     benchmarks/results/issue23.md). Same values and gradients up to float32 rounding."""
-    if maps.dim() != 3 or not kernels.available(maps):
+    if maps.dim() != 3 or not (compiled and kernels.serves(maps)):
         return sample_frames(maps, t, xy, width, height)
     px, py = _map_pixels(xy, width, height, maps.shape[2], maps.shape[1])
     return _SampleMaps.apply(maps, t.long(), px, py)

@@ -33,6 +33,7 @@ RESIDUALS = "video/rgb/residuals"  # flow probe points coloured by the fit's mis
 RESIDUAL_BY_FRAME = "fit/residual_by_frame"  # bar chart: each frame's mean flow miss (px)
 CONFIG = "run/config"             # the full configuration (text, static)
 COMMAND = "run/command"           # the command line (text, static)
+BACKEND = "run/backend"           # the code that computed the fit (text, static)
 METRICS = "run/metrics"           # final scores where the truth is known (text, static)
 NOTEBOOK = "notebook"             # notebook/<name>/...: what a step-by-step notebook shows
 SCORES = "evaluation"             # evaluation/<metric>/<method> over clips; .../seeds/<run>

@@ -18,7 +18,7 @@ import numpy as np
 from ompp.common.errors import OmppInputError
 from ompp.config import LogConfig
 from ompp.viz.recording.blueprint import default_blueprint
-from ompp.viz.recording.entities import (APP_ID, COMMAND, CONFIG, FLOW, FRAME, ITERATION,
+from ompp.viz.recording.entities import (APP_ID, BACKEND, COMMAND, CONFIG, FLOW, FRAME, ITERATION,
                                          METRICS, OCCLUDED_RGB, OCCLUSION, VISIBLE_RGB)
 from ompp.viz.recording.log_fit import FitLog
 from ompp.viz.recording.log_inputs import InputsLog
@@ -147,6 +147,13 @@ class Recorder(InputsLog, FitLog, TracksLog, ScoresLog):
             props["command"] = text
             self.stream.log(COMMAND, rr.TextDocument(text), static=True)
         self.stream.send_property("run", rr.AnyValues(**props))
+
+    def backend(self, name: str) -> None:
+        """The backend that computes the fit (``ompp.model.backend.Backend.name``, for
+        example ``fast/numba``), as a text document (``run/backend``) and a property."""
+        rr = self.rr
+        self.stream.log(BACKEND, rr.TextDocument(name), static=True)
+        self.stream.send_property("backend", rr.AnyValues(name=name))
 
     def metrics(self, values: dict[str, float], title: str = "metrics") -> None:
         """Final scores (``{"AJ": 61.2, ...}``) as a table (``run/metrics``) and properties."""
