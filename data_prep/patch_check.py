@@ -7,10 +7,10 @@ On fast motion the consecutive flows are wrong in ways their cycle check passes,
 composition of them (the chains, and the check of a direct flow against them) shares those
 errors: at the annotated points of parkour 12-27% of the rows a chain confirms are wrong.
 Appearance is evidence of another kind. Measured per row at the annotated points
-(``benchmarks/long_gap_provenance.py``, issue 40's note), a patch NCC of at least 0.7 left
+(``benchmarks/accuracy/long_gap_provenance.py``, issue 40's note), a patch NCC of at least 0.7 left
 3.6-4.0% of bmx-trees' long-gap rows wrong (12-20% before) and kept 93-96% of them; at
 0.5 the SIFT matches at parkour's points went from 32.3% wrong to 4.5%, keeping 92% of all
-matches (``benchmarks/match_error_on_truth.py``).
+matches (``benchmarks/accuracy/match_error_on_truth.py``).
 """
 
 from __future__ import annotations

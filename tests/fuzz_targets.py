@@ -12,7 +12,7 @@ one way into ompp, and judges what came back (``Outcome``):
   check, or changed data with no word where the format could tell).
 
 ``tests/test_fuzz.py`` runs every target under hypothesis with a fixed seed and a bounded
-number of examples; ``benchmarks/robustness_cases.py --fuzz N`` runs N examples over all
+number of examples; ``benchmarks/hostile/robustness_cases.py --fuzz N`` runs N examples over all
 of them and reports each class found.
 """
 

@@ -8,8 +8,6 @@ from pathlib import Path
 import pytest
 import torch
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-sys.path.insert(0, str(BENCH))
 
 from ompp.config import preset, with_fields  # noqa: E402
 
@@ -17,7 +15,7 @@ from ompp.config import preset, with_fields  # noqa: E402
 def test_model_sizes_are_settings_that_build_larger_models(monkeypatch):
     # fit_speed sets GOMP_SPINCOUNT for its own runs; keep it out of this process's others
     monkeypatch.setenv("GOMP_SPINCOUNT", os.environ.get("GOMP_SPINCOUNT", "30000"))
-    from fit_speed import MODEL_SIZES
+    from benchmarks.speed.step_parts import MODEL_SIZES
     from ompp.model.bijections import Deformation
     base = None
     for name, values in MODEL_SIZES.items():
@@ -45,7 +43,7 @@ class _Shift(torch.nn.Module):
 
 
 def test_release_adapter_passes_points_and_the_release_time_of_each_frame():
-    from release_judge import ReleaseDeformation
+    from benchmarks.accuracy.release_judge import ReleaseDeformation
     d = ReleaseDeformation(_Shift, n_frames=4)
     x = torch.zeros(3, 3)
     t = torch.tensor([0, 1, 3])
@@ -61,7 +59,7 @@ RELEASE = os.environ.get("OMPP_RELEASE_CHECKOUT")
 @pytest.mark.skipif(not RELEASE, reason="no checkout of TimSong412/OmniTrackFast: set "
                     "OMPP_RELEASE_CHECKOUT to one (a clone or its git folder)")
 def test_release_network_behind_our_interface_is_inverse_of_itself():
-    from release_judge import ReleaseDeformation, release_networks
+    from benchmarks.accuracy.release_judge import ReleaseDeformation, release_networks
     sys.path.insert(0, str(release_networks(Path(RELEASE))))
     from networks.nvp_nonlin import NVPnonlin
     torch.manual_seed(0)

@@ -92,7 +92,7 @@ def waits_in_a_fit(scene, cfg, steps: int) -> int:
 
 def test_a_step_on_the_gpu_waits_for_the_device_twice(small_scene, small_cfg):
     # the loss terms before the backward pass and the gradient norms before the update,
-    # each read in one copy (benchmarks/step_syncs.py counts the same on the CPU)
+    # each read in one copy (benchmarks/speed/step_syncs.py counts the same on the CPU)
     extra = 10
     per_step = (waits_in_a_fit(small_scene, small_cfg, 10 + extra)
                 - waits_in_a_fit(small_scene, small_cfg, 10)) / extra

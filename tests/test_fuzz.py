@@ -3,7 +3,7 @@
 checkpoints) under hypothesis, a fixed seed and a bounded number of examples. A failing
 example (a traceback, a hang, a message of several lines, a silently wrong result) fails
 the test, shrunk by hypothesis to the smallest input that shows it. The longer run:
-``python benchmarks/robustness_cases.py --fuzz 2000``."""
+``python benchmarks/hostile/robustness_cases.py --fuzz 2000``."""
 
 import pytest
 

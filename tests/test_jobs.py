@@ -161,7 +161,7 @@ def test_a_worker_killed_with_kill_9_costs_only_its_video(tmp_path):
     """track-many --jobs 2 over four videos: one worker is killed with kill -9 mid-fit and
     one video's frames are damaged. The other two finish, the two failures are reported
     in one line each; a rerun finishes the killed one from its checkpoint; the outputs
-    equal the serial run's (``benchmarks/load_cases.py`` does the same with 20 videos)."""
+    equal the serial run's (``benchmarks/hostile/load_cases.py`` does the same with 20 videos)."""
     import os
     import signal
     import subprocess

@@ -8,14 +8,13 @@ from pathlib import Path
 
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-sys.path.insert(0, str(BENCH))
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "accuracy"
 
 from data_prep.synthetic import SyntheticSpec, make_video  # noqa: E402
 
 
 def test_a_long_video_plays_its_source_forwards_and_backwards(tmp_path):
-    from end_to_end import bounce, video_of
+    from benchmarks.speed.end_to_end import bounce, video_of
     assert bounce(3, 7) == [0, 1, 2, 1, 0, 1, 2]
     assert bounce(5, 3) == [0, 1, 2]
     frames = bounce(100, 300)

@@ -1,6 +1,7 @@
-"""The notebooks are committed with the outputs of a real run (``benchmarks/save_notebooks.py``),
-and those outputs are current: a notebook whose code changed since they were saved fails
-here, naming the command that saves it again."""
+"""The notebooks are committed with the outputs of a real run
+(``benchmarks/pictures/save_notebooks.py``), and those outputs are current: a notebook
+whose code changed since they were saved fails here, naming the command that saves it
+again."""
 
 import base64
 import copy
@@ -27,7 +28,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 
 
 def _save_command(path: Path) -> str:
-    return f"python benchmarks/save_notebooks.py --stills --only {path.stem[:2]}"
+    return f"python benchmarks/pictures/save_notebooks.py --stills --only {path.stem[:2]}"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

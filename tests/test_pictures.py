@@ -1,18 +1,17 @@
-"""The pictures README.md and docs/ show are made by ``benchmarks/make_pictures.py`` from the
-current code: each is known to it, carries its alt text, and was remade since the files
-whose output it shows last changed (``docs/pictures.json`` holds their hash)."""
+"""The pictures README.md and docs/ show are made by
+``benchmarks/pictures/make_pictures.py`` from the current code: each is known to it,
+carries its alt text, and was remade since the files whose output it shows last changed
+(``docs/pictures.json`` holds their hash)."""
 
 import json
 import re
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
+from benchmarks.pictures.make_pictures import MANIFEST, PICTURES, command, sources_hash
 
-from make_pictures import MANIFEST, PICTURES, command, sources_hash  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)\s]+\.(?:png|jpg|jpeg|gif|svg))\)")
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -33,7 +32,7 @@ def test_every_picture_a_page_shows_is_made_by_the_script_and_carries_its_alt_te
     assert shown, "the pages show no picture: the pattern is wrong"
     for page, alt, path in shown:
         where = f"{page.relative_to(ROOT)} shows {path}"
-        assert path in known, f"{where}, which benchmarks/make_pictures.py does not make"
+        assert path in known, f"{where}, which make_pictures.py does not make"
         assert (ROOT / path).is_file(), f"{where}, which does not exist"
         assert alt == known[path].alt, (f"{where} with the alt text {alt!r}; the picture's "
                                         f"is {known[path].alt!r}")

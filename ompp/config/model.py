@@ -106,7 +106,7 @@ class DeformConfig:
     kernels; ``OMPP_BLOCK_KERNEL=1`` at the start of a run sets it). Off: on the 2-core AVX2
     development machine its loops ran the block's two small layers at 25 GFLOP/s against
     MKL's 37, which cost more than the passes over memory it saves (the step x0.82-0.86 of
-    the per-operation path at 16k and 98k; ``benchmarks/fit_speed.py --parts block``)."""
+    the per-operation path at 16k and 98k; ``benchmarks/speed/fit_speed.py --parts block``)."""
 
 
 BACKEND_FIELDS = ("kernels", "block_kernel")

@@ -23,7 +23,7 @@ class EvalOptions:
     ``ompp/occ=NAME`` each. truth: a folder of annotated clips; the whole video is fitted
     and its first frames are scored against the same clip's annotations there.
     frames: fit only each video's first N frames and score the annotations among them
-    (None: the whole video); the budget curve's lengths (``benchmarks/budget_curve.py``).
+    (None: the whole video); the budget curve's lengths (``benchmarks/accuracy/budget_curve.py``).
     workers, threads: processes and torch threads per process of ``evaluate_variants``.
     record_dir: ``evaluate_variants`` writes ``record_dir/<video>/<variant>.rrd`` per fit.
     run: how each video is run (device, log, recorder, prepared-inputs folder)."""

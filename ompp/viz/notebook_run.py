@@ -21,7 +21,7 @@ def run_notebook(path: str | Path, out_dir: str | Path, smoke: bool,
                  cell_timeout_s: int = 1200, keep_outputs: bool = False) -> float:
     """Execute a notebook in a fresh kernel (working folder ``out_dir``); returns seconds.
     ``keep_outputs`` writes the executed notebook into ``out_dir`` (the committed ones are
-    saved from such a run by ``benchmarks/save_notebooks.py``). A failing cell raises
+    saved from such a run by ``benchmarks/pictures/save_notebooks.py``). A failing cell raises
     nbclient's ``CellExecutionError`` with the cell and its error."""
     try:
         import nbformat
