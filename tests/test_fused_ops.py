@@ -266,3 +266,35 @@ def test_fast_loss_terms_equal_the_reference(backend):
         assert fast[k] == pytest.approx(ref[k], rel=1e-4, abs=1e-6), k
     assert float(ref_grad.abs().sum()) > 0
     assert (fast_grad - ref_grad).norm() <= 1e-4 * ref_grad.norm()
+
+
+NAN_POSITIONS = """
+import torch
+from ompp.model.fast.fused_ops import grid_rows
+from ompp.model.fast.sampling_ops import sample_maps
+n = 200000
+for _ in range(5):
+  table = torch.randn(30, 8, requires_grad=True)
+  u = torch.full((n,), float("nan"), requires_grad=True)
+  v = (torch.rand(n) * 2 - 1).requires_grad_()
+  out = grid_rows(table, u, v, torch.randint(27, 30, (n,)), ((5, 2),), linear=(0, 1),
+                  compiled=True)
+  out.sum().backward()
+  maps = torch.randn(4, 7, 11, requires_grad=True)
+  xy = torch.full((n, 2), float("nan"), requires_grad=True)
+  sample_maps(maps, torch.zeros(n, dtype=torch.long), xy, 40, 25, True).sum().backward()
+print("ok", bool(torch.isfinite(maps.grad).all()))
+"""
+
+
+def test_nan_positions_through_the_compiled_kernels_leave_memory_whole():
+    # a NaN coordinate once became a node index anywhere (int(NaN)): the backward pass
+    # wrote through it and the process aborted ("corrupted size vs. prev_size"); a fit
+    # now takes the backward pass of a NaN loss before its one read of the step's numbers
+    import subprocess
+    import sys
+    pytest.importorskip("numba")
+    r = subprocess.run([sys.executable, "-c", NAN_POSITIONS], capture_output=True, text=True,
+                       timeout=300, env={**__import__("os").environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr[-500:]
+    assert r.stdout.split()[0] == "ok"

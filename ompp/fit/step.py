@@ -26,17 +26,15 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
     the model untouched, when the loss or a gradient was not finite. ``observe(batch,
     errors)``, when given, gets the (N,) pixel errors of a step that was taken.
 
-    The step reads the device twice, each time for several numbers at once
-    (``read_numbers``): the loss terms before the backward pass (a loss that is not finite
-    must not reach it: the compiled CPU kernels' backward passes abort on positions that
-    are not finite) and the gradient norms before the update."""
+    The step reads the device once, for every number it records at once
+    (``read_numbers``): the loss terms and the gradient norms, after the backward pass and
+    before the update. A loss that is not finite goes through the backward pass too (the
+    compiled CPU kernels read a NaN position at a valid node and pass its NaN on); its
+    step is then not taken, and the next step's ``zero_grad`` drops its gradients."""
     tc = cfg.train
     model, opt, sched = learner
     terms = loss_terms(model, batch, cfg.loss, step)
     opt.zero_grad(set_to_none=True)
-    losses = read_numbers({n: getattr(terms, n) for n in terms.present()})
-    if not math.isfinite(losses["total"]):
-        return None
     terms.total.backward()
     if step < tc.coarse_start * tc.iterations:
         # no gradient, so Adam leaves them (and their moments) untouched until the end of
@@ -50,8 +48,12 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
         grads = {"deform": grad_norm(model.deform.parameters())}
     if depth_params:
         grads["depth"] = torch.nn.utils.clip_grad_norm_(depth_params, tc.depth_grad_clip)
-    grad_norms = read_numbers(grads)
-    if not all(math.isfinite(v) for v in grad_norms.values()):
+    names = terms.present()
+    numbers = read_numbers({**{n: getattr(terms, n) for n in names},
+                            **{GRAD_PREFIX + k: v for k, v in grads.items()}})
+    losses = {n: numbers[n] for n in names}
+    grad_norms = {k: numbers[GRAD_PREFIX + k] for k in grads}
+    if not math.isfinite(losses["total"]) or not all(map(math.isfinite, grad_norms.values())):
         return None
     lrs = {g["name"]: g["lr"] for g in opt.param_groups}
     opt.step()
@@ -60,6 +62,11 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
         observe(batch, terms.point_error)
     n_flow, n_longterm, _ = batch.kind_counts()
     return StepRecord(step, losses, lrs, grad_norms, n_flow, n_longterm)
+
+
+GRAD_PREFIX = "grad_norm:"
+"""Gradient norms travel beside the loss terms in the one read under this prefix (no loss
+term's name has a colon)."""
 
 
 def read_numbers(values: dict[str, torch.Tensor]) -> dict[str, float]:

@@ -94,6 +94,15 @@ def _np(t: Tensor) -> np.ndarray:
     return t.detach().contiguous().numpy()
 
 
+def _position(t: Tensor) -> np.ndarray:
+    """A coordinate array for the loops, NaN read as 0. The loops turn a coordinate into a
+    node index with ``int(floor(.))``, which is undefined for NaN (an index anywhere: it
+    corrupted memory, seen here). A NaN position comes from a fit that has already failed
+    (its loss is NaN through the mapped coordinate, and its step is not taken), so reading
+    it at a valid node is enough; finite coordinates are passed unchanged (the same bits)."""
+    return np.nan_to_num(_np(t), nan=0.0, posinf=np.inf, neginf=-np.inf)
+
+
 def pwl_forward(z: Tensor, logits: Tensor, n_control: int, min_increment: float,
                 max_slope: float, inverse: bool) -> Tensor:
     """See ``ompp.model.fast.fused_ops.piecewise_linear_fused``: z (N,), logits (N, 2B+2) ->
@@ -128,7 +137,7 @@ def grid_forward(table: Tensor, u: Tensor, v: Tensor, extra: Tensor, levels,
                  linear: tuple[int, int] | None, slope: float | None) -> Tensor:
     """See ``ompp.model.fast.fused_ops.grid_rows``."""
     k = _compiled().grid_forward
-    tn, un, vn, en = _np(table), _np(u), _np(v), _np(extra)
+    tn, un, vn, en = _np(table), _position(u), _position(v), _np(extra)
     sides, offsets = _levels(levels)
     lu, lv = linear if linear is not None else (-1, -1)
     out = np.empty((len(un), tn.shape[1]), np.float32)
@@ -144,7 +153,8 @@ def grid_backward(table: Tensor, u: Tensor, v: Tensor, extra: Tensor, levels,
     """Gradients of ``grid_forward`` (whose output was ``out``) with respect to table
     (R, D), u (N,) and v (N,)."""
     k = _compiled().grid_backward
-    tn, un, vn, en, gn, on = _np(table), _np(u), _np(v), _np(extra), _np(g), _np(out)
+    tn, un, vn, en, gn, on = (_np(table), _position(u), _position(v), _np(extra), _np(g),
+                              _np(out))
     sl = np.float32(-1.0 if slope is None else slope)
     sides, offsets = _levels(levels)
     lu, lv = linear if linear is not None else (-1, -1)
@@ -159,7 +169,7 @@ def map_forward(maps: Tensor, t: Tensor, px: Tensor, py: Tensor) -> Tensor:
     map
     pixel coordinates clamped to the map -> (N,)."""
     k = _compiled().map_forward
-    mn, tn, xn, yn = _np(maps), _np(t), _np(px), _np(py)
+    mn, tn, xn, yn = _np(maps), _np(t), _position(px), _position(py)
     out = np.empty_like(xn)
     _run(k, _chunks(len(tn)), lambda s: (mn, tn[s], xn[s], yn[s], out[s]))
     return torch.from_numpy(out)
@@ -169,7 +179,7 @@ def map_backward(maps: Tensor, t: Tensor, px: Tensor, py: Tensor, g: Tensor
                  ) -> tuple[Tensor, Tensor, Tensor]:
     """Gradients of ``map_forward`` with respect to maps (T, h, w), px and py (N,)."""
     k = _compiled().map_backward
-    mn, tn, xn, yn, gn = _np(maps), _np(t), _np(px), _np(py), _np(g)
+    mn, tn, xn, yn, gn = _np(maps), _np(t), _position(px), _position(py), _np(g)
     gx, gy = np.empty_like(xn), np.empty_like(yn)
     grad = _run_scattering(k, len(tn), mn.shape, lambda s, grad: (
         mn, tn[s], xn[s], yn[s], gn[s], grad, gx[s], gy[s]))
@@ -185,7 +195,8 @@ def _block():
 def _block_args(table, u, v, extra, levels, linear, slope):
     sides, offsets = _levels(levels)
     lu, lv = linear
-    return (_np(table), _np(u), _np(v), _np(extra), sides, offsets, lu, lv, np.float32(slope))
+    return (_np(table), _position(u), _position(v), _np(extra), sides, offsets, lu, lv,
+            np.float32(slope))
 
 
 def _tile_chunks(n: int, tile: int) -> list[slice]:
