@@ -192,10 +192,12 @@ def test_fast_path_needs_integer_frames_and_cadex_blocks():
     t = torch.full((10,), 1.5)
     between = ref.to_canonical(x, t)
     assert not torch.equal(between, ref.to_canonical(x, torch.ones(10, dtype=torch.long)))
-    with pytest.raises(ValueError, match="integer frames"):
+    with pytest.raises(ValueError, match="whole frames"):
         fast.to_canonical(x, t)
+    # whole frames as floats (as a notebook writes torch.zeros(n)) take the fast path
     whole = torch.full((10,), 2)
     assert torch.allclose(fast.to_canonical(x, whole), ref.to_canonical(x, whole), atol=1e-5)
+    assert torch.equal(fast.to_canonical(x, whole.float()), fast.to_canonical(x, whole))
     assert not Deformation(5, grids, DeformConfig(block="affine")).fused
     with pytest.raises(ValueError, match="impl"):
         Deformation(5, grids, DeformConfig(impl="gpu"))

@@ -278,14 +278,16 @@ class Deformation(nn.Module):
         return [self.temporal.grids[-1], *spatial]
 
     def _use_fused(self, *ts: Tensor) -> bool:
-        """The backend's path; fractional frames (which interpolate the temporal code) exist
-        on the reference path only, so the fast one refuses them rather than rounding."""
+        """The backend's path. Fractional frames (which interpolate the temporal code)
+        exist on the reference path only: the fast one takes float frame indices that are
+        whole numbers (checked here, one read, outside the fit, which passes integers) and
+        refuses the others rather than rounding them."""
         if not self.fused:
             return False
-        if any(t.is_floating_point() for t in ts):
-            raise ValueError(f"frame indices: expected integer frames on the "
+        if any(t.is_floating_point() and not torch.equal(t, t.round()) for t in ts):
+            raise ValueError(f"frame indices: expected whole frames on the "
                              f"{self.backend.name} backend (fractional frames need "
-                             "deform.impl='reference'), found a float tensor")
+                             "deform.impl='reference'), found fractional ones")
         return True
 
     def _tables(self, device, n_points: int) -> list[FusedWeights]:
