@@ -40,7 +40,8 @@ def cpu() -> TrackerConfig:
     release's step-based schedules scaled to the shorter run, and occlusion where both the
     relative depth test and the cycle test agree. A video of T frames gets
     ``2400 x (T / 32) ** p`` steps: p = 1 above 32 frames (75 a frame: fewer lose accuracy
-    on every long video measured), p = 0.75 below (596 steps for 5 frames), never under 300.
+    on every long video measured), p = 0.75 below (596 steps for 5 frames), never under 300;
+    the finest temporal and spatial grids join after the first quarter of the steps.
     The measurements behind each choice: benchmarks/results/config_choices.md and, for the
     steps against the length, benchmarks/results/issue42_note.md."""
     return TrackerConfig(
@@ -61,7 +62,11 @@ def cpu() -> TrackerConfig:
                           lr_step=1600, pair_max_gap=12, curriculum_every=24,
                           checkpoint_every=200, budget_frames=32, budget_power=1.0,
                           # the budget curve (docs/budget_curve.png, issue 42's note)
-                          budget_short_power=0.75, budget_min_iterations=300),
+                          budget_short_power=0.75, budget_min_iterations=300,
+                          # coarse to fine: the finest grids held for the first quarter
+                          # (issue 42: +10 and +16 delta_seg on horsejump-low, two seeds;
+                          # the ten dev clips 61.11 AJ against 60.26)
+                          coarse_start=0.25),
         # occluded only where the point lies behind its pixel's surface (by 5% of that
         # surface's depth: the motion prior has no scale) and that surface maps elsewhere
         # (why: benchmarks/results/config_choices.md)
@@ -80,8 +85,10 @@ def demo() -> TrackerConfig:
     (figures: benchmarks/results/issue21.md)."""
     cfg = with_iterations(dataclasses.replace(cpu(), name="demo"), 600)
     # the demo's video is fixed: its 600 steps are what it needs, whatever the cpu
-    # preset's budget curve gives 16 frames
-    return with_fields(cfg, {"prep.flow.dis_finest_scale": 0, "train.budget_frames": 0})
+    # preset's budget curve gives 16 frames; the coarse start was measured at 2,400 steps
+    # on real clips, not on it
+    return with_fields(cfg, {"prep.flow.dis_finest_scale": 0, "train.budget_frames": 0,
+                             "train.coarse_start": 0.0})
 
 
 EXPLORE_STEPS = 300
@@ -96,7 +103,9 @@ def explore() -> TrackerConfig:
     refits in under a minute on one core. What it costs in accuracy:
     benchmarks/results/config_choices.md."""
     cfg = with_iterations(dataclasses.replace(cpu(), name="explore"), EXPLORE_STEPS)
-    return with_fields(cfg, {"train.points_per_pair": EXPLORE_POINTS_PER_PAIR})
+    # without cpu's coarse start (measured at 2,400 steps, not at 300)
+    return with_fields(cfg, {"train.points_per_pair": EXPLORE_POINTS_PER_PAIR,
+                             "train.coarse_start": 0.0})
 
 
 def tiny() -> TrackerConfig:
@@ -108,8 +117,9 @@ def tiny() -> TrackerConfig:
         "prep.matches.max_pairs": 20, "grids.spatial_resolutions": (8, 24),
         "train.iterations": 60, "train.pairs_per_batch": 8, "train.points_per_pair": 64,
         "train.checkpoint_every": 20, "train.lr_step": 1000, "train.curriculum_every": 10,
-        # a test's steps are its own, whatever its video's length
-        "train.budget_frames": 0}, "")
+        # a test's steps are its own, whatever its video's length; no coarse start (a
+        # test that wants one sets it)
+        "train.budget_frames": 0, "train.coarse_start": 0.0}, "")
 
 
 PRESETS = {"paper": paper, "cpu": cpu, "demo": demo, "explore": explore, "tiny": tiny}
