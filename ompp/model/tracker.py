@@ -75,7 +75,7 @@ class TrackerModel(nn.Module):
         ``xy_dst``. The same values on every backend; the fast one reads every lookup of
         the optimised maps in one call (source, target and its two neighbours) and the
         prior's in another."""
-        if not self.backend.fused:
+        if not with_depth or not self.backend.fused:
             points = self.bound.denormalise(self.deform(self.lift(t_src, xy_src), t_src, t_dst))
             if not with_depth:
                 return Prediction(points, None)
@@ -83,9 +83,6 @@ class TrackerModel(nn.Module):
             return Prediction(points, DepthLookups(
                 d.sample(t_dst, xy_dst), d.sample_prior(t_dst, xy_dst),
                 d.gradients(t_dst, xy_dst), d.gradients(t_dst, xy_dst, prior=True)))
-        if not with_depth:
-            u = self.deform(self.lift(t_src, xy_src), t_src, t_dst)
-            return Prediction(self.bound.denormalise(u), None)
         depth = self.depth
         right, down = depth.neighbour_offsets(xy_dst)
         d_src, d_dst, d_right, d_down = depth.sample_many(

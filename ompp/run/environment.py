@@ -25,10 +25,9 @@ def backend_settings(cfg: TrackerConfig, log: Callable[[str], None] = lambda s: 
     they change is logged as the ``[config]`` lines of ``--set`` are."""
     changes = {}
     if not env_flag(NUMBA_ENV, True) and cfg.deform.kernels != "torch":
-        changes["deform.kernels"] = "torch"
+        changes["deform.kernels"] = ("torch", NUMBA_ENV)
     if env_flag(BLOCK_ENV, False) and not cfg.deform.block_kernel:
-        changes["deform.block_kernel"] = True
-    for name, value in changes.items():
-        env = NUMBA_ENV if name == "deform.kernels" else BLOCK_ENV
+        changes["deform.block_kernel"] = (True, BLOCK_ENV)
+    for name, (value, env) in changes.items():
         log(f"[config] {name}={value} (from {env})")
-    return with_fields(cfg, changes) if changes else cfg
+    return with_fields(cfg, {k: v for k, (v, _) in changes.items()}) if changes else cfg

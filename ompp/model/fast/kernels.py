@@ -100,7 +100,9 @@ def _position(t: Tensor) -> np.ndarray:
     corrupted memory, seen here). A NaN position comes from a fit that has already failed
     (its loss is NaN through the mapped coordinate, and its step is not taken), so reading
     it at a valid node is enough; finite coordinates are passed unchanged (the same bits)."""
-    return np.nan_to_num(_np(t), nan=0.0, posinf=np.inf, neginf=-np.inf)
+    a = _np(t)
+    # a read of the array, no copy, in the usual case of no NaN
+    return np.nan_to_num(a, nan=0.0, posinf=np.inf, neginf=-np.inf) if np.isnan(a).any() else a
 
 
 def pwl_forward(z: Tensor, logits: Tensor, n_control: int, min_increment: float,
