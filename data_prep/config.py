@@ -172,8 +172,8 @@ class FlowConfig:
     dis_finest_scale: int | None = None
     """The finest pyramid level DIS estimates (0: full resolution; None: the preset's, 1
     for MEDIUM, a flow at half resolution upsampled). Full resolution costs about 4x the
-    flow's time and cuts the wrong vectors that pass the cycle check on fast motion
-    (``benchmarks/accuracy/flow_error_on_truth.py``, ``benchmarks/results/issue20.md``)."""
+    flow's time and cuts wrong vectors that pass the cycle check on fast motion
+    (benchmarks/results/long_videos/measurements.md, by flow_error_on_truth.py)."""
     min_height: int = 0
     """DIS runs on frames upscaled to at least this height (0: never); its patches have a
     fixed size in pixels, so small frames get blurred motion boundaries."""

@@ -56,7 +56,7 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
           config=None, work: str | Path | None = None, device: str = "auto",
           seed: int | None = None, progress: bool = True, rrd: str | Path | None = None,
           supervise: "Tracks | str | Path | None" = None,
-          log: Callable[[str], None] | None = None) -> Tracks:
+          log: Callable[[str], None] | None = None, strategies=()) -> Tracks:
     """Fit the tracker to ``video`` and track points through every frame.
 
     video: a (T, H, W, 3) uint8 array, a torch tensor (see ``as_video``), a video file or a
@@ -73,6 +73,8 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
     rrd: also write a Rerun recording there.
     supervise: tracks of this video from another tracker (a ``Tracks`` or the ``.npz`` of
         one), fitted as extra correspondences (the paper's appendix C).
+    strategies: ``ompp.fit.strategies`` objects, changes to the fit no preset makes
+        (``HardExampleWeights``, ``FarFlowOutliers``, ``ClipDeformGradient``).
     """
     from data_prep.video import probe_video
     from ompp.config import TrackerConfig, occlusion_fallback, with_seed
@@ -110,7 +112,7 @@ def track(video, queries=None, *, grid_size: int | None = None, grid_frame: int 
             stack.enter_context(tempfile.TemporaryDirectory(prefix="ompp-")))
         res = run_tracker(source, q, cfg, folder / "run" if work is None else folder,
                           RunOptions(device=dev, log=say, recorder=recorder,
-                                     supervise=supervise))
+                                     supervise=supervise, strategies=strategies))
     gs = None
     if isinstance(q, DenseQueries):
         gs = q.grid_shape(*res.scene.input_size)

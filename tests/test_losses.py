@@ -80,14 +80,16 @@ def test_flow_and_longterm_terms_are_averaged_apart():
 
 
 def test_long_gap_flow_outliers_are_dropped_by_hand():
-    from ompp.fit.losses import flow_inlier_mask
-    cfg = LossConfig(flow_outlier_factor=2.0, flow_outlier_min_gap=2, longterm_outlier_step=10)
+    from types import SimpleNamespace
+    from ompp.fit.strategies import FarFlowOutliers
+    strategy = FarFlowOutliers(factor=2.0, min_gap=2, start_step=10)
     err = torch.tensor([1.0, 1.0, 1.0, 5.0, 5.0, 5.0])
     flow = torch.tensor([True, True, True, True, True, False])
-    gap = torch.tensor([1, 2, 3, 1, 2, 3])
+    batch = SimpleNamespace(flow=flow, t_src=torch.zeros(6, dtype=torch.long),
+                            t_dst=torch.tensor([1, 2, 3, 1, 2, 3]))
+    valid = torch.ones(6, dtype=torch.bool)
+    w = torch.full((6,), 0.5)
     # the flow rows' median error is 1: only the 2-frame row at 5 px goes; the 1-frame row
     # at 5 px is below the smallest gap, and the last row is not flow
-    assert flow_inlier_mask(err, flow, gap, 20, cfg).tolist() == [True] * 4 + [False, True]
-    assert bool(flow_inlier_mask(err, flow, gap, 5, cfg).all())           # before the step
-    off = LossConfig(longterm_outlier_step=10)                            # the default: off
-    assert bool(flow_inlier_mask(err, flow, gap, 20, off).all())
+    assert strategy.reweight(err, batch, valid, 20, w).tolist() == [0.5] * 4 + [0.0, 0.5]
+    assert strategy.reweight(err, batch, valid, 5, w).tolist() == [0.5] * 6   # before the step

@@ -34,7 +34,11 @@ DOCUMENTED_NAMES = ["ompp.evaluation.datasets.example_clip", "ompp.datasets.exam
                     "ompp.viz.recording.Recorder", "ompp.viz.recording.scores_blueprint",
                     "ompp.viz.recording.inputs_blueprint",
                     "ompp.viz.recording.read.recording_summary",
-                    "ompp.evaluation.scores.Scores"]
+                    "ompp.evaluation.scores.Scores",
+                    # docs/rejected-options.md
+                    "ompp.fit.strategies.FitStrategy", "ompp.fit.strategies.HardExampleWeights",
+                    "ompp.fit.strategies.FarFlowOutliers",
+                    "ompp.fit.strategies.ClipDeformGradient"]
 """Dotted names (module path, then attribute) that README text named."""
 
 OLD_README_MODULES = [
@@ -113,7 +117,8 @@ def test_the_changelog_names_every_deprecated_alias_and_the_release_that_removes
     assert f"## Deprecated: removed in {REMOVED_IN}" in text
     missing = [old for old in _moved.MOVED if f"`{old}`" not in text]
     assert not missing, missing
-    for name in ("ompp.model.TrackerModel", "RunOptions", "EvalOptions", "OverlayStyle"):
+    for name in ("ompp.model.TrackerModel", "RunOptions", "EvalOptions", "OverlayStyle",
+                 "loss.hard_weight_max", "loss.flow_outlier_factor", "train.deform_grad_clip"):
         assert name in text, name
     old = sorted(_moved.MOVED)[0]
     sys.modules.pop(old, None)

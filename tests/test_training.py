@@ -100,9 +100,9 @@ def test_ablations_run(small_scene, small_cfg, ablation):
 
 
 def test_deformation_gradients_are_clipped_when_asked(small_scene, small_cfg):
+    from ompp.fit.strategies import ClipDeformGradient
     clip = 1e-3
     cfg = short(small_cfg, 3)
-    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, deform_grad_clip=clip))
     seen = []
 
     def check(step, row, model):
@@ -110,10 +110,39 @@ def test_deformation_gradients_are_clipped_when_asked(small_scene, small_cfg):
         seen.append((row.grad_norms["deform"], float(torch.linalg.vector_norm(
             torch.stack([torch.linalg.vector_norm(g) for g in grads])))))
 
-    fit(small_scene, cfg, None, RunOptions(log=lambda m: None, on_step=check))
+    fit(small_scene, cfg, None, RunOptions(log=lambda m: None, on_step=check,
+                                           strategies=(ClipDeformGradient(clip),)))
     assert len(seen) == 3
     for before, after in seen:
         assert before > clip and after <= clip * 1.01, (before, after)
+
+
+@pytest.mark.parametrize("field, strategy", [
+    ("train.deform_grad_clip", "ClipDeformGradient(1e-3)"),
+    ("loss.hard_weight_max", "HardExampleWeights(4.0)"),
+    ("loss.flow_outlier_factor", "FarFlowOutliers(1.5, 2, 0)")])
+def test_a_deprecated_field_fits_as_its_strategy(small_scene, small_cfg, field, strategy):
+    from ompp.config import with_fields
+    from ompp.fit import strategies as S
+    cfg = short(small_cfg, 4)
+    value = {"train.deform_grad_clip": 1e-3, "loss.hard_weight_max": 4.0,
+             "loss.flow_outlier_factor": 1.5}[field]
+    old_cfg = with_fields(cfg, {field: value, "loss.longterm_outlier_step": 0})
+    with pytest.warns(DeprecationWarning, match=field.replace(".", r"\.") + ".*removed in"):
+        old = fit(small_scene, old_cfg, None, RunOptions(log=lambda m: None))
+    new = fit(small_scene, with_fields(cfg, {"loss.longterm_outlier_step": 0}), None,
+              RunOptions(log=lambda m: None, strategies=(eval(strategy, vars(S)),)))
+    plain = fit(small_scene, with_fields(cfg, {"loss.longterm_outlier_step": 0}), None,
+                RunOptions(log=lambda m: None))
+    assert [h.total for h in old.history] == [h.total for h in new.history]
+    # the strategy changed the fit (else the equality above says nothing)
+    assert [h.total for h in plain.history] != [h.total for h in new.history]
+
+
+def test_strategies_that_are_not_strategies_are_refused():
+    from ompp.common.errors import OmppInputError
+    with pytest.raises(OmppInputError, match="strategies: expected .*found int"):
+        RunOptions(strategies=(3,))
 
 
 def test_the_keywords_of_earlier_releases_still_fit_the_same(small_scene, small_cfg):

@@ -87,3 +87,33 @@ def test_commands_in_the_pages_name_scripts_that_exist():
     assert named, "the pages name no benchmark: the pattern is wrong"
     missing = sorted(n for n in named if not (ROOT / n).is_file())
     assert not missing, f"the pages name scripts that do not exist: {missing}"
+
+
+RESULTS = BENCH / "results"
+
+
+def _results() -> list[Path]:
+    return sorted(p for p in RESULTS.rglob("*") if p.is_file() and p.name != "README.md")
+
+
+def test_no_result_is_named_after_an_issue():
+    assert _results(), "no results found: the pattern is wrong"
+    named = [p.relative_to(RESULTS).as_posix() for p in _results()
+             if re.search(r"issue|session|stop_note", p.relative_to(RESULTS).as_posix())]
+    assert not named, f"results named after an issue or a session, not what they measure: {named}"
+
+
+def test_the_results_index_lists_every_result_and_every_study_has_its_question():
+    import importlib
+    index = importlib.import_module("benchmarks.code.results_index")
+    text = (RESULTS / "README.md").read_text()
+    unlisted = [p.relative_to(RESULTS).as_posix() for p in _results()
+                if f"| `{p.relative_to(RESULTS).as_posix()}` |" not in text]
+    assert not unlisted, ("benchmarks/results/README.md does not list these: run "
+                          f"python benchmarks/code/results_index.py: {unlisted}")
+    listed = set(re.findall(r"^\| `([^`]+)` \|", text, re.M))
+    gone = sorted(n for n in listed if not (RESULTS / n).exists())
+    assert not gone, f"the index lists results that are not there: {gone}"
+    folders = {p.name for p in RESULTS.iterdir() if p.is_dir()}
+    lacking = folders - set(index.STUDIES)
+    assert not lacking, f"folders of results without a question: {lacking}"

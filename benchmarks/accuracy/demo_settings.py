@@ -1,5 +1,6 @@
 """AJ and time of the demo's synthetic video under candidate settings: the measurements
-behind the ``demo`` preset and the demo's 16 frames (benchmarks/results/issue21.md).
+behind the ``demo`` preset and the demo's 16 frames
+(benchmarks/results/fresh_machine/measurements.md).
 
     python benchmarks/accuracy/demo_settings.py NAME FRAMES STEPS \\
         ['{"prep.flow.dis_finest_scale": 0}']

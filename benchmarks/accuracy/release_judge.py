@@ -17,7 +17,7 @@ spatial resolutions 12 and 96, temporal grids T//20 x (1, 5, 13) of 16 channels,
 depth maps, the sampler, the losses and their schedules, the tracking and the scoring. So
 the score says whether our network is where a loss on fast motion comes from (same inputs,
 same losses, same steps); the release's losses stay in its trainer, which cannot run without
-CUDA and its dataset layout (``benchmarks/results/issue40_note.md``).
+CUDA and its dataset layout (``benchmarks/results/model_and_inputs/measurements.md``).
 
 The release's points live in its scene bound, which it normalises to [-1, 1] before its
 layers; ours arrive normalised already, so its bound is set to [-1, 1] (its normalisation is

@@ -120,7 +120,7 @@ def curve_series() -> dict[str, tuple]:
     """The curve's series: label -> (config, step counts). Today's ``cpu`` preset, its
     schedules scaled to each step count, beside the same with both learning rates doubled
     at 1,200 steps (the lever that halves the steps with the least loss on a first try,
-    benchmarks/results/issue23.md)."""
+    benchmarks/results/time_to_accuracy/measurements.md)."""
     cpu = preset("cpu")
     faster = with_fields(cpu, {"train.lr_deform": 2 * cpu.train.lr_deform,
                                "train.lr_depth": 2 * cpu.train.lr_depth})

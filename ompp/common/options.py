@@ -11,6 +11,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from ompp.common.errors import OmppInputError
+
 
 @dataclass(frozen=True)
 class RunOptions:
@@ -25,7 +27,9 @@ class RunOptions:
     (Q, T, 2) input-pixel tracks and (Q, T) occlusion, where known, for the recording.
     supervise: tracks of this video from another tracker (with ``tracks`` and
     ``occluded``, such as ``ompp.Tracks``). sink: gets the tracks in query order
-    (``ompp.common.outputs.TracksWriter``) instead of the result holding them."""
+    (``ompp.common.outputs.TracksWriter``) instead of the result holding them.
+    strategies: ``ompp.fit.strategies.FitStrategy`` objects, changes to the fit that the
+    presets do not make (measured and rejected as defaults: docs/rejected-options.md)."""
 
     device: object = "cpu"
     log: Callable[[str], None] = print
@@ -36,6 +40,22 @@ class RunOptions:
     truth: tuple | None = None
     supervise: object | None = None
     sink: object | None = None
+    strategies: tuple = ()
+
+    def __post_init__(self):
+        # checked by what a strategy must have: the options sit below the fit, which
+        # defines the FitStrategy base, and may not import it
+        items = (self.strategies,) if hasattr(self.strategies, "reweight") else self.strategies
+        try:
+            items = tuple(items)
+        except TypeError:
+            items = (items,)
+        for s in items:
+            if not (callable(getattr(s, "reweight", None))
+                    and callable(getattr(s, "edit_gradients", None))):
+                raise OmppInputError(f"strategies: expected ompp.fit.strategies.FitStrategy "
+                                     f"objects, found {type(s).__name__}")
+        object.__setattr__(self, "strategies", items)
 
     def but(self, **changes) -> "RunOptions":
         """These options with some fields changed."""

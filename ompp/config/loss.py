@@ -75,13 +75,15 @@ class LossConfig:
     the pooled batch, where the long-term share follows how many matches a batch drew.
     Measured: benchmarks/results/config_choices.md."""
     hard_weight_max: float = 0.0
-    """0: plain L1 (the paper). Above 0, each correspondence is weighted by its own error over
-    the batch's median error, clipped to [1 / hard_weight_max, hard_weight_max]: a minority
-    motion (a foreground object) then pulls as hard as the dominant one."""
+    """Deprecated (removed in 0.3.0): above 0, the fit runs
+    ``ompp.fit.strategies.HardExampleWeights(hard_weight_max)``, each correspondence
+    weighted by its error over the batch's median, clipped to [1 / max, max]. 0: plain L1
+    (the paper). Rejected: docs/rejected-options.md."""
     flow_outlier_factor: float = 0.0
-    """0: off. Above 0, from ``longterm_outlier_step`` on, a flow correspondence at least
-    ``flow_outlier_min_gap`` frames apart whose error exceeds this x the median error of
-    the batch's flow correspondences is dropped, as long-term matches are. Off in every
-    preset: it lost 4.3 AJ on the ten clips (benchmarks/results/config_choices.md)."""
+    """Deprecated (removed in 0.3.0): above 0, the fit runs
+    ``ompp.fit.strategies.FarFlowOutliers(flow_outlier_factor, flow_outlier_min_gap,
+    longterm_outlier_step)``: flow correspondences that far apart whose error exceeds this x
+    the batch's median flow error are dropped. 0: off, in every preset (it lost 4.3 AJ on
+    the ten clips: docs/rejected-options.md)."""
     flow_outlier_min_gap: int = 2
-    """Smallest gap whose flow correspondences ``flow_outlier_factor`` may drop."""
+    """Deprecated with ``flow_outlier_factor``: the smallest gap it may drop."""

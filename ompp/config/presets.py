@@ -43,13 +43,14 @@ def cpu() -> TrackerConfig:
     on every long video measured), p = 0.75 below (596 steps for 5 frames), never under 300;
     the finest temporal and spatial grids join after the first quarter of the steps.
     The measurements behind each choice: benchmarks/results/config_choices.md and, for the
-    steps against the length, benchmarks/results/issue42_note.md."""
+    steps against the length, benchmarks/results/budget_curve/rungs.md."""
     return TrackerConfig(
         name="cpu",
         # ours, not the release's, for items 1, 2, 3, 5 and 7 of issue 11
         # (benchmarks/results/config_choices.md)
         prep=PrepConfig(video=VideoConfig(max_side=854),
-                        # the patch test: issue 40 (benchmarks/results/issue40_note.md)
+                        # the patch test: issue 40
+                        # (benchmarks/results/model_and_inputs/measurements.md)
                         flow=FlowConfig(max_gap=8, min_height=480, patch_min_ncc=0.7),
                         chain=ChainConfig(max_gap=12, restart=False, rgb_metric="mean-abs"),
                         depth=DepthPriorConfig(method="motion", motion_epipolar_px=1.5),
@@ -82,7 +83,7 @@ def demo() -> TrackerConfig:
     """``ompp demo``'s settings: ``cpu`` at 600 steps (its schedules scaled, whatever the
     video's length) with DIS at full resolution (``prep.flow.dis_finest_scale=0``), so that
     the demo's 16-frame synthetic video shows its result within about 3 minutes on one core
-    (figures: benchmarks/results/issue21.md)."""
+    (figures: benchmarks/results/fresh_machine/measurements.md)."""
     cfg = with_iterations(dataclasses.replace(cpu(), name="demo"), 600)
     # the demo's video is fixed: its 600 steps are what it needs, whatever the cpu
     # preset's budget curve gives 16 frames; the coarse start was measured at 2,400 steps

@@ -137,10 +137,12 @@ class TrainConfig:
     depth_grad_clip: float = 10.0
     """Gradient-norm clipping of the depth maps (release 10)."""
     deform_grad_clip: float = 0.0
-    """Gradient-norm clipping of the deformation network and its grids (0: none, as in the
-    release). Its gradient norm differs by 60x between clips (median 1.4 on breakdance,
-    82 on libby at the cpu preset), so one threshold clips some clips often and others
-    never."""
+    """Deprecated (removed in 0.3.0): above 0, the fit runs
+    ``ompp.fit.strategies.ClipDeformGradient(deform_grad_clip)``, the gradient norm of the
+    deformation network and its grids clipped (0: none, as in the release;
+    docs/rejected-options.md). Its gradient norm differs by 60x between clips (median 1.4
+    on breakdance, 82 on libby at the cpu preset), so one threshold clips some clips often
+    and others never."""
     pair_sigma: float = 10.0
     """Flow partner frames are drawn with Gaussian weights of this sigma (frames)."""
     pair_flat_gaps: int = 4

@@ -59,20 +59,6 @@ def inlier_mask(err: Tensor, longterm: Tensor, step: int, cfg: LossConfig) -> Te
     return keep & ~(longterm & (err.detach() > cfg.longterm_outlier_factor * med))
 
 
-def flow_inlier_mask(err: Tensor, flow: Tensor, gap: Tensor, step: int, cfg: LossConfig
-                     ) -> Tensor:
-    """(N,) bool keep-mask: with ``flow_outlier_factor`` > 0 and from
-    ``longterm_outlier_step`` on, drop flow correspondences (``flow``, (N,) bool) of
-    ``gap`` (N,) >= ``flow_outlier_min_gap`` frames whose error ``err`` (N,) exceeds
-    ``flow_outlier_factor`` x the median error of the batch's flow correspondences."""
-    keep = torch.ones_like(flow)
-    if cfg.flow_outlier_factor <= 0 or step < cfg.longterm_outlier_step:
-        return keep
-    med = masked_median(err.detach(), flow)
-    far = flow & (gap >= cfg.flow_outlier_min_gap)
-    return keep & ~(far & (err.detach() > cfg.flow_outlier_factor * med))
-
-
 def weighted_mean(values: Tensor, weights: Tensor) -> Tensor:
     s = weights.sum()
     return (values * weights).sum() / s.clamp(min=1e-12)

@@ -9,11 +9,11 @@ from dataclasses import dataclass, field, fields
 import torch
 
 from ompp.config import LossConfig
-from ompp.fit.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, hard_weights,
-                             flow_inlier_mask, inlier_mask, longterm_weight, outlier_l1,
-                             pixel_l1,
-                             project_for_loss, split_mean, weighted_mean)
+from ompp.fit.losses import (depth_consistency, depth_gradient_l2, depth_prior_l1, inlier_mask,
+                             longterm_weight, outlier_l1, pixel_l1, project_for_loss,
+                             split_mean, weighted_mean)
 from ompp.fit.sampler import Batch
+from ompp.fit.strategies import FitStrategy
 from ompp.model.tracker import TrackerModel
 
 
@@ -63,9 +63,11 @@ class LossTerms:
         return {n: float(getattr(self, n).detach()) for n in self.present()}
 
 
-def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int) -> LossTerms:
+def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int,
+               strategies: tuple[FitStrategy, ...] = ()) -> LossTerms:
     """Every loss term of one batch and their weighted ``total``; pure in the model's
-    parameters.
+    parameters. Each of ``strategies`` (``ompp.fit.strategies``) reweights the
+    correspondences of the pixel term in turn.
 
     Flow and long-term correspondences are averaged apart and then weighted
     (``LossConfig.separate_means``); predictions behind or at the camera plane or off the
@@ -78,10 +80,10 @@ def loss_terms(model: TrackerModel, batch: Batch, lc: LossConfig, step: int) -> 
     xy_pred, z_pred, valid, z_ok = project_for_loss(points, cam, lc)
     err = torch.where(valid, pixel_l1(xy_pred, batch.xy_dst), 0.0)
     keep = inlier_mask(err, batch.longterm & valid, step, lc) & valid
-    keep = keep & flow_inlier_mask(err, batch.flow & valid, (batch.t_dst - batch.t_src).abs(),
-                                   step, lc)
     w_long = longterm_weight(step, lc)
-    weights = batch.weight * keep.float() * hard_weights(err, lc.hard_weight_max, valid)
+    weights = batch.weight * keep.float()
+    for strategy in strategies:
+        weights = strategy.reweight(err, batch, valid, step, weights)
 
     def combine(values: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
         return split_mean(values, w, batch.longterm, w_long, lc.separate_means,

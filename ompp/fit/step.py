@@ -14,17 +14,20 @@ from ompp.fit.objective import loss_terms
 from ompp.fit.optimiser import Learner, grad_norm
 from ompp.fit.records import StepRecord
 from ompp.fit.sampler import Batch
+from ompp.fit.strategies import FitStrategy
 
 
 def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
-              depth_params: list, observe: Callable[[Batch, torch.Tensor], None] | None = None
-              ) -> StepRecord | None:
+              observe: Callable[[Batch, torch.Tensor], None] | None = None,
+              strategies: tuple[FitStrategy, ...] = ()) -> StepRecord | None:
     """Minimise the loss of ``batch`` by one step of the learner's optimiser (and its
-    schedule), the gradient of the deformation clipped to ``train.deform_grad_clip`` (when
-    above 0) and that of ``depth_params`` to ``train.depth_grad_clip``, the finest grids
-    left as they are during ``train.coarse_start``. Returns what the step did, or None, with
-    the model untouched, when the loss or a gradient was not finite. ``observe(batch,
-    errors)``, when given, gets the (N,) pixel errors of a step that was taken.
+    schedule), the gradient of the depth maps (when ``depth.optimise``) clipped to
+    ``train.depth_grad_clip``, the finest grids left as they are during
+    ``train.coarse_start``; each of ``strategies`` (``ompp.fit.strategies``) reweights the
+    batch and edits the gradients in turn. Returns
+    what the step did, or None, with the model untouched, when the loss or a gradient was
+    not finite. ``observe(batch, errors)``, when given, gets the (N,) pixel errors of a
+    step that was taken.
 
     The step reads the device once, for every number it records at once
     (``read_numbers``): the loss terms and the gradient norms, after the backward pass and
@@ -33,7 +36,7 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
     step is then not taken, and the next step's ``zero_grad`` drops its gradients."""
     tc = cfg.train
     model, opt, sched = learner
-    terms = loss_terms(model, batch, cfg.loss, step)
+    terms = loss_terms(model, batch, cfg.loss, step, strategies)
     opt.zero_grad(set_to_none=True)
     terms.total.backward()
     if step < tc.coarse_start * tc.iterations:
@@ -41,13 +44,11 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
         # the coarse start
         for p in model.deform.finest_grids():
             p.grad = None
-    if tc.deform_grad_clip > 0:
-        grads = {"deform": torch.nn.utils.clip_grad_norm_(
-            list(model.deform.parameters()), tc.deform_grad_clip)}
-    else:
-        grads = {"deform": grad_norm(model.deform.parameters())}
-    if depth_params:
-        grads["depth"] = torch.nn.utils.clip_grad_norm_(depth_params, tc.depth_grad_clip)
+    grads = {"deform": grad_norm(model.deform.parameters())}
+    for strategy in strategies:
+        strategy.edit_gradients(model, step)
+    if cfg.depth.optimise:
+        grads["depth"] = torch.nn.utils.clip_grad_norm_([model.depth.maps], tc.depth_grad_clip)
     names = terms.present()
     numbers = read_numbers({**{n: getattr(terms, n) for n in names},
                             **{GRAD_PREFIX + k: v for k, v in grads.items()}})

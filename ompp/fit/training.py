@@ -29,6 +29,7 @@ from ompp.fit.prefetch import PrefetchingSampler
 from ompp.fit.sampler import CorrespondenceSampler, residual_probe
 from ompp.fit.step import take_step
 from ompp.fit.stop import stop_requests
+from ompp.fit.strategies import fingerprint as strategy_fingerprint, from_config
 from ompp.fit.supervision import SupervisionTracks, chain_supervision, merge
 from ompp.model.backend import choose_backend
 from ompp.model.tracker import TrackerModel
@@ -47,9 +48,10 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         **legacy) -> FitResult:
     """Optimise a fresh model on ``scene``; resumes from ``work_dir/checkpoint.pt`` when it
     holds a checkpoint made with the same settings. From ``options`` (``RunOptions``) the fit
-    takes ``device``, ``log``, ``on_step`` (called as ``on_step(step, record, model)`` after
-    each step) and ``recorder`` (``ompp.viz.recording``), which gets every step's scalars
-    and, every ``cfg.log.every`` steps, a snapshot of the model. ``supervision``: tracks
+    takes ``device``, ``log``, ``strategies`` (``ompp.fit.strategies``), ``on_step``
+    (called as ``on_step(step, record, model)`` after each step) and ``recorder``
+    (``ompp.viz.recording``), which gets every step's scalars and, every ``cfg.log.every``
+    steps, a snapshot of the model. ``supervision``: tracks
     from another tracker, fitted as correspondences of their own (``train.supervise_pairs``,
     ``loss.w_supervise``). The keywords ``device``, ``log``, ``on_step`` and ``recorder``
     that earlier releases took one by one still work, with a DeprecationWarning.
@@ -79,7 +81,8 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     opt, sched = build_optimiser(model, cfg)
     learner = Learner(model, opt, sched)
     sampler = _sampler(scene, cfg, supervision, log)
-    fp = fit_fingerprint(cfg) + ":" + scene.fingerprint()
+    strategies = from_config(cfg) + opts.strategies
+    fp = fit_fingerprint(cfg) + ":" + scene.fingerprint() + strategy_fingerprint(opts.strategies)
     if supervision is not None:
         fp += ":supervised-" + supervision.fingerprint()
     ckpt = Path(work_dir) / "checkpoint.pt" if work_dir else None
@@ -100,13 +103,13 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
         return saver.save(steps_done, learner, source, history)
 
     recovery = Recovery(model, opt, cfg, scene.size[1], start, log)
-    depth_params = [model.depth.maps] if cfg.depth.optimise else []
     probe = None   # the residual probe, drawn at the first snapshot
     try:
         with stop_requests() as stop, Progress(tc.iterations, "fit", log, "step", start) as bar:
             for step in range(start, tc.iterations):
                 row = take_step(learner, source.sample(step).to(device), cfg, step,
-                                depth_params, functools.partial(sampler.observe, step))
+                                functools.partial(sampler.observe, step),
+                                strategies)
                 if row is None:
                     recovery.bad_step(step)
                     continue

@@ -52,7 +52,7 @@ number fewer than this many per node of the level. Projecting costs S^2 x C x H1
 multiply-adds forward and twice backward, a direct lookup C x H1 per point alike plus a
 ``grid_sample`` and an addition of its own, so the direct read pays only well below one
 lookup per node (measured: ``benchmarks/speed/fit_speed.py --parts changes``, figures in
-benchmarks/results/issue23.md)."""
+benchmarks/results/time_to_accuracy/measurements.md)."""
 
 
 class FusedWeights(NamedTuple):

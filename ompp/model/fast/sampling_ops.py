@@ -45,7 +45,8 @@ def sample_maps(maps: Tensor, t: Tensor, xy: Tensor, width: int, height: int,
     serves them (float32 on a CPU with numba), else ``sample_frames`` itself. The
     reference's four gathers each zero-fill and add a gradient the size of all the maps;
     here one scatter fills one (measured in
-    benchmarks/results/issue23.md). Same values and gradients up to float32 rounding."""
+    benchmarks/results/time_to_accuracy/measurements.md). Same values and gradients up to
+    float32 rounding."""
     if maps.dim() != 3 or not (compiled and kernels.serves(maps)):
         return sample_frames(maps, t, xy, width, height)
     px, py = _map_pixels(xy, width, height, maps.shape[2], maps.shape[1])
