@@ -20,6 +20,7 @@ from ompp.common.errors import FitError, FitInterrupted, OmppInputError
 from ompp.common.outputs import atomic_output, check_output
 from ompp.fit.checkpoint import previous_path
 from ompp.fit.resume import fit_fingerprint
+from ompp.fit.strategies import FitStrategy
 from ompp.fit.training import fit
 from ompp.run.workdir import LOCK_NAME, work_folder
 from ompp.tracking.queries import load_queries
@@ -380,21 +381,24 @@ def test_run_control_fields_keep_the_checkpoint(small_cfg):
 
 # ---- the fit itself -----------------------------------------------------------------------
 
-def test_non_finite_steps_are_skipped_and_rolled_back(small_scene, small_cfg, monkeypatch):
-    import ompp.fit.step as tr
-    real = tr.loss_terms
-    calls = {"n": 0}
+class NaNLoss(FitStrategy):
+    """A fault through the fit's public hook: the n-th call's weights (counted from 1, every
+    step tried) are NaN where ``bad(n)``, so that step's loss is not finite."""
 
-    def flaky(model, batch, cfg, step):
-        calls["n"] += 1
-        terms = real(model, batch, cfg, step)
-        if 12 <= calls["n"] < 18:   # six bad steps in a row: one rollback after five
-            terms = dataclasses.replace(terms, total=terms.total * float("nan"))
-        return terms
-    monkeypatch.setattr(tr, "loss_terms", flaky)
+    def __init__(self, bad):
+        self.bad, self.calls = bad, 0
+
+    def reweight(self, err, batch, valid, step, weights):
+        self.calls += 1
+        return weights * float("nan") if self.bad(self.calls) else weights
+
+
+def test_non_finite_steps_are_skipped_and_rolled_back(small_scene, small_cfg):
+    # six bad steps in a row (the 12th to the 17th): one rollback after five
+    flaky = NaNLoss(lambda n: 12 <= n < 18)
     logs = []
     res = fit(small_scene, short(small_cfg, 30, rollback_every=5), None,
-              RunOptions(log=logs.append))
+              RunOptions(log=logs.append, strategies=(flaky,)))
     assert len(res.history) == 24   # 30 steps, 6 skipped
     assert all(np.isfinite(h.total) for h in res.history)
     assert any("back to the last good state" in m for m in logs)
@@ -623,24 +627,14 @@ def test_eval_refuses_a_misspelled_video_name(tmp_path, capsys):
                     "--videos", "clip,otehr"], capsys, "'otehr' not in")
 
 
-def test_the_bad_step_count_survives_rollbacks(small_scene, small_cfg, monkeypatch):
+def test_the_bad_step_count_survives_rollbacks(small_scene, small_cfg):
     """A fault that comes back a step after each rollback must end the fit: the count of
     bad steps restarts only after ``rollback_every`` good steps."""
-    import ompp.fit.step as tr
-    real = tr.loss_terms
-    calls = {"n": 0}
-
-    def flaky(model, batch, cfg, step):
-        calls["n"] += 1
-        terms = real(model, batch, cfg, step)
-        if calls["n"] > 10 and calls["n"] % 6:   # five bad steps, one good, again and again
-            terms = dataclasses.replace(terms, total=terms.total * float("nan"))
-        return terms
-    monkeypatch.setattr(tr, "loss_terms", flaky)
+    flaky = NaNLoss(lambda n: n > 10 and n % 6)   # five bad steps, one good, again and again
     logs = []
     with pytest.raises(FitError, match="not finite at 20 steps"):
         fit(small_scene, short(small_cfg, 200, rollback_every=10), None,
-            RunOptions(log=logs.append))
+            RunOptions(log=logs.append, strategies=(flaky,)))
     assert sum("back to the last good state" in m for m in logs) == 3
 
 
