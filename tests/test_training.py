@@ -117,23 +117,21 @@ def test_deformation_gradients_are_clipped_when_asked(small_scene, small_cfg):
         assert before > clip and after <= clip * 1.01, (before, after)
 
 
-@pytest.mark.parametrize("field, strategy", [
-    ("train.deform_grad_clip", "ClipDeformGradient(1e-3)"),
-    ("loss.hard_weight_max", "HardExampleWeights(4.0)"),
-    ("loss.flow_outlier_factor", "FarFlowOutliers(1.5, 2, 0)")])
-def test_a_deprecated_field_fits_as_its_strategy(small_scene, small_cfg, field, strategy):
+@pytest.mark.parametrize("field, value, strategy", [
+    ("train.deform_grad_clip", 1e-3, "ClipDeformGradient"),
+    ("loss.hard_weight_max", 4.0, "HardExampleWeights"),
+    ("loss.flow_outlier_factor", 1.5, "FarFlowOutliers")])
+def test_a_deprecated_field_fits_as_its_strategy(small_scene, small_cfg, field, value,
+                                                  strategy):
     from ompp.config import with_fields
-    from ompp.fit import strategies as S
-    cfg = short(small_cfg, 4)
-    value = {"train.deform_grad_clip": 1e-3, "loss.hard_weight_max": 4.0,
-             "loss.flow_outlier_factor": 1.5}[field]
-    old_cfg = with_fields(cfg, {field: value, "loss.longterm_outlier_step": 0})
+    from ompp.fit import strategies
+    cfg = with_fields(short(small_cfg, 4), {"loss.longterm_outlier_step": 0})
     with pytest.warns(DeprecationWarning, match=field.replace(".", r"\.") + ".*removed in"):
-        old = fit(small_scene, old_cfg, None, RunOptions(log=lambda m: None))
-    new = fit(small_scene, with_fields(cfg, {"loss.longterm_outlier_step": 0}), None,
-              RunOptions(log=lambda m: None, strategies=(eval(strategy, vars(S)),)))
-    plain = fit(small_scene, with_fields(cfg, {"loss.longterm_outlier_step": 0}), None,
-                RunOptions(log=lambda m: None))
+        old = fit(small_scene, with_fields(cfg, {field: value}), None,
+                  RunOptions(log=lambda m: None))
+    new = fit(small_scene, cfg, None, RunOptions(
+        log=lambda m: None, strategies=(getattr(strategies, strategy)(value),)))
+    plain = fit(small_scene, cfg, None, RunOptions(log=lambda m: None))
     assert [h.total for h in old.history] == [h.total for h in new.history]
     # the strategy changed the fit (else the equality above says nothing)
     assert [h.total for h in plain.history] != [h.total for h in new.history]

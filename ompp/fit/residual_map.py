@@ -7,7 +7,8 @@ what is already right. With ``train.residual_sampling`` = a > 0 the sampler mult
 candidate's weight by ``(1 - a) + a * R / mean(R)``, R the running residual of the
 candidate's (frame, cell): a cell that misses ten times the frame's mean is drawn about ten
 times as often. The loss still weighs every drawn point alike (weights by error were
-measured and rejected, ``fast_motion/refinement_ladder.md`` section 10): only what is drawn changes.
+measured and rejected, ``benchmarks/results/fast_motion/refinement_ladder.md`` section
+10, now ``ompp.fit.strategies.HardExampleWeights``): only what is drawn changes.
 
 Determinism: the draw for step s reads the residuals of steps up to s - 2 only, so the
 fit draws the same batches whether the next batch is drawn ahead on another thread

@@ -24,10 +24,9 @@ def take_step(learner: Learner, batch: Batch, cfg: TrackerConfig, step: int,
     schedule), the gradient of the depth maps (when ``depth.optimise``) clipped to
     ``train.depth_grad_clip``, the finest grids left as they are during
     ``train.coarse_start``; each of ``strategies`` (``ompp.fit.strategies``) reweights the
-    batch and edits the gradients in turn. Returns
-    what the step did, or None, with the model untouched, when the loss or a gradient was
-    not finite. ``observe(batch, errors)``, when given, gets the (N,) pixel errors of a
-    step that was taken.
+    batch and edits the gradients in turn. Returns what the step did, or None, with the
+    model untouched, when the loss or a gradient was not finite. ``observe(batch,
+    errors)``, when given, gets the (N,) pixel errors of a step that was taken.
 
     The step reads the device once, for every number it records at once
     (``read_numbers``): the loss terms and the gradient norms, after the backward pass and

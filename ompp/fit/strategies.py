@@ -102,32 +102,26 @@ class ClipDeformGradient(FitStrategy):
         torch.nn.utils.clip_grad_norm_(list(model.deform.parameters()), self.max_norm)
 
 
-DEPRECATED_FIELDS = {"loss.hard_weight_max": "HardExampleWeights(max_weight=...)",
-                     "loss.flow_outlier_factor": "FarFlowOutliers(factor=..., min_gap=...)",
-                     "train.deform_grad_clip": "ClipDeformGradient(max_norm=...)"}
-"""Config fields that turn a strategy on, and the strategy that replaces each."""
-
-
 def from_config(cfg) -> tuple[FitStrategy, ...]:
     """The strategies that ``cfg``'s deprecated fields turn on (none at their default 0),
     each with a DeprecationWarning; ``cfg`` is the fit's config, its steps already scaled
     to the video (``longterm_outlier_step`` is where ``FarFlowOutliers`` starts)."""
     lc, tc = cfg.loss, cfg.train
-    out: list[FitStrategy] = []
-    if lc.flow_outlier_factor > 0:
-        out.append(FarFlowOutliers(lc.flow_outlier_factor, lc.flow_outlier_min_gap,
-                                   lc.longterm_outlier_step))
-    if lc.hard_weight_max > 0:
-        out.append(HardExampleWeights(lc.hard_weight_max))
-    if tc.deform_grad_clip > 0:
-        out.append(ClipDeformGradient(tc.deform_grad_clip))
-    for s in out:
-        name = next(f for f, new in DEPRECATED_FIELDS.items()
-                    if new.startswith(type(s).__name__))
-        warnings.warn(f"config field '{name}' is deprecated and is removed in {REMOVED_IN}: "
-                      f"pass ompp.fit.strategies.{DEPRECATED_FIELDS[name]} in "
-                      f"RunOptions(strategies=...) or ompp.track(strategies=...)",
-                      DeprecationWarning, stacklevel=3)
+    turned_on = [(field, strategy) for field, value, strategy in (
+        ("loss.flow_outlier_factor", lc.flow_outlier_factor,
+         lambda: FarFlowOutliers(lc.flow_outlier_factor, lc.flow_outlier_min_gap,
+                                 lc.longterm_outlier_step)),
+        ("loss.hard_weight_max", lc.hard_weight_max,
+         lambda: HardExampleWeights(lc.hard_weight_max)),
+        ("train.deform_grad_clip", tc.deform_grad_clip,
+         lambda: ClipDeformGradient(tc.deform_grad_clip))) if value > 0]
+    out = []
+    for field, make in turned_on:
+        strategy = make()
+        warnings.warn(f"config field '{field}' is deprecated and is removed in {REMOVED_IN}: "
+                      f"pass ompp.fit.strategies.{strategy!r} in RunOptions(strategies=...) "
+                      "or ompp.track(strategies=...)", DeprecationWarning, stacklevel=3)
+        out.append(strategy)
     return tuple(out)
 
 

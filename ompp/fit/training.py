@@ -51,10 +51,10 @@ def fit(scene: Scene, cfg: TrackerConfig, work_dir: str | Path | None = None,
     takes ``device``, ``log``, ``strategies`` (``ompp.fit.strategies``), ``on_step``
     (called as ``on_step(step, record, model)`` after each step) and ``recorder``
     (``ompp.viz.recording``), which gets every step's scalars and, every ``cfg.log.every``
-    steps, a snapshot of the model. ``supervision``: tracks
-    from another tracker, fitted as correspondences of their own (``train.supervise_pairs``,
-    ``loss.w_supervise``). The keywords ``device``, ``log``, ``on_step`` and ``recorder``
-    that earlier releases took one by one still work, with a DeprecationWarning.
+    steps, a snapshot of the model. ``supervision``: tracks from another tracker, fitted as
+    correspondences of their own (``train.supervise_pairs``, ``loss.w_supervise``). The
+    keywords ``device``, ``log``, ``on_step`` and ``recorder`` that earlier releases took
+    one by one still work, with a DeprecationWarning.
 
     Checkpoints are written every ``checkpoint_every`` steps or ``checkpoint_seconds``,
     and on Ctrl-C / SIGTERM before ``FitInterrupted`` is raised. A step whose loss or
